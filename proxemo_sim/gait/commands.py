@@ -1,0 +1,69 @@
+"""``proxemo-sim gaits ...``: make synthetic Emotion-Gait datasets and convert BVH walks."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+
+def register(subparsers) -> None:
+    gaits = subparsers.add_parser("gaits", help="synthetic gait datasets (Emotion-Gait layout) and BVH files")
+    sub = gaits.add_subparsers(dest="gaits_command", metavar="GAITS_COMMAND")
+
+    def usage(_args: argparse.Namespace) -> int:
+        gaits.print_help()
+        return 2
+
+    gaits.set_defaults(func=usage)
+
+    make = sub.add_parser("make", help="generate gaits and write features.h5, labels.h5 and params.json")
+    make.add_argument("--per-emotion", type=int, required=True, help="gaits per emotion")
+    make.add_argument("--seed", type=int, required=True, help="random seed (same seed, same files)")
+    make.add_argument("--out", type=Path, required=True, help="output folder")
+    make.add_argument("--frames", type=int, default=75, help="frames per gait (default 75)")
+    make.add_argument("--fps", type=float, default=30.0, help="frame rate (default 30, the camera's)")
+    make.add_argument("--max-heading-deg", type=float, default=15.0,
+                      help="headings are uniform in +-this (default 15)")
+    make.add_argument("--max-turn-rate-deg", type=float, default=0.0,
+                      help="turn rates are uniform in +-this many deg/s (default 0: straight walks)")
+    make.add_argument("--overwrite", action="store_true", help="replace an existing dataset in --out")
+    make.set_defaults(func=_make)
+
+    to_bvh = sub.add_parser("to-bvh", help="write one gait of a dataset as a BVH file")
+    to_bvh.add_argument("features", type=Path, help="features.h5")
+    to_bvh.add_argument("key", help="gait key")
+    to_bvh.add_argument("--out", type=Path, required=True, help="BVH file to write")
+    to_bvh.add_argument("--fps", type=float, default=30.0, help="frame rate of the gait (default 30)")
+    to_bvh.set_defaults(func=_to_bvh)
+
+
+def _make(args: argparse.Namespace) -> int:
+    from proxemo_sim.gait.dataset import FEATURES_FILE, synthesize_gaits, write_emotion_gait
+
+    if (args.out / FEATURES_FILE).exists() and not args.overwrite:
+        raise ValueError(f"{args.out / FEATURES_FILE} exists; pass --overwrite to replace the dataset")
+    gaits, params = synthesize_gaits(args.per_emotion, args.seed, n_frames=args.frames, fps=args.fps,
+                                     max_heading_deg=args.max_heading_deg,
+                                     max_turn_rate_deg=args.max_turn_rate_deg, progress=True)
+    write_emotion_gait(args.out, gaits, params)
+    print(f"wrote {len(gaits)} gaits to {args.out}")
+    return 0
+
+
+def _to_bvh(args: argparse.Namespace) -> int:
+    import h5py
+    import numpy as np
+
+    from proxemo_sim.gait.bvh import save_bvh
+    from proxemo_sim.gait.skeleton import N_JOINTS
+    from proxemo_sim.gait.views import yup_to_zup
+
+    if not args.features.is_file():
+        raise FileNotFoundError(f"features file {args.features} not found")
+    with h5py.File(args.features, "r") as f:
+        if args.key not in f:
+            raise ValueError(f"no gait {args.key!r} in {args.features} (first keys: {list(f.keys())[:5]})")
+        joints = np.asarray(f[args.key][()], dtype=float).reshape(-1, N_JOINTS, 3)
+    save_bvh(args.out, yup_to_zup(joints), args.fps)
+    print(f"wrote {args.out}")
+    return 0

@@ -1,0 +1,406 @@
+"""The Emotion-Gait data layout, its loader, the paper's lazy view augmentation and gait-identity splits.
+
+Layout (REFERENCE section 4): ``features.h5`` holds one dataset per gait, shape (T, 48) = T frames x
+16 joints x (x, y, z), y up, root at the origin in the first frame; ``labels.h5`` holds one integer per
+gait under the same key. ``params.json`` (written by ``proxemo-sim gaits make``) maps each key to the
+generator parameters of that gait. Real Emotion-Gait files use the same layout with varying T and an
+inconsistent label order, hence ``label_order``.
+
+The augmentation of the paper (72 rotations x 4 distances per gait) is computed on access by
+:class:`AugmentedGaits`: each item is one precomputed 3x3 matrix applied to one precomputed window.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import tempfile
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import h5py
+import numpy as np
+import torch
+from torch.utils.data import Dataset
+
+from proxemo_sim.gait.skeleton import EMOTIONS, JOINT_INDEX, N_JOINTS
+from proxemo_sim.gait.views import YUP_TO_WORLD, view_group, world_to_camera_matrix, zup_to_yup
+
+FEATURES_FILE = "features.h5"
+LABELS_FILE = "labels.h5"
+PARAMS_FILE = "params.json"
+
+STEP_LABEL_ORDER: tuple[str, ...] = ("angry", "neutral", "happy", "sad")
+"""The label order of the STEP code's Emotion-Gait files (REFERENCE section 4)."""
+
+
+@dataclass
+class Gait:
+    """One gait: joints (T, 16, 3) float32 in the y-up file frame, label in the canonical EMOTIONS order."""
+
+    key: str
+    joints: np.ndarray
+    label: int
+
+
+def write_emotion_gait(out_dir, gaits: Sequence[Gait], params: dict[str, dict] | None = None) -> None:
+    """Write features.h5, labels.h5 and params.json into out_dir.
+
+    The files are written into a temporary folder inside out_dir and moved into place only once all
+    three are complete, so a failure leaves no half-written file. params, when given, must have exactly
+    the gait keys.
+    """
+    out = Path(out_dir)
+    if not gaits:
+        raise ValueError("write_emotion_gait: no gaits to write")
+    keys = [g.key for g in gaits]
+    if len(set(keys)) != len(keys):
+        dup = sorted({k for k in keys if keys.count(k) > 1})
+        raise ValueError(f"write_emotion_gait: duplicate gait keys {dup[:5]}")
+    for g in gaits:
+        _check_gait(g)
+    params = {} if params is None else params
+    if params and set(params) != set(keys):
+        missing = sorted(set(keys) - set(params))[:5]
+        extra = sorted(set(params) - set(keys))[:5]
+        raise ValueError(
+            f"write_emotion_gait: params keys differ from gait keys (missing {missing}, extra {extra})")
+    params_text = json.dumps(params, indent=1, sort_keys=True, allow_nan=False)
+
+    out.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=".partial-", dir=out))
+    try:
+        with h5py.File(tmp / FEATURES_FILE, "w") as f:
+            for g in gaits:
+                f.create_dataset(g.key, data=g.joints.reshape(len(g.joints), N_JOINTS * 3).astype(np.float32))
+        with h5py.File(tmp / LABELS_FILE, "w") as f:
+            for g in gaits:
+                f.create_dataset(g.key, data=np.int64(g.label))
+        (tmp / PARAMS_FILE).write_text(params_text)
+        for name in (FEATURES_FILE, LABELS_FILE, PARAMS_FILE):
+            os.replace(tmp / name, out / name)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+
+
+def load_emotion_gait(features_path, labels_path=None, label_order: Sequence[str] = EMOTIONS) -> list[Gait]:
+    """Read an Emotion-Gait features file and its labels into a list of gaits (in key order).
+
+    labels_path defaults to the features file's name with "features" replaced by "labels" (so
+    ``features_ELMD.h5`` pairs with ``labels_ELMD.h5``). label_order names the emotion of each integer label
+    in the file (e.g. :data:`STEP_LABEL_ORDER`); labels are converted to the canonical EMOTIONS order.
+    """
+    features_path = Path(features_path)
+    if not features_path.is_file():
+        raise FileNotFoundError(f"Emotion-Gait features file {features_path} not found")
+    if labels_path is None:
+        if "features" not in features_path.name:
+            raise ValueError(f"cannot guess the labels file for {features_path}; pass labels_path")
+        labels_path = features_path.with_name(features_path.name.replace("features", "labels"))
+    labels_path = Path(labels_path)
+    if not labels_path.is_file():
+        raise FileNotFoundError(f"Emotion-Gait labels file {labels_path} not found")
+    to_canonical = _label_map(label_order)
+
+    gaits = []
+    with h5py.File(features_path, "r") as feats, h5py.File(labels_path, "r") as labs:
+        missing = sorted(set(feats.keys()) - set(labs.keys()))
+        if missing:
+            raise ValueError(f"{labels_path}: no label for gaits {missing[:5]} of {features_path}")
+        for key in feats.keys():
+            item = feats[key]
+            if not isinstance(item, h5py.Dataset):
+                raise ValueError(f"{features_path}: {key!r} is a group; expected one dataset per gait")
+            joints = np.asarray(item[()], dtype=np.float32)
+            if joints.ndim == 2 and joints.shape[1] == N_JOINTS * 3:
+                joints = joints.reshape(len(joints), N_JOINTS, 3)
+            if joints.ndim != 3 or joints.shape[1:] != (N_JOINTS, 3) or len(joints) == 0:
+                raise ValueError(f"{features_path}: gait {key!r} has shape {item.shape}; expected (T, 48)")
+            if not np.all(np.isfinite(joints)):
+                raise ValueError(f"{features_path}: gait {key!r} contains NaN or infinite values")
+            raw = np.asarray(labs[key][()]).reshape(-1)
+            if raw.size != 1 or not np.isfinite(raw[0]) or raw[0] != int(raw[0]):
+                raise ValueError(f"{labels_path}: label of {key!r} is {raw.tolist()}; expected one integer")
+            file_label = int(raw[0])
+            if not 0 <= file_label < len(to_canonical):
+                raise ValueError(
+                    f"{labels_path}: label {file_label} of {key!r} is outside label_order "
+                    f"{tuple(label_order)}"
+                )
+            gaits.append(Gait(key=key, joints=joints, label=to_canonical[file_label]))
+    return gaits
+
+
+def load_params(out_dir) -> dict[str, dict]:
+    """Read params.json of a dataset folder written by write_emotion_gait."""
+    path = Path(out_dir) / PARAMS_FILE
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} not found")
+    return json.loads(path.read_text())
+
+
+def synthesize_gaits(
+    per_emotion: int,
+    seed: int,
+    n_frames: int = 75,
+    fps: float = 30.0,
+    max_heading_deg: float = 15.0,
+    max_turn_rate_deg: float = 0.0,
+    progress: bool = False,
+) -> tuple[list[Gait], dict[str, dict]]:
+    """Generate per_emotion gaits of each emotion in the Emotion-Gait layout, with their parameters.
+
+    Every gait is a new random person (``sample_body``) walking from the origin with a heading drawn
+    uniformly in +-max_heading_deg and a turn rate in +-max_turn_rate_deg per second. Gait i draws from its
+    own child of ``SeedSequence(seed)``, so a gait does not depend on how many others are made. Joints are
+    converted to y up with the root of the first frame at the origin (the walk's translation is kept).
+    """
+    from tqdm import tqdm
+
+    from proxemo_sim.gait.generator import sample_gait_params, walk
+    from proxemo_sim.gait.skeleton import sample_body
+
+    if isinstance(per_emotion, bool) or not isinstance(per_emotion, (int, np.integer)) or per_emotion < 1:
+        raise ValueError(f"per_emotion must be a positive integer, got {per_emotion!r}")
+    if not isinstance(n_frames, (int, np.integer)) or n_frames < 2:
+        raise ValueError(f"n_frames must be an integer of at least 2, got {n_frames!r}")
+    if not (np.isfinite(fps) and fps > 0):
+        raise ValueError(f"fps must be a positive number, got {fps!r}")
+    for name, value in (("max_heading_deg", max_heading_deg), ("max_turn_rate_deg", max_turn_rate_deg)):
+        if not (np.isfinite(value) and value >= 0):
+            raise ValueError(f"{name} must be a non-negative number of degrees, got {value!r}")
+    n_total = per_emotion * len(EMOTIONS)
+    children = np.random.SeedSequence(seed).spawn(n_total)
+    gaits: list[Gait] = []
+    params: dict[str, dict] = {}
+    for i in tqdm(range(n_total), desc="gaits", unit="gait", disable=not progress):
+        label = i % len(EMOTIONS)
+        emotion = EMOTIONS[label]
+        rng = np.random.default_rng(children[i])
+        body = sample_body(rng)
+        gait_params = sample_gait_params(emotion, rng, body)
+        heading = np.radians(rng.uniform(-max_heading_deg, max_heading_deg))
+        turn_rate = np.radians(rng.uniform(-max_turn_rate_deg, max_turn_rate_deg))
+        joints = walk(body, gait_params, int(n_frames), float(fps), rng, heading=heading, turn_rate=turn_rate)
+        joints = joints - joints[0, JOINT_INDEX["root"]]
+        key = f"{i:06d}_{emotion.capitalize()}"
+        gaits.append(Gait(key=key, joints=zup_to_yup(joints).astype(np.float32), label=label))
+        params[key] = {
+            **gait_params.to_dict(),
+            "heading_deg": float(np.degrees(heading)),
+            "turn_rate_deg_s": float(np.degrees(turn_rate)),
+            "fps": float(fps),
+            "n_frames": int(n_frames),
+            "body": body.to_dict(),
+        }
+    return gaits, params
+
+
+def split_by_gait(
+    n_gaits: int,
+    fractions: Sequence[float] = (0.8, 0.1, 0.1),
+    rng: np.random.Generator | None = None,
+    groups: Sequence | None = None,
+) -> tuple[np.ndarray, ...]:
+    """Split gait indices 0..n_gaits-1 into len(fractions) disjoint sorted index arrays.
+
+    The split is by gait identity: all augmented copies of one gait land in the same part (use the returned
+    indices to pick the gaits given to :class:`AugmentedGaits`). With ``groups`` (one id per gait, e.g. the
+    walker), all gaits of a group stay together too.
+    """
+    if not isinstance(rng, np.random.Generator):
+        raise ValueError("split_by_gait: pass rng, a numpy.random.Generator (np.random.default_rng(seed))")
+    if n_gaits < 1:
+        raise ValueError(f"split_by_gait: n_gaits must be at least 1, got {n_gaits}")
+    frac = np.asarray(fractions, dtype=float)
+    if frac.ndim != 1 or len(frac) == 0 or np.any(frac < 0) or abs(frac.sum() - 1.0) > 1e-6:
+        raise ValueError(f"split_by_gait: fractions must be >= 0 and sum to 1, got {tuple(fractions)}")
+    if groups is None:
+        group_ids = np.arange(n_gaits)
+    else:
+        group_ids = np.asarray(groups)
+        if len(group_ids) != n_gaits:
+            raise ValueError(f"split_by_gait: {len(group_ids)} group ids for {n_gaits} gaits")
+    unique, inverse = np.unique(group_ids, return_inverse=True)
+    order = rng.permutation(len(unique))
+    sizes = np.bincount(inverse, minlength=len(unique))[order]
+    # Cut the shuffled groups where the cumulative gait count crosses each fraction boundary.
+    cum = np.cumsum(sizes)
+    bounds = np.searchsorted(cum, np.round(np.cumsum(frac)[:-1] * n_gaits), side="right")
+    parts = np.split(order, bounds)
+    return tuple(np.flatnonzero(np.isin(inverse, part)) for part in parts)
+
+
+class AugmentedGaits(Dataset):
+    """The paper's view augmentation as a lazy dataset over gaits (rotations x distances per gait).
+
+    Item i is (gait, angle, distance) = np.unravel_index(i, (n_gaits, n_angles, n_distances)). It is
+    the gait's window of ``window`` frames seen by a level camera at that view angle (module ``views``)
+    with the walker's mean root position at that distance along the optical axis, in the camera frame
+    (x right, y up, z forward; no perspective; the camera is at the root height of the window's first
+    frame). Items are dicts: ``joints`` (window, 16, 3) float32 tensor, ``emotion``, ``view_group``,
+    ``target`` (= 4 * emotion + view_group, the ProxEmo cell), ``angle`` (deg), ``distance`` (m),
+    ``gait_index``.
+
+    Gaits longer than ``window`` are cropped (``crop`` = "start" or "centre"); shorter ones are resampled in
+    time to ``window`` frames. The walking direction of each gait is its root's horizontal displacement over
+    the window, or the facing direction of its hips when it moves less than ``min_travel`` metres.
+    """
+
+    def __init__(
+        self,
+        gaits: Sequence[Gait],
+        angles_deg: Sequence[float] = range(0, 360, 5),
+        distances: Sequence[float] = (1.0, 2.0, 3.0, 4.0),
+        window: int = 75,
+        crop: str = "start",
+        min_travel: float = 0.2,
+    ) -> None:
+        if len(gaits) == 0:
+            raise ValueError("AugmentedGaits: no gaits")
+        if window < 2:
+            raise ValueError(f"AugmentedGaits: window must be at least 2 frames, got {window}")
+        if crop not in ("start", "centre"):
+            raise ValueError(f"AugmentedGaits: crop must be 'start' or 'centre', got {crop!r}")
+        self.angles = np.asarray(list(angles_deg), dtype=float)
+        self.distances = np.asarray(list(distances), dtype=float)
+        if self.angles.ndim != 1 or len(self.angles) == 0 or not np.all(np.isfinite(self.angles)):
+            raise ValueError(f"AugmentedGaits: angles_deg must be finite degrees, got {angles_deg!r}")
+        if self.distances.ndim != 1 or len(self.distances) == 0 or not np.all(self.distances > 0):
+            raise ValueError(f"AugmentedGaits: distances must be positive metres, got {distances!r}")
+        self.window = int(window)
+        self.keys = [g.key for g in gaits]
+        self.emotions = np.array([_check_label(g.label, g.key) for g in gaits], dtype=np.int64)
+        self.view_groups = np.asarray(view_group(self.angles), dtype=np.int64).reshape(len(self.angles))
+        self.shape = (len(gaits), len(self.angles), len(self.distances))
+
+        windows = np.stack([_window(np.asarray(g.joints, dtype=np.float64), self.window, crop)
+                            for g in gaits])
+        world = windows @ YUP_TO_WORLD.T  # (n, W, 16, 3) z up
+        root = world[:, :, JOINT_INDEX["root"], :]
+        centre = root.mean(axis=1)  # mean root position over the window
+        headings = np.array([_heading(w, min_travel) for w in world])
+
+        # Per (gait, angle): rotate the walker about the vertical so that, with the camera at the world
+        # origin looking along +x and the walker on that axis, its walking direction makes the view angle.
+        # To-camera direction is -x (angle pi), so the walking direction must have yaw pi + angle.
+        yaw = np.pi + np.radians(self.angles)[None, :] - headings[:, None]  # (n, A)
+        c, s = np.cos(yaw), np.sin(yaw)
+        rot = np.zeros(yaw.shape + (3, 3))
+        rot[..., 0, 0], rot[..., 0, 1], rot[..., 1, 0], rot[..., 1, 1], rot[..., 2, 2] = c, -s, s, c, 1.0
+        cam = world_to_camera_matrix(0.0)
+        # File (y-up) window, centred horizontally on the mean root and vertically on the first root.
+        shift = np.concatenate([centre[:, :2], root[:, :1, 2]], axis=1) @ YUP_TO_WORLD  # world -> y-up
+        self._windows = (windows - shift[:, None, None, :]).astype(np.float32)
+        self._matrices = np.einsum("ij,najk,kl->nail", cam, rot, YUP_TO_WORLD).astype(np.float32)
+        self._offsets = np.zeros((len(self.distances), 3), dtype=np.float32)
+        self._offsets[:, 2] = self.distances  # along the optical axis
+
+    def __len__(self) -> int:
+        return int(np.prod(self.shape))
+
+    def _indices(self, index) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        idx = np.asarray(index, dtype=np.int64)
+        n = len(self)
+        if np.any(idx < -n) or np.any(idx >= n):
+            raise IndexError(f"AugmentedGaits index {index} out of range for {n} items")
+        return np.unravel_index(np.mod(idx, n), self.shape)
+
+    def batch(self, indices) -> dict[str, torch.Tensor]:
+        """Items for an index array as a dict of stacked tensors (one vectorised transform)."""
+        g, a, d = self._indices(indices)
+        flat = self._windows[g].reshape(len(g), -1, 3) @ self._matrices[g, a].transpose(0, 2, 1)
+        joints = flat.reshape(len(g), self.window, N_JOINTS, 3) + self._offsets[d][:, None, None]
+        vg = self.view_groups[a]
+        return {
+            "joints": torch.from_numpy(np.ascontiguousarray(joints, dtype=np.float32)),
+            "emotion": torch.from_numpy(self.emotions[g]),
+            "view_group": torch.from_numpy(vg),
+            "target": torch.from_numpy(4 * self.emotions[g] + vg),
+            "angle": torch.from_numpy(self.angles[a]),
+            "distance": torch.from_numpy(self.distances[d]),
+            "gait_index": torch.from_numpy(np.asarray(g, dtype=np.int64)),
+        }
+
+    def __getitem__(self, index) -> dict:
+        g, a, d = (int(v) for v in self._indices(index))
+        joints = self._windows[g] @ self._matrices[g, a].T + self._offsets[d]
+        emotion, vg = int(self.emotions[g]), int(self.view_groups[a])
+        return {
+            "joints": torch.from_numpy(joints),
+            "emotion": emotion,
+            "view_group": vg,
+            "target": 4 * emotion + vg,
+            "angle": float(self.angles[a]),
+            "distance": float(self.distances[d]),
+            "gait_index": g,
+        }
+
+    def __getitems__(self, indices: list[int]) -> list[dict]:
+        # DataLoader's batched fetch: one vectorised transform, then split into items for collate.
+        b = self.batch(indices)
+        return [
+            {
+                "joints": b["joints"][i],
+                "emotion": int(b["emotion"][i]),
+                "view_group": int(b["view_group"][i]),
+                "target": int(b["target"][i]),
+                "angle": float(b["angle"][i]),
+                "distance": float(b["distance"][i]),
+                "gait_index": int(b["gait_index"][i]),
+            }
+            for i in range(len(indices))
+        ]
+
+
+def _label_map(label_order: Sequence[str]) -> list[int]:
+    names = [str(n).lower() for n in label_order]
+    unknown = [n for n in names if n not in EMOTIONS]
+    if unknown or len(set(names)) != len(names) or not names:
+        raise ValueError(
+            f"label_order must list distinct emotions from {EMOTIONS}, got {tuple(label_order)}"
+        )
+    return [EMOTIONS.index(n) for n in names]
+
+
+def _check_label(label, key: str) -> int:
+    if isinstance(label, bool) or not isinstance(label, (int, np.integer)) or not 0 <= label < len(EMOTIONS):
+        raise ValueError(f"gait {key!r}: label must be an int in 0..{len(EMOTIONS) - 1}, got {label!r}")
+    return int(label)
+
+
+def _check_gait(g: Gait) -> None:
+    if not isinstance(g.key, str) or not g.key or "/" in g.key:
+        raise ValueError(f"gait key must be a non-empty string without '/', got {g.key!r}")
+    _check_label(g.label, g.key)
+    j = np.asarray(g.joints)
+    if j.ndim != 3 or j.shape[1:] != (N_JOINTS, 3) or len(j) == 0:
+        raise ValueError(f"gait {g.key!r}: joints must have shape (T, {N_JOINTS}, 3), got {j.shape}")
+    if not np.all(np.isfinite(j)):
+        raise ValueError(f"gait {g.key!r}: joints contain NaN or infinite values")
+
+
+def _window(joints: np.ndarray, window: int, crop: str) -> np.ndarray:
+    """A (window, 16, 3) slice of a gait: cropped when longer, linearly resampled in time when shorter."""
+    t = len(joints)
+    if t >= window:
+        start = 0 if crop == "start" else (t - window) // 2
+        return joints[start:start + window]
+    if t == 1:
+        return np.repeat(joints, window, axis=0)
+    pos = np.linspace(0.0, t - 1, window)
+    lo = np.minimum(np.floor(pos).astype(int), t - 2)
+    w = (pos - lo)[:, None, None]
+    return joints[lo] * (1.0 - w) + joints[lo + 1] * w
+
+
+def _heading(world: np.ndarray, min_travel: float) -> float:
+    """Walking direction (yaw, rad) of a (T, 16, 3) z-up window."""
+    travel = world[-1, JOINT_INDEX["root"], :2] - world[0, JOINT_INDEX["root"], :2]
+    if np.linalg.norm(travel) >= min_travel:
+        return float(np.arctan2(travel[1], travel[0]))
+    # Walking in place: face forward, i.e. the hip line (right to left) turned by -90 deg.
+    left = (world[:, JOINT_INDEX["l_hip"], :2] - world[:, JOINT_INDEX["r_hip"], :2]).mean(axis=0)
+    return float(np.arctan2(-left[0], left[1]))
