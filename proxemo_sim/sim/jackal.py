@@ -1,0 +1,171 @@
+"""The Clearpath Jackal as a simulation entity: its MJCF, its limits and its skid-steer drive.
+
+The robot's MJCF is ``assets/jackal/jackal.xml`` (numbers and sources in its README). This module
+turns a body-frame command (v, omega) into the four wheel-speed targets the way Clearpath's
+``diff_drive_controller`` does: the command is rate limited by the acceleration limits, clipped to the
+speed limits, and each side's wheels turn at ``(v -+ omega * W / 2) / r`` with W the effective wheel
+separation (1.5 x the track, the controller's multiplier for skid steering).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import mujoco
+import numpy as np
+
+from proxemo_sim import paths
+
+WHEEL_NAMES = ("front_left_wheel", "front_right_wheel", "rear_left_wheel", "rear_right_wheel")
+WHEEL_SIDE = np.array([1.0, -1.0, 1.0, -1.0])  # +1 left, -1 right
+
+
+@dataclass(frozen=True)
+class JackalLimits:
+    """Speed and acceleration limits of the Jackal's controller (REFERENCE section 6)."""
+
+    max_linear_speed: float = 2.0  # m/s
+    max_angular_speed: float = 4.0  # rad/s
+    max_linear_accel: float = 20.0  # m/s^2
+    max_angular_accel: float = 25.0  # rad/s^2
+    wheel_radius: float = 0.098  # m
+    track: float = 0.37559  # m, between left and right wheel centres
+    separation_multiplier: float = 1.5  # effective separation / track, for skid steering
+    yaw_kp: float = 2.0  # gyro yaw-rate loop, proportional gain (rad/s per rad/s); 0 turns it off
+    yaw_ki: float = 8.0  # integral gain (1/s)
+    yaw_boost_limit: float = 6.0  # rad/s: cap on the loop's correction of the kinematic yaw command
+
+    @property
+    def effective_separation(self) -> float:
+        return self.track * self.separation_multiplier
+
+    def __post_init__(self) -> None:
+        for name in ("max_linear_speed", "max_angular_speed", "max_linear_accel", "max_angular_accel",
+                     "wheel_radius", "track", "separation_multiplier"):
+            value = getattr(self, name)
+            if not np.isfinite(value) or value <= 0:
+                raise ValueError(f"JackalLimits.{name} must be a positive finite number, got {value!r}")
+        for name in ("yaw_kp", "yaw_ki", "yaw_boost_limit"):
+            value = getattr(self, name)
+            if not np.isfinite(value) or value < 0:
+                raise ValueError(f"JackalLimits.{name} must be a finite number >= 0, got {value!r}")
+
+
+# The robot's footprint for planning and clearance: the chassis box plus the wheels' outer edges.
+FOOTPRINT_HALF_LENGTH = 0.254  # m, half the manual's 508 mm outer length (bumpers)
+FOOTPRINT_HALF_WIDTH = 0.215  # m, half the manual's 430 mm outer width (wheels)
+FOOTPRINT_RADIUS = float(np.hypot(FOOTPRINT_HALF_LENGTH, FOOTPRINT_HALF_WIDTH))  # circumscribed
+
+
+def robot_xml_path() -> str:
+    return str(paths.asset("jackal", "jackal.xml"))
+
+
+def scene_xml_path() -> str:
+    return str(paths.asset("jackal", "scene.xml"))
+
+
+class SkidSteerDrive:
+    """Rate-limits a (v, omega) command and converts it into wheel-speed targets (rad/s).
+
+    Skid steering turns by dragging the wheels sideways. MuJoCo's soft contacts let the wheels
+    slip more than rubber on concrete does, so the open-loop kinematics reach only about 45% of the
+    commanded yaw rate in place (measured; see ``assets/jackal/README.md``). The drive therefore closes
+    a PI loop on the IMU gyro's yaw rate, as a robot fusing its gyro into odometry would; set
+    ``yaw_kp = yaw_ki = 0`` for the bare kinematics.
+    """
+
+    def __init__(self, limits: JackalLimits | None = None):
+        self.limits = limits or JackalLimits()
+        self.command = np.zeros(2)  # the rate-limited command currently applied (v, omega)
+        self._yaw_integral = 0.0
+
+    def reset(self) -> None:
+        self.command[:] = 0.0
+        self._yaw_integral = 0.0
+
+    def yaw_corrected(self, measured_yaw_rate: float, dt: float) -> np.ndarray:
+        """The applied command with omega corrected by the gyro loop over ``dt``."""
+        lim = self.limits
+        error = self.command[1] - measured_yaw_rate
+        cap = lim.yaw_boost_limit
+        if lim.yaw_ki > 0:
+            # Clamp the integral so it can never ask for more than the cap (anti wind-up).
+            self._yaw_integral = float(np.clip(self._yaw_integral + error * dt, -cap / lim.yaw_ki,
+                                               cap / lim.yaw_ki))
+        boost = np.clip(lim.yaw_kp * error + lim.yaw_ki * self._yaw_integral, -cap, cap)
+        return np.array([self.command[0], self.command[1] + boost])
+
+    def clip_target(self, v: float, omega: float) -> np.ndarray:
+        lim = self.limits
+        return np.array([
+            np.clip(v, -lim.max_linear_speed, lim.max_linear_speed),
+            np.clip(omega, -lim.max_angular_speed, lim.max_angular_speed),
+        ])
+
+    def advance(self, target: np.ndarray, dt: float) -> np.ndarray:
+        """Move the applied command toward ``target`` within the acceleration limits over ``dt``."""
+        lim = self.limits
+        step = np.array([lim.max_linear_accel, lim.max_angular_accel]) * dt
+        self.command += np.clip(target - self.command, -step, step)
+        return self.command
+
+    def wheel_speeds(self, command: np.ndarray | None = None) -> np.ndarray:
+        """Wheel angular speeds (rad/s) in WHEEL_NAMES order for a (v, omega) command."""
+        v, omega = self.command if command is None else command
+        half = 0.5 * self.limits.effective_separation
+        return (v - WHEEL_SIDE * omega * half) / self.limits.wheel_radius
+
+
+class JackalHandles:
+    """Indices of the Jackal's elements in a compiled model, looked up by name once."""
+
+    def __init__(self, model: mujoco.MjModel, prefix: str = ""):
+        def _id(kind: mujoco.mjtObj, name: str) -> int:
+            idx = mujoco.mj_name2id(model, kind, prefix + name)
+            if idx < 0:
+                raise ValueError(f"the model has no {kind.name[6:].lower()} named {prefix + name!r}")
+            return idx
+
+        self.body = _id(mujoco.mjtObj.mjOBJ_BODY, "jackal")
+        self.root_joint = _id(mujoco.mjtObj.mjOBJ_JOINT, "root")
+        self.qpos_adr = int(model.jnt_qposadr[self.root_joint])
+        self.qvel_adr = int(model.jnt_dofadr[self.root_joint])
+        self.actuators = np.array([_id(mujoco.mjtObj.mjOBJ_ACTUATOR, n) for n in WHEEL_NAMES])
+        self.lidar_site = _id(mujoco.mjtObj.mjOBJ_SITE, "lidar")
+        self.camera_site = _id(mujoco.mjtObj.mjOBJ_SITE, "camera")
+        self.imu_site = _id(mujoco.mjtObj.mjOBJ_SITE, "imu")
+        self.camera = _id(mujoco.mjtObj.mjOBJ_CAMERA, "robot_camera")
+        # Every body of the robot's subtree, and their geoms: for "the robot never sees itself" and
+        # for telling robot contacts apart.
+        bodies = [b for b in range(model.nbody) if self._in_subtree(model, b, self.body)]
+        self.bodies = np.array(bodies)
+        self.geoms = np.flatnonzero(np.isin(model.geom_bodyid, self.bodies))
+
+    @staticmethod
+    def _in_subtree(model: mujoco.MjModel, body: int, root: int) -> bool:
+        while body > 0:
+            if body == root:
+                return True
+            body = int(model.body_parentid[body])
+        return root == 0
+
+    def pose2d(self, data: mujoco.MjData) -> np.ndarray:
+        """(x, y, yaw) of base_link in the world."""
+        q = data.qpos[self.qpos_adr + 3:self.qpos_adr + 7]
+        yaw = np.arctan2(2.0 * (q[0] * q[3] + q[1] * q[2]), 1.0 - 2.0 * (q[2] ** 2 + q[3] ** 2))
+        return np.array([data.qpos[self.qpos_adr], data.qpos[self.qpos_adr + 1], yaw])
+
+    def body_velocity(self, data: mujoco.MjData) -> np.ndarray:
+        """(v forward, v lateral, omega yaw) in the robot frame."""
+        x, y, yaw = self.pose2d(data)
+        vx, vy = data.qvel[self.qvel_adr], data.qvel[self.qvel_adr + 1]
+        c, s = np.cos(yaw), np.sin(yaw)
+        # The free joint's angular velocity is in the body frame; its z is the yaw rate on flat ground.
+        return np.array([c * vx + s * vy, -s * vx + c * vy, data.qvel[self.qvel_adr + 5]])
+
+    def set_pose2d(self, model: mujoco.MjModel, data: mujoco.MjData, x: float, y: float, yaw: float) -> None:
+        a = self.qpos_adr
+        data.qpos[a:a + 3] = (x, y, 0.0635)
+        data.qpos[a + 3:a + 7] = (np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2))
+        data.qvel[self.qvel_adr:self.qvel_adr + 6] = 0.0
