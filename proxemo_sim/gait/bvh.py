@@ -508,13 +508,19 @@ def save_bvh(path, joints: np.ndarray, fps: float) -> None:
     channels = np.zeros((t, N_JOINTS, 6))
     channels[:, 0, :3] = p[:, 0]
     channels[:, 0, 3:] = Rotation.from_matrix(glob[:, 0]).as_euler("ZYX", degrees=True)
-    lengths = {}
+    rest_offsets = {}
     for j in range(1, N_JOINTS):
         parent = PARENTS[j]
         inv = np.swapaxes(glob[:, parent], 1, 2)
         channels[:, j, :3] = np.einsum("tij,tj->ti", inv, p[:, j] - p[:, parent])
         channels[:, j, 3:] = Rotation.from_matrix(inv @ glob[:, j]).as_euler("ZYX", degrees=True)
-        lengths[j] = float(np.median(np.linalg.norm(p[:, j] - p[:, parent], axis=-1)))
+        # A bone its parent's rotation aligns lies along its rest direction; any other (hips, shoulders,
+        # spine) gets its mean local translation, so the rotations alone pose a rigid body exactly.
+        if _PRIMARY_CHILD.get(JOINT_NAMES[parent]) == JOINT_NAMES[j]:
+            length = float(np.median(np.linalg.norm(p[:, j] - p[:, parent], axis=-1)))
+            rest_offsets[j] = np.asarray(_REST_DIRECTIONS[JOINT_NAMES[j]], dtype=float) * length
+        else:
+            rest_offsets[j] = channels[:, j, :3].mean(axis=0)
 
     lines = ["HIERARCHY"]
 
@@ -525,7 +531,7 @@ def save_bvh(path, joints: np.ndarray, fps: float) -> None:
             offset = np.zeros(3)
         else:
             lines.append(f"{pad}JOINT {JOINT_NAMES[j]}")
-            offset = np.asarray(_REST_DIRECTIONS[JOINT_NAMES[j]], dtype=float) * lengths[j]
+            offset = rest_offsets[j]
         lines.append(f"{pad}{{")
         lines.append(f"{pad}  OFFSET {offset[0]:.6f} {offset[1]:.6f} {offset[2]:.6f}")
         lines.append(f"{pad}  CHANNELS 6 {_EXPORT_CHANNELS}")
