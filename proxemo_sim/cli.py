@@ -16,6 +16,7 @@ import sys
 COMMAND_MODULES = (
     "proxemo_sim.envs.commands",
     "proxemo_sim.gait.commands",
+    "proxemo_sim.proxemo.commands",
 )
 
 

@@ -1,0 +1,114 @@
+"""The classifier the simulator calls: a trained model plus its config behind ``predict_proba``.
+
+``load_classifier("fast")`` loads the shipped weights from ``policies/proxemo/fast``; any other
+argument is a model folder written by ``proxemo-sim train-proxemo``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from proxemo_sim.gait.skeleton import EMOTIONS, N_JOINTS
+from proxemo_sim.paths import policy_dir
+
+from .checkpoint import load_model
+from .embedding import embed_for
+from .network import MODEL_KINDS
+
+SHIPPED = MODEL_KINDS
+
+
+def fill_missing(joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Fill NaN / infinite joints of a (B, T, 16, 3) batch from neighbouring frames.
+
+    Each joint coordinate is linearly interpolated in time between its valid frames (held constant
+    beyond the first / last one). A joint never seen in a window takes the mean position of the
+    other joints in each frame. Returns the filled copy
+    and a (B,) mask of the windows that had no valid joint at all (those cannot be classified).
+    """
+    x = np.array(joints, dtype=np.float64)
+    if x.ndim != 4 or x.shape[2:] != (N_JOINTS, 3):
+        raise ValueError(f"expected joints of shape (B, T, {N_JOINTS}, 3), got {x.shape}")
+    bad = ~np.isfinite(x).all(axis=3)  # (B, T, 16): a joint is missing if any coordinate is
+    empty = bad.all(axis=(1, 2))
+    if not bad.any():
+        return x, empty
+    t = np.arange(x.shape[1])
+    for b, j in zip(*np.nonzero(bad.any(axis=1)), strict=True):
+        ok = ~bad[b, :, j]
+        if ok.any():
+            for c in range(3):
+                x[b, :, j, c] = np.interp(t, t[ok], x[b, ok, j, c])
+    # Joints missing in every frame: the mean of the joints present in that frame.
+    still = ~np.isfinite(x).all(axis=3)
+    for b in np.nonzero(still.any(axis=(1, 2)) & ~empty)[0]:
+        frame_ok = ~still[b]
+        for f in range(x.shape[1]):
+            if frame_ok[f].any():
+                x[b, f, still[b, f]] = x[b, f, frame_ok[f]].mean(axis=0)
+    x[empty] = 0.0
+    return x, empty
+
+
+class EmotionClassifier:
+    """A trained gait classifier: camera-frame windows in, (B, 4, G) cell probabilities out."""
+
+    def __init__(self, model: torch.nn.Module, config: dict, name: str) -> None:
+        self.model = model.eval()
+        self.config = config
+        self.name = name
+        self.kind: str = config["model"]
+        self.n_groups = int(config["n_groups"])
+        self.window = int(config["window"])
+        self.emotions = EMOTIONS
+
+    def predict_proba(self, joints_cam: np.ndarray) -> np.ndarray:
+        """(B, T, 16, 3) camera-frame joints (x right, y up, z forward; T = the model's window, 75)
+        -> (B, 4, G) softmax over all cells; rows = emotions in EMOTIONS order, columns = view groups.
+
+        Missing joints (NaN) are filled from neighbouring frames; a window with no joint at all gets
+        uniform probabilities.
+        """
+        x = np.asarray(joints_cam, dtype=np.float64)
+        if x.ndim == 3:
+            raise ValueError(f"predict_proba expects a batch (B, {self.window}, {N_JOINTS}, 3); got one "
+                             f"window {x.shape}: add a leading batch axis")
+        if x.ndim != 4 or x.shape[1:] != (self.window, N_JOINTS, 3):
+            raise ValueError(f"predict_proba expects (B, {self.window}, {N_JOINTS}, 3) joints, got {x.shape}")
+        cells = len(EMOTIONS) * self.n_groups
+        if len(x) == 0:
+            return np.zeros((0, len(EMOTIONS), self.n_groups))
+        x, empty = fill_missing(x)
+        with torch.inference_mode():
+            logits = self.model(embed_for(self.kind, x.astype(np.float32)))
+            probs = torch.softmax(logits.reshape(len(x), cells).double(), dim=1)
+        out = probs.numpy().reshape(len(x), len(EMOTIONS), self.n_groups)
+        out[empty] = 1.0 / cells
+        return out
+
+    def predict(self, joints_cam: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Emotion index (row sums) and view-group index (column sums) per window."""
+        probs = self.predict_proba(joints_cam)
+        return probs.sum(axis=2).argmax(axis=1), probs.sum(axis=1).argmax(axis=1)
+
+
+def resolve_model_dir(name_or_dir: str | Path) -> Path:
+    """A shipped model name ("fast", "full", "lstm") or a folder path -> the model folder."""
+    if str(name_or_dir) in SHIPPED:
+        return policy_dir() / "proxemo" / str(name_or_dir)
+    path = Path(name_or_dir)
+    if not path.is_dir():
+        raise FileNotFoundError(f"model {str(name_or_dir)!r} is neither a shipped model {SHIPPED} "
+                                f"nor a folder")
+    return path
+
+
+def load_classifier(name_or_dir: str | Path = "fast") -> EmotionClassifier:
+    """Load a shipped model by name, or a model folder written by ``train-proxemo``."""
+    model_dir = resolve_model_dir(name_or_dir)
+    model, config = load_model(model_dir)
+    name = str(name_or_dir) if str(name_or_dir) in SHIPPED else config["model"]
+    return EmotionClassifier(model, config, name)

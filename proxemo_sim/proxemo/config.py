@@ -1,0 +1,78 @@
+"""Settings of training and augmentation (plain dataclasses, importable without torch)."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass, field
+
+from proxemo_sim.gait.skeleton import EMOTIONS
+
+_MODEL_KINDS = ("full", "fast", "lstm")
+
+
+@dataclass(frozen=True)
+class AugmentConfig:
+    rate_min: float = 0.75       # window spans rate * window source frames (slower / faster walk)
+    rate_max: float = 1.3
+    bone_scale: float = 0.12     # bone lengths scaled by U(1 - s, 1 + s) per body part
+    tilt_deg: float = 8.0        # camera pitch U(-t, t), roll U(-t/3, t/3)
+    offset_std: float = 0.015    # per-joint constant offset, metres
+    noise_max: float = 0.015     # white noise std drawn per sample from U(0, noise_max), metres
+
+
+
+def _angles(start: float, step: float) -> list[float]:
+    """start, start + step, ... below 360 degrees."""
+    return [float(start + step * i) for i in range(int(360 // step) + 1) if start + step * i < 360.0]
+
+
+@dataclass
+class TrainConfig:
+    model: str = "fast"
+    data: str = ""
+    out: str = ""
+    n_groups: int = 4
+    seed: int = 0
+    epochs: int = 20
+    batch_size: int = 16
+    lr: float = 0.009
+    beta1: float = 0.9
+    beta2: float = 0.999
+    weight_decay: float = 1e-5
+    lr_decay: float = 0.1          # fraction removed at each decay step
+    decay_every: int = 250         # epochs
+    samples_per_epoch: int = 0     # 0: the whole augmented training set
+    split: tuple[float, float, float] = (0.8, 0.1, 0.1)
+    train_angles: list[float] = field(default_factory=lambda: _angles(0.0, 10.0))
+    test_angles: list[float] = field(default_factory=lambda: _angles(5.0, 10.0))
+    train_distances: list[float] = field(default_factory=lambda: [1.0, 2.0, 3.0, 4.0])
+    test_distances: list[float] = field(default_factory=lambda: [1.5, 2.5, 3.5])
+    window: int = 75
+    max_source_window: int = 100   # longer source windows give room for speed jitter
+    augment: bool = True
+    augment_config: dict = field(default_factory=lambda: dataclasses.asdict(AugmentConfig()))
+    val_samples: int = 512
+    checkpoint_every: int = 500    # steps
+    time_limit_min: float = 0.0    # 0: none; training stops cleanly (checkpoint kept) when reached
+    threads: int = 1
+    label_order: tuple[str, ...] = EMOTIONS
+    model_kwargs: dict = field(default_factory=dict)
+
+    def validate(self) -> None:
+        if self.model not in _MODEL_KINDS:
+            raise ValueError(f"--model must be one of {_MODEL_KINDS}, got {self.model!r}")
+        if self.n_groups not in (4, 6, 8):
+            raise ValueError(f"--n-groups must be 4, 6 or 8, got {self.n_groups}")
+        for name in ("epochs", "batch_size", "decay_every", "checkpoint_every", "threads", "window"):
+            if int(getattr(self, name)) < 1:
+                raise ValueError(f"{name} must be at least 1, got {getattr(self, name)}")
+        if not (self.lr > 0 and 0 <= self.lr_decay < 1 and 0 <= self.beta1 < 1 and 0 <= self.beta2 < 1):
+            raise ValueError("need lr > 0 and lr_decay, beta1, beta2 in [0, 1)")
+        split = self.split
+        if len(split) != 3 or min(split) < 0 or abs(sum(split) - 1) > 1e-6 or split[2] == 0:
+            raise ValueError(f"split must be three fractions (train, val, test) summing to 1, got {split}")
+        overlap_a = set(self.train_angles) & set(self.test_angles)
+        overlap_d = set(self.train_distances) & set(self.test_distances)
+        if overlap_a or overlap_d:
+            raise ValueError(f"test views must be absent from training; shared angles {sorted(overlap_a)}, "
+                             f"shared distances {sorted(overlap_d)}")

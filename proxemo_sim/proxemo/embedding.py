@@ -1,0 +1,73 @@
+"""Gait -> image embedding of ProxEmo (REFERENCE sections 1-2), batched in torch.
+
+A gait window (T frames, 16 joints, xyz in the camera frame: x right, y up, z forward) becomes an
+image with time along the rows and joints along the columns. Each channel is min-max normalised
+over the whole sample and inverted, (max - v) / (max - min), and the channels are ordered
+R = z, G = y, B = x. Values stay in [0, 1]: the released code's 0-255 range is that of 8-bit
+images, which read back as tensors in [0, 1].
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+
+from proxemo_sim.gait.skeleton import N_JOINTS
+
+from .network import FAST_TIME, FULL_INPUT_SIZE
+
+# Camera-frame axis index for each image channel: R = z, G = y, B = x.
+CHANNEL_AXES = (2, 1, 0)
+_EPS = 1e-6
+
+
+def as_joint_tensor(joints: np.ndarray | torch.Tensor) -> torch.Tensor:
+    """Check a (B, T, 16, 3) batch of finite joints and return it as a float32 tensor."""
+    x = torch.as_tensor(joints, dtype=torch.float32)
+    if x.ndim != 4 or x.shape[2:] != (N_JOINTS, 3):
+        raise ValueError(f"expected joints of shape (B, T, {N_JOINTS}, 3), got {tuple(x.shape)}")
+    if x.shape[1] < 2:
+        raise ValueError(f"a gait needs at least 2 frames, got {x.shape[1]}")
+    if not torch.isfinite(x).all():
+        raise ValueError("joints contain NaN or infinite values; fill missing detections first "
+                         "(proxemo_sim.proxemo.classifier.fill_missing)")
+    return x
+
+
+def normalise_gaits(joints: np.ndarray | torch.Tensor) -> torch.Tensor:
+    """(B, T, 16, 3) joints -> (B, 3, T, 16) inverted min-max image, channels (z, y, x)."""
+    x = as_joint_tensor(joints)
+    x = x[..., list(CHANNEL_AXES)].permute(0, 3, 1, 2)  # (B, 3, T, 16)
+    flat = x.reshape(x.shape[0], 3, -1)
+    lo = flat.amin(dim=2)[:, :, None, None]
+    hi = flat.amax(dim=2)[:, :, None, None]
+    return (hi - x) / (hi - lo).clamp_min(_EPS)
+
+
+def embed_gaits(joints: np.ndarray | torch.Tensor, size: int = FULL_INPUT_SIZE) -> torch.Tensor:
+    """The full network's input: the normalised image resized (bilinear) to (B, 3, size, size)."""
+    image = normalise_gaits(joints)
+    return F.interpolate(image, size=(size, size), mode="bilinear", align_corners=False)
+
+
+def embed_small(joints: np.ndarray | torch.Tensor, frames: int = FAST_TIME) -> torch.Tensor:
+    """The real-time variant's input: time resampled to ``frames`` rows, joints kept (B, 3, frames, 16)."""
+    image = normalise_gaits(joints)
+    return F.interpolate(image, size=(frames, N_JOINTS), mode="bilinear", align_corners=False)
+
+
+def embed_sequence(joints: np.ndarray | torch.Tensor) -> torch.Tensor:
+    """The LSTM's input: the same normalised values as a sequence (B, T, 48), joint-major per frame."""
+    image = normalise_gaits(joints)  # (B, 3, T, 16)
+    return image.permute(0, 2, 3, 1).reshape(image.shape[0], image.shape[2], 3 * N_JOINTS)
+
+
+EMBEDDERS = {"full": embed_gaits, "fast": embed_small, "lstm": embed_sequence}
+
+
+def embed_for(kind: str, joints: np.ndarray | torch.Tensor) -> torch.Tensor:
+    """Embed ``joints`` the way model ``kind`` expects."""
+    if kind not in EMBEDDERS:
+        raise ValueError(f"unknown model kind {kind!r}; expected one of {tuple(EMBEDDERS)}")
+    return EMBEDDERS[kind](joints)

@@ -1,0 +1,258 @@
+"""Training of the gait classifiers (``proxemo-sim train-proxemo``).
+
+Defaults follow the paper (REFERENCE sections 1-2): Adam (0.9, 0.999), lr 0.009, weight decay 1e-5,
+batch 16, 10% learning-rate decay every 250 epochs, softmax cross-entropy over the 16 cells.
+
+The split is by gait identity (``gait.dataset.split_by_gait``): every view of a gait lies in one
+part only. Training uses the training gaits at the training angles and distances; validation and
+test use their own gaits at angles and distances that training never sees.
+
+An epoch is one pass over ``samples_per_epoch`` views drawn without replacement from the training
+set (all of it by default). Every random draw is seeded from (seed, epoch, step), so training
+resumed from a checkpoint continues exactly as it would have run without the interruption.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import platform
+import subprocess
+import time
+from pathlib import Path
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from safetensors.torch import load_file
+
+from .augment import augment
+from .checkpoint import CONFIG_FILE, save_model, save_tensors, write_json
+from .config import AugmentConfig, TrainConfig
+from .embedding import embed_for
+from .evaluate import predict_dataset, view_groups_of
+from .metrics import score
+from .network import build_model, cell_logits, count_parameters
+
+CHECKPOINT_FILE = "checkpoint.safetensors"
+STATE_FILE = "checkpoint.json"
+SPLIT_FILE = "split.json"
+LOG_FILE = "train_log.jsonl"
+
+
+def package_versions() -> dict[str, str]:
+    import h5py
+    import safetensors
+
+    return {"python": platform.python_version(), "torch": torch.__version__, "numpy": np.__version__,
+            "h5py": h5py.__version__, "safetensors": safetensors.__version__}
+
+
+def git_revision() -> str:
+    root = Path(__file__).resolve().parents[2]
+    try:
+        rev = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True,
+                             timeout=10, check=True).stdout.strip()
+        dirty = subprocess.run(["git", "status", "--porcelain", "--", "proxemo_sim"], cwd=root,
+                               capture_output=True, text=True, timeout=10, check=True).stdout.strip()
+        return rev + ("-dirty" if dirty else "")
+    except (OSError, subprocess.SubprocessError):
+        return "unknown"
+
+
+def machine_description() -> str:
+    cpu = platform.processor() or platform.machine()
+    return f"{cpu}, {platform.system()}, {torch.get_num_threads()} torch thread(s)"
+
+
+def _seed(*parts: int) -> int:
+    return int(np.random.SeedSequence(list(parts)).generate_state(1, dtype=np.uint64)[0] % (2**63))
+
+
+class _Data:
+    """Gaits of a data folder, split by identity, as the three augmented datasets."""
+
+    def __init__(self, cfg: TrainConfig) -> None:
+        from proxemo_sim.gait.dataset import AugmentedGaits, load_emotion_gait, split_by_gait
+
+        data = Path(cfg.data)
+        features = data / "features.h5" if data.is_dir() else data
+        gaits = load_emotion_gait(features, label_order=cfg.label_order)
+        if len(gaits) < 3:
+            raise ValueError(f"{features}: {len(gaits)} gaits; need at least 3 for a train/val/test split")
+        parts = split_by_gait(len(gaits), cfg.split, np.random.default_rng(cfg.seed))
+        names = ("train", "val", "test")
+        self.keys = {name: [gaits[i].key for i in idx] for name, idx in zip(names, parts, strict=True)}
+        pick = {name: [gaits[i] for i in idx] for name, idx in zip(names, parts, strict=True)}
+        if not pick["train"] or not pick["test"]:
+            raise ValueError(f"{features}: too few gaits ({len(gaits)}) for split {cfg.split}")
+        shortest = min(len(g.joints) for g in pick["train"])
+        self.source_window = int(np.clip(shortest, cfg.window, max(cfg.window, cfg.max_source_window)))
+        self.train = AugmentedGaits(pick["train"], cfg.train_angles, cfg.train_distances,
+                                    window=self.source_window if cfg.augment else cfg.window)
+        self.val = (AugmentedGaits(pick["val"], cfg.test_angles, cfg.test_distances, window=cfg.window)
+                    if pick["val"] else None)
+        self.n_gaits = len(gaits)
+
+
+def _optimizer_tensors(opt: torch.optim.Optimizer) -> dict[str, torch.Tensor]:
+    out = {}
+    for i, st in opt.state_dict()["state"].items():
+        for name, value in st.items():
+            out[f"optim.{i}.{name}"] = torch.as_tensor(value)
+    return out
+
+
+def _load_optimizer(opt: torch.optim.Optimizer, tensors: dict[str, torch.Tensor]) -> None:
+    state_dict = opt.state_dict()
+    state: dict[int, dict] = {}
+    for key, value in tensors.items():
+        if key.startswith("optim."):
+            _, i, name = key.split(".", 2)
+            state.setdefault(int(i), {})[name] = value
+    state_dict["state"] = state
+    opt.load_state_dict(state_dict)
+
+
+def _resolved(cfg: TrainConfig) -> dict:
+    d = dataclasses.asdict(cfg)
+    d["split"] = list(d["split"])
+    d["label_order"] = list(d["label_order"])
+    return d
+
+
+# Settings that may change between a run and its resumption (they do not change what is computed
+# up to the point where the run stopped).
+_RESUMABLE_CHANGES = ("epochs", "time_limit_min", "checkpoint_every", "out", "data", "threads")
+
+
+def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict:
+    """Train (or resume) a model into ``cfg.out``; returns the final config.json contents."""
+    from tqdm import tqdm
+
+    cfg.validate()
+    out = Path(cfg.out)
+    state_path = out / STATE_FILE
+    if state_path.exists() and not resume:
+        raise ValueError(f"{out} already holds a training run ({STATE_FILE}); pass --resume to continue it "
+                         f"or choose another --out folder")
+    if resume and not state_path.exists():
+        raise FileNotFoundError(f"--resume: no {STATE_FILE} in {out}")
+    out.mkdir(parents=True, exist_ok=True)
+    torch.set_num_threads(cfg.threads)
+    resolved = _resolved(cfg)
+
+    data = _Data(cfg)
+    torch.manual_seed(_seed(cfg.seed, 1))
+    model = build_model(cfg.model, cfg.n_groups, **cfg.model_kwargs)
+    opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, betas=(cfg.beta1, cfg.beta2),
+                           weight_decay=cfg.weight_decay)
+    n_train = len(data.train)
+    per_epoch = n_train if cfg.samples_per_epoch <= 0 else min(cfg.samples_per_epoch, n_train)
+    steps_per_epoch = -(-per_epoch // cfg.batch_size)
+
+    state = {"epoch": 0, "step_in_epoch": 0, "global_step": 0, "samples_seen": 0, "train_seconds": 0.0,
+             "history": []}
+    if resume:
+        state = json.loads(state_path.read_text())
+        old = state["config"]
+        changed = [k for k in resolved if k not in _RESUMABLE_CHANGES and old.get(k) != resolved[k]]
+        if changed:
+            raise ValueError(f"--resume: settings {changed} differ from the run in {out}; only "
+                             f"{_RESUMABLE_CHANGES} may change")
+        tensors = load_file(str(out / CHECKPOINT_FILE))
+        model.load_state_dict({k[len("model."):]: v for k, v in tensors.items() if k.startswith("model.")})
+        _load_optimizer(opt, tensors)
+    split_text = {"seed": cfg.seed, "fractions": list(cfg.split), **data.keys}
+    write_json(out / SPLIT_FILE, split_text)
+
+    run_info = {"seeds": {"split": cfg.seed, "model_init": _seed(cfg.seed, 1)},
+                "versions": package_versions(),
+                "git_revision": git_revision(), "machine": machine_description(),
+                "n_parameters": count_parameters(model), "n_gaits": data.n_gaits,
+                "n_train_views": n_train, "steps_per_epoch": steps_per_epoch,
+                "source_window": data.source_window}
+
+    def model_config(stopped: str) -> dict:
+        return {"model": cfg.model, "n_groups": cfg.n_groups, "window": cfg.window,
+                "model_kwargs": cfg.model_kwargs, "train": resolved, **run_info,
+                "epochs_done": state["epoch"] + state["step_in_epoch"] / steps_per_epoch,
+                "global_step": state["global_step"], "samples_seen": state["samples_seen"],
+                "train_seconds": round(state["train_seconds"], 1), "stopped": stopped,
+                "history": state["history"]}
+
+    def save_checkpoint(stopped: str) -> None:
+        tensors = {f"model.{k}": v for k, v in model.state_dict().items()} | _optimizer_tensors(opt)
+        save_tensors(out / CHECKPOINT_FILE, tensors)
+        write_json(state_path, {**state, "config": resolved})
+        save_model(out, model, model_config(stopped))
+
+    augment_cfg = AugmentConfig(**cfg.augment_config)
+    total_steps = cfg.epochs * steps_per_epoch
+    bar = tqdm(total=total_steps, initial=min(state["global_step"], total_steps), unit="step",
+               desc=f"train {cfg.model}", disable=not progress, dynamic_ncols=True)
+    deadline = time.monotonic() + 60 * cfg.time_limit_min if cfg.time_limit_min > 0 else None
+    stopped = "done"
+    running_loss = None
+    last_save = state["global_step"]
+    while state["epoch"] < cfg.epochs:
+        epoch = state["epoch"]
+        for group in opt.param_groups:
+            group["lr"] = cfg.lr * (1.0 - cfg.lr_decay) ** (epoch // cfg.decay_every)
+        order = np.random.default_rng(_seed(cfg.seed, 2, epoch)).permutation(n_train)[:per_epoch]
+        model.train()
+        while state["step_in_epoch"] < steps_per_epoch:
+            if deadline is not None and time.monotonic() > deadline:
+                stopped = "time_limit"
+                break
+            step = state["step_in_epoch"]
+            t0 = time.perf_counter()
+            idx = order[step * cfg.batch_size:(step + 1) * cfg.batch_size]
+            batch = data.train.batch(idx)
+            gen = torch.Generator().manual_seed(_seed(cfg.seed, 3, epoch, step))
+            joints = batch["joints"]
+            if cfg.augment:
+                joints = augment(joints, cfg.window, gen, augment_cfg)
+            view = view_groups_of(batch["angle"].numpy(), cfg.n_groups)
+            target = torch.as_tensor(batch["emotion"].numpy() * cfg.n_groups + view)
+            torch.manual_seed(_seed(cfg.seed, 4, epoch, step))  # dropout
+            loss = F.cross_entropy(cell_logits(model(embed_for(cfg.model, joints))), target)
+            opt.zero_grad(set_to_none=True)
+            loss.backward()
+            opt.step()
+            state["step_in_epoch"] += 1
+            state["global_step"] += 1
+            state["samples_seen"] += len(idx)
+            state["train_seconds"] += time.perf_counter() - t0
+            value = loss.item()
+            running_loss = value if running_loss is None else 0.98 * running_loss + 0.02 * value
+            bar.update(1)
+            bar.set_postfix(loss=f"{running_loss:.3f}", epoch=epoch)
+            if state["global_step"] - last_save >= cfg.checkpoint_every:
+                save_checkpoint("running")
+                last_save = state["global_step"]
+        if stopped == "time_limit":
+            break
+        entry = {"epoch": epoch + 1, "global_step": state["global_step"], "train_loss": running_loss,
+                 "lr": opt.param_groups[0]["lr"], "train_seconds": round(state["train_seconds"], 1)}
+        if data.val is not None:
+            entry.update(_validate(model, cfg, data))
+        state["history"].append(entry)
+        with open(out / LOG_FILE, "a") as log:
+            log.write(json.dumps(entry) + "\n")
+        bar.write(json.dumps(entry))
+        state["epoch"] += 1
+        state["step_in_epoch"] = 0
+    bar.close()
+    save_checkpoint(stopped)
+    return json.loads((out / CONFIG_FILE).read_text())
+
+
+def _validate(model: torch.nn.Module, cfg: TrainConfig, data: _Data) -> dict:
+    n = min(cfg.val_samples, len(data.val))
+    idx = np.sort(np.random.default_rng(_seed(cfg.seed, 5)).choice(len(data.val), size=n, replace=False))
+    result = predict_dataset(model, cfg.model, cfg.n_groups, data.val, idx)
+    figures = score(result["probs"], result["emotion"], result["view_group"])
+    return {"val_mean_accuracy": round(figures["mean_accuracy"], 4),
+            "val_emotion_accuracy": round(figures["emotion_accuracy"], 4),
+            "val_view_group_accuracy": round(figures["view_group_accuracy"], 4)}

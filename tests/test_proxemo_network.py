@@ -1,0 +1,132 @@
+"""ProxEmo network, embedding, real-time variant, LSTM and metrics on random tensors."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import torch
+
+from proxemo_sim.proxemo import (
+    FastProxEmoNet,
+    GaitLSTM,
+    ProxEmoNet,
+    count_parameters,
+    embed_gaits,
+    embed_sequence,
+    embed_small,
+    normalise_gaits,
+)
+from proxemo_sim.proxemo.evaluate import view_groups_of
+from proxemo_sim.proxemo.metrics import score
+
+torch.set_num_threads(1)
+
+
+def test_released_parameter_count():
+    assert count_parameters(ProxEmoNet(4)) == 334_849
+
+
+def test_full_network_layers_and_output():
+    net = ProxEmoNet(4).eval()
+    convs = [m for m in net.modules() if isinstance(m, torch.nn.Conv2d)]
+    assert [c.groups for c in convs] == [1, 1, 4, 4, 4, 4, 1]
+    assert [(c.in_channels, c.out_channels) for c in convs] == [
+        (3, 32), (32, 128), (128, 128), (128, 256), (256, 256), (256, 64), (64, 1)]
+    assert all(c.kernel_size == (3, 3) and c.padding == (0, 0) for c in convs)
+    assert convs[-1].stride == (2, 2)
+    assert sum(isinstance(m, torch.nn.MaxPool2d) for m in net.modules()) == 4
+    # The last module is the conv: no ReLU on the logits.
+    assert isinstance(net.features[-1], torch.nn.Conv2d)
+    with torch.no_grad():
+        net.features[-1].bias.fill_(-1.0)
+        out = net(torch.rand(2, 3, 244, 244))
+    assert out.shape == (2, 4, 4)
+    assert (out < 0).all()  # logits can be negative (the released model's ReLU would clamp them to 0)
+
+
+@pytest.mark.parametrize("groups,expected", [(6, 502_401), (8, 668_801)])
+def test_more_view_groups(groups, expected):
+    net = ProxEmoNet(groups).eval()
+    assert count_parameters(net) == expected
+    with torch.no_grad():
+        assert net(torch.rand(1, 3, 244, 244)).shape == (1, 4, groups)
+    assert FastProxEmoNet(groups)(torch.rand(2, 3, 32, 16)).shape == (2, 4, groups)
+    assert GaitLSTM(groups)(torch.rand(2, 75, 48)).shape == (2, 4, groups)
+
+
+def test_bad_group_count_and_input_shape():
+    with pytest.raises(ValueError, match="n_groups"):
+        ProxEmoNet(5)
+    with pytest.raises(ValueError, match="244"):
+        ProxEmoNet(4)(torch.rand(1, 3, 200, 200))
+
+
+def _walk(rng: np.random.Generator, b: int = 3, t: int = 75) -> np.ndarray:
+    return rng.normal(size=(b, t, 16, 3)).astype(np.float32)
+
+
+def test_embedding_channels_and_range():
+    rng = np.random.default_rng(0)
+    joints = _walk(rng)
+    image = normalise_gaits(joints)
+    assert image.shape == (3, 3, 75, 16)
+    # R = z, G = y, B = x, inverted min-max per sample and channel.
+    for channel, axis in enumerate((2, 1, 0)):
+        v = joints[1, :, :, axis]
+        expected = (v.max() - v) / (v.max() - v.min())
+        np.testing.assert_allclose(image[1, channel].numpy(), expected, atol=1e-5)
+    assert float(image.min()) == 0.0 and float(image.max()) == 1.0
+    full = embed_gaits(joints)
+    assert full.shape == (3, 3, 244, 244)
+    assert float(full.min()) >= 0.0 and float(full.max()) <= 1.0
+    assert embed_small(joints).shape == (3, 3, 32, 16)
+    assert embed_sequence(joints).shape == (3, 75, 48)
+
+
+def test_embedding_ignores_translation_and_scale_and_is_batched():
+    rng = np.random.default_rng(1)
+    joints = _walk(rng)
+    moved = joints * 1.7 + np.array([0.3, -2.0, 4.0], dtype=np.float32)
+    torch.testing.assert_close(embed_gaits(joints), embed_gaits(moved), atol=1e-5, rtol=0)
+    one = embed_gaits(joints[1:2])
+    torch.testing.assert_close(embed_gaits(joints)[1:2], one)
+
+
+def test_embedding_rejects_bad_input():
+    with pytest.raises(ValueError, match="shape"):
+        embed_gaits(np.zeros((2, 75, 15, 3)))
+    bad = np.zeros((1, 75, 16, 3))
+    bad[0, 3, 2, 1] = np.nan
+    with pytest.raises(ValueError, match="NaN"):
+        embed_gaits(bad)
+
+
+def test_view_groups_of_matches_centred_bins():
+    angles = np.array([0, 44.9, 45, 134, 135, 224, 225, 314, 315, 359.9])
+    np.testing.assert_array_equal(view_groups_of(angles, 4), [0, 0, 1, 1, 2, 2, 3, 3, 0, 0])
+    np.testing.assert_array_equal(view_groups_of(np.array([0, 30, 90, 330]), 6), [0, 1, 2, 0])
+
+
+def test_metrics_by_hand():
+    # Four samples: cells (emotion, group) true = (0,0), (0,0), (1,2), (3,1).
+    emotion = np.array([0, 0, 1, 3])
+    group = np.array([0, 0, 2, 1])
+    probs = np.full((4, 4, 4), 0.01)
+    probs[0, 0, 0] = 0.9   # right cell
+    probs[1, 1, 0] = 0.9   # wrong emotion, right group
+    probs[2, 1, 2] = 0.9   # right cell
+    probs[3, 3, 3] = 0.9   # right emotion, wrong group
+    figures = score(probs, emotion, group)
+    # Per-cell recall: cell (0,0) 1/2, cell (1,2) 1, cell (3,1) 0 -> mean 0.5.
+    assert figures["mean_accuracy"] == pytest.approx(0.5)
+    # F1: (0,0): tp 1, support 2, predicted 1 -> 2/3; (1,2): 1; (3,1): 0 -> mean 5/9.
+    assert figures["mean_f1"] == pytest.approx(5 / 9)
+    assert figures["emotion_accuracy"] == pytest.approx(0.75)
+    assert figures["view_group_accuracy"] == pytest.approx(0.75)
+    assert figures["single_view_accuracy"] == pytest.approx(0.5)
+    assert np.sum(figures["cell_confusion"]) == 4
+
+
+def test_metrics_reject_bad_labels():
+    with pytest.raises(ValueError, match="labels out of range"):
+        score(np.full((2, 4, 4), 1 / 16), np.array([0, 4]), np.array([0, 0]))
