@@ -216,6 +216,11 @@ def test_augmented_batches_and_dataloader_match_items():
     assert first["joints"].shape == (4, 75, 16, 3) and first["joints"].dtype == torch.float32
     torch.testing.assert_close(first["joints"], ds.batch(np.arange(4))["joints"])
     assert first["view_group"].tolist() == [0, 0, 1, 1]
+    # Batches straight from a batch sampler (no per-item collation).
+    sampler = torch.utils.data.BatchSampler(torch.utils.data.SequentialSampler(ds), 5, drop_last=False)
+    batches = list(torch.utils.data.DataLoader(ds, sampler=sampler, batch_size=None))
+    assert [len(b["joints"]) for b in batches] == [5, 5, 2]
+    torch.testing.assert_close(batches[1]["joints"], ds.batch(np.arange(5, 10))["joints"])
 
 
 def test_augmentation_is_lazy():
