@@ -83,13 +83,17 @@ WALK_SPEED_FULL = 0.4
 MIN_SPEED = 0.05
 """m/s: below this the velocity is treated as zero (heading is held)."""
 FINISH_STEP_RATE = 0.7
-"""cycles/s: a foot caught in swing when the walker stops still completes its step at this rate."""
+"""cycles/s: a walker who stops keeps stepping at this rate until both feet are down under the hips."""
+SETTLED_DISTANCE = 0.05
+"""m: a stopped walker's foot this close to its place under the hip needs no further step."""
 REACH = 0.995
 """Fraction of the straight leg the IK may use; beyond it the heel rises (stance) or the foot falls short."""
 MAX_HEEL_RISE = np.radians(75.0)
+TYPICAL_TOE_OFF_HEEL_RISE = np.radians(40.0)
+"""Only used to start a walker whose foot is in the air."""
 PRESWING = 0.12
 """Fraction of the cycle before toe-off in which the knee flexes toward ``KNEE_TOE_OFF``."""
-KNEE_TOE_OFF = 35.0
+KNEE_TOE_OFF = 40.0
 """deg, knee flexion at toe-off (Perry & Burnfield 2010: about 40 deg)."""
 FRONT_FRACTION = 0.5
 """Wanted ankle position at heel strike, ahead of the root, as a fraction of the step length."""
@@ -136,18 +140,18 @@ def sample_style(rng: np.random.Generator, body: BodyShape | None = None) -> Gai
         walk_ratio=body.height * n(0.00365, 0.0003, 0.0029, 0.0044),
         duty=n(0.60, 0.01, 0.57, 0.63),
         arm_swing=n(15.0, 4.0, 5.0, 27.0),
-        elbow_flexion=n(18.0, 5.0, 5.0, 35.0),
-        trunk_pitch=n(3.0, 2.0, -2.0, 8.0),
+        elbow_flexion=n(35.0, 8.0, 15.0, 60.0),
+        trunk_pitch=n(0.5, 1.5, -3.0, 5.0),
         head_pitch=n(5.0, 4.0, -5.0, 15.0),
         jitter=n(0.8, 0.2, 0.3, 1.5),
         knee_midstance=n(12.0, 3.0, 5.0, 20.0),
-        bounce_gain=n(0.55, 0.08, 0.35, 0.75),
-        sway=n(0.022, 0.005, 0.010, 0.035),
+        bounce_gain=n(0.33, 0.06, 0.2, 0.5),
+        sway=n(0.036, 0.008, 0.018, 0.055),
         pelvis_rotation=n(5.0, 1.5, 2.0, 9.0),
         pelvis_obliquity=n(4.0, 1.2, 1.5, 7.0),
         thorax_rotation=n(4.0, 1.5, 1.0, 8.0),
         step_width=h * n(0.10, 0.02, 0.05, 0.15),
-        clearance=h * n(0.08, 0.012, 0.05, 0.11),
+        clearance=h * n(0.15, 0.02, 0.10, 0.20),
     )
 
 
@@ -253,8 +257,9 @@ def _smoothstep(x: np.ndarray) -> np.ndarray:
 
 
 def _lift_bump(s: np.ndarray) -> np.ndarray:
-    """Swing clearance profile: 0 with zero slope at lift-off, peak 1 at 43% of swing, 0 at touchdown."""
-    return 10.9 * s * np.sqrt(s) * (1.0 - s) ** 2
+    """Swing clearance profile: 0 at lift-off, peak 1 at a third of the swing, 0 with zero slope at
+    touchdown (the peak knee flexion of real gait comes early in swing)."""
+    return 6.75 * s * (1.0 - s) ** 2
 
 
 def _min_jerk(s: np.ndarray) -> np.ndarray:
@@ -359,8 +364,13 @@ class CrowdGait:
                                  + lat_off[..., None] * lat[:, None, :])
         self.planted[..., 2] = self.ankle_h[:, None]
         self.foot_dir = np.repeat(fwd[:, None, :], 2, axis=1)
-        self.lift_rel = self.planted[..., :2] - positions[:, None, :]
-        self.lift_z = self.planted[..., 2].copy()
+        # Swinging feet lifted off at the end of their stance, relative to the root at that time
+        # (the swing path is root-relative), with the heel raised about TYPICAL_TOE_OFF_HEEL_RISE.
+        lift_along = (d_front - duty * stride * walk_w)[:, None]
+        self.lift_rel = np.where(self.stance[..., None], self.planted[..., :2] - positions[:, None, :],
+                                 lift_along[..., None] * fwd[:, None, :] + lat_off[..., None] * lat[:, None, :])
+        rise = self.ball_r * (np.sin(self.ball_a0 + TYPICAL_TOE_OFF_HEEL_RISE * walk_w) - np.sin(self.ball_a0))
+        self.lift_z = np.where(self.stance, self.ankle_h[:, None], (self.ankle_h + rise)[:, None])
         swing = self._swing(positions, fwd, lat, local, stride, duty, walk_w)
         return self._pose(stride, duty, walk_w, swing)
 
@@ -438,13 +448,16 @@ class CrowdGait:
         self.heading = self.heading + turn * (1.0 - np.exp(-dt / HEADING_TAU))
         self.t += dt
         stride, duty, walk_w = self._gait_scalars()
-        swinging = ~np.all(self.stance, axis=1)
-        advance = np.maximum(dist / stride, swinging * (1.0 - walk_w) * FINISH_STEP_RATE * dt)
+        # A walker who slows down keeps stepping until both feet are down beside each other.
+        lat = np.stack([-np.sin(self.heading), np.cos(self.heading)], axis=-1)
+        home = positions[:, None, :] + (self._lateral(walk_w)[:, None] * self.side)[..., None] * lat[:, None, :]
+        off_home = np.hypot(*np.moveaxis(self.planted[..., :2] - home, -1, 0)) > SETTLED_DISTANCE
+        unsettled = ~np.all(self.stance, axis=1) | np.any(off_home, axis=1)
+        advance = np.maximum(dist / stride, unsettled * (1.0 - walk_w) * FINISH_STEP_RATE * dt)
         self.phase = np.mod(self.phase + advance, 1.0)
         local = np.mod(self.phase[:, None] - FOOT_OFFSETS, 1.0)
         body_fwd = np.stack([np.cos(self.heading), np.sin(self.heading)], axis=-1)
         fwd_v = np.where(moving[:, None], velocities / np.maximum(speed, 1e-9)[:, None], body_fwd)
-        lat = np.stack([-body_fwd[:, 1], body_fwd[:, 0]], axis=-1)
         swing = self._swing(positions, fwd_v, lat, local, stride, duty, walk_w, events=True)
         return self._pose(stride, duty, walk_w, swing)
 
@@ -459,7 +472,7 @@ class CrowdGait:
         h = self.heading
         # Irregularity: band-limited noise, unit SD per channel, times the person's jitter.
         noise = np.sin(TWO_PI * self.noise_freq * self.t[:, None, None] + self.noise_phase).sum(axis=-1)
-        noise *= (self.jitter / np.sqrt(0.5 * self.N_NOISE))[:, None]
+        noise *= (self.jitter * (0.25 + 0.75 * walk_w) / np.sqrt(0.5 * self.N_NOISE))[:, None]
         # Pelvis.
         bounce = self._bounce(stride, walk_w)
         hip_z = self.hip_stand + (self.hip_mid - self.hip_stand) * walk_w
@@ -538,7 +551,7 @@ class CrowdGait:
         h_z = hips[..., 2]
         norm2 = (rel_xy * rel_xy).sum(axis=-1) + h_z * h_z
         full = REACH * self.leg[:, None]
-        toe_off = full + (self.leg_toe_off - full) * walk_w[:, None]
+        toe_off = full + (self.leg_toe_off[:, None] - full) * walk_w[:, None]
         pre = _smoothstep((local - (duty[:, None] - PRESWING)) / PRESWING)
         reach = full + (toe_off - full) * pre
         d0 = np.linalg.norm(hips - planted, axis=-1)

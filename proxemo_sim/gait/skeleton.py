@@ -40,7 +40,8 @@ BONES: tuple[tuple[int, int], ...] = tuple((p, c) for c, p in enumerate(PARENTS)
 # apart (Harrington et al. 2007, J Biomech 40:595, regression on pelvic width gives ~0.17-0.19 m
 # in adults) and shoulder joint centres about 0.20 H apart (biacromial breadth minus the deltoids).
 # Our joints: "foot" is the ankle, "hand" the wrist, "neck" the base of the neck (C7), "head" the
-# head centre at eye level, "spine" the thoracolumbar junction midway up the trunk.
+# head's pivot at the skull base (as in the CMU skeletons, whose neck -> head bone is about 0.12 of
+# the leg length), "spine" the thoracolumbar junction midway up the trunk.
 _RATIOS: dict[str, float] = {
     "ankle_height": 0.039,
     "shin": 0.246,            # knee 0.285 - ankle 0.039
@@ -48,8 +49,8 @@ _RATIOS: dict[str, float] = {
     "pelvis_height": 0.020,   # root (pelvis centre) above the hip joint centres
     "lower_trunk": 0.150,     # root 0.550 -> spine 0.700
     "upper_trunk": 0.130,     # spine 0.700 -> neck 0.830
-    "neck_head": 0.106,       # neck 0.830 -> head centre 0.936
-    "head_top": 0.064,        # head centre -> vertex (1.000)
+    "neck_head": 0.060,       # neck 0.830 -> head joint (skull base) 0.890
+    "head_top": 0.110,        # head joint -> vertex (1.000)
     "hip_half_width": 0.050,
     "shoulder_half_width": 0.100,
     "shoulder_drop": 0.012,   # shoulder joint 0.818 below the neck joint 0.830
@@ -82,8 +83,11 @@ LIMB_RADII: np.ndarray = np.array([
     0.050,  # r shin
 ])
 """Capsule radius of each bone (BONES order), metres, for a 1.75 m adult; see ``limb_radii``."""
-HEAD_RADIUS = 0.057
-"""Head sphere radius as a fraction of stature (0.10 m at 1.75 m, centred on the head joint)."""
+HEAD_RADIUS = 0.055
+"""Head sphere radius as a fraction of stature (0.096 m at 1.75 m)."""
+HEAD_CENTER_OFFSET = 0.050
+"""The head sphere's centre lies this fraction of stature beyond the head joint along neck -> head
+(the head joint is the skull base; centre at ~0.94 H, top at ~1.0 H when upright)."""
 REFERENCE_HEIGHT = 1.75
 
 
@@ -119,6 +123,10 @@ class BodyShape:
     @property
     def head_radius(self) -> float:
         return HEAD_RADIUS * self.height
+
+    @property
+    def head_center_offset(self) -> float:
+        return HEAD_CENTER_OFFSET * self.height
 
     def bone_lengths(self) -> np.ndarray:
         """(15,) bone lengths in BONES order."""

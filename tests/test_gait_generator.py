@@ -1,0 +1,196 @@
+"""The emotional gait generator: rigid bones, planted feet, commanded speed, continuity, emotion cues."""
+
+import json
+
+import numpy as np
+import pytest
+
+from proxemo_sim.gait.compare import gait_metrics, walking_direction
+from proxemo_sim.gait.generator import (
+    CrowdGait,
+    GaitParams,
+    apply_emotion,
+    sample_gait_params,
+    sample_style,
+    walk,
+)
+from proxemo_sim.gait.skeleton import BONES, EMOTIONS, JOINT_INDEX, sample_body
+
+PARENTS = [p for p, _ in BONES]
+CHILDREN = [c for _, c in BONES]
+
+
+def _person(seed: int, emotion: str = "neutral"):
+    rng = np.random.default_rng(seed)
+    body = sample_body(rng)
+    return body, sample_gait_params(emotion, rng, body)
+
+
+def _drive(crowd: CrowdGait, positions: np.ndarray, velocities: np.ndarray, dt: float):
+    """Run a crowd along given root paths (T, N, 2); returns joints (T, N, 16, 3) and stance (T, N, 2)."""
+    frames = [crowd.reset(positions[0], np.arctan2(velocities[0, :, 1], velocities[0, :, 0]),
+                          np.hypot(velocities[0, :, 0], velocities[0, :, 1]))]
+    stance = [crowd.stance.copy()]
+    for t in range(1, len(positions)):
+        frames.append(crowd.step(dt, positions[t], velocities[t]))
+        stance.append(crowd.stance.copy())
+    return np.array(frames), np.array(stance)
+
+
+def _path(speed: np.ndarray, heading: np.ndarray, dt: float):
+    vel = np.stack([speed * np.cos(heading), speed * np.sin(heading)], axis=-1)
+    pos = np.concatenate([np.zeros((1,) + vel.shape[1:]), np.cumsum(vel[1:] * dt, axis=0)])
+    return pos, vel
+
+
+@pytest.mark.parametrize("emotion", EMOTIONS)
+def test_bones_stay_rigid(emotion):
+    body, params = _person(1, emotion)
+    joints = walk(body, params, 150, 30.0, np.random.default_rng(2), turn_rate=0.4)
+    lengths = np.linalg.norm(joints[:, CHILDREN] - joints[:, PARENTS], axis=-1)
+    assert np.abs(lengths - body.bone_lengths()).max() < 1e-3
+
+
+@pytest.mark.parametrize("speed", [0.6, 1.0, 1.4, 2.0])
+def test_root_mean_speed_matches_command(speed):
+    body, params = _person(3)
+    fps = 30.0
+    joints = walk(body, params, 150, fps, np.random.default_rng(4), speed=speed, heading=0.7)
+    measured = np.linalg.norm(joints[-1, 0, :2] - joints[0, 0, :2]) / ((len(joints) - 1) / fps)
+    assert abs(measured / speed - 1.0) < 0.05
+    np.testing.assert_allclose(walking_direction(joints), [np.cos(0.7), np.sin(0.7)], atol=0.02)
+
+
+def test_stance_feet_stay_planted():
+    """While a foot is in stance and flat (ankle within 1 cm of its floor height) it moves < 3 cm."""
+    rng = np.random.default_rng(7)
+    n, dt = 6, 1 / 60
+    bodies = [sample_body(rng) for _ in range(n)]
+    params = [sample_gait_params(EMOTIONS[i % 4], rng, b) for i, b in enumerate(bodies)]
+    steps = 240
+    speed = np.tile([p.speed for p in params], (steps, 1))
+    heading = np.linspace(0.0, 1.0, steps)[:, None] * np.linspace(-1, 1, n)  # some turn
+    pos, vel = _path(speed, heading, dt)
+    joints, stance = _drive(CrowdGait(bodies, params, rng), pos, vel, dt)
+    worst, checked = 0.0, 0
+    for i, body in enumerate(bodies):
+        for k, foot in enumerate((JOINT_INDEX["l_foot"], JOINT_INDEX["r_foot"])):
+            on = stance[:, i, k]
+            starts = np.flatnonzero(on[1:] & ~on[:-1]) + 1
+            for s in starts:
+                e = s + np.argmax(~on[s:]) if not on[s:].all() else len(on)
+                seg = joints[s:e, i, foot]
+                flat = seg[seg[:, 2] < body.ankle_height + 0.01]
+                if len(flat) > 2:
+                    worst = max(worst, np.ptp(flat[:, 0]), np.ptp(flat[:, 1]))
+                    checked += 1
+    assert checked > 20
+    assert worst < 0.03
+
+
+def _max_frame_motion(joints: np.ndarray) -> np.ndarray:
+    return np.linalg.norm(np.diff(joints, axis=0), axis=-1).max(axis=-1)  # (T-1, ...) over joints
+
+
+def test_no_jumps_when_speed_and_heading_change():
+    rng = np.random.default_rng(11)
+    body = sample_body(rng)
+    params = sample_gait_params("angry", rng, body)
+    dt, steps = 1 / 30, 240
+    t = np.arange(steps) * dt
+    # steady, then a sudden 90 deg turn and speed drop, then a sudden stop, then walking again
+    speed = np.where(t < 2, 1.6, np.where(t < 4, 0.7, np.where(t < 6, 0.0, 1.2)))
+    heading = np.where(t < 2, 0.0, np.pi / 2)
+    pos, vel = _path(speed[:, None], heading[:, None], dt)
+    joints, _ = _drive(CrowdGait([body], [params], rng), pos, vel, dt)
+    motion = _max_frame_motion(joints[:, 0])
+    steady = motion[5:59].max()  # the fastest part: 1.6 m/s straight
+    assert motion[59:].max() < 1.25 * steady
+    assert steady < (4.5 * 1.6 + 0.5) * dt  # the swing foot peaks near 3.5x the walking speed
+
+
+def test_stopping_blends_into_standing():
+    rng = np.random.default_rng(12)
+    body = sample_body(rng)
+    params = sample_gait_params("neutral", rng, body)
+    dt, steps = 1 / 30, 150
+    t = np.arange(steps) * dt
+    speed = np.where(t < 2, params.speed, 0.0)
+    pos, vel = _path(speed[:, None], np.zeros((steps, 1)), dt)
+    crowd = CrowdGait([body], [params], rng)
+    joints, stance = _drive(crowd, pos, vel, dt)
+    final = joints[-1, 0]
+    assert stance[-1, 0].all()  # both feet down
+    j = JOINT_INDEX
+    np.testing.assert_allclose(final[[j["l_foot"], j["r_foot"]], 2], body.ankle_height, atol=0.005)
+    assert abs(final[j["root"], 2] - (body.hip_height + body.pelvis_height)) < 0.01
+    assert np.abs(joints[-1] - joints[-10]).max() < 0.01  # still, up to the small irregularity
+    assert _max_frame_motion(joints[:, 0])[60:].max() < 0.1
+
+
+def test_same_seed_same_walk():
+    body, params = _person(5, "sad")
+    a = walk(body, params, 40, 30.0, np.random.default_rng(9))
+    b = walk(body, params, 40, 30.0, np.random.default_rng(9))
+    assert np.array_equal(a, b)
+    c = walk(body, params, 40, 30.0, np.random.default_rng(10))
+    assert not np.array_equal(a, c)
+
+
+def test_params_are_consistent_and_serialisable():
+    rng = np.random.default_rng(0)
+    for emotion in EMOTIONS:
+        p = sample_gait_params(emotion, rng)
+        assert p.emotion == emotion
+        assert abs(p.cadence * p.stride_length / 2 - p.speed) < 1e-9
+        d = json.loads(json.dumps(p.to_dict()))
+        assert GaitParams.from_dict(d) == p
+    with pytest.raises(ValueError, match="emotion"):
+        sample_gait_params("bored", rng)
+
+
+def test_bad_inputs_are_rejected():
+    body, params = _person(0)
+    rng = np.random.default_rng(0)
+    crowd = CrowdGait([body], [params], rng)
+    with pytest.raises(ValueError, match="positions"):
+        crowd.reset(np.zeros((2, 2)), np.zeros(1))
+    crowd.reset(np.zeros((1, 2)), np.zeros(1))
+    with pytest.raises(ValueError, match="NaN"):
+        crowd.step(0.1, np.full((1, 2), np.nan), np.zeros((1, 2)))
+    with pytest.raises(ValueError, match="dt"):
+        crowd.step(0.0, np.zeros((1, 2)), np.zeros((1, 2)))
+    with pytest.raises(ValueError, match="n_frames"):
+        walk(body, params, 0, 30.0, rng)
+    with pytest.raises(ValueError, match="as many"):
+        CrowdGait([body], [], rng)
+
+
+def test_emotion_cues_order_like_the_literature_and_overlap():
+    """Over many walkers, measured from the joints: speed angry > happy > neutral > sad; arm swing
+    happy and angry > neutral > sad; head inclination sad > neutral > happy; and classes overlap."""
+    rng = np.random.default_rng(21)
+    fps, n = 30.0, 30
+    metrics = {e: [] for e in EMOTIONS}
+    for _ in range(n):
+        body = sample_body(rng)
+        style = sample_style(rng, body)  # the same person in every emotion
+        for emotion in EMOTIONS:
+            params = apply_emotion(style, emotion, rng)
+            joints = walk(body, params, 75, fps, rng)
+            metrics[emotion].append(gait_metrics(joints, fps))
+
+    def mean(emotion, key):
+        return np.mean([m[key] for m in metrics[emotion]])
+
+    assert mean("angry", "speed") > mean("happy", "speed") > mean("neutral", "speed") > mean("sad", "speed")
+    for e in ("happy", "angry"):
+        assert mean(e, "arm_swing") > mean("neutral", "arm_swing") > mean("sad", "arm_swing")
+    assert mean("sad", "head_inclination") > mean("neutral", "head_inclination") > mean("happy", "head_inclination")
+    # overlap: some happy walkers are slower than some neutral ones, some sad ones swing their arms more
+    happy = np.array([m["speed"] for m in metrics["happy"]])
+    neutral = np.array([m["speed"] for m in metrics["neutral"]])
+    assert happy.min() < np.percentile(neutral, 75)
+    sad_arm = np.array([m["arm_swing"] for m in metrics["sad"]])
+    neutral_arm = np.array([m["arm_swing"] for m in metrics["neutral"]])
+    assert sad_arm.max() > np.percentile(neutral_arm, 25)
