@@ -1,0 +1,597 @@
+"""Crowd motion by the Helbing-Molnar social force model, vectorised over pedestrians and obstacles.
+
+Model (Helbing & Molnar 1995, "Social force model for pedestrian dynamics", Phys. Rev. E 51, 4282),
+per pedestrian a with position x_a, velocity v_a, desired speed v0_a and desired direction e_a (unit
+vector to its current waypoint):
+
+    dv_a/dt = (v0_a e_a - v_a) / tau  +  sum_b w_ab f_ab  +  sum_B f_aB
+
+- f_ab, pedestrian b (and the robot) acting on a: the elliptical potential V(b) = V0 exp(-b / sigma),
+  where 2 b = sqrt((|r| + |r - s_b e_b|)^2 - s_b^2), r = x_a - x_b and s_b e_b = v_b * lookahead (the
+  step b is about to take). f_ab = -grad_r V has the closed form
+  (V0 / sigma) exp(-b / sigma) (|r| + |q|) (r/|r| + q/|q|) / (4 b), q = r - v_b * lookahead.
+- w_ab, anisotropy: 1 when b is within a's field of view (200 deg around e_a), else 0.5. **Decision**:
+  "within view" is judged on the direction from a to b; H-M judge it on the force direction, which for
+  the elliptical potential differs from it only slightly.
+- f_aB, walls and cylinders: U(d) = U0 exp(-d / R), d the distance from x_a to the nearest point of the
+  wall segment or of the cylinder's surface. This is the same closed form as f_ab with v_b = 0 and b
+  measured to that nearest point, and the code evaluates both in one pass over all "partners".
+- Robot: an agent with its own velocity and radius, seen by the pedestrians marked aware of it (the
+  others ignore it entirely); b is measured to the robot's surface (|r| and |q| less its radius).
+- Speed cap: |v_a| <= v_max_a = 1.3 v0_a.
+
+Parameters (REFERENCE section 7; sources: Helbing & Molnar 1995 for everything but the body radius):
+
+| name                 | value | unit   | meaning                                                       |
+|----------------------|-------|--------|---------------------------------------------------------------|
+| tau                  | 0.5   | s      | relaxation time of the driving term                           |
+| ped_strength (V0)    | 2.1   | m^2/s^2| pedestrian potential strength                                  |
+| ped_range (sigma)    | 0.3   | m      | pedestrian potential range                                     |
+| lookahead (Delta t)  | 2.0   | s      | step time of the elliptical potential, s_b = v_b Delta t (H-M) |
+| wall_strength (U0)   | 10.0  | m^2/s^2| wall/obstacle potential strength                               |
+| wall_range (R)       | 0.2   | m      | wall/obstacle potential range                                  |
+| fov_deg              | 200   | deg    | field of view                                                  |
+| out_of_view_weight   | 0.5   | -      | weight of forces from behind                                   |
+| max_speed_factor     | 1.3   | -      | v_max = 1.3 v0                                                 |
+| radius               | 0.25  | m      | body radius for the hard wall constraint (implementations use  |
+|                      |       |        | about 0.35 m; 0.25 m is our shoulder half-width)               |
+| min_center_distance  | 0.3   | m      | hard floor on pedestrian centre distances                      |
+
+Desired speeds come from the caller (the scenario draws them per emotion; H-M: N(1.34, 0.26) m/s).
+
+**Why Helbing-Molnar and not Moussaid 2009**: REFERENCE section 7 gives H-M's full parameter set
+(Moussaid's A is only "about 4.5" and its B, the interaction range, is missing), and H-M's forces are
+closed-form exponentials that vectorise into a handful of numpy calls per step; Moussaid's model needs
+per-pair interaction frames and angular terms for the same job.
+
+Hard guarantees (geometric projections, not forces; see ``crowd_constraints``): after each force
+step, a pedestrian centre never comes within ``radius`` of a wall segment or of a cylinder's surface,
+never crosses a segment or passes through a cylinder, and no two centres are closer than
+``min_center_distance``. The robot is not a hard constraint: pedestrians unaware of it walk through
+its position, as their model says (the simulator's physics decides what a contact does).
+
+Integration: semi-implicit Euler (velocity first, then position with the new velocity) with
+``substeps`` substeps per call. At the control period 0.1 s one substep is stable: the stiffest term,
+the wall force at contact, has U0/R^2 = 250 s^-2, so omega dt = 1.6 < 2.
+
+All 2D quantities are stored as complex numbers x + iy: one numpy call then handles both components,
+and the (N, 2) float arrays the caller sees are views of the same memory.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+import numpy as np
+
+from proxemo_sim.sim import crowd_constraints
+from proxemo_sim.sim.crowd_constraints import Obstacles
+
+# Stand-ins for "no interaction": added to a pedestrian's distance to itself, and the floor of
+# distances that are divided by.
+_FAR = 1e9
+_TINY = 1e-12
+# Floor of 2b in the elliptical potential. 2b -> 0 only on the segment between a partner and its
+# look-ahead point, where the closed-form gradient is 0/0; for the robot (distances less its radius)
+# |r| + |q| can even drop below s_b. The floor keeps the force finite there (b >= 5 cm).
+_B_FLOOR = 0.1
+
+
+@dataclass(frozen=True)
+class SocialForceConfig:
+    """Tunables of the social force crowd; defaults from REFERENCE section 7 (Helbing & Molnar 1995)."""
+
+    tau: float = 0.5  # s, relaxation time of the driving term
+    ped_strength: float = 2.1  # m^2/s^2, V0 of the pedestrian potential
+    ped_range: float = 0.3  # m, sigma of the pedestrian potential
+    lookahead: float = 2.0  # s, Delta t in s_b = v_b Delta t of the elliptical potential
+    wall_strength: float = 10.0  # m^2/s^2, U0 of the wall and cylinder potential
+    wall_range: float = 0.2  # m, R of the wall and cylinder potential
+    robot_strength: float = 2.1  # m^2/s^2, V0 for the robot (a pedestrian-like agent by default)
+    robot_range: float = 0.3  # m, sigma for the robot
+    fov_deg: float = 200.0  # deg, field of view around the desired direction
+    out_of_view_weight: float = 0.5  # weight of pedestrian and robot forces from outside the view
+    max_speed_factor: float = 1.3  # v_max = factor * v0
+    radius: float = 0.25  # m, body radius: hard clearance from walls and cylinder surfaces
+    min_center_distance: float = 0.3  # m, hard floor on the distance of two pedestrian centres
+    waypoint_tolerance: float = 0.4  # m, a waypoint counts as reached within this distance
+    substeps: int = 1  # force/integration substeps per ``step`` call (at least)
+    max_substep: float = 0.1  # s, longest substep: step(dt) uses max(substeps, ceil(dt / max_substep))
+    projection_iterations: int = 4  # rounds of the hard-constraint projection before the fallback
+
+    def __post_init__(self) -> None:
+        for f in fields(self):
+            value = getattr(self, f.name)
+            if f.name in ("substeps", "projection_iterations"):
+                if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+                    raise ValueError(f"SocialForceConfig.{f.name} must be an int >= 1, got {value!r}")
+                continue
+            if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
+                raise ValueError(f"SocialForceConfig.{f.name} must be a finite number, got {value!r}")
+        positive = ("tau", "ped_range", "wall_range", "robot_range", "max_speed_factor", "radius",
+                    "waypoint_tolerance", "max_substep")
+        for name in positive:
+            if getattr(self, name) <= 0:
+                raise ValueError(f"SocialForceConfig.{name} must be > 0, got {getattr(self, name)!r}")
+        for name in ("ped_strength", "wall_strength", "robot_strength", "lookahead", "min_center_distance"):
+            if getattr(self, name) < 0:
+                raise ValueError(f"SocialForceConfig.{name} must be >= 0, got {getattr(self, name)!r}")
+        if not 0.0 < self.fov_deg <= 360.0:
+            raise ValueError(f"SocialForceConfig.fov_deg must be in (0, 360], got {self.fov_deg!r}")
+        if not 0.0 <= self.out_of_view_weight <= 1.0:
+            raise ValueError(
+                f"SocialForceConfig.out_of_view_weight must be in [0, 1], got {self.out_of_view_weight!r}"
+            )
+
+
+def _as_float_array(name: str, value: object, shape: tuple[int | None, ...]) -> np.ndarray:
+    """``value`` as a float64 array of ``shape`` (None = any size), finite, or a clear ValueError."""
+    try:
+        arr = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"{name} must be a numeric array of shape {_shape_text(shape)}: {exc}") from None
+    if arr.ndim != len(shape) or any(s is not None and s != a for s, a in zip(shape, arr.shape, strict=True)):
+        raise ValueError(f"{name} must have shape {_shape_text(shape)}, got {arr.shape}")
+    if not np.isfinite(arr).all():
+        raise ValueError(f"{name} must be finite (no NaN or inf)")
+    return arr
+
+
+def _shape_text(shape: tuple[int | None, ...]) -> str:
+    inner = ", ".join("n" if s is None else str(s) for s in shape)
+    return f"({inner},)" if len(shape) == 1 else f"({inner})"
+
+
+def _complex(points: np.ndarray) -> np.ndarray:
+    return points[..., 0] + 1j * points[..., 1]
+
+
+class SocialForceCrowd:
+    """N pedestrians walking waypoint lists among wall segments and cylinders, around a robot.
+
+    ``step`` returns the positions and velocities as (N, 2) float64 **views** of the crowd's own
+    buffers (read-only; updated in place by the next ``step`` or ``reset``): copy them to keep them.
+    ``positions``, ``velocities`` and ``reached`` are the same views.
+    """
+
+    def __init__(self, config: SocialForceConfig, segments: np.ndarray, circles: np.ndarray):
+        if not isinstance(config, SocialForceConfig):
+            raise ValueError(f"config must be a SocialForceConfig, got {type(config).__name__}")
+        self.config = config
+        seg = _as_float_array("segments", segments, (None, 2, 2))
+        circ = _as_float_array("circles", circles, (None, 3))
+        seg_len = np.hypot(*(seg[:, 1] - seg[:, 0]).T)
+        if (seg_len <= 0).any():
+            bad = np.nonzero(seg_len <= 0)[0]
+            raise ValueError(f"segments must have non-zero length; zero at rows {bad}")
+        if (circ[:, 2] <= 0).any():
+            bad = np.nonzero(circ[:, 2] <= 0)[0]
+            raise ValueError(f"circles must have radius > 0 (column 2); bad rows {bad}")
+        self.segments = seg.copy()
+        self.circles = circ.copy()
+        self._obstacles = Obstacles.from_arrays(seg, circ)
+        self._n = 0
+        self._ready = False
+        self._cached_h: float | None = None
+
+    # ------------------------------------------------------------------ set-up
+
+    def reset(
+        self,
+        positions: np.ndarray,
+        velocities: np.ndarray,
+        desired_speeds: np.ndarray,
+        waypoints: list[np.ndarray],
+        aware_of_robot: np.ndarray,
+        loop: bool | np.ndarray = True,
+    ) -> None:
+        """Start a new episode. Initial positions must satisfy the hard guarantees (ValueError if not).
+
+        Each pedestrian walks its waypoints in order; when it reaches the last one its ``reached`` flag
+        is set, and if it loops it walks the list back again (ping-pong), else it stops there.
+        Initial velocities above 1.3 v0 are scaled down to it.
+        """
+        pos = _as_float_array("positions", positions, (None, 2))
+        n = pos.shape[0]
+        vel = _as_float_array("velocities", velocities, (n, 2))
+        speeds = _as_float_array("desired_speeds", desired_speeds, (n,))
+        if (speeds < 0).any():
+            raise ValueError(f"desired_speeds must be >= 0; negative at indices {np.nonzero(speeds < 0)[0]}")
+        if not isinstance(waypoints, (list, tuple)) or len(waypoints) != n:
+            raise ValueError(f"waypoints must be a list of {n} arrays of shape (w, 2), one per pedestrian")
+        wps = [_complex(_as_float_array(f"waypoints[{i}]", w, (None, 2))) for i, w in enumerate(waypoints)]
+        for i, w in enumerate(wps):
+            if w.size == 0:
+                raise ValueError(f"waypoints[{i}] is empty: each pedestrian needs at least one waypoint")
+        aware = np.asarray(aware_of_robot)
+        if aware.shape != (n,) or aware.dtype != np.bool_:
+            raise ValueError(
+                f"aware_of_robot must be a bool array of shape ({n},), got {aware.dtype} {aware.shape}"
+            )
+        loops = np.asarray(loop)
+        if loops.dtype != np.bool_ or loops.shape not in ((), (n,)):
+            raise ValueError(
+                f"loop must be a bool or a bool array of shape ({n},), got {loops.dtype} {loops.shape}"
+            )
+        self._check_initial(_complex(pos))
+
+        cfg = self.config
+        obs = self._obstacles
+        m, k = obs.seg_start.size, obs.circle_center.size
+        c = n + 1 + m + k  # partners: pedestrians, the robot, segments, cylinders
+        self._n, self._c = n, c
+        self._ped = slice(0, n)
+
+        # Partner geometry: anchor (position / segment start / cylinder centre), segment vector and
+        # its projection factor conj(d)/|d|^2, distance offset (robot radius, cylinder radius).
+        self._anchor = np.zeros(c, dtype=np.complex128)
+        self._anchor[:n] = _complex(pos)
+        self._anchor[n + 1:n + 1 + m] = obs.seg_start
+        self._anchor[n + 1 + m:] = obs.circle_center
+        self._segvec = np.zeros(c, dtype=np.complex128)
+        self._segvec[n + 1:n + 1 + m] = obs.seg_unit * obs.seg_length
+        self._proj = np.zeros(c, dtype=np.complex128)
+        self._proj[n + 1:n + 1 + m] = np.conj(obs.seg_unit) / obs.seg_length
+        self._offset = np.zeros(c)
+        self._offset[n + 1 + m:] = obs.circle_radius
+        self._two_offset = 2.0 * self._offset
+        # Per-partner potential constants: magnitude = exp(log_amp - 2b / (2 range)) * A / (2b).
+        strength = np.full(c, cfg.ped_strength)
+        rng = np.full(c, cfg.ped_range)
+        strength[n], rng[n] = cfg.robot_strength, cfg.robot_range
+        strength[n + 1:], rng[n + 1:] = cfg.wall_strength, cfg.wall_range
+        with np.errstate(divide="ignore"):
+            self._log_amp = np.log(strength / (2.0 * rng))  # -inf for a zero strength: no force
+        self._half_inv_range = 0.5 / rng
+        # Awareness of the robot enters the amplitude (log 0 = -inf: no force); out of view, pedestrian
+        # and robot forces are scaled by out_of_view_weight (walls never are).
+        self._log_amp_rows = np.broadcast_to(self._log_amp, (n, c)).copy()
+        self._log_amp_rows[~aware, n] = -np.inf
+        self._out_scale_f = np.ones((n, c))
+        self._out_scale_f[:, : n + 1] = cfg.out_of_view_weight
+        # Added to the distance of a pedestrian to itself (no force), and a floor for |q|.
+        self._self_far = np.zeros((n, c))
+        self._self_far[np.arange(n), np.arange(n)] = _FAR
+        # cos of the half field of view: b is in view when e_a . (x_b - x_a)/|.| >= cos(fov/2).
+        self._view_limit = -math.cos(math.radians(cfg.fov_deg) / 2.0)
+
+        # Pedestrian state.
+        self._vel = np.zeros(n + 1, dtype=np.complex128)  # pedestrians, then the robot
+        self._vel[:n] = _complex(vel)
+        self._v0 = speeds.copy()
+        self._vmax = cfg.max_speed_factor * speeds
+        self._drive_speed = speeds.copy()  # 0 once a non-looping pedestrian has arrived
+        sp = np.abs(self._vel[:n])
+        over = sp > self._vmax
+        self._vel[:n][over] *= self._vmax[over] / sp[over]
+        self._waypoints = wps
+        self._wp_index = np.zeros(n, dtype=np.int64)
+        self._wp_step = np.ones(n, dtype=np.int64)
+        self._target = np.array([w[0] for w in wps], dtype=np.complex128)
+        self._loop = np.broadcast_to(loops, (n,)).copy()
+        self._reached = np.zeros(n, dtype=bool)
+        self._aware = aware.copy()
+
+        # Buffers of the step. Constants are stored at full (N, C) shape, and float factors that
+        # multiply complex arrays as complex: numpy's per-call cost on these small arrays is mostly
+        # broadcasting and casting, which this avoids.
+        full = (n, c)
+        self._pos_col = self._anchor[:n, None]
+        self._proj_f = np.broadcast_to(self._proj, full).copy()
+        self._segvec_f = np.broadcast_to(self._segvec, full).copy()
+        self._two_offset_f = np.broadcast_to(self._two_offset, full).copy()
+        self._half_inv_f = np.broadcast_to(self._half_inv_range, full).copy()
+        self._zero_f = np.zeros(full)
+        self._one_f = np.ones(full)
+        self._bfloor_f = np.full(full, _B_FLOOR**2)
+        self._limit_f = np.full(full, self._view_limit)
+        self._shift = np.zeros(c, dtype=np.complex128)
+        self._shift_sq = np.zeros(c)
+        self._lookahead = np.full(n + 1, cfg.lookahead, dtype=np.complex128)
+        self._z1 = np.empty(full, dtype=np.complex128)
+        self._z2 = np.empty(full, dtype=np.complex128)
+        # r and q stacked, so one call takes both norms and both unit vectors.
+        self._rq = np.empty((2, n, c), dtype=np.complex128)
+        self._rq_norm = np.empty((2, n, c))
+        self._rq_unit = np.empty((2, n, c), dtype=np.complex128)
+        self._norm_guard = np.stack([self._self_far, np.full(full, _TINY)])
+        self._t = np.empty(full)
+        self._a = np.empty(full)
+        self._b = np.empty(full)
+        self._mag = np.empty(full)
+        self._out_of_view = np.empty(full, dtype=bool)
+        self._magc = np.zeros(full, dtype=np.complex128)  # magnitudes as complex (imaginary part 0)
+        self._magc_real = self._magc.real
+        self._at_stake = np.empty(full, dtype=bool)
+        self._p0 = np.empty(n, dtype=np.complex128)
+        self._goal = np.empty(n, dtype=np.complex128)
+        self._goal_dist = np.empty(n)
+        self._tolerance = np.full(n, cfg.waypoint_tolerance)
+        self._tiny_n = np.full(n, _TINY)
+        self._arrived = np.empty(n, dtype=bool)
+        self._e = np.empty(n, dtype=np.complex128)
+        self._e_conj = np.empty(n, dtype=np.complex128)
+        self._e_conj_col = self._e_conj[:, None]
+        self._force = np.empty(n, dtype=np.complex128)
+        self._drive = np.empty(n, dtype=np.complex128)
+        self._speed = np.empty(n)
+        self._over = np.empty(n, dtype=bool)
+        self._cached_h = None
+        self._robot_radius: float | None = None
+        self.reverted_total = 0  # pedestrians put back by the hard-constraint fallback, all steps
+
+        self._pos = self._anchor[:n]
+        self._v = self._vel[:n]
+        self._shift_agents = self._shift[: n + 1]
+        self._diff, self._q = self._rq[0], self._rq[1]
+        self._dr, self._dq = self._rq_norm[0], self._rq_norm[1]
+        self._r_unit, self._q_unit = self._rq_unit[0], self._rq_unit[1]
+        self._pos_view = self._anchor[:n].view(np.float64).reshape(n, 2)
+        self._vel_view = self._vel[:n].view(np.float64).reshape(n, 2)
+        self._reached_view = self._reached.view()
+        for view in (self._pos_view, self._vel_view, self._reached_view):
+            view.flags.writeable = False
+        self._ready = True
+        # Pedestrians starting within the tolerance of their first waypoint move on at once.
+        self._advance_waypoints()
+
+    def _check_initial(self, pos: np.ndarray) -> None:
+        """ValueError unless the initial positions satisfy the hard guarantees."""
+        cfg = self.config
+        bad = crowd_constraints.violations(pos, pos, self._obstacles, cfg.radius, cfg.min_center_distance)
+        if bad.any():
+            raise ValueError(
+                "initial positions break the hard constraints "
+                f"(centres >= {cfg.min_center_distance} m apart, "
+                f">= {cfg.radius} m from walls and cylinder surfaces) for pedestrians {np.nonzero(bad)[0]}"
+            )
+
+    def set_waypoints(self, i: int, waypoints: np.ndarray) -> None:
+        """Give pedestrian ``i`` a new waypoint list, walked from its first point; clears ``reached``."""
+        self._require_ready()
+        if not isinstance(i, (int, np.integer)) or not 0 <= i < self._n:
+            raise ValueError(f"pedestrian index must be an int in [0, {self._n}), got {i!r}")
+        w = _complex(_as_float_array("waypoints", waypoints, (None, 2)))
+        if w.size == 0:
+            raise ValueError("waypoints is empty: a pedestrian needs at least one waypoint")
+        self._waypoints[i] = w
+        self._wp_index[i] = 0
+        self._wp_step[i] = 1
+        self._target[i] = w[0]
+        self._reached[i] = False
+        self._drive_speed[i] = self._v0[i]
+        self._tolerance[i] = self.config.waypoint_tolerance
+        self._update_drive()
+        self._advance_waypoints()
+
+    def _require_ready(self) -> None:
+        if not self._ready:
+            raise RuntimeError("SocialForceCrowd: call reset() before using the crowd")
+
+    # ------------------------------------------------------------------ views
+
+    @property
+    def positions(self) -> np.ndarray:
+        self._require_ready()
+        return self._pos_view
+
+    @property
+    def velocities(self) -> np.ndarray:
+        self._require_ready()
+        return self._vel_view
+
+    @property
+    def reached(self) -> np.ndarray:
+        self._require_ready()
+        return self._reached_view
+
+    @property
+    def waypoint_index(self) -> np.ndarray:
+        """(N,) index of each pedestrian's current waypoint (a copy)."""
+        self._require_ready()
+        return self._wp_index.copy()
+
+    # ------------------------------------------------------------------ stepping
+
+    def _advance_waypoints(self) -> None:
+        """Distances to the current waypoints; moves arrived pedestrians on to their next waypoint."""
+        pos = self._anchor[: self._n]
+        np.subtract(self._target, pos, out=self._goal)
+        np.abs(self._goal, out=self._goal_dist)
+        np.less(self._goal_dist, self._tolerance, out=self._arrived)
+        if not np.count_nonzero(self._arrived):
+            return
+        for i in np.nonzero(self._arrived)[0]:
+            self._next_waypoint(int(i))
+        self._update_drive()
+        np.subtract(self._target, pos, out=self._goal)
+        np.abs(self._goal, out=self._goal_dist)
+
+    def _next_waypoint(self, i: int) -> None:
+        """Pedestrian ``i`` has arrived at its current waypoint: pick the next (ping-pong) or stop."""
+        wps = self._waypoints[i]
+        last = wps.size - 1
+        idx, stp = int(self._wp_index[i]), int(self._wp_step[i])
+        if idx == last and stp > 0:
+            self._reached[i] = True
+        if last == 0:  # a single waypoint: stay there
+            self._stop(i)
+            return
+        nxt = idx + stp
+        if not 0 <= nxt <= last:
+            if not self._loop[i]:
+                self._stop(i)
+                return
+            stp = -stp
+            nxt = idx + stp
+        self._wp_index[i], self._wp_step[i] = nxt, stp
+        self._target[i] = wps[nxt]
+
+    def _stop(self, i: int) -> None:
+        """Pedestrian ``i`` is done: no more driving, and no more arrival checks until new waypoints."""
+        self._drive_speed[i] = 0.0
+        self._tolerance[i] = -1.0
+
+    def _update_drive(self) -> None:
+        """Driving term factor h v0 / tau of the current substep, as complex for cheap products."""
+        if self._cached_h is not None:
+            np.multiply(self._drive_speed, self._cached_h / self.config.tau, out=self._drive)
+
+    def _set_substep_constants(self, h: float) -> None:
+        """Constants that depend on the substep length ``h``."""
+        cfg, n, c = self.config, self._n, self._c
+        self._cached_h = h
+        self._damping = 1.0 - h / cfg.tau
+        self._h_n = np.full(n, h, dtype=np.complex128)
+        self._damping_n = np.full(n, self._damping, dtype=np.complex128)
+        # Forces come out multiplied by h: log(h) joins the log amplitude.
+        with np.errstate(divide="ignore"):
+            self._log_amp_h_f = self._log_amp_rows + math.log(h)
+        # The cheap test of "a hard guarantee could be at stake this substep": a partner closer than
+        # its clearance plus the most the pedestrians can move (both of them for a pair).
+        max_move = float(self._vmax.max(initial=0.0)) * h
+        thr = np.empty(c)
+        thr[:n] = self.config.min_center_distance + 2.0 * max_move
+        thr[n] = -np.inf  # the robot is no hard constraint
+        thr[n + 1:] = self._offset[n + 1:] + cfg.radius + max_move
+        self._thr_f = np.broadcast_to(thr, (n, c)).copy()
+        self._update_drive()
+
+    def step(
+        self, dt: float, robot_pos: np.ndarray, robot_vel: np.ndarray, robot_radius: float
+    ) -> tuple[np.ndarray, np.ndarray]:
+        """Advance the crowd by ``dt`` seconds; returns (positions, velocities) as read-only (N, 2) views.
+
+        The robot (position, velocity, radius) is taken as constant over the call.
+        """
+        self._require_ready()
+        if not (isinstance(dt, (int, float, np.floating)) and math.isfinite(dt) and dt > 0):
+            raise ValueError(f"dt must be a finite number > 0, got {dt!r}")
+        try:
+            if len(robot_pos) != 2 or len(robot_vel) != 2:
+                raise ValueError("wrong length")
+            rx, ry = float(robot_pos[0]), float(robot_pos[1])
+            vx, vy = float(robot_vel[0]), float(robot_vel[1])
+            rr = float(robot_radius)
+        except (TypeError, IndexError, ValueError) as exc:
+            raise ValueError(
+                f"robot_pos and robot_vel must be 2-vectors and robot_radius a number: {exc}"
+            ) from None
+        if not (math.isfinite(rx + ry + vx + vy + rr) and rr >= 0):
+            raise ValueError(
+                f"robot state must be finite with radius >= 0, got pos {robot_pos}, vel {robot_vel}, "
+                f"radius {rr}"
+            )
+        n = self._n
+        if n == 0:
+            return self._pos_view, self._vel_view
+        cfg = self.config
+        substeps = max(cfg.substeps, math.ceil(float(dt) / cfg.max_substep - 1e-9))
+        h = float(dt) / substeps
+        if h != self._cached_h:
+            self._set_substep_constants(h)
+        self._anchor[n] = complex(rx, ry)
+        self._vel[n] = complex(vx, vy)
+        if rr != self._robot_radius:
+            self._robot_radius = rr
+            self._two_offset_f[:, n] = 2.0 * rr
+        for _ in range(substeps):
+            self._substep()
+        return self._pos_view, self._vel_view
+
+    def _substep(self) -> None:
+        anchor, pos, v = self._anchor, self._pos, self._v
+        z1, z2, t = self._z1, self._z2, self._t
+        rq, rq_norm, rq_unit = self._rq, self._rq_norm, self._rq_unit
+        diff, q, dr, r_unit = self._diff, self._q, self._dr, self._r_unit
+        a, b, mag = self._a, self._b, self._mag
+
+        # Desired directions e toward the current waypoints.
+        self._advance_waypoints()
+        np.maximum(self._goal_dist, self._tiny_n, out=self._goal_dist)
+        np.divide(self._goal, self._goal_dist, out=self._e)
+        np.conjugate(self._e, out=self._e_conj)
+
+        # r: from every partner's nearest point to every pedestrian. For a segment the nearest point
+        # is start + clip(t, 0, 1) d with t = Re((x - start) conj(d)) / |d|^2; agents and cylinders
+        # have d = 0 (the cylinder radius enters as a distance offset).
+        np.subtract(self._pos_col, anchor, out=z1)
+        np.multiply(z1, self._proj_f, out=z2)
+        np.maximum(z2.real, self._zero_f, out=t)
+        np.minimum(t, self._one_f, out=t)
+        np.multiply(t, self._segvec_f, out=z2)
+        np.subtract(z1, z2, out=diff)
+        # Elliptical potential: q = r - s_b with s_b = v_b * lookahead (0 for obstacles).
+        np.multiply(self._vel, self._lookahead, out=self._shift_agents)
+        np.abs(self._shift, out=self._shift_sq)
+        np.multiply(self._shift_sq, self._shift_sq, out=self._shift_sq)
+        np.subtract(diff, self._shift, out=q)
+        np.abs(rq, out=rq_norm)
+        rq_norm += self._norm_guard  # oneself infinitely far; |q| > 0
+        np.divide(rq, rq_norm, out=rq_unit)
+        # Out of view: the partner is outside the field of view around e (r points from it to us).
+        np.multiply(r_unit, self._e_conj_col, out=z2)
+        np.greater(z2.real, self._limit_f, out=self._out_of_view)
+
+        # a = |r| + |q| less twice the offset (robot or cylinder radius); b = 2b of the model;
+        # |f| / |r/|r| + q/|q|| = h (V0 / sigma) exp(-b / sigma) A / (4 b).
+        np.add(dr, self._dq, out=a)
+        a -= self._two_offset_f
+        np.maximum(a, self._zero_f, out=a)
+        np.multiply(a, a, out=b)
+        b -= self._shift_sq
+        np.maximum(b, self._bfloor_f, out=b)
+        np.sqrt(b, out=b)
+        np.multiply(b, self._half_inv_f, out=mag)
+        np.subtract(self._log_amp_h_f, mag, out=mag)
+        np.exp(mag, out=mag)
+        mag *= a
+        np.multiply(mag, self._out_scale_f, out=mag, where=self._out_of_view)
+        np.divide(mag, b, out=self._magc_real)
+        np.add(r_unit, self._q_unit, out=z1)
+        np.vecdot(self._magc, z1, out=self._force)  # h * sum of the interaction forces
+
+        # Semi-implicit Euler, v += h ((v0 e - v) / tau + f), with the speed cap, then x += h v.
+        np.copyto(self._p0, pos)
+        v *= self._damping_n
+        v += self._force
+        np.multiply(self._drive, self._e, out=self._force)
+        v += self._force
+        np.abs(v, out=self._speed)
+        np.greater(self._speed, self._vmax, out=self._over)
+        if np.count_nonzero(self._over):
+            over = self._over
+            v[over] *= self._vmax[over] / self._speed[over]
+        np.multiply(v, self._h_n, out=self._force)
+        pos += self._force
+
+        # Hard guarantees: only run the projection when, at the start of the substep, a partner was
+        # within its clearance plus the most the pedestrians can move.
+        np.less(dr, self._thr_f, out=self._at_stake)
+        if np.count_nonzero(self._at_stake):
+            cfg = self.config
+            self.reverted_total += crowd_constraints.enforce(
+                self._p0, pos, v, self._obstacles, cfg.radius, cfg.min_center_distance,
+                cfg.projection_iterations,
+            )
+
+    @staticmethod
+    def box_segments(center_xy: np.ndarray, size_xy: np.ndarray, yaw: float) -> np.ndarray:
+        """(4, 2, 2) outline segments of a box with full side lengths ``size_xy``, rotated by ``yaw``.
+
+        Corners go counter-clockwise; segment i joins corner i to corner i + 1. (MuJoCo box geoms
+        give half-sizes: pass twice those.)
+        """
+        c = _as_float_array("center_xy", center_xy, (2,))
+        s = _as_float_array("size_xy", size_xy, (2,))
+        if (s <= 0).any():
+            raise ValueError(f"size_xy must be > 0, got {s}")
+        if not math.isfinite(float(yaw)):
+            raise ValueError(f"yaw must be finite, got {yaw!r}")
+        hx, hy = s / 2.0
+        local = np.array([[hx, hy], [-hx, hy], [-hx, -hy], [hx, -hy]])
+        cy, sy = math.cos(yaw), math.sin(yaw)
+        rot = np.array([[cy, -sy], [sy, cy]])
+        corners = local @ rot.T + c
+        return np.stack([corners, np.roll(corners, -1, axis=0)], axis=1)

@@ -1,0 +1,202 @@
+"""Hard constraints of the crowd: position projections applied after the social-force step.
+
+The social forces are soft: a fast walker squeezed between others or pushed toward a wall can still
+end a step too close. These functions enforce two guarantees geometrically, after the force step:
+
+- no pedestrian centre comes within the body radius of a wall segment or of an inflated cylinder,
+  and no step's motion crosses a wall segment or passes through a cylinder;
+- no two pedestrian centres are closer than the minimum centre distance.
+
+It is a projection, not physics: overlapping positions are pushed apart (half the deficit each for
+pairs, to the clearance for walls), the velocity component into the push is cancelled, and a
+pedestrian whose step still breaks a guarantee after a few rounds is put back where it started the
+step, at rest. The start of a step is valid by induction (``reset`` checks the initial positions), so
+the result is always valid. The projection only runs on steps where a cheap bound says a guarantee
+could be at stake (see ``SocialForceCrowd``).
+
+All 2D points are complex numbers (x + iy), as in ``crowd.py``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+# Relative and absolute slack added to the targets of the projection, so the strict checks of the
+# validation (and of any caller) hold after rounding.
+_REL_SLACK = 1e-9
+_ABS_SLACK = 1e-9
+
+
+@dataclass(frozen=True)
+class Obstacles:
+    """Wall segments and cylinders in the complex-number form the projection works with."""
+
+    seg_start: np.ndarray  # (M,) complex
+    seg_unit: np.ndarray  # (M,) complex, unit direction start -> end
+    seg_length: np.ndarray  # (M,) float
+    circle_center: np.ndarray  # (K,) complex
+    circle_radius: np.ndarray  # (K,) float
+
+    @staticmethod
+    def from_arrays(segments: np.ndarray, circles: np.ndarray) -> Obstacles:
+        start = segments[:, 0, 0] + 1j * segments[:, 0, 1]
+        vec = (segments[:, 1, 0] + 1j * segments[:, 1, 1]) - start
+        length = np.abs(vec)
+        return Obstacles(
+            seg_start=start,
+            seg_unit=vec / np.where(length > 0, length, 1.0),
+            seg_length=length,
+            circle_center=circles[:, 0] + 1j * circles[:, 1],
+            circle_radius=circles[:, 2].astype(np.float64),
+        )
+
+
+def _pair_push(p1: np.ndarray, min_dist: float) -> np.ndarray:
+    """Per-pedestrian push (N,) that moves each overlapping pair apart by half the deficit each."""
+    n = p1.shape[0]
+    rel = p1[:, None] - p1[None, :]
+    dist = np.abs(rel)
+    dist[np.arange(n), np.arange(n)] = np.inf
+    target = min_dist * (1.0 + _REL_SLACK) + _ABS_SLACK
+    deficit = target - dist
+    push = np.zeros(n, dtype=np.complex128)
+    if not (deficit > 0).any():
+        return push
+    share = np.where(deficit > 0, 0.5 * deficit, 0.0)
+    # Coincident centres (dist 0) get a fixed, deterministic direction: along +x for the lower index.
+    coincident = dist == 0
+    direction = np.where(coincident, 0.0, rel / np.where(coincident, 1.0, dist))
+    if coincident.any():
+        i, j = np.nonzero(coincident)
+        direction[i, j] = np.where(i < j, -1.0, 1.0)
+    push = (share * direction).sum(axis=1)
+    return push
+
+
+def _wall_push(p0: np.ndarray, p1: np.ndarray, obs: Obstacles, radius: float) -> np.ndarray:
+    """Per-pedestrian push (N,) out of the segments' and cylinders' clearance zones.
+
+    For a segment, the side to stay on is the side the step started on when the step crossed the
+    segment, and the side the end point is on otherwise (a step that went round the segment's end).
+    End points beyond the segment's ends are pushed radially away from the nearest end point.
+    """
+    push = np.zeros(p1.shape[0], dtype=np.complex128)
+    clear = radius * (1.0 + _REL_SLACK) + _ABS_SLACK
+    if obs.seg_start.size:
+        conj_u = np.conj(obs.seg_unit)
+        loc0 = (p0[:, None] - obs.seg_start) * conj_u  # t + i h in each segment's frame
+        loc1 = (p1[:, None] - obs.seg_start) * conj_u
+        t0, h0, t1, h1 = loc0.real, loc0.imag, loc1.real, loc1.imag
+        length = obs.seg_length
+        crossed = _crossed(t0, h0, t1, h1, length)
+        side = np.where(crossed, np.sign(h0), np.sign(h1))
+        side = np.where(side == 0, np.where(h0 == 0, 1.0, np.sign(h0)), side)
+        interior = (t1 >= 0) & (t1 <= length)
+        across = crossed | interior
+        # Inside the band along the segment (or crossed it): set the normal offset to side * clear.
+        need_normal = across & (side * h1 < clear)
+        normal_push = np.where(need_normal, 1j * (side * clear - h1), 0.0)
+        # Beyond an end: radial push from the nearest end point.
+        end_t = np.where(t1 < 0, 0.0, length)
+        rel_end = loc1 - end_t
+        d_end = np.abs(rel_end)
+        need_radial = ~across & (d_end < clear)
+        safe_d = np.where(d_end > 0, d_end, 1.0)
+        radial_dir = np.where(d_end > 0, rel_end / safe_d, 1j * side)
+        radial_push = np.where(need_radial, radial_dir * (clear - d_end), 0.0)
+        push += ((normal_push + radial_push) * obs.seg_unit).sum(axis=1)
+    if obs.circle_center.size:
+        rel = p1[:, None] - obs.circle_center
+        dist = np.abs(rel)
+        target = obs.circle_radius + clear
+        need = dist < target
+        if need.any():
+            start_rel = p0[:, None] - obs.circle_center
+            fallback = start_rel / np.maximum(np.abs(start_rel), 1e-12)
+            direction = np.where(dist > 0, rel / np.where(dist > 0, dist, 1.0), fallback)
+            push += np.where(need, direction * (target - dist), 0.0).sum(axis=1)
+    return push
+
+
+def _crossed(
+    t0: np.ndarray, h0: np.ndarray, t1: np.ndarray, h1: np.ndarray, length: np.ndarray
+) -> np.ndarray:
+    """Whether the motion from (t0, h0) to (t1, h1) crosses the segment [0, length] x {0} strictly."""
+    change = h0 * h1 < 0
+    denom = np.where(change, h0 - h1, 1.0)
+    t_cross = t0 + (t1 - t0) * (h0 / denom)
+    return change & (t_cross >= 0) & (t_cross <= length)
+
+
+def violations(p0: np.ndarray, p1: np.ndarray, obs: Obstacles, radius: float, min_dist: float) -> np.ndarray:
+    """(N,) bool: pedestrians whose step p0 -> p1 breaks a hard guarantee."""
+    n = p1.shape[0]
+    bad = np.zeros(n, dtype=bool)
+    if n > 1:
+        dist = np.abs(p1[:, None] - p1[None, :])
+        dist[np.arange(n), np.arange(n)] = np.inf
+        bad |= (dist < min_dist).any(axis=1)
+    if obs.seg_start.size:
+        conj_u = np.conj(obs.seg_unit)
+        loc0 = (p0[:, None] - obs.seg_start) * conj_u
+        loc1 = (p1[:, None] - obs.seg_start) * conj_u
+        nearest_t = np.clip(loc1.real, 0.0, obs.seg_length)
+        bad |= (np.abs(loc1 - nearest_t) < radius).any(axis=1)
+        bad |= _crossed(loc0.real, loc0.imag, loc1.real, loc1.imag, obs.seg_length).any(axis=1)
+        # Motion exactly along a segment's line through it (h0 == h1 == 0) ends inside the clearance
+        # or passes an end point, which the distance check above or the end-point check below catches.
+    if obs.circle_center.size:
+        rel1 = p1[:, None] - obs.circle_center
+        bad |= (np.abs(rel1) < obs.circle_radius + radius).any(axis=1)
+        # The motion must not pass through the cylinder itself: closest approach of p0 -> p1.
+        rel0 = p0[:, None] - obs.circle_center
+        motion = (p1 - p0)[:, None]
+        m2 = np.abs(motion) ** 2
+        s = np.clip(-(rel0 * np.conj(motion)).real / np.where(m2 > 0, m2, 1.0), 0.0, 1.0)
+        bad |= (np.abs(rel0 + s * motion) < obs.circle_radius).any(axis=1)
+    return bad
+
+
+def enforce(
+    p0: np.ndarray,
+    p1: np.ndarray,
+    vel: np.ndarray,
+    obs: Obstacles,
+    radius: float,
+    min_dist: float,
+    iterations: int,
+) -> int:
+    """Make the step p0 -> p1 satisfy the hard guarantees; edits ``p1`` and ``vel`` in place.
+
+    Returns the number of pedestrians put back to their start of step (0 in the usual case).
+    """
+    correction = np.zeros(p1.shape[0], dtype=np.complex128)
+    for _ in range(iterations):
+        pair = _pair_push(p1, min_dist) if p1.shape[0] > 1 else np.zeros_like(p1)
+        p1 += pair
+        wall = _wall_push(p0, p1, obs, radius)
+        p1 += wall
+        correction += pair + wall
+        if not (pair.any() or wall.any()):
+            break
+    # Cancel the velocity component into the push (never adds speed).
+    size = np.abs(correction)
+    pushed = size > 0
+    if pushed.any():
+        normal = correction[pushed] / size[pushed]
+        into = np.minimum((vel[pushed] * np.conj(normal)).real, 0.0)
+        vel[pushed] -= into * normal
+    # Fallback: put back whoever still breaks a guarantee, until nobody does (the start is valid).
+    reverted = np.zeros(p1.shape[0], dtype=bool)
+    bad = violations(p0, p1, obs, radius, min_dist)
+    while bad.any():
+        fresh = bad & ~reverted
+        if not fresh.any():  # only reverted pedestrians involved: cannot happen from a valid start
+            raise RuntimeError("crowd hard constraints: the start of the step was not a valid state")
+        p1[fresh] = p0[fresh]
+        vel[fresh] = 0.0
+        reverted |= fresh
+        bad = violations(p0, p1, obs, radius, min_dist)
+    return int(reverted.sum())

@@ -1,0 +1,469 @@
+"""Tests of the social force crowd: hard guarantees, goals, robot awareness, the force law, inputs."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from proxemo_sim.sim.crowd import SocialForceConfig, SocialForceCrowd
+
+DT = 0.1
+ROOM = np.array([[[0, 0], [10, 0]], [[10, 0], [10, 8]], [[10, 8], [0, 8]], [[0, 8], [0, 0]]], dtype=np.float64)
+
+
+# ---------------------------------------------------------------- independent geometry for the checks
+
+
+def point_segment_distance(p: np.ndarray, segs: np.ndarray) -> np.ndarray:
+    """(N, M) distances of points p (N, 2) to segments (M, 2, 2)."""
+    a, b = segs[:, 0], segs[:, 1]
+    d = b - a
+    rel = p[:, None, :] - a[None]
+    t = np.clip((rel * d).sum(-1) / (d * d).sum(-1), 0.0, 1.0)
+    return np.linalg.norm(rel - t[..., None] * d, axis=-1)
+
+
+def motions_cross(p0: np.ndarray, p1: np.ndarray, segs: np.ndarray) -> np.ndarray:
+    """(N, M) whether the motion p0 -> p1 meets a segment (closed test: touching counts)."""
+
+    def orient(o, u, w):
+        return (u[..., 0] - o[..., 0]) * (w[..., 1] - o[..., 1]) - (u[..., 1] - o[..., 1]) * (w[..., 0] - o[..., 0])
+
+    a, b = segs[None, :, 0], segs[None, :, 1]
+    s0, s1 = p0[:, None], p1[:, None]
+    o1, o2 = orient(s0, s1, a), orient(s0, s1, b)
+    o3, o4 = orient(a, b, s0), orient(a, b, s1)
+    return (o1 * o2 <= 0) & (o3 * o4 <= 0) & ~((o1 == 0) & (o2 == 0))
+
+
+def min_pair_distance(p: np.ndarray) -> float:
+    d = np.linalg.norm(p[:, None] - p[None], axis=-1)
+    d[np.arange(len(p)), np.arange(len(p))] = np.inf
+    return float(d.min())
+
+
+class SafetyLog:
+    """Runs a crowd and checks every step against the hard guarantees and the speed cap."""
+
+    def __init__(self, crowd: SocialForceCrowd, desired: np.ndarray):
+        self.crowd = crowd
+        self.vmax = crowd.config.max_speed_factor * desired
+        self.min_pair = np.inf
+        self.min_wall_clearance = np.inf
+        self.min_circle_clearance = np.inf
+
+    def run(self, steps: int, robot=lambda k: (np.zeros(2), np.zeros(2)), robot_radius: float = 0.3):
+        crowd, cfg = self.crowd, self.crowd.config
+        for k in range(steps):
+            p0 = crowd.positions.copy()
+            rp, rv = robot(k)
+            p1, v1 = crowd.step(DT, rp, rv, robot_radius)
+            assert np.isfinite(p1).all() and np.isfinite(v1).all(), f"NaN at step {k}"
+            if len(p1) > 1:
+                self.min_pair = min(self.min_pair, min_pair_distance(p1))
+                assert self.min_pair >= cfg.min_center_distance, f"centres too close at step {k}"
+            if len(crowd.segments):
+                clear = point_segment_distance(p1, crowd.segments).min()
+                self.min_wall_clearance = min(self.min_wall_clearance, clear)
+                assert clear >= cfg.radius, f"centre within the body radius of a wall at step {k}"
+                assert not motions_cross(p0, p1, crowd.segments).any(), f"crossed a wall at step {k}"
+            if len(crowd.circles):
+                c = crowd.circles
+                clear = (np.linalg.norm(p1[:, None] - c[None, :, :2], axis=-1) - c[None, :, 2]).min()
+                self.min_circle_clearance = min(self.min_circle_clearance, clear)
+                assert clear >= cfg.radius, f"centre within the body radius of a cylinder at step {k}"
+            speed = np.linalg.norm(v1, axis=1)
+            assert (speed <= self.vmax * (1 + 1e-12)).all(), f"speed above 1.3 v0 at step {k}"
+        return self
+
+
+def crossing_room(seed: int, config: SocialForceConfig | None = None) -> tuple[SocialForceCrowd, np.ndarray]:
+    """10 pedestrians crossing a 10 x 8 m room with a box and a cylinder, walking back and forth."""
+    rng = np.random.default_rng(seed)
+    box = SocialForceCrowd.box_segments([5.0, 5.6], [1.2, 0.8], 0.4)
+    segments = np.concatenate([ROOM, box])
+    circles = np.array([[5.0, 2.4, 0.4]])
+    crowd = SocialForceCrowd(config or SocialForceConfig(), segments, circles)
+    ys = np.linspace(1.0, 7.0, 5)
+    left = np.stack([np.full(5, 1.0), ys], 1) + rng.uniform(-0.2, 0.2, (5, 2))
+    right = np.stack([np.full(5, 9.0), ys], 1) + rng.uniform(-0.2, 0.2, (5, 2))
+    pos = np.concatenate([left, right])
+    waypoints = []
+    for p in pos:
+        far_x = 9.0 if p[0] < 5 else 1.0
+        # Via the corridor between the box and the cylinder, then across.
+        waypoints.append(np.array([[5.0, 4.0], [far_x, p[1]]]))
+    desired = np.clip(rng.normal(1.34, 0.26, 10), 0.6, 2.0)
+    aware = rng.random(10) < 0.7
+    crowd.reset(pos, np.zeros((10, 2)), desired, waypoints, aware, loop=True)
+    return crowd, desired
+
+
+def moving_robot(k: int) -> tuple[np.ndarray, np.ndarray]:
+    """A robot driving a circle of radius 2 m about the room centre at 0.5 m/s."""
+    w = 0.25
+    ang = w * k * DT
+    pos = np.array([5.0 + 2.0 * math.cos(ang), 4.0 + 2.0 * math.sin(ang)])
+    vel = 0.5 * np.array([-math.sin(ang), math.cos(ang)])
+    return pos, vel
+
+
+# ---------------------------------------------------------------- the issue's tests
+
+
+def test_crossing_room_60_s_keeps_every_hard_guarantee():
+    crowd, desired = crossing_room(seed=1)
+    log = SafetyLog(crowd, desired).run(int(60 / DT), robot=moving_robot)
+    # The crowd actually got into contact situations (the guarantees were tested, not idle).
+    assert log.min_pair < 0.6
+    assert log.min_wall_clearance < 0.6
+    assert crowd.waypoint_index.max() >= 1
+
+
+def test_hard_guarantees_hold_without_any_soft_repulsion():
+    """With pedestrian and wall forces switched off, only the projection keeps people apart."""
+    cfg = SocialForceConfig(ped_strength=0.0, wall_strength=0.0, robot_strength=0.0)
+    crowd, desired = crossing_room(seed=2, config=cfg)
+    # Everyone heads into an obstacle: the box, the cylinder, or out through a room wall.
+    targets = [[5.0, 5.6], [5.0, 2.4], [11.0, 4.0], [5.0, 9.0]]
+    for i in range(10):
+        crowd.set_waypoints(i, np.array([targets[i % 4]]))
+    log = SafetyLog(crowd, desired).run(300)
+    assert log.min_pair < 0.31  # they pressed against each other
+    assert log.min_wall_clearance < 0.2501 and log.min_circle_clearance < 0.2501
+
+
+def test_fast_walkers_cannot_pass_a_thin_wall_or_cut_round_its_end():
+    cfg = SocialForceConfig(wall_strength=0.0, ped_strength=0.0)
+    wall = np.array([[[5.0, 1.0], [5.0, 7.0]]])
+    crowd = SocialForceCrowd(cfg, np.concatenate([ROOM, wall]), np.zeros((0, 3)))
+    ys = np.array([1.5, 3.0, 4.0, 5.0, 6.5, 6.9, 1.1])
+    pos = np.stack([np.array([4.5, 4.5, 4.5, 4.5, 4.5, 4.0, 4.0]), ys], 1)
+    # Goals just behind the wall, and diagonally past its ends.
+    goals = np.stack([np.full(7, 5.4), ys], 1)
+    goals[5] = [5.6, 7.4]
+    goals[6] = [5.6, 0.6]
+    desired = np.full(7, 2.0)
+    crowd.reset(pos, np.zeros((7, 2)), desired, [g[None] for g in goals], np.zeros(7, bool), loop=False)
+    SafetyLog(crowd, desired).run(100)
+    # Those in front of the wall stay on their side; the ones that went round the ends made it.
+    assert (crowd.positions[:5, 0] < 5.0).all()
+    assert (crowd.positions[5:, 0] > 5.0).all()
+
+
+def test_pedestrians_reach_their_goals_in_an_open_room():
+    rng = np.random.default_rng(3)
+    big_room = ROOM * np.array([1.4, 1.75])  # 14 x 14 m
+    crowd = SocialForceCrowd(SocialForceConfig(), big_room, np.zeros((0, 3)))
+    ang = np.linspace(0, 2 * math.pi, 10, endpoint=False) + rng.uniform(-0.1, 0.1, 10)
+    centre = np.array([7.0, 7.0])
+    pos = centre + 5.0 * np.stack([np.cos(ang), np.sin(ang)], 1)
+    goals = centre - 5.0 * np.stack([np.cos(ang + 0.3), np.sin(ang + 0.3)], 1)
+    desired = np.clip(rng.normal(1.34, 0.26, 10), 0.8, 1.8)
+    crowd.reset(pos, np.zeros((10, 2)), desired, [g[None] for g in goals], np.ones(10, bool), loop=False)
+    log = SafetyLog(crowd, desired)
+    for _ in range(40):
+        log.run(10, robot=lambda k: (np.array([-50.0, -50.0]), np.zeros(2)))
+        if crowd.reached.all():
+            break
+    assert crowd.reached.all()
+    log.run(50)  # they stop at their goals
+    assert (np.linalg.norm(crowd.positions - goals, axis=1) < 0.8).all()
+    assert (np.linalg.norm(crowd.velocities, axis=1) < 0.2).all()
+
+
+def test_waypoints_are_walked_in_order_and_back_when_looping():
+    crowd = SocialForceCrowd(SocialForceConfig(), ROOM, np.zeros((0, 3)))
+    wps = np.array([[3.0, 4.0], [6.0, 4.0], [8.0, 6.0]])
+    crowd.reset(np.array([[1.0, 4.0]]), np.zeros((1, 2)), np.array([1.3]), [wps], np.zeros(1, bool), loop=True)
+    seen = [int(crowd.waypoint_index[0])]
+    for _ in range(250):
+        crowd.step(DT, np.array([-5.0, -5.0]), np.zeros(2), 0.3)
+        idx = int(crowd.waypoint_index[0])
+        if idx != seen[-1]:
+            seen.append(idx)
+    assert seen[:5] == [0, 1, 2, 1, 0]
+    assert crowd.reached[0]
+
+
+def test_set_waypoints_redirects_and_clears_reached():
+    crowd = SocialForceCrowd(SocialForceConfig(), ROOM, np.zeros((0, 3)))
+    crowd.reset(
+        np.array([[2.0, 2.0]]),
+        np.zeros((1, 2)),
+        np.array([1.2]),
+        [np.array([[3.0, 2.0]])],
+        np.zeros(1, bool),
+        loop=False,
+    )
+    for _ in range(40):
+        crowd.step(DT, np.array([-5.0, -5.0]), np.zeros(2), 0.3)
+    assert crowd.reached[0]
+    crowd.set_waypoints(0, np.array([[3.0, 6.0]]))
+    assert not crowd.reached[0]
+    for _ in range(60):
+        crowd.step(DT, np.array([-5.0, -5.0]), np.zeros(2), 0.3)
+    assert crowd.reached[0]
+    assert np.linalg.norm(crowd.positions[0] - [3.0, 6.0]) < 0.6
+
+
+def robot_pass_distances(aware: bool) -> np.ndarray:
+    """Per-pedestrian closest approach to a robot standing in their way across an open room."""
+    room = ROOM * np.array([1.6, 1.0]) + np.array([0.0, -4.0])  # x 0..16, y -4..4
+    crowd = SocialForceCrowd(SocialForceConfig(), room, np.zeros((0, 3)))
+    ys = np.linspace(-1.5, 1.5, 10)
+    xs = np.where(np.arange(10) % 2 == 0, 1.0, 2.2)
+    pos = np.stack([xs, ys], 1)
+    goals = np.stack([np.full(10, 15.0), ys], 1)
+    crowd.reset(pos, np.zeros((10, 2)), np.full(10, 1.2), [g[None] for g in goals], np.full(10, aware), loop=False)
+    robot = np.array([8.0, 0.05])
+    closest = np.full(10, np.inf)
+    for _ in range(150):
+        p, _ = crowd.step(DT, robot, np.zeros(2), 0.3)
+        closest = np.minimum(closest, np.linalg.norm(p - robot, axis=1))
+    return closest
+
+
+def test_aware_pedestrians_keep_more_distance_to_the_robot():
+    aware, unaware = robot_pass_distances(True), robot_pass_distances(False)
+    assert unaware.min() < 0.3  # the unaware walk right through the robot's disc (radius 0.3 m)
+    assert aware.min() > unaware.min() + 0.2
+    near = np.argsort(unaware)[:4]  # those whose path led closest to the robot
+    assert (aware[near] > unaware[near] + 0.1).all()
+    assert aware.mean() > unaware.mean()
+
+
+def test_same_inputs_give_identical_outputs():
+    runs = []
+    for _ in range(2):
+        crowd, _ = crossing_room(seed=5)
+        traj = []
+        for k in range(200):
+            p, v = crowd.step(DT, *moving_robot(k), 0.3)
+            traj.append(np.concatenate([p, v], 1).copy())
+        runs.append(np.stack(traj))
+    assert np.array_equal(runs[0], runs[1])
+
+
+# ---------------------------------------------------------------- the force law
+
+
+def hm_potential(r: np.ndarray, v_other: np.ndarray, cfg: SocialForceConfig) -> float:
+    """Helbing-Molnar elliptical potential V0 exp(-b / sigma) written out directly."""
+    s = v_other * cfg.lookahead
+    two_b = math.sqrt((np.linalg.norm(r) + np.linalg.norm(r - s)) ** 2 - np.dot(s, s))
+    return cfg.ped_strength * math.exp(-0.5 * two_b / cfg.ped_range)
+
+
+def one_step_force(
+    cfg: SocialForceConfig, pos: np.ndarray, vel: np.ndarray, goals: np.ndarray, segments=None, circles=None
+) -> np.ndarray:
+    """Acceleration of pedestrian 0 (at rest, no drive) from one tiny step."""
+    crowd = SocialForceCrowd(
+        cfg, ROOM * 3 - 10 if segments is None else segments, np.zeros((0, 3)) if circles is None else circles
+    )
+    n = len(pos)
+    speeds = np.full(n, 1e-9)
+    crowd.reset(pos, vel, speeds, [g[None] for g in goals], np.zeros(n, bool), loop=False)
+    h = 1e-4
+    crowd.step(h, np.array([-100.0, -100.0]), np.zeros(2), 0.3)
+    return crowd.velocities[0] / h
+
+
+def test_pedestrian_force_is_the_gradient_of_the_elliptical_potential():
+    cfg = SocialForceConfig(max_speed_factor=1e9)
+    pos = np.array([[0.0, 0.0], [0.9, 0.4]])
+    vel = np.array([[0.0, 0.0], [-0.8, 0.3]])
+    goals = np.array([[3.0, 0.0], [-3.0, 0.4]])  # pedestrian 1 is in front of 0: full weight
+    got = one_step_force(cfg, pos, vel, goals)
+    r = pos[0] - pos[1]
+    eps = 1e-6
+    grad = np.array(
+        [
+            (hm_potential(r + d, vel[1], cfg) - hm_potential(r - d, vel[1], cfg)) / (2 * eps)
+            for d in (np.array([eps, 0.0]), np.array([0.0, eps]))
+        ]
+    )
+    np.testing.assert_allclose(got, -grad, rtol=1e-3, atol=1e-6)
+    # Behind pedestrian 0 (its goal the other way), the same force counts half.
+    behind = one_step_force(cfg, pos, vel, np.array([[-3.0, 0.0], [-3.0, 0.4]]))
+    np.testing.assert_allclose(behind, 0.5 * got, rtol=1e-3, atol=1e-6)
+
+
+def test_wall_and_cylinder_forces_follow_the_exponential_law():
+    cfg = SocialForceConfig(max_speed_factor=1e9)
+    wall = np.array([[[-5.0, 0.0], [5.0, 0.0]]])
+    got = one_step_force(cfg, np.array([[0.3, 0.7]]), np.zeros((1, 2)), np.array([[0.3, 3.0]]), segments=wall)
+    expect = cfg.wall_strength / cfg.wall_range * math.exp(-0.7 / cfg.wall_range)
+    np.testing.assert_allclose(got, [0.0, expect], rtol=1e-6, atol=1e-9)
+    # Beyond the segment's end the nearest point is the end point.
+    got_end = one_step_force(cfg, np.array([[5.6, 0.8]]), np.zeros((1, 2)), np.array([[9.0, 0.8]]), segments=wall)
+    d = math.hypot(0.6, 0.8)
+    np.testing.assert_allclose(
+        got_end,
+        cfg.wall_strength / cfg.wall_range * math.exp(-d / cfg.wall_range) * np.array([0.6, 0.8]) / d,
+        rtol=1e-6,
+        atol=1e-9,
+    )
+    circ = np.array([[0.0, 0.0, 0.5]])
+    got_c = one_step_force(
+        cfg,
+        np.array([[0.0, 1.1]]),
+        np.zeros((1, 2)),
+        np.array([[0.0, 3.0]]),
+        segments=np.zeros((0, 2, 2)),
+        circles=circ,
+    )
+    np.testing.assert_allclose(
+        got_c, [0.0, cfg.wall_strength / cfg.wall_range * math.exp(-0.6 / cfg.wall_range)], rtol=1e-6, atol=1e-9
+    )
+
+
+# ---------------------------------------------------------------- property test of the guarantees
+
+
+@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**31 - 1), soft=st.booleans())
+def test_random_crowds_keep_the_guarantees(seed: int, soft: bool):
+    rng = np.random.default_rng(seed)
+    cfg = SocialForceConfig() if soft else SocialForceConfig(ped_strength=0.0, wall_strength=0.0)
+    box = SocialForceCrowd.box_segments(rng.uniform(3, 7, 2), rng.uniform(0.3, 1.5, 2), rng.uniform(0, math.pi))
+    segments = np.concatenate([ROOM, box])
+    circles = np.array([[*rng.uniform(2, 8, 1), rng.uniform(2, 6), rng.uniform(0.1, 0.5)]])
+    crowd = SocialForceCrowd(cfg, segments, circles)
+    n = 8
+    pos = []
+    while len(pos) < n:  # rejection-sample valid starting positions
+        p = rng.uniform([0.4, 0.4], [9.6, 7.6])
+        ok = point_segment_distance(p[None], segments).min() > 0.3
+        ok &= np.linalg.norm(p - circles[0, :2]) > circles[0, 2] + 0.3
+        ok &= all(np.linalg.norm(p - q) > 0.4 for q in pos)
+        if ok:
+            pos.append(p)
+    pos = np.array(pos)
+    goals = [rng.uniform([0.5, 0.5], [9.5, 7.5], (3, 2)) for _ in range(n)]
+    desired = rng.uniform(0.5, 2.0, n)
+    crowd.reset(pos, rng.normal(0, 0.5, (n, 2)), desired, goals, rng.random(n) < 0.5, loop=True)
+    SafetyLog(crowd, desired).run(80, robot=moving_robot)
+
+
+# ---------------------------------------------------------------- interface and inputs
+
+
+def test_step_returns_read_only_views_of_the_state():
+    crowd, _ = crossing_room(seed=0)
+    p, v = crowd.step(DT, np.zeros(2), np.zeros(2), 0.3)
+    assert p.shape == (10, 2) and v.shape == (10, 2) and p.dtype == np.float64
+    assert np.shares_memory(p, crowd.positions) and np.shares_memory(v, crowd.velocities)
+    before = p.copy()
+    crowd.step(DT, np.zeros(2), np.zeros(2), 0.3)
+    assert not np.array_equal(before, p)  # updated in place
+    with pytest.raises(ValueError):
+        p[0, 0] = 1.0
+    assert crowd.reached.shape == (10,) and crowd.reached.dtype == bool
+
+
+def test_box_segments_outline():
+    segs = SocialForceCrowd.box_segments([1.0, 2.0], [4.0, 2.0], 0.0)
+    assert segs.shape == (4, 2, 2)
+    np.testing.assert_allclose(segs[:, 1], np.roll(segs[:, 0], -1, axis=0))  # closed loop
+    np.testing.assert_allclose(np.sort(segs[:, 0, 0]), [-1, -1, 3, 3])
+    np.testing.assert_allclose(np.sort(segs[:, 0, 1]), [1, 1, 3, 3])
+    rot = SocialForceCrowd.box_segments([0.0, 0.0], [4.0, 2.0], math.pi / 2)
+    np.testing.assert_allclose(np.abs(rot[:, 0]).max(axis=0), [1.0, 2.0], atol=1e-12)
+    with pytest.raises(ValueError, match="size_xy"):
+        SocialForceCrowd.box_segments([0, 0], [0, 1], 0.0)
+
+
+def test_zero_pedestrians_and_robot_only_room():
+    crowd = SocialForceCrowd(SocialForceConfig(), ROOM, np.zeros((0, 3)))
+    crowd.reset(np.zeros((0, 2)), np.zeros((0, 2)), np.zeros(0), [], np.zeros(0, bool))
+    p, v = crowd.step(DT, np.zeros(2), np.zeros(2), 0.3)
+    assert p.shape == (0, 2) and v.shape == (0, 2)
+
+
+def test_initial_speeds_are_capped_and_standing_pedestrians_stay():
+    crowd = SocialForceCrowd(SocialForceConfig(), ROOM, np.zeros((0, 3)))
+    crowd.reset(
+        np.array([[2.0, 2.0], [6.0, 6.0]]),
+        np.array([[5.0, 0.0], [1.0, 0.0]]),
+        np.array([1.0, 0.0]),
+        [np.array([[8.0, 2.0]]), np.array([[6.0, 6.0]])],
+        np.ones(2, bool),
+    )
+    np.testing.assert_allclose(np.linalg.norm(crowd.velocities, axis=1), [1.3, 0.0])
+    crowd.step(DT, np.array([6.5, 6.0]), np.zeros(2), 0.3)
+    np.testing.assert_array_equal(crowd.positions[1], [6.0, 6.0])
+
+
+def valid_reset_args(n: int = 2) -> dict:
+    return dict(
+        positions=np.array([[2.0, 2.0], [4.0, 2.0]])[:n],
+        velocities=np.zeros((n, 2)),
+        desired_speeds=np.full(n, 1.2),
+        waypoints=[np.array([[8.0, 2.0]])] * n,
+        aware_of_robot=np.ones(n, bool),
+    )
+
+
+@pytest.mark.parametrize(
+    "change, match",
+    [
+        (dict(positions=np.array([[2.0, 2.0], [2.1, 2.0]])), "hard constraints"),
+        (dict(positions=np.array([[0.1, 2.0], [4.0, 2.0]])), "hard constraints"),
+        (dict(positions=np.array([[np.nan, 2.0], [4.0, 2.0]])), "positions must be finite"),
+        (dict(positions=np.zeros((2, 3))), "positions must have shape"),
+        (dict(velocities=np.zeros((3, 2))), "velocities must have shape"),
+        (dict(desired_speeds=np.array([1.0, -1.0])), "desired_speeds must be >= 0"),
+        (dict(waypoints=[np.array([[8.0, 2.0]])]), "waypoints must be a list of 2"),
+        (dict(waypoints=[np.zeros((0, 2)), np.array([[8.0, 2.0]])]), "waypoints\\[0\\] is empty"),
+        (dict(aware_of_robot=np.ones(2)), "aware_of_robot must be a bool array"),
+        (dict(loop=np.ones(3, bool)), "loop must be a bool"),
+    ],
+)
+def test_reset_rejects_bad_input(change, match):
+    crowd = SocialForceCrowd(SocialForceConfig(), ROOM, np.zeros((0, 3)))
+    with pytest.raises(ValueError, match=match):
+        crowd.reset(**{**valid_reset_args(), **change})
+
+
+def test_bad_config_geometry_and_step_arguments():
+    with pytest.raises(ValueError, match="tau"):
+        SocialForceConfig(tau=0.0)
+    with pytest.raises(ValueError, match="substeps"):
+        SocialForceConfig(substeps=0)
+    with pytest.raises(ValueError, match="fov_deg"):
+        SocialForceConfig(fov_deg=400.0)
+    with pytest.raises(ValueError, match="finite"):
+        SocialForceConfig(ped_range=float("nan"))
+    with pytest.raises(ValueError, match="segments must have shape"):
+        SocialForceCrowd(SocialForceConfig(), np.zeros((3, 2)), np.zeros((0, 3)))
+    with pytest.raises(ValueError, match="non-zero length"):
+        SocialForceCrowd(SocialForceConfig(), np.zeros((1, 2, 2)), np.zeros((0, 3)))
+    with pytest.raises(ValueError, match="radius > 0"):
+        SocialForceCrowd(SocialForceConfig(), ROOM, np.array([[1.0, 1.0, 0.0]]))
+    crowd = SocialForceCrowd(SocialForceConfig(), ROOM, np.zeros((0, 3)))
+    with pytest.raises(RuntimeError, match="reset"):
+        crowd.step(DT, np.zeros(2), np.zeros(2), 0.3)
+    crowd.reset(**valid_reset_args())
+    with pytest.raises(ValueError, match="dt"):
+        crowd.step(0.0, np.zeros(2), np.zeros(2), 0.3)
+    with pytest.raises(ValueError, match="robot"):
+        crowd.step(DT, np.zeros(3), np.zeros(2), 0.3)
+    with pytest.raises(ValueError, match="robot state"):
+        crowd.step(DT, np.array([np.nan, 0.0]), np.zeros(2), 0.3)
+    with pytest.raises(ValueError, match="pedestrian index"):
+        crowd.set_waypoints(5, np.array([[1.0, 1.0]]))
+
+
+def test_long_steps_are_split_into_substeps():
+    a, _ = crossing_room(seed=7)
+    b, _ = crossing_room(seed=7)
+    a.step(0.3, np.zeros(2), np.zeros(2), 0.3)
+    for _ in range(3):
+        b.step(0.1, np.zeros(2), np.zeros(2), 0.3)
+    np.testing.assert_allclose(a.positions, b.positions, atol=1e-9)
