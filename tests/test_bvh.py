@@ -441,3 +441,18 @@ def test_cmu_first_frames_are_not_walking():
     daz = load_bvh(MOCAP / "cmu_07_03_daz.bvh")
     hand_drop = daz.joints[0, JOINT_INDEX["l_hand"], 2] - daz.joints[6, JOINT_INDEX["l_hand"], 2]
     assert hand_drop > 0.3
+    # "auto" finds the same lead-in: the one reference frame, or the ~5 frames of the T-pose blend.
+    assert load_bvh(MOCAP / "cmu_02_01.bvh", start_frame="auto").start_frame == 1
+    assert load_bvh(MOCAP / "cmu_12_01.bvh", start_frame="auto").start_frame == 1
+    for name in ("cmu_07_03_daz.bvh", "cmu_08_08_daz.bvh", "cmu_16_15_daz.bvh"):
+        assert load_bvh(MOCAP / name, start_frame="auto").start_frame in (5, 6), name
+
+
+def test_lead_in_detection_leaves_a_steady_motion_alone(tmp_path):
+    from proxemo_sim.gait.bvh import detect_lead_in
+
+    joints = handmade_walk(60)
+    assert detect_lead_in(joints) == 0
+    jumped = joints.copy()
+    jumped[0] += 0.5  # a reference pose far from the walk
+    assert detect_lead_in(jumped) == 1

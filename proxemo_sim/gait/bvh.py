@@ -34,6 +34,9 @@ UNIT_SCALES: dict[str, float] = {"m": 1.0, "cm": 0.01, "mm": 0.001, "mb": 0.0564
 TYPICAL_LEG_M = 0.85
 """Hip-to-ankle length of an adult in metres, used to guess the unit of a file."""
 
+LEAD_IN_FACTOR = 1.5
+"""A leading frame step faster than this many times the clip's median step is not part of the motion."""
+
 POSITION_CHANNELS = ("xposition", "yposition", "zposition")
 ROTATION_CHANNELS = ("xrotation", "yrotation", "zrotation")
 
@@ -395,11 +398,23 @@ def _snap_fps(frame_time: float) -> float:
     return float(round(fps)) if abs(fps - round(fps)) < 5e-4 * fps else fps
 
 
+def detect_lead_in(joints: np.ndarray, factor: float = LEAD_IN_FACTOR) -> int:
+    """Number of leading frames that are not part of the motion: the first steps whose fastest joint moves
+    more than ``factor`` times the clip's median. This catches the CMU MB reference pose (one jump) and the
+    Daz T-pose blend (arms swinging down over ~5 frames)."""
+    if len(joints) < 3:
+        return 0
+    step = np.linalg.norm(np.diff(joints, axis=0), axis=-1).max(axis=1)
+    fast = step > factor * np.median(step)
+    lead = int(np.argmin(fast)) if not fast.all() else len(fast)
+    return min(lead, len(joints) - 1)
+
+
 def load_bvh(
     path,
     mapping: dict[str, str] | None = None,
     fps: float | None = None,
-    start_frame: int = 0,
+    start_frame: int | str = 0,
     units: str = "auto",
     up: str = "y",
 ) -> BvhMotion:
@@ -407,8 +422,9 @@ def load_bvh(
 
     mapping: our joint name -> BVH joint (or End Site, named '<joint>_end') name, for joints the name rules
     miss or get wrong; the rest are matched by name. fps: resample to this rate (None keeps the file's).
-    start_frame: drop that many frames at the start (e.g. CMU MB reference frame, Daz T-pose blend-in).
-    units: "auto" (from the leg length), or one of UNIT_SCALES. up: the file's up axis, "y" or "z".
+    start_frame: drop that many file frames at the start (CMU MB files: 1, the reference pose; CMU Daz
+    files: 6, the T-pose blend), or "auto" for :func:`detect_lead_in`. units: "auto" (from the leg
+    length), or one of UNIT_SCALES. up: the file's up axis, "y" or "z".
     """
     path = Path(path)
     if not path.is_file():
@@ -417,14 +433,16 @@ def load_bvh(
         raise ValueError(f"units must be 'auto' or one of {tuple(UNIT_SCALES)}, got {units!r}")
     if up not in ("y", "z"):
         raise ValueError(f"up must be 'y' or 'z', got {up!r}")
+    if start_frame != "auto" and (isinstance(start_frame, (bool, str)) or start_frame != int(start_frame)):
+        raise ValueError(f"start_frame must be a frame count or 'auto', got {start_frame!r}")
     bvh = _parse(path)
-    if not 0 <= start_frame < len(bvh.motion):
-        raise ValueError(f"start_frame {start_frame} is outside the file's {len(bvh.motion)} frames")
-    bvh.motion = bvh.motion[start_frame:]
     names = _resolve_mapping(bvh, mapping, str(path))
     index = {n.name: i for i, n in enumerate(bvh.nodes)}
-    columns = [index[names[j]] for j in JOINT_NAMES]
-    joints = _forward_kinematics(bvh)[:, columns]
+    joints = _forward_kinematics(bvh)[:, [index[names[j]] for j in JOINT_NAMES]]
+    start = detect_lead_in(joints) if start_frame == "auto" else int(start_frame)
+    if not 0 <= start < len(joints):
+        raise ValueError(f"start_frame {start_frame} is outside the file's {len(joints)} frames")
+    joints = joints[start:]
     if units == "auto":
         units = _detect_units(joints)
     scale = UNIT_SCALES[units]
@@ -435,7 +453,7 @@ def load_bvh(
     out_fps = src_fps if fps is None else float(fps)
     joints = resample(joints, src_fps, out_fps)
     return BvhMotion(joints=joints, fps=out_fps, source=str(path), names=names, units=units, scale=scale,
-                     start_frame=start_frame, all_names=tuple(n.name for n in bvh.nodes))
+                     start_frame=start, all_names=tuple(n.name for n in bvh.nodes))
 
 
 # ---------------------------------------------------------------------------------------------- export
