@@ -261,3 +261,26 @@ def test_split_by_gait():
         split_by_gait(10)
     with pytest.raises(ValueError, match="sum to 1"):
         split_by_gait(10, (0.5, 0.2), rng=np.random.default_rng(0))
+
+
+def test_gaits_from_bvh_command(tmp_path):
+    from proxemo_sim.gait.bvh import save_bvh
+    from proxemo_sim.gait.views import yup_to_zup
+
+    walk = yup_to_zup(straight_walk(100, speed=1.2, heading=0.5)).astype(np.float64)
+    walk[:, :, 2] += 1.0
+    save_bvh(tmp_path / "w.bvh", walk, 30.0)
+    out = tmp_path / "real"
+    assert run_make(["gaits", "from-bvh", str(tmp_path / "w.bvh"), "--emotion", "neutral", "--out", str(out),
+                     "--window", "40", "--stride", "30", "--start-frame", "0"]) == 0
+    gaits = load_emotion_gait(out / "features.h5")
+    params = load_params(out)
+    assert [g.key for g in gaits] == ["w_000", "w_001", "w_002"]
+    for g in gaits:
+        assert g.label == EMOTIONS.index("neutral") and g.joints.shape == (40, 16, 3)
+        np.testing.assert_allclose(g.joints[0, ROOT], 0.0, atol=1e-6)
+        assert params[g.key]["speed"] == pytest.approx(1.2, abs=0.01)
+    np.testing.assert_allclose(gaits[1].joints[0] + (walk[30, ROOT] - walk[0, ROOT])[[1, 2, 0]],
+                               gaits[0].joints[30], atol=1e-4)
+    with pytest.raises(ValueError, match="--emotion"):
+        run_make(["gaits", "from-bvh", str(tmp_path / "w.bvh"), "--emotion", "calm", "--out", str(out)])

@@ -29,6 +29,20 @@ def register(subparsers) -> None:
     make.add_argument("--overwrite", action="store_true", help="replace an existing dataset in --out")
     make.set_defaults(func=_make)
 
+    from_bvh = sub.add_parser("from-bvh", help="cut BVH walks into gaits of the Emotion-Gait layout")
+    from_bvh.add_argument("files", type=Path, nargs="+", help="BVH files")
+    from_bvh.add_argument("--emotion", required=True, help="emotion of every walk (happy, sad, angry, neutral)")
+    from_bvh.add_argument("--out", type=Path, required=True, help="output folder")
+    from_bvh.add_argument("--fps", type=float, default=30.0, help="resample to this rate (default 30)")
+    from_bvh.add_argument("--window", type=int, default=75, help="frames per gait (default 75)")
+    from_bvh.add_argument("--stride", type=int, default=None, help="frames between gait starts (default: window)")
+    from_bvh.add_argument("--start-frame", default="auto",
+                          help="file frames to drop at the start, or 'auto' to detect a lead-in (default)")
+    from_bvh.add_argument("--mapping", type=Path, default=None,
+                          help="JSON file {our joint name: BVH joint name} for names not matched automatically")
+    from_bvh.add_argument("--overwrite", action="store_true", help="replace an existing dataset in --out")
+    from_bvh.set_defaults(func=_from_bvh)
+
     to_bvh = sub.add_parser("to-bvh", help="write one gait of a dataset as a BVH file")
     to_bvh.add_argument("features", type=Path, help="features.h5")
     to_bvh.add_argument("key", help="gait key")
@@ -48,6 +62,45 @@ def _make(args: argparse.Namespace) -> int:
     write_emotion_gait(args.out, gaits, params)
     print(f"wrote {len(gaits)} gaits to {args.out}")
     return 0
+
+
+def _from_bvh(args: argparse.Namespace) -> int:
+    import json
+
+    from proxemo_sim.gait.bvh import load_bvh
+    from proxemo_sim.gait.dataset import FEATURES_FILE, gaits_from_walk, write_emotion_gait
+    from proxemo_sim.gait.skeleton import EMOTIONS
+
+    if args.emotion not in EMOTIONS:
+        raise ValueError(f"--emotion must be one of {EMOTIONS}, got {args.emotion!r}")
+    if (args.out / FEATURES_FILE).exists() and not args.overwrite:
+        raise ValueError(f"{args.out / FEATURES_FILE} exists; pass --overwrite to replace the dataset")
+    start = args.start_frame if args.start_frame == "auto" else _int_arg(args.start_frame, "--start-frame")
+    mapping = None
+    if args.mapping is not None:
+        if not args.mapping.is_file():
+            raise FileNotFoundError(f"mapping file {args.mapping} not found")
+        mapping = json.loads(args.mapping.read_text())
+    gaits, params = [], {}
+    for path in args.files:
+        motion = load_bvh(path, mapping=mapping, fps=args.fps, start_frame=start)
+        got, got_params = gaits_from_walk(motion.joints, path.stem, EMOTIONS.index(args.emotion), motion.fps,
+                                          window=args.window, stride=args.stride)
+        for p in got_params.values():
+            p.update(source=str(path), start_frame=motion.start_frame, units=motion.units)
+        gaits += got
+        params.update(got_params)
+        print(f"{path}: {len(got)} gaits (dropped {motion.start_frame} lead-in frames, units {motion.units})")
+    write_emotion_gait(args.out, gaits, params)
+    print(f"wrote {len(gaits)} gaits to {args.out}")
+    return 0
+
+
+def _int_arg(text: str, what: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise ValueError(f"{what} must be an integer or 'auto', got {text!r}") from None
 
 
 def _to_bvh(args: argparse.Namespace) -> int:

@@ -198,6 +198,34 @@ def synthesize_gaits(
     return gaits, params
 
 
+def gaits_from_walk(joints_zup: np.ndarray, key: str, label: int, fps: float, window: int = 75,
+                    stride: int | None = None) -> tuple[list[Gait], dict[str, dict]]:
+    """Cut a long (T, 16, 3) z-up walk (e.g. from :func:`gait.bvh.load_bvh`) into gaits of ``window`` frames.
+
+    Windows start every ``stride`` frames (default: ``window``, no overlap); a walk shorter than ``window``
+    gives one gait. Each gait has its first root at the origin and is y up. The params of each key hold the
+    emotion and the measured speed (root travel over the window, m/s).
+    """
+    joints = np.asarray(joints_zup, dtype=np.float64)
+    if joints.ndim != 3 or joints.shape[1:] != (N_JOINTS, 3) or len(joints) < 2:
+        raise ValueError(f"gaits_from_walk: joints must have shape (T >= 2, {N_JOINTS}, 3), got {joints.shape}")
+    label = _check_label(label, key)
+    stride = window if stride is None else stride
+    if window < 2 or stride < 1:
+        raise ValueError(f"gaits_from_walk: window must be >= 2 and stride >= 1, got {window}, {stride}")
+    starts = range(0, max(len(joints) - window, 0) + 1, stride)
+    gaits, params = [], {}
+    for k, start in enumerate(starts):
+        part = joints[start:start + window]
+        part = part - part[0, JOINT_INDEX["root"]]
+        travel = np.linalg.norm(part[-1, JOINT_INDEX["root"], :2])
+        name = f"{key}_{k:03d}"
+        gaits.append(Gait(key=name, joints=zup_to_yup(part).astype(np.float32), label=label))
+        params[name] = {"emotion": EMOTIONS[label], "speed": float(travel * fps / (len(part) - 1)),
+                        "fps": float(fps), "first_frame": int(start), "n_frames": len(part)}
+    return gaits, params
+
+
 def split_by_gait(
     n_gaits: int,
     fractions: Sequence[float] = (0.8, 0.1, 0.1),
