@@ -284,7 +284,8 @@ Frame Time: 0.0333333
         ("Frames: 2", "Frames: 3", 17, "2 frame lines"),
         ("Frames: 2", "Frames: 1", 20, "more frame lines"),
         ("Frame Time: 0.0333333", "Frame Time: 0", 18, "positive"),
-        ("      OFFSET 0 5 0\n    }\n  }\n}", "      OFFSET 0 5 0\n    }\n  }\n", 16, "expected JOINT"),
+        ("      OFFSET 0 5 0\n    }\n  }\n}", "      OFFSET 0 5 0\n    }\n  }\n", 16,
+         "End Site or '}' in joint 'Hips', got 'MOTION'"),
         ("HIERARCHY", "HIERARCHIE", 1, "'HIERARCHY'"),
     ],
 )
@@ -299,6 +300,24 @@ def _parse_only(path):
     from proxemo_sim.gait.bvh import _parse
 
     return _parse(path)
+
+
+def test_lenient_but_valid_layouts(tmp_path):
+    # CHANNELS before OFFSET, a joint without CHANNELS, braces on the name line, a byte-order mark.
+    root_channels = "  CHANNELS 6 Xposition Yposition Zposition Zrotation Yrotation Xrotation"
+    text = GOOD.replace(f"  OFFSET 0 0 0\n{root_channels}", f"{root_channels}\n  OFFSET 0 0 0")
+    text = text.replace("JOINT Spine\n  {", "JOINT Spine {")
+    text = text.replace("    CHANNELS 3 Zrotation Xrotation Yrotation\n", "")
+    text = text.replace("0 90 0 0 0 0 0 0 0", "0 90 0 0 0 0").replace("0 90 1 0 0 0 0 0 0", "0 90 1 0 0 0")
+    path = tmp_path / "lenient.bvh"
+    path.write_bytes(b"\xef\xbb\xbf" + text.encode())
+    bvh = _parse_only(path)
+    assert [n.channels for n in bvh.nodes][1:] == [(), ()] and bvh.motion.shape == (2, 6)
+    with pytest.raises(BvhError, match="line 5: .*OFFSET given twice"):
+        _parse_only(write(tmp_path, "twice.bvh", GOOD.replace("  OFFSET 0 0 0\n", "  OFFSET 0 0 0\n" * 2)))
+    with pytest.raises(BvhError, match="binary"):
+        (tmp_path / "bin.bvh").write_bytes(b"HIERARCHY\0\0")
+        _parse_only(tmp_path / "bin.bvh")
 
 
 def test_good_minimal_file_parses_and_truncation_is_reported(tmp_path):

@@ -43,8 +43,9 @@ def straight_walk(n_frames=75, speed=1.3, heading=0.0, fps=30.0, seed=0):
 
 def some_gaits(n=6, lengths=None):
     lengths = lengths or [75] * n
-    return [Gait(key=f"{i:03d}_{EMOTIONS[i % 4].capitalize()}", joints=straight_walk(t, seed=i, heading=0.3 * i),
-                 label=i % 4) for i, t in enumerate(lengths)]
+    return [Gait(key=f"{i:03d}_{EMOTIONS[i % 4].capitalize()}",
+                 joints=straight_walk(t, seed=i, heading=0.3 * i), label=i % 4)
+            for i, t in enumerate(lengths)]
 
 
 def test_write_and_load_round_trip(tmp_path):
@@ -67,7 +68,8 @@ def real_style_files(tmp_path, order=STEP_LABEL_ORDER, label_shape=()):
     rng = np.random.default_rng(3)
     names = {"001_Angry_positions.csv": "angry", "002_Happy_positions.csv": "happy", "07_01": "neutral",
              "003_Sad_positions.csv": "sad"}
-    with h5py.File(tmp_path / "features_ELMD.h5", "w") as f, h5py.File(tmp_path / "labels_ELMD.h5", "w") as lab:
+    with (h5py.File(tmp_path / "features_ELMD.h5", "w") as f,
+          h5py.File(tmp_path / "labels_ELMD.h5", "w") as lab):
         for key, emotion in names.items():
             f.create_dataset(key, data=rng.normal(size=(int(rng.integers(30, 240)), 48)))
             lab.create_dataset(key, data=np.full(label_shape, order.index(emotion)))
@@ -158,14 +160,16 @@ def run_make(argv):
 
 def test_gaits_make_command(tmp_path, capsys):
     out = tmp_path / "ds"
-    assert run_make(["gaits", "make", "--per-emotion", "1", "--seed", "5", "--out", str(out), "--frames", "20"]) == 0
+    assert run_make(["gaits", "make", "--per-emotion", "1", "--seed", "5", "--out", str(out),
+                     "--frames", "20"]) == 0
     gaits = load_emotion_gait(out / "features.h5")
     params = json.loads((out / "params.json").read_text())
     assert len(gaits) == 4 and set(params) == {g.key for g in gaits} and gaits[0].joints.shape == (20, 16, 3)
     assert "gaits" in capsys.readouterr().err  # the tqdm bar
     with pytest.raises(ValueError, match="--overwrite"):
         run_make(["gaits", "make", "--per-emotion", "1", "--seed", "5", "--out", str(out)])
-    assert run_make(["gaits", "to-bvh", str(out / "features.h5"), gaits[0].key, "--out", str(tmp_path / "g.bvh")]) == 0
+    assert run_make(["gaits", "to-bvh", str(out / "features.h5"), gaits[0].key,
+                     "--out", str(tmp_path / "g.bvh")]) == 0
     from proxemo_sim.gait.bvh import load_bvh
     from proxemo_sim.gait.views import yup_to_zup
 
@@ -235,8 +239,8 @@ def test_windows_crop_resample_and_in_place_walking():
     short, long = straight_walk(30), straight_walk(200)
     ds = AugmentedGaits([Gait("s", short, 0), Gait("l", long, 1)], angles_deg=(0.0,), distances=(2.0,))
     assert ds[0]["joints"].shape == (75, 16, 3) and ds[1]["joints"].shape == (75, 16, 3)
-    # Walking in place (no travel): the hips give the facing direction; at angle 0 the walker faces the camera,
-    # so its left hip is on the image's right (+x).
+    # Walking in place (no travel): the hips give the facing direction; at angle 0 the walker faces the
+    # camera, so its left hip is on the image's right (+x).
     still = np.repeat(straight_walk(1, heading=1.0), 75, axis=0)
     item = AugmentedGaits([Gait("still", still, 3)], angles_deg=(0.0,), distances=(2.0,))[0]
     j = item["joints"].numpy()

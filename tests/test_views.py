@@ -54,7 +54,8 @@ def test_view_group_bins_are_centred(angle, group):
 
 
 def test_view_group_vectorised_and_checked():
-    np.testing.assert_array_equal(view_group(np.arange(0, 360, 5)), np.repeat([0, 1, 2, 3, 0], [9, 18, 18, 18, 9]))
+    expected = np.repeat([0, 1, 2, 3, 0], [9, 18, 18, 18, 9])
+    np.testing.assert_array_equal(view_group(np.arange(0, 360, 5)), expected)
     with pytest.raises(ValueError, match="finite"):
         view_group(np.nan)
 

@@ -179,14 +179,52 @@ class _Parser:
         name = " ".join(name_tokens)
         self.skip = len(name_tokens)  # the name's tokens are still in the stream
         line = self.line
+        if any(n.name == name and not n.is_end for n in self.nodes):
+            raise self.error(f"joint name {name!r} used twice")
         self.expect("{")
-        self.expect("OFFSET")
-        offset = np.array([self.number("OFFSET x"), self.number("OFFSET y"), self.number("OFFSET z")])
-        self.expect("CHANNELS")
+        # OFFSET and CHANNELS (optional: no channels) in either order, before any child.
+        offset: np.ndarray | None = None
+        channels: tuple[str, ...] | None = None
+        index: int | None = None
+        while True:
+            tok, rest = self.next("OFFSET, CHANNELS, JOINT, End Site or '}'")
+            word = tok.upper()
+            if word in ("OFFSET", "CHANNELS"):
+                if index is not None:
+                    raise self.error(f"{word} of joint {name!r} after its child joints")
+                if (offset if word == "OFFSET" else channels) is not None:
+                    raise self.error(f"{word} given twice for joint {name!r}")
+                if word == "OFFSET":
+                    offset = self.offset()
+                else:
+                    channels = self.channels(name)
+            elif word in ("JOINT", "END", "}"):
+                if index is None:
+                    if offset is None:
+                        raise self.error(f"joint {name!r} has no OFFSET")
+                    index = len(self.nodes)
+                    channels = channels or ()
+                    self.nodes.append(_Node(name, parent, offset, channels, self.n_channels, False, line))
+                    self.n_channels += len(channels)
+                if word == "JOINT":
+                    self.joint(rest, parent=index)
+                elif word == "END":
+                    self.expect("Site")
+                    self.end_site(index)
+                else:
+                    return
+            else:
+                raise self.error(
+                    f"expected OFFSET, CHANNELS, JOINT, End Site or '}}' in joint {name!r}, got {tok!r}")
+
+    def offset(self) -> np.ndarray:
+        return np.array([self.number("OFFSET x"), self.number("OFFSET y"), self.number("OFFSET z")])
+
+    def channels(self, name: str) -> tuple[str, ...]:
         count = self.number("the channel count")
         if count != int(count) or not 0 <= count <= 6:
             raise self.error(f"CHANNELS count must be an integer 0..6, got {count}")
-        channels = []
+        channels: list[str] = []
         for _ in range(int(count)):
             tok, _ = self.next("a channel name")
             low = tok.lower()
@@ -195,29 +233,13 @@ class _Parser:
             if low in channels:
                 raise self.error(f"channel {tok!r} listed twice for joint {name!r}")
             channels.append(low)
-        if any(n.name == name and not n.is_end for n in self.nodes):
-            raise self.error(f"joint name {name!r} used twice", line)
-        index = len(self.nodes)
-        self.nodes.append(_Node(name, parent, offset, tuple(channels), self.n_channels, False, line))
-        self.n_channels += len(channels)
-        while True:
-            tok, rest = self.next("JOINT, End Site or '}'")
-            word = tok.upper()
-            if word == "JOINT":
-                self.joint(rest, parent=index)
-            elif word == "END":
-                self.expect("Site")
-                self.end_site(index)
-            elif tok == "}":
-                return
-            else:
-                raise self.error(f"expected JOINT, End Site or '}}' in joint {name!r}, got {tok!r}")
+        return tuple(channels)
 
     def end_site(self, parent: int) -> None:
         line = self.line
         self.expect("{")
         self.expect("OFFSET")
-        offset = np.array([self.number("OFFSET x"), self.number("OFFSET y"), self.number("OFFSET z")])
+        offset = self.offset()
         self.expect("}")
         name = f"{self.nodes[parent].name}_end"
         self.nodes.append(_Node(name, parent, offset, (), self.n_channels, True, line))
@@ -257,10 +279,13 @@ def _is_number(text: str) -> bool:
 
 
 def _parse(path: Path) -> _Bvh:
+    data = path.read_bytes()
+    if b"\0" in data:
+        raise BvhError(f"{path}: a binary file, not BVH text")
     try:
-        text = path.read_text(encoding="utf-8", errors="strict")
-    except UnicodeDecodeError as exc:
-        raise BvhError(f"{path}: not a text file ({exc})") from None
+        text = data.decode("utf-8-sig")  # tolerate a byte-order mark
+    except UnicodeDecodeError:
+        text = data.decode("latin-1")  # joint names from old tools; the rest is ASCII
     return _Parser(text, str(path)).parse()
 
 

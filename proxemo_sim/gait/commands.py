@@ -31,15 +31,16 @@ def register(subparsers) -> None:
 
     from_bvh = sub.add_parser("from-bvh", help="cut BVH walks into gaits of the Emotion-Gait layout")
     from_bvh.add_argument("files", type=Path, nargs="+", help="BVH files")
-    from_bvh.add_argument("--emotion", required=True, help="emotion of every walk (happy, sad, angry, neutral)")
+    from_bvh.add_argument("--emotion", required=True, help="the walks' emotion: happy, sad, angry, neutral")
     from_bvh.add_argument("--out", type=Path, required=True, help="output folder")
     from_bvh.add_argument("--fps", type=float, default=30.0, help="resample to this rate (default 30)")
     from_bvh.add_argument("--window", type=int, default=75, help="frames per gait (default 75)")
-    from_bvh.add_argument("--stride", type=int, default=None, help="frames between gait starts (default: window)")
+    from_bvh.add_argument("--stride", type=int, default=None,
+                          help="frames between gait starts (default: the window)")
     from_bvh.add_argument("--start-frame", default="auto",
                           help="file frames to drop at the start, or 'auto' to detect a lead-in (default)")
     from_bvh.add_argument("--mapping", type=Path, default=None,
-                          help="JSON file {our joint name: BVH joint name} for names not matched automatically")
+                          help="JSON {our joint name: BVH joint name} for joints the names miss")
     from_bvh.add_argument("--overwrite", action="store_true", help="replace an existing dataset in --out")
     from_bvh.set_defaults(func=_from_bvh)
 

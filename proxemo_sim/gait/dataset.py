@@ -208,7 +208,7 @@ def gaits_from_walk(joints_zup: np.ndarray, key: str, label: int, fps: float, wi
     """
     joints = np.asarray(joints_zup, dtype=np.float64)
     if joints.ndim != 3 or joints.shape[1:] != (N_JOINTS, 3) or len(joints) < 2:
-        raise ValueError(f"gaits_from_walk: joints must have shape (T >= 2, {N_JOINTS}, 3), got {joints.shape}")
+        raise ValueError(f"gaits_from_walk: joints must be (T >= 2, {N_JOINTS}, 3), got {joints.shape}")
     label = _check_label(label, key)
     stride = window if stride is None else stride
     if window < 2 or stride < 1:
