@@ -6,6 +6,11 @@ scenarios); see :mod:`proxemo_sim.envs.registration`.
 
 __version__ = "0.1.0"
 
+import os as _os
+
+# Off-screen rendering needs a GL backend chosen before mujoco is first imported; EGL works headless.
+_os.environ.setdefault("MUJOCO_GL", "egl")
+
 from proxemo_sim.envs.registration import register_envs as _register_envs
 
 _register_envs()

@@ -169,3 +169,15 @@ class JackalHandles:
         data.qpos[a:a + 3] = (x, y, 0.0635)
         data.qpos[a + 3:a + 7] = (np.cos(yaw / 2), 0.0, 0.0, np.sin(yaw / 2))
         data.qvel[self.qvel_adr:self.qvel_adr + 6] = 0.0
+
+
+def drive_substeps(model: mujoco.MjModel, data: mujoco.MjData, robot: JackalHandles, drive: SkidSteerDrive,
+                   target: np.ndarray, n_substeps: int) -> None:
+    """Step the physics ``n_substeps`` times, driving the wheels toward the (v, omega) ``target``."""
+    dt = model.opt.timestep
+    actuators = robot.actuators
+    yaw_rate = robot.qvel_adr + 5
+    for _ in range(n_substeps):
+        drive.advance(target, dt)
+        data.ctrl[actuators] = drive.wheel_speeds(drive.yaw_corrected(data.qvel[yaw_rate], dt))
+        mujoco.mj_step(model, data)

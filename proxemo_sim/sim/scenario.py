@@ -348,3 +348,22 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     except OSError as exc:
         raise ScenarioError(f"{path}: cannot be read: {exc}") from None
     return parse_scenario(data, path)
+
+
+def with_pedestrian_count(scenario: Scenario, count: int) -> Scenario:
+    """The same scenario with ``count`` pedestrians, spread over its groups in proportion."""
+    if isinstance(count, bool) or not isinstance(count, int) or count < 0:
+        raise ScenarioError(f"pedestrian count must be an integer >= 0, got {count!r}")
+    if not scenario.pedestrians:
+        if count:
+            raise ScenarioError(f"{scenario.path}: has no pedestrian groups to put {count} pedestrians in")
+        return scenario
+    from dataclasses import replace
+
+    total = scenario.n_pedestrians or len(scenario.pedestrians)
+    shares = [(g.count or 1) / total * count for g in scenario.pedestrians]
+    counts = [int(s) for s in shares]
+    for i in sorted(range(len(shares)), key=lambda i: counts[i] - shares[i])[:count - sum(counts)]:
+        counts[i] += 1
+    groups = tuple(replace(g, count=c) for g, c in zip(scenario.pedestrians, counts, strict=True))
+    return replace(scenario, pedestrians=groups)

@@ -1,0 +1,293 @@
+"""``proxemo_sim/SocialNav-v0``: drive a Clearpath Jackal to a goal through a crowd."""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from gymnasium import spaces
+
+from proxemo_sim.sensors.lidar import LidarConfig
+from proxemo_sim.sim import jackal
+from proxemo_sim.sim.scenario import Scenario, load_scenario, with_pedestrian_count
+from proxemo_sim.sim.world import PEDESTRIAN_RADIUS, World
+
+RENDER_CAMERAS = ("top_down", "robot_camera")
+
+
+class SocialNavEnv(gym.Env):
+    """Socially aware navigation: a skid-steer Jackal crosses a room of walking people.
+
+    The robot drives by its four wheels in MuJoCo; pedestrians walk by the social force model with
+    emotional gaits (happy, sad, angry, neutral) and are solid to the lidar and to the robot.
+
+    ## Action space
+
+    ``Box(-1, 1, (2,), float32)``, scaled to the Jackal's limits:
+
+    | index | meaning                        | scale                     | unit  |
+    |-------|--------------------------------|---------------------------|-------|
+    | 0     | forward speed command v        | x ``max_linear_speed``    | m/s   |
+    | 1     | yaw rate command omega         | x ``max_angular_speed``   | rad/s |
+
+    Values outside [-1, 1] are clipped (documented, not an error); NaN or inf raise ``ValueError``
+    before the simulation is touched. The command is rate limited by the Jackal's acceleration
+    limits (20 m/s^2, 25 rad/s^2) and turned into wheel speeds by skid-steer kinematics.
+
+    ## Observation space
+
+    ``Dict``:
+
+    | key        | shape          | unit      | meaning                                                  |
+    |------------|----------------|-----------|----------------------------------------------------------|
+    | ``lidar``  | (n_beams,)     | m         | ranges, beam 0 at -fov/2 (robot's right), CCW; no return |
+    |            |                |           | reads ``lidar_max_range``; float32                       |
+    | ``goal``   | (2,)           | m, rad    | distance to the goal; bearing in the robot frame (CCW +) |
+    | ``velocity`` | (2,)         | m/s, rad/s | measured forward speed and yaw rate (body frame)        |
+
+    ## Rewards
+
+    The reward is the sum of the terms below, each reported in ``info["reward_terms"]`` and as
+    ``info["reward_<name>"]``:
+
+    | term        | value                                                               |
+    |-------------|---------------------------------------------------------------------|
+    | progress    | ``progress_weight`` x (previous - current distance to the goal)     |
+    | goal        | ``goal_reward`` on the step the goal is reached                     |
+    | collision   | ``collision_reward`` on the step the robot touches anything but the floor |
+    | time        | ``time_reward`` every step                                          |
+
+    ## Starting state
+
+    The robot starts at rest at a uniform position in the scenario's start region, with a yaw
+    uniform in its yaw range; the goal is uniform in the goal region, at least
+    ``robot.min_goal_distance`` away. Pedestrians start in their groups' regions with emotions,
+    body sizes, gait styles and robot awareness drawn per person. Everything comes from the
+    environment's seeded ``np_random``.
+
+    ## Episode end
+
+    ``terminated`` when the robot is within ``goal_tolerance`` of the goal (``info["is_success"]``
+    is then True), when it touches anything but the floor (``info["collision"]``), or when the
+    physics goes unstable (``info["physics_fault"]``; the next reset is clean). Truncation comes from
+    the registered time limit (``max_episode_steps``, 600 steps = 60 s for ``SocialNav-v0``).
+
+    ## Arguments
+
+    | argument            | default        | meaning                                                   |
+    |---------------------|----------------|-----------------------------------------------------------|
+    | scenario            | "social_nav"   | name of a file in ``envs/`` or a path to a scenario TOML  |
+    | render_mode         | None           | None or "rgb_array" (EGL, off-screen)                     |
+    | render_camera       | "top_down"     | "top_down" or "robot_camera"                              |
+    | render_width/height | 640 / 480      | pixels                                                    |
+    | num_pedestrians     | None           | crowd size, spread over the scenario's groups (None: as in the file) |
+    | control_period      | 0.1            | s per ``step``                                            |
+    | physics_timestep    | 0.005          | s per MuJoCo step                                         |
+    | lidar_fov_deg       | 270            | degrees swept by the scan                                 |
+    | lidar_beams         | 720            | beams per scan                                            |
+    | lidar_min_range / lidar_max_range | 0.1 / 30 | m                                                  |
+    | lidar_noise_std     | 0.001          | m, Gaussian range noise                                   |
+    | max_linear_speed, max_angular_speed | 2.0, 4.0 | action scale, m/s and rad/s                      |
+    | goal_tolerance      | None           | m; None: the scenario's ``robot.goal_tolerance`` (0.3)    |
+    | progress_weight, goal_reward, collision_reward, time_reward | 1.0, 10.0, -10.0, -0.01 | reward terms |
+
+    ## Version history
+
+    - v0: first release: lidar, goal and velocity observations; crowd of emotional walkers.
+    """
+
+    metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
+
+    def __init__(
+        self,
+        scenario: str | Scenario = "social_nav",
+        render_mode: str | None = None,
+        render_camera: str = "top_down",
+        render_width: int = 640,
+        render_height: int = 480,
+        num_pedestrians: int | None = None,
+        control_period: float = 0.1,
+        physics_timestep: float = 0.005,
+        lidar_fov_deg: float = 270.0,
+        lidar_beams: int = 720,
+        lidar_min_range: float = 0.1,
+        lidar_max_range: float = 30.0,
+        lidar_noise_std: float = 0.001,
+        max_linear_speed: float = 2.0,
+        max_angular_speed: float = 4.0,
+        goal_tolerance: float | None = None,
+        progress_weight: float = 1.0,
+        goal_reward: float = 10.0,
+        collision_reward: float = -10.0,
+        time_reward: float = -0.01,
+        **unknown: Any,
+    ):
+        super().__init__()
+        if unknown:
+            import inspect
+
+            accepted = [p for p in inspect.signature(SocialNavEnv.__init__).parameters if p not in ("self", "unknown")]
+            raise TypeError(f"SocialNavEnv got unknown argument(s) {', '.join(sorted(unknown))}; "
+                            f"accepted arguments: {', '.join(accepted)}")
+        if render_mode not in (None, "rgb_array"):
+            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
+        if render_camera not in RENDER_CAMERAS:
+            raise ValueError(f"render_camera must be one of {RENDER_CAMERAS}, got {render_camera!r}")
+        for name, value in (("control_period", control_period), ("physics_timestep", physics_timestep),
+                            ("max_linear_speed", max_linear_speed), ("max_angular_speed", max_angular_speed)):
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"{name} must be a positive number, got {value!r}")
+        if physics_timestep > control_period:
+            raise ValueError(f"physics_timestep ({physics_timestep}) must not exceed control_period ({control_period})")
+        for name, value in (("progress_weight", progress_weight), ("goal_reward", goal_reward),
+                            ("collision_reward", collision_reward), ("time_reward", time_reward)):
+            if not (isinstance(value, (int, float)) and math.isfinite(value)):
+                raise ValueError(f"{name} must be a finite number, got {value!r}")
+        for name, value in (("render_width", render_width), ("render_height", render_height)):
+            if isinstance(value, bool) or not isinstance(value, int) or value < 16:
+                raise ValueError(f"{name} must be an integer >= 16 pixels, got {value!r}")
+
+        self.scenario = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+        if num_pedestrians is not None:
+            self.scenario = with_pedestrian_count(self.scenario, num_pedestrians)
+        limits = jackal.JackalLimits()
+        if max_linear_speed > limits.max_linear_speed or max_angular_speed > limits.max_angular_speed:
+            raise ValueError(f"max_linear_speed / max_angular_speed may not exceed the Jackal's limits "
+                             f"({limits.max_linear_speed} m/s, {limits.max_angular_speed} rad/s), got "
+                             f"{max_linear_speed}, {max_angular_speed}")
+        self.lidar_config = LidarConfig(fov_deg=lidar_fov_deg, n_beams=lidar_beams, min_range=lidar_min_range,
+                                        max_range=lidar_max_range, noise_std=lidar_noise_std)
+        self.world = World(self.scenario, self.lidar_config,
+                           timestep=physics_timestep, limits=limits, render_size=(render_width, render_height))
+        self.control_period = float(control_period)
+        self.max_linear_speed = float(max_linear_speed)
+        self.max_angular_speed = float(max_angular_speed)
+        self.goal_tolerance = float(self.scenario.robot.goal_tolerance if goal_tolerance is None else goal_tolerance)
+        if not (math.isfinite(self.goal_tolerance) and self.goal_tolerance > 0):
+            raise ValueError(f"goal_tolerance must be a positive number, got {goal_tolerance!r}")
+        self.reward_weights = {"progress": float(progress_weight), "goal": float(goal_reward),
+                               "collision": float(collision_reward), "time": float(time_reward)}
+        self.render_mode = render_mode
+        self.render_camera = render_camera
+        self._render_size = (render_width, render_height)
+        self._renderer = None
+
+        self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
+        arena_diag = float(math.hypot(*self.scenario.arena.size))
+        self.observation_space = spaces.Dict({
+            "lidar": spaces.Box(0.0, self.lidar_config.max_range, shape=(self.lidar_config.n_beams,),
+                                dtype=np.float32),
+            "goal": spaces.Box(np.array([0.0, -math.pi], np.float32),
+                               np.array([2.0 * arena_diag, math.pi], np.float32), dtype=np.float32),
+            "velocity": spaces.Box(np.array([-limits.max_linear_speed, -limits.max_angular_speed], np.float32),
+                                   np.array([limits.max_linear_speed, limits.max_angular_speed], np.float32),
+                                   dtype=np.float32),
+        })
+        self._prev_distance = 0.0
+        self._steps = 0
+
+    # ------------------------------------------------------------------------------------------
+    def _goal_polar(self) -> tuple[float, float]:
+        x, y, yaw = self.world.robot.pose2d(self.world.data)
+        dx, dy = self.world.goal[0] - x, self.world.goal[1] - y
+        bearing = math.atan2(dy, dx) - yaw
+        return math.hypot(dx, dy), math.atan2(math.sin(bearing), math.cos(bearing))
+
+    def _observation(self) -> dict[str, np.ndarray]:
+        scan = self.world.scan(self.np_random)
+        self._last_scan = scan
+        dist, bearing = self._goal_polar()
+        vel = self.world.robot.body_velocity(self.world.data)
+        space = self.observation_space
+        return {
+            "lidar": scan.ranges.astype(np.float32),
+            "goal": np.clip(np.array([dist, bearing], np.float32), space["goal"].low, space["goal"].high),
+            "velocity": np.clip(np.array([vel[0], vel[2]], np.float32), space["velocity"].low,
+                                space["velocity"].high),
+        }
+
+    def _pedestrian_clearance(self) -> float:
+        """Distance from the robot's footprint circle to the nearest pedestrian body circle."""
+        peds = self.world.pedestrian_positions()
+        if len(peds) == 0:
+            return math.inf
+        x, y, _ = self.world.robot.pose2d(self.world.data)
+        d = np.hypot(peds[:, 0] - x, peds[:, 1] - y)
+        return float(d.min() - jackal.FOOTPRINT_RADIUS - PEDESTRIAN_RADIUS)
+
+    def _info(self) -> dict[str, Any]:
+        x, y, yaw = self.world.robot.pose2d(self.world.data)
+        return {
+            "robot_pose": np.array([x, y, yaw]),
+            "goal_position": np.array(self.world.goal, dtype=float),
+            "distance_to_goal": self._goal_polar()[0],
+            "sim_time": float(self.world.data.time),
+            "pedestrian_clearance": self._pedestrian_clearance(),
+            "true_emotions": self.world.pedestrians.emotions.copy(),
+        }
+
+    def reset(self, *, seed: int | None = None, options: dict | None = None):
+        super().reset(seed=seed)
+        self.world.reset(self.np_random)
+        self._steps = 0
+        obs = self._observation()
+        self._prev_distance = float(obs["goal"][0])
+        info = self._info()
+        info.update(is_success=False, collision=False, collided_with=None, physics_fault=False)
+        return obs, info
+
+    def step(self, action):
+        a = np.asarray(action, dtype=np.float64)
+        if a.shape != (2,):
+            raise ValueError(f"action must have shape (2,) (v, omega in [-1, 1]), got shape {a.shape}")
+        if not np.all(np.isfinite(a)):
+            raise ValueError(f"action must be finite (v, omega in [-1, 1]), got {action!r}")
+        a = np.clip(a, -1.0, 1.0)
+        command = np.array([a[0] * self.max_linear_speed, a[1] * self.max_angular_speed])
+        self.world.step(command, self.control_period)
+        self._steps += 1
+
+        fault = self.world.unstable()
+        if fault:
+            # Keep the observation inside its space; the episode ends and reset() starts clean.
+            obs = {k: np.clip(np.nan_to_num(np.zeros(s.shape, np.float32)), s.low, s.high)
+                   for k, s in self.observation_space.spaces.items()}
+            collided, kind = False, None
+        else:
+            obs = self._observation()
+            collided, kind, _ = self.world.robot_contacts()
+        distance = float(obs["goal"][0]) if not fault else self._prev_distance
+        reached = (not fault) and self._goal_polar()[0] <= self.goal_tolerance
+        w = self.reward_weights
+        terms = {
+            "progress": w["progress"] * (self._prev_distance - distance),
+            "goal": w["goal"] if reached else 0.0,
+            "collision": w["collision"] if collided else 0.0,
+            "time": w["time"],
+        }
+        self._prev_distance = distance
+        reward = float(sum(terms.values()))
+        terminated = bool(reached or collided or fault)
+        info = self._info() if not fault else {"sim_time": float(self.world.data.time)}
+        info.update(is_success=bool(reached), collision=bool(collided), collided_with=kind,
+                    physics_fault=bool(fault), reward_terms=terms,
+                    **{f"reward_{k}": v for k, v in terms.items()})
+        return obs, reward, terminated, False, info
+
+    # ------------------------------------------------------------------------------------------
+    def render(self):
+        if self.render_mode != "rgb_array":
+            return None
+        import mujoco
+
+        if self._renderer is None:
+            self._renderer = mujoco.Renderer(self.world.model, height=self._render_size[1], width=self._render_size[0])
+        self._renderer.update_scene(self.world.data, camera=self.render_camera)
+        return self._renderer.render()
+
+    def close(self):
+        if self._renderer is not None:
+            self._renderer.close()
+            self._renderer = None

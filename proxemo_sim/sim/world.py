@@ -1,0 +1,247 @@
+"""The simulated world of one scenario: the compiled scene, the Jackal, the crowd and the lidar.
+
+Roles follow dm_control: the Jackal and the pedestrians are entities, the scenario's room is the
+arena, and navigation (rewards, observations, episode ends) is the task, which lives in
+:mod:`proxemo_sim.envs`. The world owns every piece of state that MuJoCo does not: the crowd
+model, the gait animator, the drive's rate limiter. Randomness comes only from the generator
+passed to :meth:`World.reset`.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import mujoco
+import numpy as np
+
+from proxemo_sim.gait.generator import CrowdGait, sample_gait_params
+from proxemo_sim.gait.skeleton import EMOTIONS, sample_body
+from proxemo_sim.sensors.lidar import Lidar, LidarConfig, LidarScan
+from proxemo_sim.sim import jackal
+from proxemo_sim.sim.arena import WALL_PREFIX, SceneOptions, build_model
+from proxemo_sim.sim.crowd import SocialForceConfig, SocialForceCrowd
+from proxemo_sim.sim.pedestrians import PedestrianBodies
+from proxemo_sim.sim.scenario import Scenario
+
+# Pedestrians' body radius as an agent for the robot's clearance (shoulder half-width).
+PEDESTRIAN_RADIUS = 0.25
+_MAX_TRIES = 200
+
+
+class PlacementError(RuntimeError):
+    """The scenario's regions leave no room to place the robot or a pedestrian."""
+
+
+@dataclass
+class PedestrianState:
+    """Ground truth about each pedestrian of the current episode (index = pedestrian id)."""
+
+    emotions: np.ndarray = field(default_factory=lambda: np.zeros(0, np.int64))  # EMOTIONS index
+    aware: np.ndarray = field(default_factory=lambda: np.zeros(0, bool))
+    desired_speed: np.ndarray = field(default_factory=lambda: np.zeros(0))
+    joints: np.ndarray = field(default_factory=lambda: np.zeros((0, 16, 3)))  # world, z up
+
+
+def arena_geometry(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
+    """Walls and boxes as 2D outline segments (M, 2, 2); cylinders as (K, 3) x, y, radius."""
+    segments = []
+    for wall in scenario.arena.outer_walls() + scenario.arena.walls:
+        (x0, y0), (x1, y1) = wall.start, wall.end
+        length = math.hypot(x1 - x0, y1 - y0)
+        segments.append(SocialForceCrowd.box_segments(
+            np.array([(x0 + x1) / 2, (y0 + y1) / 2]), np.array([length, wall.thickness]),
+            math.atan2(y1 - y0, x1 - x0)))
+    for box in scenario.arena.boxes:
+        segments.append(SocialForceCrowd.box_segments(np.array(box.center), np.array(box.size[:2]), box.yaw))
+    seg = np.concatenate(segments) if segments else np.zeros((0, 2, 2))
+    circles = np.array([[c.center[0], c.center[1], c.radius] for c in scenario.arena.cylinders]).reshape(-1, 3)
+    return seg, circles
+
+
+def clearance_to_arena(points: np.ndarray, segments: np.ndarray, circles: np.ndarray) -> np.ndarray:
+    """Distance from each point (P, 2) to the nearest wall/box outline or cylinder surface."""
+    points = np.atleast_2d(points)
+    best = np.full(len(points), np.inf)
+    if len(segments):
+        a, b = segments[:, 0], segments[:, 1]
+        ab = b - a
+        t = np.clip(np.einsum("pmk,mk->pm", points[:, None] - a, ab) / np.einsum("mk,mk->m", ab, ab), 0, 1)
+        closest = a + t[..., None] * ab
+        best = np.minimum(best, np.linalg.norm(points[:, None] - closest, axis=-1).min(axis=1))
+    if len(circles):
+        d = np.linalg.norm(points[:, None] - circles[:, :2], axis=-1) - circles[:, 2]
+        best = np.minimum(best, d.min(axis=1))
+    return best
+
+
+def _inside_box(points: np.ndarray, scenario: Scenario) -> np.ndarray:
+    """Whether each point lies inside a box obstacle (where its outline distance says nothing)."""
+    inside = np.zeros(len(points), bool)
+    for box in scenario.arena.boxes:
+        c, s = math.cos(box.yaw), math.sin(box.yaw)
+        rel = points - box.center
+        local = np.stack([c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1]], axis=1)
+        inside |= np.all(np.abs(local) <= np.array(box.size[:2]) / 2, axis=1)
+    return inside
+
+
+class World:
+    """One scenario's scene and everything that moves in it."""
+
+    def __init__(self, scenario: Scenario, lidar_config: LidarConfig | None = None,
+                 max_pedestrians: int | None = None, timestep: float = 0.005,
+                 limits: jackal.JackalLimits | None = None, crowd_config: SocialForceConfig | None = None,
+                 render_size: tuple[int, int] = (640, 480)):
+        self.scenario = scenario
+        self.n_pedestrians = scenario.n_pedestrians if max_pedestrians is None else max_pedestrians
+        if self.n_pedestrians < 0:
+            raise ValueError(f"max_pedestrians must be >= 0, got {max_pedestrians!r}")
+        self.model = build_model(scenario, SceneOptions(max_pedestrians=self.n_pedestrians, timestep=timestep,
+                                                        render_width=render_size[0],
+                                                        render_height=render_size[1]))
+        self.data = mujoco.MjData(self.model)
+        self.robot = jackal.JackalHandles(self.model)
+        self.drive = jackal.SkidSteerDrive(limits)
+        self.lidar = Lidar(self.model, self.robot.lidar_site, lidar_config)
+        self.pedestrian_bodies = PedestrianBodies(self.model)
+        self.segments, self.circles = arena_geometry(scenario)
+        self.crowd = SocialForceCrowd(crowd_config or SocialForceConfig(), self.segments, self.circles)
+        self.gait: CrowdGait | None = None
+        self.pedestrians = PedestrianState()
+        self.floor_geom = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, "floor")
+        self._robot_geom = np.zeros(self.model.ngeom, bool)
+        self._robot_geom[self.robot.geoms] = True
+        self._geom_owner = np.full(self.model.ngeom, -1, np.int64)  # pedestrian index per geom
+        for g, p in self.pedestrian_bodies.geom_owner().items():
+            self._geom_owner[g] = p
+        self._wall_geom = np.array([(mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_GEOM, g) or "")
+                                    .startswith(WALL_PREFIX) for g in range(self.model.ngeom)])
+        self.n_substeps = 0
+
+    # ------------------------------------------------------------------------------------------
+    def _sample_free(self, region, rng: np.random.Generator, clearance: float,
+                     others: list[np.ndarray], spacing: float, what: str) -> np.ndarray:
+        for _ in range(_MAX_TRIES):
+            p = region.sample(rng)
+            if _inside_box(p[None], self.scenario)[0]:
+                continue
+            if clearance_to_arena(p[None], self.segments, self.circles)[0] < clearance:
+                continue
+            if any(np.hypot(*(p - o)) < spacing for o in others):
+                continue
+            return p
+        raise PlacementError(f"{self.scenario.path}: could not place {what} in the region centred at "
+                             f"{list(region.center)} with size {list(region.size)} after {_MAX_TRIES} tries; "
+                             "make the region larger or clear of obstacles")
+
+    def reset(self, rng: np.random.Generator) -> None:
+        """Start an episode: robot at a random start pose facing roughly along its start yaw range,
+        a goal, and the crowd with emotions, bodies and gaits drawn from ``rng``."""
+        m, d = self.model, self.data
+        mujoco.mj_resetDataKeyframe(m, d, mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "home"))
+        task = self.scenario.robot
+        start = self._sample_free(task.start, rng, jackal.FOOTPRINT_RADIUS + 0.05, [], 0.0, "the robot")
+        for _ in range(_MAX_TRIES):
+            goal = self._sample_free(task.goal, rng, 0.3, [], 0.0, "the goal")
+            if np.hypot(*(goal - start)) >= task.min_goal_distance:
+                break
+        else:
+            raise PlacementError(f"{self.scenario.path}: no goal at least robot.min_goal_distance = "
+                                 f"{task.min_goal_distance} m from the start after {_MAX_TRIES} tries")
+        yaw = task.start.sample_yaw(rng)
+        self.robot.set_pose2d(m, d, start[0], start[1], yaw)
+        self.goal = goal
+        self.drive.reset()
+
+        # Pedestrians: group by group, each with a body, an emotion and a gait of its own.
+        positions, waypoints, aware, loops, emotions, bodies, params = [], [], [], [], [], [], []
+        placed = [start]
+        for group in self.scenario.pedestrians:
+            weights = np.array([group.emotions[e] for e in EMOTIONS])
+            for _ in range(group.count):
+                if len(positions) >= self.n_pedestrians:
+                    break
+                p = self._sample_free(group.start, rng, 0.4, placed, 0.7, "a pedestrian")
+                placed.append(p)
+                g = self._sample_free(group.goal, rng, 0.4, [], 0.0, "a pedestrian goal")
+                emotion = int(rng.choice(len(EMOTIONS), p=weights))
+                body = sample_body(rng)
+                positions.append(p)
+                waypoints.append(np.array([*group.waypoints, g], dtype=float).reshape(-1, 2))
+                aware.append(bool(rng.random() < group.aware_of_robot))
+                loops.append(group.loop)
+                emotions.append(emotion)
+                bodies.append(body)
+                params.append(sample_gait_params(EMOTIONS[emotion], rng, body))
+        n = len(positions)
+        state = PedestrianState(emotions=np.array(emotions, np.int64), aware=np.array(aware, bool),
+                                desired_speed=np.array([p.speed for p in params]))
+        self.pedestrian_bodies.set_bodies(bodies)
+        if n:
+            pos = np.array(positions)
+            first = np.array([w[0] for w in waypoints])
+            heading = np.arctan2(first[:, 1] - pos[:, 1], first[:, 0] - pos[:, 0])
+            self.crowd.reset(pos, np.zeros((n, 2)), state.desired_speed, waypoints, state.aware,
+                             np.array(loops, bool))
+            self.gait = CrowdGait(bodies, params, np.random.default_rng(rng.integers(2**63)))
+            state.joints = self.gait.reset(pos, heading)
+        else:
+            self.gait = None
+            state.joints = np.zeros((0, 16, 3))
+        self.pedestrians = state
+        self.pedestrian_bodies.pose(d, state.joints)
+        mujoco.mj_forward(m, d)
+
+    # ------------------------------------------------------------------------------------------
+    def step(self, command: np.ndarray, duration: float) -> None:
+        """Drive with the (v, omega) target for ``duration`` s: the crowd and the gaits advance once,
+        the physics in substeps of the model's timestep."""
+        m, d = self.model, self.data
+        target = self.drive.clip_target(float(command[0]), float(command[1]))
+        n_sub = max(1, int(round(duration / m.opt.timestep)))
+        if self.gait is not None:
+            pose = self.robot.pose2d(d)
+            vel = d.qvel[self.robot.qvel_adr:self.robot.qvel_adr + 2]
+            pos, velocity = self.crowd.step(duration, pose[:2], vel, jackal.FOOTPRINT_RADIUS)
+            self.pedestrians.joints = self.gait.step(duration, pos, velocity)
+            self.pedestrian_bodies.pose(d, self.pedestrians.joints)
+        jackal.drive_substeps(m, d, self.robot, self.drive, target, n_sub)
+        self.n_substeps = n_sub
+
+    def scan(self, rng: np.random.Generator | None) -> LidarScan:
+        return self.lidar.scan(self.data, rng)
+
+    # ------------------------------------------------------------------------------------------
+    def robot_contacts(self) -> tuple[bool, str | None, int]:
+        """Whether the robot touches anything but the floor: (touching, kind, pedestrian id or -1)."""
+        d = self.data
+        if d.ncon == 0:
+            return False, None, -1
+        geom = d.contact.geom[:d.ncon]
+        robot = self._robot_geom[geom]
+        one_robot = robot[:, 0] ^ robot[:, 1]
+        other = np.where(robot[:, 0], geom[:, 1], geom[:, 0])[one_robot]
+        other = other[other != self.floor_geom]
+        if other.size == 0:
+            return False, None, -1
+        owner = self._geom_owner[other]
+        if np.any(owner >= 0):
+            return True, "pedestrian", int(owner[owner >= 0][0])
+        return True, ("wall" if self._wall_geom[other].any() else "obstacle"), -1
+
+    def pedestrian_positions(self) -> np.ndarray:
+        if self.gait is None:
+            return np.zeros((0, 2))
+        return np.array(self.crowd.positions)
+
+    def pedestrian_velocities(self) -> np.ndarray:
+        if self.gait is None:
+            return np.zeros((0, 2))
+        return np.array(self.crowd.velocities)
+
+    def unstable(self) -> bool:
+        """MuJoCo flagged a bad state, or the state holds NaN or inf."""
+        d = self.data
+        bad = d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0
+        return bool(bad or not np.all(np.isfinite(d.qpos)) or not np.all(np.isfinite(d.qvel)))

@@ -1,0 +1,28 @@
+"""The command line: demo and bench run and report; bad input gets one clear line."""
+
+import json
+
+from proxemo_sim.cli import main
+
+
+def test_demo_prints_the_outcome(capsys):
+    assert main(["demo", "--seed", "0"]) == 0
+    out = capsys.readouterr().out
+    assert "proxemo_sim/SocialNav-v0 seed 0" in out
+    assert any(word in out for word in ("success", "collision", "timeout"))
+
+
+def test_demo_rejects_unknown_env(capsys):
+    assert main(["demo", "--env", "proxemo_sim/Nowhere-v9"]) == 2
+    assert "unknown environment 'proxemo_sim/Nowhere-v9'" in capsys.readouterr().err
+
+
+def test_bench_writes_json(tmp_path):
+    out = tmp_path / "bench.json"
+    assert main(["bench", "--quick", "--steps", "20", "--json", str(out)]) == 0
+    data = json.loads(out.read_text())
+    for key in ("env_step_us", "physics_us", "lidar_us", "steps_per_s", "scenario", "pedestrians_us",
+                "overhead_ratio"):
+        assert key in data
+    assert data["pedestrians"] == 10 and data["lidar_beams"] == 720
+    assert not list(tmp_path.glob("*.tmp"))

@@ -1,0 +1,130 @@
+"""The Gymnasium environment: API checks, determinism, bad input, rewards, episode ends, rendering."""
+
+import gymnasium as gym
+import numpy as np
+import pytest
+
+import proxemo_sim  # noqa: F401
+from proxemo_sim.envs.social_nav import SocialNavEnv
+from proxemo_sim.nav.greedy import GreedyGoalPolicy
+
+ENV_ID = "proxemo_sim/SocialNav-v0"
+
+
+def test_gymnasium_and_sb3_checkers_pass():
+    from gymnasium.utils.env_checker import check_env
+    from stable_baselines3.common.env_checker import check_env as sb3_check_env
+
+    env = gym.make(ENV_ID)
+    check_env(env.unwrapped, skip_render_check=True)
+    sb3_check_env(env.unwrapped, warn=True)
+    env.close()
+
+
+def test_registered_with_a_time_limit():
+    spec = gym.spec(ENV_ID)
+    assert spec.max_episode_steps == 600
+    assert isinstance(spec.entry_point, str)
+
+
+def _rollout(seed, actions):
+    env = gym.make(ENV_ID)
+    obs, _ = env.reset(seed=seed)
+    out = [obs]
+    for a in actions:
+        obs, r, term, trunc, info = env.step(a)
+        out.append({**obs, "reward": np.array([r])})
+        if term or trunc:
+            break
+    env.close()
+    return out
+
+
+def test_same_seed_and_actions_give_identical_observations():
+    actions = np.random.default_rng(3).uniform(-1, 1, (25, 2)).astype(np.float32)
+    a, b = _rollout(7, actions), _rollout(7, actions)
+    assert len(a) == len(b)
+    for x, y in zip(a, b, strict=True):
+        for key in x:
+            assert np.array_equal(x[key], y[key]), key
+    c = _rollout(8, actions)
+    assert not np.array_equal(a[0]["lidar"], c[0]["lidar"])
+
+
+@pytest.mark.parametrize("bad", [[np.nan, 0.0], [0.0, np.inf], [0.1, 0.2, 0.3]])
+def test_nan_inf_or_misshapen_actions_are_refused_before_the_sim_moves(bad):
+    env = SocialNavEnv()
+    env.reset(seed=0)
+    qpos = env.world.data.qpos.copy()
+    with pytest.raises(ValueError, match="action"):
+        env.step(np.array(bad))
+    assert np.array_equal(env.world.data.qpos, qpos)
+    env.step(np.zeros(2))  # still usable
+
+
+def test_out_of_range_actions_are_clipped():
+    a, b = SocialNavEnv(), SocialNavEnv()
+    a.reset(seed=1)
+    b.reset(seed=1)
+    oa = a.step(np.array([5.0, -7.0]))[0]
+    ob = b.step(np.array([1.0, -1.0]))[0]
+    assert np.array_equal(oa["lidar"], ob["lidar"]) and np.array_equal(oa["velocity"], ob["velocity"])
+
+
+def test_reward_is_the_sum_of_named_terms():
+    env = SocialNavEnv()
+    obs, _ = env.reset(seed=2)
+    for _ in range(5):
+        obs, reward, *_, info = env.step(np.array([0.3, 0.0]))
+        assert set(info["reward_terms"]) == {"progress", "goal", "collision", "time"}
+        assert reward == pytest.approx(sum(info["reward_terms"].values()))
+        assert info["reward_progress"] == info["reward_terms"]["progress"]
+
+
+def test_driving_into_a_wall_terminates_as_a_collision():
+    env = SocialNavEnv(num_pedestrians=0)
+    env.reset(seed=0)
+    # Turn to face the nearest wall (-x), then drive at it.
+    for _ in range(300):
+        x, y, yaw = env.world.robot.pose2d(env.world.data)
+        err = np.arctan2(np.sin(np.pi - yaw), np.cos(np.pi - yaw))
+        action = np.array([0.5 if abs(err) < 0.3 else 0.0, np.clip(2 * err, -1, 1)])
+        obs, reward, terminated, truncated, info = env.step(action)
+        if terminated:
+            break
+    assert terminated and info["collision"] and info["collided_with"] == "wall"
+    assert not info["is_success"]
+    assert info["reward_collision"] == env.reward_weights["collision"]
+
+
+def test_greedy_policy_reaches_the_goal_in_an_empty_room():
+    env = gym.make(ENV_ID, num_pedestrians=0)
+    policy = GreedyGoalPolicy()
+    obs, _ = env.reset(seed=4)
+    for _ in range(600):
+        obs, reward, terminated, truncated, info = env.step(policy.predict(obs)[0])
+        if terminated or truncated:
+            break
+    assert info["is_success"] and terminated and not truncated
+    assert info["distance_to_goal"] <= 0.3
+
+
+def test_wrong_kwargs_and_scenarios_get_clear_errors():
+    with pytest.raises(TypeError, match="unknown argument.*lidar_beamz.*accepted arguments:.*lidar_beams"):
+        gym.make(ENV_ID, lidar_beamz=10)
+    with pytest.raises(ValueError, match="unknown scenario 'atlantis'"):
+        gym.make(ENV_ID, scenario="atlantis")
+    with pytest.raises(ValueError, match="render_mode"):
+        SocialNavEnv(render_mode="human")
+    with pytest.raises(ValueError, match="max_linear_speed"):
+        SocialNavEnv(max_linear_speed=3.0)
+
+
+@pytest.mark.parametrize("camera", ["top_down", "robot_camera"])
+def test_rgb_array_rendering(camera):
+    env = gym.make(ENV_ID, render_mode="rgb_array", render_camera=camera, render_width=160, render_height=120)
+    env.reset(seed=0)
+    frame = env.render()
+    assert frame.shape == (120, 160, 3) and frame.dtype == np.uint8
+    assert frame.std() > 5  # not a blank image
+    env.close()
