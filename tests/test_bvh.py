@@ -217,6 +217,11 @@ def test_explicit_mapping_for_unknown_names(tmp_path):
     # End Sites can be mapped explicitly, e.g. the top of the head.
     top = load_bvh(ref, mapping={"head": "Head_end"})
     assert np.all(top.joints[:, JOINT_INDEX["head"], 2] != ref_motion.joints[:, JOINT_INDEX["head"], 2])
+    # A list of names gives their mean: the head centre between the Head joint and the top of the head.
+    centre = load_bvh(ref, mapping={"head": ["Head", "Head_end"]})
+    head = JOINT_INDEX["head"]
+    np.testing.assert_allclose(centre.joints[:, head], (top.joints[:, head] + ref_motion.joints[:, head]) / 2)
+    assert centre.names["head"] == ("Head", "Head_end")
 
 
 @pytest.mark.parametrize("unit, per_cm", [("m", 0.01), ("cm", 1.0), ("mb", 1 / 5.6444), ("mm", 10.0)])

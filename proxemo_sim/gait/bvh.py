@@ -66,14 +66,14 @@ class BvhMotion:
     """A BVH motion on the 16-joint skeleton.
 
     joints: (T, 16, 3) float64, z up, metres. fps: frame rate of ``joints``. source: the file read.
-    names: the mapping used, our joint name -> BVH joint name. units: the unit of the file ("m", "cm",
-    "mm", "mb"); scale: metres per file unit; start_frame: file frames dropped at the start.
+    names: the mapping used, our joint name -> BVH joint name (or names, averaged). units: the unit of
+    the file ("m", "cm", "mm", "mb"); scale: metres per file unit; start_frame: file frames dropped.
     """
 
     joints: np.ndarray
     fps: float
     source: str
-    names: dict[str, str]
+    names: dict[str, str | tuple[str, ...]]
     units: str = "m"
     scale: float = 1.0
     start_frame: int = 0
@@ -366,18 +366,20 @@ def auto_mapping(names: list[str]) -> dict[str, str]:
     return mapping
 
 
-def _resolve_mapping(bvh: _Bvh, mapping: dict[str, str] | None, source: str) -> dict[str, str]:
+def _resolve_mapping(bvh: _Bvh, mapping: dict | None, source: str) -> dict[str, str | tuple[str, ...]]:
     joint_names = [n.name for n in bvh.nodes if not n.is_end]
     all_names = [n.name for n in bvh.nodes]
-    resolved = auto_mapping(joint_names)
+    resolved: dict[str, str | tuple[str, ...]] = dict(auto_mapping(joint_names))
     if mapping:
         bad_keys = sorted(set(mapping) - set(JOINT_NAMES))
         if bad_keys:
             raise ValueError(f"mapping keys {bad_keys} are not joint names; expected keys from {JOINT_NAMES}")
-        bad_values = sorted(v for v in mapping.values() if v not in all_names)
-        if bad_values:
+        explicit = {k: v if isinstance(v, str) else tuple(v) for k, v in mapping.items()}
+        listed = [n for v in explicit.values() for n in ((v,) if isinstance(v, str) else v)]
+        bad_values = sorted({n for n in listed if n not in all_names})
+        if bad_values or any(v == () for v in explicit.values()):
             raise ValueError(f"{source}: mapping names {bad_values} are not in the file; it has {all_names}")
-        resolved.update(mapping)
+        resolved.update(explicit)
     missing = [j for j in JOINT_NAMES if j not in resolved]
     if missing:
         raise ValueError(
@@ -437,7 +439,7 @@ def detect_lead_in(joints: np.ndarray, factor: float = LEAD_IN_FACTOR) -> int:
 
 def load_bvh(
     path,
-    mapping: dict[str, str] | None = None,
+    mapping: dict[str, str | list[str]] | None = None,
     fps: float | None = None,
     start_frame: int | str = 0,
     units: str = "auto",
@@ -445,11 +447,12 @@ def load_bvh(
 ) -> BvhMotion:
     """Read a BVH file onto the 16-joint skeleton: (T, 16, 3) metres, z up.
 
-    mapping: our joint name -> BVH joint (or End Site, named '<joint>_end') name, for joints the name rules
-    miss or get wrong; the rest are matched by name. fps: resample to this rate (None keeps the file's).
-    start_frame: drop that many file frames at the start (CMU MB files: 1, the reference pose; CMU Daz
-    files: 6, the T-pose blend), or "auto" for :func:`detect_lead_in`. units: "auto" (from the leg
-    length), or one of UNIT_SCALES. up: the file's up axis, "y" or "z".
+    mapping: our joint name -> BVH joint (or End Site, named '<joint>_end') name, or a list of names
+    whose mean is taken, for joints the name rules miss or get wrong; the rest are matched by name.
+    fps: resample to this rate (None keeps the file's). start_frame: drop that many file frames at the
+    start (CMU MB files: 1, the reference pose; CMU Daz files: 6, the T-pose blend), or "auto" for
+    :func:`detect_lead_in`. units: "auto" (from the leg length), or one of UNIT_SCALES. up: the file's
+    up axis, "y" or "z".
     """
     path = Path(path)
     if not path.is_file():
@@ -463,7 +466,11 @@ def load_bvh(
     bvh = _parse(path)
     names = _resolve_mapping(bvh, mapping, str(path))
     index = {n.name: i for i, n in enumerate(bvh.nodes)}
-    joints = _forward_kinematics(bvh)[:, [index[names[j]] for j in JOINT_NAMES]]
+    fk = _forward_kinematics(bvh)
+    # A joint mapped to several BVH nodes sits at their mean (e.g. the head centre between the Head joint
+    # and its End Site).
+    joints = np.stack([fk[:, [index[n] for n in ((v,) if isinstance(v, str) else v)]].mean(axis=1)
+                       for v in (names[j] for j in JOINT_NAMES)], axis=1)
     start = detect_lead_in(joints) if start_frame == "auto" else int(start_frame)
     if not 0 <= start < len(joints):
         raise ValueError(f"start_frame {start_frame} is outside the file's {len(joints)} frames")
