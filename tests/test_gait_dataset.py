@@ -128,6 +128,20 @@ def test_writer_is_atomic_and_checks_input(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["features.h5", "labels.h5", "params.json"]
 
 
+
+def test_writer_failing_midway_leaves_nothing(tmp_path, monkeypatch):
+    import pathlib
+
+    def disk_full(*args, **kwargs):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(pathlib.Path, "write_text", disk_full)  # after both HDF5 files are written
+    for out in (tmp_path / "new" / "ds", tmp_path):
+        with pytest.raises(OSError, match="disk full"):
+            write_emotion_gait(out, some_gaits(2), None)
+    assert [p.name for p in tmp_path.rglob("*")] == ["new"]
+
+
 def test_synthesized_gaits_follow_the_layout_and_are_reproducible():
     gaits, params = synthesize_gaits(1, seed=11, max_turn_rate_deg=10.0)
     again, params_again = synthesize_gaits(2, seed=11, max_turn_rate_deg=10.0)

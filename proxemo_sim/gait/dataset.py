@@ -48,8 +48,8 @@ class Gait:
 def write_emotion_gait(out_dir, gaits: Sequence[Gait], params: dict[str, dict] | None = None) -> None:
     """Write features.h5, labels.h5 and params.json into out_dir.
 
-    The files are written into a temporary folder inside out_dir and moved into place only once all
-    three are complete, so a failure leaves no half-written file. params, when given, must have exactly
+    The files are written into a temporary folder and moved into place only once all three are complete,
+    so a failure leaves no half-written file. params, when given, must have exactly
     the gait keys.
     """
     out = Path(out_dir)
@@ -69,8 +69,11 @@ def write_emotion_gait(out_dir, gaits: Sequence[Gait], params: dict[str, dict] |
             f"write_emotion_gait: params keys differ from gait keys (missing {missing}, extra {extra})")
     params_text = json.dumps(params, indent=1, sort_keys=True, allow_nan=False)
 
-    out.mkdir(parents=True, exist_ok=True)
-    tmp = Path(tempfile.mkdtemp(prefix=".partial-", dir=out))
+    # A new folder is built beside its final place and renamed in one step; into an existing folder the
+    # three finished files are moved one by one.
+    fresh = not out.exists()
+    out.parent.mkdir(parents=True, exist_ok=True)
+    tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent if fresh else out))
     try:
         with h5py.File(tmp / FEATURES_FILE, "w") as f:
             for g in gaits:
@@ -79,8 +82,11 @@ def write_emotion_gait(out_dir, gaits: Sequence[Gait], params: dict[str, dict] |
             for g in gaits:
                 f.create_dataset(g.key, data=np.int64(g.label))
         (tmp / PARAMS_FILE).write_text(params_text)
-        for name in (FEATURES_FILE, LABELS_FILE, PARAMS_FILE):
-            os.replace(tmp / name, out / name)
+        if fresh:
+            os.rename(tmp, out)
+        else:
+            for name in (FEATURES_FILE, LABELS_FILE, PARAMS_FILE):
+                os.replace(tmp / name, out / name)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
 
