@@ -128,7 +128,6 @@ def test_writer_is_atomic_and_checks_input(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["features.h5", "labels.h5", "params.json"]
 
 
-
 def test_writer_failing_midway_leaves_nothing(tmp_path, monkeypatch):
     import pathlib
 
@@ -182,6 +181,11 @@ def test_gaits_make_command(tmp_path, capsys):
     assert "gaits" in capsys.readouterr().err  # the tqdm bar
     with pytest.raises(ValueError, match="--overwrite"):
         run_make(["gaits", "make", "--per-emotion", "1", "--seed", "5", "--out", str(out)])
+    # Same seed, same bytes.
+    run_make(["gaits", "make", "--per-emotion", "1", "--seed", "5", "--out", str(tmp_path / "again"),
+              "--frames", "20"])
+    for name in ("features.h5", "labels.h5", "params.json"):
+        assert (out / name).read_bytes() == (tmp_path / "again" / name).read_bytes()
     assert run_make(["gaits", "to-bvh", str(out / "features.h5"), gaits[0].key,
                      "--out", str(tmp_path / "g.bvh")]) == 0
     from proxemo_sim.gait.bvh import load_bvh
