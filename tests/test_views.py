@@ -58,6 +58,11 @@ def test_view_group_vectorised_and_checked():
     np.testing.assert_array_equal(view_group(np.arange(0, 360, 5)), expected)
     with pytest.raises(ValueError, match="finite"):
         view_group(np.nan)
+    # Finer groupings keep bin 0 centred on walking toward the camera.
+    assert [view_group(a, 8) for a in (-22.4, 22.4, 22.5, 180.0, 337.5)] == [0, 0, 1, 4, 0]
+    assert [view_group(a, 6) for a in (-29.9, 30.0, 90.0, 150.0)] == [0, 1, 2, 3]
+    with pytest.raises(ValueError, match="n_groups"):
+        view_group(10.0, 0)
 
 
 def test_camera_frame_axes():

@@ -64,15 +64,19 @@ def view_angle(walk_dir_xy, ped_xy, cam_xy) -> float | np.ndarray:
     return float(angle) if np.ndim(angle) == 0 else angle
 
 
-def view_group(angle_deg) -> int | np.ndarray:
-    """View group index 0..3 of a view angle in degrees (any real value, taken modulo 360).
+def view_group(angle_deg, n_groups: int = N_VIEW_GROUPS) -> int | np.ndarray:
+    """View group index of a view angle in degrees (any real value, taken modulo 360).
 
     Bins are centred: [-45, 45) -> 0 (front), [45, 135) -> 1, [135, 225) -> 2 (back), [225, 315) -> 3.
+    Other ``n_groups`` (the paper also tries 6 and 8) split the circle likewise, bin 0 centred on 0 deg.
     """
+    if isinstance(n_groups, bool) or not isinstance(n_groups, (int, np.integer)) or n_groups < 1:
+        raise ValueError(f"view_group: n_groups must be a positive integer, got {n_groups!r}")
     angle = np.asarray(angle_deg, dtype=float)
     if not np.all(np.isfinite(angle)):
         raise ValueError(f"view_group: angle must be finite degrees, got {angle_deg!r}")
-    group = (np.floor(np.mod(angle + 45.0, 360.0) / 90.0).astype(int)) % N_VIEW_GROUPS
+    width = 360.0 / n_groups
+    group = (np.floor(np.mod(angle + width / 2, 360.0) / width).astype(int)) % n_groups
     return int(group) if group.ndim == 0 else group
 
 
