@@ -467,3 +467,12 @@ def test_long_steps_are_split_into_substeps():
     for _ in range(3):
         b.step(0.1, np.zeros(2), np.zeros(2), 0.3)
     np.testing.assert_allclose(a.positions, b.positions, atol=1e-9)
+
+
+def test_robot_on_top_of_pedestrians_gives_finite_forces():
+    crowd = SocialForceCrowd(SocialForceConfig(), ROOM, np.zeros((0, 3)))
+    pos = np.array([[3.0, 3.0], [5.0, 3.0]])
+    crowd.reset(pos, np.zeros((2, 2)), np.full(2, 1.2), [np.array([[8.0, 3.0]])] * 2, np.array([True, False]))
+    for robot in pos:
+        crowd.step(DT, robot.copy(), np.array([0.4, 0.0]), 0.3)
+        assert np.isfinite(crowd.positions).all() and np.isfinite(crowd.velocities).all()

@@ -76,6 +76,8 @@ _TINY = 1e-12
 # look-ahead point, where the closed-form gradient is 0/0; for the robot (distances less its radius)
 # |r| + |q| can even drop below s_b. The floor keeps the force finite there (b >= 5 cm).
 _B_FLOOR = 0.1
+# A substep moves nobody further than this many body radii (must stay below 2; see step()).
+_MAX_MOVE_RADII = crowd_constraints.NO_CROSSING_RADII
 
 
 @dataclass(frozen=True)
@@ -248,10 +250,12 @@ class SocialForceCrowd:
         # and robot forces are scaled by out_of_view_weight (walls never are).
         self._log_amp_rows = np.broadcast_to(self._log_amp, (n, c)).copy()
         self._log_amp_rows[~aware, n] = -np.inf
-        self._out_scale_f = np.ones((n, c))
-        self._out_scale_f[:, : n + 1] = cfg.out_of_view_weight
-        # Added to the distance of a pedestrian to itself (no force), and a floor for |q|.
-        self._self_far = np.zeros((n, c))
+        # Added to the log amplitude out of view (a weight of 0 becomes a negligible e^-700).
+        self._log_out_weight_f = np.zeros((n, c))
+        self._log_out_weight_f[:, : n + 1] = math.log(max(cfg.out_of_view_weight, 1e-300))
+        # Added to all distances: a pedestrian is infinitely far from itself (no force, no
+        # constraint), and nothing is at distance 0 (a robot on top of a pedestrian gives no 0/0).
+        self._self_far = np.full((n, c), _TINY)
         self._self_far[np.arange(n), np.arange(n)] = _FAR
         # cos of the half field of view: b is in view when e_a . (x_b - x_a)/|.| >= cos(fov/2).
         self._view_limit = -math.cos(math.radians(cfg.fov_deg) / 2.0)
@@ -295,12 +299,12 @@ class SocialForceCrowd:
         self._rq = np.empty((2, n, c), dtype=np.complex128)
         self._rq_norm = np.empty((2, n, c))
         self._rq_unit = np.empty((2, n, c), dtype=np.complex128)
-        self._norm_guard = np.stack([self._self_far, np.full(full, _TINY)])
+        self._tiny_f = np.full(full, _TINY)
         self._t = np.empty(full)
         self._a = np.empty(full)
         self._b = np.empty(full)
         self._mag = np.empty(full)
-        self._out_of_view = np.empty(full, dtype=bool)
+        self._out_of_view = np.empty(full)  # 1.0 out of view, 0.0 in view
         self._magc = np.zeros(full, dtype=np.complex128)  # magnitudes as complex (imaginary part 0)
         self._magc_real = self._magc.real
         self._at_stake = np.empty(full, dtype=bool)
@@ -319,7 +323,16 @@ class SocialForceCrowd:
         self._over = np.empty(n, dtype=bool)
         self._cached_h = None
         self._robot_radius: float | None = None
-        self.reverted_total = 0  # pedestrians put back by the hard-constraint fallback, all steps
+        # Exact test of the hard guarantees on the distances of the end of a substep: a pair closer
+        # than the minimum centre distance, or a centre within the body radius of an obstacle.
+        thr = np.empty(c)
+        thr[:n] = cfg.min_center_distance
+        thr[n] = -np.inf  # the robot is no hard constraint
+        thr[n + 1:] = self._offset[n + 1:] + cfg.radius
+        self._thr_f = np.broadcast_to(thr + _TINY, full).copy()  # distances carry + _TINY too
+        self._clearance_fresh = False
+        self.projection_count = 0  # substeps that ran the hard-constraint projection
+        self.reverted_total = 0  # pedestrians put back to their start of substep by its fallback
 
         self._pos = self._anchor[:n]
         self._v = self._vel[:n]
@@ -327,12 +340,14 @@ class SocialForceCrowd:
         self._diff, self._q = self._rq[0], self._rq[1]
         self._dr, self._dq = self._rq_norm[0], self._rq_norm[1]
         self._r_unit, self._q_unit = self._rq_unit[0], self._rq_unit[1]
+        self._robot_diff, self._robot_dist = self._diff[:, n], self._dr[:, n]
         self._pos_view = self._anchor[:n].view(np.float64).reshape(n, 2)
         self._vel_view = self._vel[:n].view(np.float64).reshape(n, 2)
         self._reached_view = self._reached.view()
         for view in (self._pos_view, self._vel_view, self._reached_view):
             view.flags.writeable = False
         self._ready = True
+        self._update_geometry()
         # Pedestrians starting within the tolerance of their first waypoint move on at once.
         self._advance_waypoints()
 
@@ -440,7 +455,7 @@ class SocialForceCrowd:
 
     def _set_substep_constants(self, h: float) -> None:
         """Constants that depend on the substep length ``h``."""
-        cfg, n, c = self.config, self._n, self._c
+        cfg, n = self.config, self._n
         self._cached_h = h
         self._damping = 1.0 - h / cfg.tau
         self._h_n = np.full(n, h, dtype=np.complex128)
@@ -448,14 +463,6 @@ class SocialForceCrowd:
         # Forces come out multiplied by h: log(h) joins the log amplitude.
         with np.errstate(divide="ignore"):
             self._log_amp_h_f = self._log_amp_rows + math.log(h)
-        # The cheap test of "a hard guarantee could be at stake this substep": a partner closer than
-        # its clearance plus the most the pedestrians can move (both of them for a pair).
-        max_move = float(self._vmax.max(initial=0.0)) * h
-        thr = np.empty(c)
-        thr[:n] = self.config.min_center_distance + 2.0 * max_move
-        thr[n] = -np.inf  # the robot is no hard constraint
-        thr[n + 1:] = self._offset[n + 1:] + cfg.radius + max_move
-        self._thr_f = np.broadcast_to(thr, (n, c)).copy()
         self._update_drive()
 
     def step(
@@ -487,11 +494,23 @@ class SocialForceCrowd:
         if n == 0:
             return self._pos_view, self._vel_view
         cfg = self.config
-        substeps = max(cfg.substeps, math.ceil(float(dt) / cfg.max_substep - 1e-9))
+        # Substeps short enough that nobody moves 2 body radii in one (then a step that ends clear of
+        # every obstacle cannot have crossed one), and no longer than max_substep.
+        fastest = float(self._vmax.max(initial=0.0))
+        substeps = max(
+            cfg.substeps,
+            math.ceil(float(dt) / cfg.max_substep - 1e-9),
+            math.ceil(fastest * float(dt) / (_MAX_MOVE_RADII * cfg.radius)),
+        )
         h = float(dt) / substeps
         if h != self._cached_h:
             self._set_substep_constants(h)
-        self._anchor[n] = complex(rx, ry)
+        robot = complex(rx, ry)
+        if robot != self._anchor[n]:  # the robot's column of the geometry
+            self._anchor[n] = robot
+            np.subtract(self._pos, robot, out=self._robot_diff)
+            np.abs(self._robot_diff, out=self._robot_dist)
+            self._robot_dist += _TINY
         self._vel[n] = complex(vx, vy)
         if rr != self._robot_radius:
             self._robot_radius = rr
@@ -500,11 +519,26 @@ class SocialForceCrowd:
             self._substep()
         return self._pos_view, self._vel_view
 
-    def _substep(self) -> None:
-        anchor, pos, v = self._anchor, self._pos, self._v
+    def _update_geometry(self) -> None:
+        """r (vector from every partner's nearest point to every pedestrian) and |r|, at the current
+        positions. For a segment the nearest point is start + clip(t, 0, 1) d with
+        t = Re((x - start) conj(d)) / |d|^2; agents and cylinders have d = 0 (a cylinder's radius
+        enters as a distance offset)."""
         z1, z2, t = self._z1, self._z2, self._t
-        rq, rq_norm, rq_unit = self._rq, self._rq_norm, self._rq_unit
-        diff, q, dr, r_unit = self._diff, self._q, self._dr, self._r_unit
+        np.subtract(self._pos_col, self._anchor, out=z1)
+        np.multiply(z1, self._proj_f, out=z2)
+        np.maximum(z2.real, self._zero_f, out=t)
+        np.minimum(t, self._one_f, out=t)
+        np.multiply(t, self._segvec_f, out=z2)
+        np.subtract(z1, z2, out=self._diff)
+        np.abs(self._diff, out=self._dr)
+        self._dr += self._self_far  # oneself infinitely far: no force, no constraint
+
+    def _substep(self) -> None:
+        pos, v = self._pos, self._v
+        z1, z2 = self._z1, self._z2
+        diff, q, dr, dq = self._diff, self._q, self._dr, self._dq
+        r_unit = self._r_unit
         a, b, mag = self._a, self._b, self._mag
 
         # Desired directions e toward the current waypoints.
@@ -513,41 +547,34 @@ class SocialForceCrowd:
         np.divide(self._goal, self._goal_dist, out=self._e)
         np.conjugate(self._e, out=self._e_conj)
 
-        # r: from every partner's nearest point to every pedestrian. For a segment the nearest point
-        # is start + clip(t, 0, 1) d with t = Re((x - start) conj(d)) / |d|^2; agents and cylinders
-        # have d = 0 (the cylinder radius enters as a distance offset).
-        np.subtract(self._pos_col, anchor, out=z1)
-        np.multiply(z1, self._proj_f, out=z2)
-        np.maximum(z2.real, self._zero_f, out=t)
-        np.minimum(t, self._one_f, out=t)
-        np.multiply(t, self._segvec_f, out=z2)
-        np.subtract(z1, z2, out=diff)
-        # Elliptical potential: q = r - s_b with s_b = v_b * lookahead (0 for obstacles).
+        # Elliptical potential: q = r - s_b with s_b = v_b * lookahead (0 for obstacles); r and |r|
+        # are the geometry left by the previous substep.
         np.multiply(self._vel, self._lookahead, out=self._shift_agents)
         np.abs(self._shift, out=self._shift_sq)
         np.multiply(self._shift_sq, self._shift_sq, out=self._shift_sq)
         np.subtract(diff, self._shift, out=q)
-        np.abs(rq, out=rq_norm)
-        rq_norm += self._norm_guard  # oneself infinitely far; |q| > 0
-        np.divide(rq, rq_norm, out=rq_unit)
+        np.abs(q, out=dq)
+        dq += self._tiny_f  # |q| > 0
+        np.divide(self._rq, self._rq_norm, out=self._rq_unit)
         # Out of view: the partner is outside the field of view around e (r points from it to us).
         np.multiply(r_unit, self._e_conj_col, out=z2)
         np.greater(z2.real, self._limit_f, out=self._out_of_view)
 
         # a = |r| + |q| less twice the offset (robot or cylinder radius); b = 2b of the model;
         # |f| / |r/|r| + q/|q|| = h (V0 / sigma) exp(-b / sigma) A / (4 b).
-        np.add(dr, self._dq, out=a)
+        np.add(dr, dq, out=a)
         a -= self._two_offset_f
         np.maximum(a, self._zero_f, out=a)
         np.multiply(a, a, out=b)
         b -= self._shift_sq
         np.maximum(b, self._bfloor_f, out=b)
         np.sqrt(b, out=b)
-        np.multiply(b, self._half_inv_f, out=mag)
-        np.subtract(self._log_amp_h_f, mag, out=mag)
+        np.multiply(self._out_of_view, self._log_out_weight_f, out=mag)
+        mag += self._log_amp_h_f
+        np.multiply(b, self._half_inv_f, out=self._t)
+        mag -= self._t
         np.exp(mag, out=mag)
         mag *= a
-        np.multiply(mag, self._out_scale_f, out=mag, where=self._out_of_view)
         np.divide(mag, b, out=self._magc_real)
         np.add(r_unit, self._q_unit, out=z1)
         np.vecdot(self._magc, z1, out=self._force)  # h * sum of the interaction forces
@@ -566,15 +593,32 @@ class SocialForceCrowd:
         np.multiply(v, self._h_n, out=self._force)
         pos += self._force
 
-        # Hard guarantees: only run the projection when, at the start of the substep, a partner was
-        # within its clearance plus the most the pedestrians can move.
+        # Hard guarantees, checked exactly on the new geometry (which the next substep reuses).
+        # Nobody moved 2 body radii, so a step that ends clear of an obstacle did not cross it.
+        self._update_geometry()
         np.less(dr, self._thr_f, out=self._at_stake)
         if np.count_nonzero(self._at_stake):
             cfg = self.config
-            self.reverted_total += crowd_constraints.enforce(
+            self.projection_count += 1
+            self._clearance_fresh = True
+            reverted = crowd_constraints.enforce(
                 self._p0, pos, v, self._obstacles, cfg.radius, cfg.min_center_distance,
-                cfg.projection_iterations,
+                cfg.projection_iterations, self._clearance,
             )
+            if reverted:
+                self.reverted_total += reverted
+                self._update_geometry()
+
+    def _clearance(self) -> tuple[bool, bool]:
+        """Exact check of the current positions: (pairs far enough apart, centres clear of obstacles).
+        Leaves the geometry up to date for the next substep."""
+        if self._clearance_fresh:
+            self._clearance_fresh = False  # the substep just measured these positions
+        else:
+            self._update_geometry()
+            np.less(self._dr, self._thr_f, out=self._at_stake)
+        n = self._n
+        return not self._at_stake[:, :n].any(), not self._at_stake[:, n + 1:].any()
 
     @staticmethod
     def box_segments(center_xy: np.ndarray, size_xy: np.ndarray, yaw: float) -> np.ndarray:

@@ -19,6 +19,7 @@ All 2D points are complex numbers (x + iy), as in ``crowd.py``.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import numpy as np
@@ -27,6 +28,9 @@ import numpy as np
 # validation (and of any caller) hold after rounding.
 _REL_SLACK = 1e-9
 _ABS_SLACK = 1e-9
+# A pedestrian that moved less than this many body radii (< 2) and ends clear of a wall segment,
+# having started clear of it, cannot have crossed it: the crossing alone takes two radii of travel.
+NO_CROSSING_RADII = 1.9
 
 
 @dataclass(frozen=True)
@@ -167,19 +171,31 @@ def enforce(
     radius: float,
     min_dist: float,
     iterations: int,
+    clearance: Callable[[], tuple[bool, bool]],
 ) -> int:
     """Make the step p0 -> p1 satisfy the hard guarantees; edits ``p1`` and ``vel`` in place.
 
-    Returns the number of pedestrians put back to their start of step (0 in the usual case).
+    ``clearance()`` measures the current ``p1`` exactly and says whether (all pairs are far enough
+    apart, all centres are clear of the obstacles). Rounds of pair and obstacle pushes run until it
+    says both, and nobody has moved ``NO_CROSSING_RADII`` body radii from ``p0`` (so a clear end
+    point cannot have crossed a wall); otherwise the full check of ``violations`` decides, and
+    whoever still breaks a guarantee is put back to ``p0`` at rest.
+    Returns the number of pedestrians put back (0 in the usual case).
     """
     correction = np.zeros(p1.shape[0], dtype=np.complex128)
+    pairs_ok, obstacles_ok = clearance()
+    settled = False
     for _ in range(iterations):
-        pair = _pair_push(p1, min_dist) if p1.shape[0] > 1 else np.zeros_like(p1)
-        p1 += pair
+        if not pairs_ok and p1.shape[0] > 1:
+            pair = _pair_push(p1, min_dist)
+            p1 += pair
+            correction += pair
         wall = _wall_push(p0, p1, obs, radius)
         p1 += wall
-        correction += pair + wall
-        if not (pair.any() or wall.any()):
+        correction += wall
+        pairs_ok, obstacles_ok = clearance()
+        if pairs_ok and obstacles_ok:
+            settled = bool(np.abs(p1 - p0).max() < NO_CROSSING_RADII * radius)
             break
     # Cancel the velocity component into the push (never adds speed).
     size = np.abs(correction)
@@ -188,6 +204,8 @@ def enforce(
         normal = correction[pushed] / size[pushed]
         into = np.minimum((vel[pushed] * np.conj(normal)).real, 0.0)
         vel[pushed] -= into * normal
+    if settled:
+        return 0
     # Fallback: put back whoever still breaks a guarantee, until nobody does (the start is valid).
     reverted = np.zeros(p1.shape[0], dtype=bool)
     bad = violations(p0, p1, obs, radius, min_dist)

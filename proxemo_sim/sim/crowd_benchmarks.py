@@ -1,0 +1,65 @@
+"""Timing of the social force crowd step (``proxemo-sim bench`` collects ``run``).
+
+Scenario: 10 pedestrians walking back and forth across a 10 x 8 m room with a box and a cylinder,
+at the control period 0.1 s, around a robot driving a circle. Every step is timed on its own; the
+figures are the median and 90th percentile in microseconds. Steps where the hard-constraint
+projection runs (close contacts) are the slow tail; the share of them is reported too.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from proxemo_sim.sim.crowd import SocialForceConfig, SocialForceCrowd
+
+CONTROL_PERIOD = 0.1
+
+
+def crossing_crowd(seed: int = 0, n: int = 10) -> SocialForceCrowd:
+    """The benchmark crowd: ``n`` pedestrians crossing a furnished room, reset and ready."""
+    rng = np.random.default_rng(seed)
+    room = np.array([[[0, 0], [10, 0]], [[10, 0], [10, 8]], [[10, 8], [0, 8]], [[0, 8], [0, 0]]], float)
+    segments = np.concatenate([room, SocialForceCrowd.box_segments([5.0, 5.6], [1.2, 0.8], 0.4)])
+    circles = np.array([[5.0, 2.4, 0.4]])
+    crowd = SocialForceCrowd(SocialForceConfig(), segments, circles)
+    half = (n + 1) // 2
+    ys = np.concatenate([np.linspace(1.0, 7.0, half), np.linspace(1.0, 7.0, n - half)])
+    xs = np.where(np.arange(n) < half, 1.0, 9.0)
+    pos = np.stack([xs, ys], 1) + rng.uniform(-0.2, 0.2, (n, 2))
+    waypoints = [np.array([[5.0, 4.0], [10.0 - p[0], p[1]]]) for p in pos]
+    speeds = np.clip(rng.normal(1.34, 0.26, n), 0.6, 2.0)
+    crowd.reset(pos, np.zeros((n, 2)), speeds, waypoints, rng.random(n) < 0.7, loop=True)
+    return crowd
+
+
+def run(quick: bool = False) -> dict[str, float]:
+    """crowd_step_us: median time of one ``SocialForceCrowd.step`` for 10 pedestrians (and p90)."""
+    crowd = crossing_crowd()
+    warmup, steps = (20, 300) if quick else (100, 3000)
+    robot_pos, robot_vel = np.zeros(2), np.zeros(2)
+    times = np.empty(steps)
+    projected = 0
+    for k in range(warmup + steps):
+        ang = 0.25 * k * CONTROL_PERIOD
+        robot_pos[:] = 5.0 + 2.0 * math.cos(ang), 4.0 + 2.0 * math.sin(ang)
+        robot_vel[:] = -0.5 * math.sin(ang), 0.5 * math.cos(ang)
+        before = crowd.projection_count
+        t0 = time.perf_counter_ns()
+        crowd.step(CONTROL_PERIOD, robot_pos, robot_vel, 0.3)
+        t1 = time.perf_counter_ns()
+        if k >= warmup:
+            times[k - warmup] = (t1 - t0) * 1e-3
+            projected += crowd.projection_count != before
+    return {
+        "crowd_step_us": float(np.median(times)),
+        "crowd_step_p90_us": float(np.percentile(times, 90)),
+        "crowd_projection_step_share": projected / steps,
+    }
+
+
+if __name__ == "__main__":
+    for key, value in run().items():
+        print(f"{key}: {value:.3f}")
