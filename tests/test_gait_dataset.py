@@ -238,6 +238,8 @@ def test_augmented_batches_and_dataloader_match_items():
     assert first["joints"].shape == (4, 75, 16, 3) and first["joints"].dtype == torch.float32
     torch.testing.assert_close(first["joints"], ds.batch(np.arange(4))["joints"])
     assert first["view_group"].tolist() == [0, 0, 1, 1]
+    eight = AugmentedGaits(some_gaits(1), angles_deg=(0.0, 45.0, 100.0), n_view_groups=8)
+    assert [eight[i]["view_group"] for i in (0, 4, 8)] == [0, 1, 2] and eight[11]["target"] == 2
     # Batches straight from a batch sampler (no per-item collation).
     sampler = torch.utils.data.BatchSampler(torch.utils.data.SequentialSampler(ds), 5, drop_last=False)
     batches = list(torch.utils.data.DataLoader(ds, sampler=sampler, batch_size=None))

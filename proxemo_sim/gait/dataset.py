@@ -275,8 +275,8 @@ class AugmentedGaits(Dataset):
     with the walker's mean root position at that distance along the optical axis, in the camera frame
     (x right, y up, z forward; no perspective; the camera is at the root height of the window's first
     frame). Items are dicts: ``joints`` (window, 16, 3) float32 tensor, ``emotion``, ``view_group``,
-    ``target`` (= 4 * emotion + view_group, the ProxEmo cell), ``angle`` (deg), ``distance`` (m),
-    ``gait_index``.
+    ``target`` (= n_view_groups * emotion + view_group, the ProxEmo cell), ``angle`` (deg),
+    ``distance`` (m), ``gait_index``. View groups are those of :func:`views.view_group` (4 by default).
 
     Gaits longer than ``window`` are cropped (``crop`` = "start" or "centre"); shorter ones are resampled in
     time to ``window`` frames. The walking direction of each gait is its root's horizontal displacement
@@ -295,6 +295,7 @@ class AugmentedGaits(Dataset):
         window: int = 75,
         crop: str = "start",
         min_travel: float = 0.2,
+        n_view_groups: int = 4,
     ) -> None:
         if len(gaits) == 0:
             raise ValueError("AugmentedGaits: no gaits")
@@ -313,7 +314,8 @@ class AugmentedGaits(Dataset):
             _check_gait(g)
         self.keys = [g.key for g in gaits]
         self.emotions = np.array([_check_label(g.label, g.key) for g in gaits], dtype=np.int64)
-        self.view_groups = np.asarray(view_group(self.angles), dtype=np.int64).reshape(len(self.angles))
+        self.n_view_groups = int(n_view_groups)
+        self.view_groups = np.asarray(view_group(self.angles, self.n_view_groups), dtype=np.int64).reshape(-1)
         self.shape = (len(gaits), len(self.angles), len(self.distances))
 
         windows = np.stack([_window(np.asarray(g.joints, dtype=np.float64), self.window, crop)
@@ -362,7 +364,7 @@ class AugmentedGaits(Dataset):
             "joints": torch.from_numpy(joints),
             "emotion": torch.from_numpy(self.emotions[g]),
             "view_group": torch.from_numpy(vg),
-            "target": torch.from_numpy(4 * self.emotions[g] + vg),
+            "target": torch.from_numpy(self.n_view_groups * self.emotions[g] + vg),
             "angle": torch.from_numpy(self.angles[a]),
             "distance": torch.from_numpy(self.distances[d]),
             "gait_index": torch.from_numpy(np.asarray(g, dtype=np.int64)),
@@ -385,7 +387,7 @@ class AugmentedGaits(Dataset):
             "joints": torch.from_numpy(joints.reshape(self.window, N_JOINTS, 3)),
             "emotion": emotion,
             "view_group": vg,
-            "target": 4 * emotion + vg,
+            "target": self.n_view_groups * emotion + vg,
             "angle": angles[a],
             "distance": distances[d],
             "gait_index": g,
