@@ -67,11 +67,12 @@ N(0.10, 0.02) m x H / 1.75.
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass, fields, replace
 
 import numpy as np
 
-from .skeleton import ARM_ABDUCTION_DEG, EMOTIONS, N_JOINTS, BodyShape, sample_body, standing_pose
+from .skeleton import ARM_ABDUCTION_DEG, EMOTIONS, N_JOINTS, BodyShape, sample_body
 
 TWO_PI = 2.0 * np.pi
 HEADING_TAU = 0.2
@@ -103,6 +104,22 @@ STANDING_PHASE = 0.02
 """A phase in double support, where a pedestrian placed standing starts."""
 BALL_FRACTION = 0.53
 """Ankle-to-ball distance / foot length (ankle ~0.2, metatarsal heads ~0.73 of the way from the heel)."""
+
+# Rows of the forward-kinematics bones (see CrowdGait._bone_templates): each row is one bone.
+FK_SPINE, FK_NECK, FK_HEAD, FK_SHOULDER, FK_UPPER_ARM, FK_FOREARM, FK_HIP = 0, 1, 2, 3, 5, 7, 9
+N_FK = 11
+# Basis signals from which all angles are combined: constant, w cos(ph), w sin(ph), w cos(2 ph),
+# 4 noise channels, arm amplitude x cos(ph) and x sin(ph), heading.
+B_ONE, B_COS, B_SIN, B_COS2, B_NOISE, B_ARM_COS, B_ARM_SIN, B_HEADING = 0, 1, 2, 3, 4, 8, 9, 10
+N_BASIS = 11
+_TRIG_MULT = np.array([1.0, 1.0, 2.0, 2.0])[:, None]
+_TRIG_SHIFT = np.array([0.0, -0.5 * np.pi, 0.0, -0.2 * np.pi])[:, None]
+ARM_LAG = 0.05 * TWO_PI
+"""Arm swing lags the opposite leg by 5% of the cycle."""
+ELBOW_SWING = 0.5
+"""The elbow flexes by half the shoulder swing, more when the arm is forward."""
+TRUNK_PITCH_OSCILLATION = 1.0
+"""deg, trunk pitch oscillation twice per cycle."""
 
 
 @dataclass(frozen=True)
@@ -252,7 +269,7 @@ def with_speed(params: GaitParams, speed: float) -> GaitParams:
 
 
 def _smoothstep(x: np.ndarray) -> np.ndarray:
-    x = np.clip(x, 0.0, 1.0)
+    x = np.minimum(np.maximum(x, 0.0), 1.0)  # np.clip costs ten times more on small arrays
     return x * x * (3.0 - 2.0 * x)
 
 
@@ -269,9 +286,10 @@ def _min_jerk(s: np.ndarray) -> np.ndarray:
 class CrowdGait:
     """Animates N pedestrians at once; the crowd model (someone else's) moves their roots.
 
-    All per-person quantities are arrays of shape (N,), every step is one vectorised pass.
-    ``phase`` (N,) is the gait phase (0 = left heel strike) and ``stance`` (N, 2) tells which feet
-    (left, right) are on the floor after the last call.
+    Every step is one vectorised pass over all N: per-person constants are precomputed arrays, the
+    state is kept as (..., N) arrays (left/right foot first, components first), the joints are built
+    as (3, 16, N) and returned as an (N, 16, 3) view. ``phase`` (N,) is the gait phase
+    (0 = left heel strike) and ``stance`` (N, 2) tells which feet (left, right) are on the floor.
     """
 
     N_NOISE = 3  # sinusoids per irregularity channel
@@ -290,43 +308,122 @@ class CrowdGait:
         b = {f.name: col(bodies, f.name) for f in fields(BodyShape)}
         p = {f.name: col(params, f.name) for f in fields(GaitParams) if f.name != "emotion"}
         self.body, self.params = b, p
+        deg = np.radians
         self.thigh, self.shin = b["thigh"], b["shin"]
         self.leg = self.thigh + self.shin
         self.ankle_h = b["ankle_height"]
         self.ball_dx = BALL_FRACTION * b["foot_length"]
         self.ball_r = np.hypot(self.ball_dx, self.ankle_h)
         self.ball_a0 = np.arctan2(self.ankle_h, self.ball_dx)
-        deg = np.radians
-        knee = deg(p["knee_midstance"])
-        self.hip_mid = self.ankle_h + self._hip_to_ankle(knee)
-        knee_off = deg(KNEE_TOE_OFF)
-        self.leg_toe_off = self._hip_to_ankle(knee_off)
-        stand_knee = deg(3.0)
-        self.hip_stand = self.ankle_h + np.sqrt(
-            self.thigh**2 + self.shin**2 + 2 * self.thigh * self.shin * np.cos(stand_knee))
+        self.hip_mid = self.ankle_h + self._hip_to_ankle(deg(p["knee_midstance"]))
+        self.leg_toe_off = self._hip_to_ankle(deg(KNEE_TOE_OFF))
+        self.hip_stand = self.ankle_h + self._hip_to_ankle(deg(3.0))
         self.foot_lat = p["step_width"] / 2.0
         self.hip_lat = b["hip_half_width"]
         self.speed_ref = p["speed"]
-        self.arm_amp = deg(p["arm_swing"])
-        self.elbow_mean = deg(p["elbow_flexion"])
-        self.trunk = deg(p["trunk_pitch"])
-        self.head = deg(p["head_pitch"])
-        self.jitter = deg(p["jitter"])
-        self.pelvis_rot = deg(p["pelvis_rotation"])
-        self.pelvis_obl = deg(p["pelvis_obliquity"])
-        self.thorax_rot = deg(p["thorax_rotation"])
-        self.abduction = np.radians(ARM_ABDUCTION_DEG)
-        shape = (n, self.NOISE_CHANNELS, self.N_NOISE)
-        self.noise_freq = rng.uniform(1.0, 4.0, size=shape)
-        self.noise_phase = rng.uniform(0.0, TWO_PI, size=shape)
-        self._standing = np.stack([standing_pose(body) for body in bodies])
-        self.side = np.array([1.0, -1.0])  # left, right: +y is left
+        self.side = np.array([1.0, -1.0])[:, None]  # left, right: +y is left
+        # Constants of the per-step formulas, folded once.
+        self._stride_k = 240.0 * p["walk_ratio"]  # stride = sqrt(240 W v)
+        self._duty_k = p["duty"] + 0.05 * self.speed_ref
+        self._bounce_k = p["bounce_gain"] / (32.0 * self.leg)  # bounce = k * stride^2 * w
+        self._reach2 = (REACH * self.leg) ** 2 - (self.hip_lat - self.foot_lat) ** 2
+        self._reach_full = REACH * self.leg
+        self._two_r = 2.0 * self.ball_r
+        self._ik_lo = np.abs(self.thigh - self.shin) + 1e-3
+        self._ik_hi = 0.9999 * self.leg
+        self._ik_ab = self.thigh**2 - self.shin**2
+        self._arm_k = deg(p["arm_swing"]) / self.speed_ref**ARM_SPEED_EXPONENT
+        self._jitter_k = deg(p["jitter"]) / np.sqrt(0.5 * self.N_NOISE)
+        self._sway_k = p["sway"] * np.sqrt(1.3)  # sway grows at low speed as sqrt(1.3 / v), within bounds
+        self._sway_lo, self._sway_hi = 0.7 * p["sway"], 1.6 * p["sway"]
+        self._hip_base = self.hip_stand + b["pelvis_height"]
+        self._hip_gain = self.hip_mid - self.hip_stand
+        shape = (self.NOISE_CHANNELS, self.N_NOISE, n)
+        self._noise_freq = TWO_PI * rng.uniform(1.0, 4.0, size=shape)
+        self._noise_phase = rng.uniform(0.0, TWO_PI, size=shape)
+        self._coef = self._angle_coefficients(p)
+        self._fk_a, self._fk_b, self._fk_c = self._bone_templates(b)
+        self._basis = np.zeros((N_BASIS, n))
+        self._basis[0] = 1.0
+        self._knee_dir = np.zeros((3, 2, n))
         self.phase = np.zeros(n)
 
     def _hip_to_ankle(self, knee_flexion: float | np.ndarray) -> np.ndarray:
         """Hip-to-ankle distance with the knee flexed by ``knee_flexion`` rad."""
         a, b = self.thigh, self.shin
         return np.sqrt(a * a + b * b + 2.0 * a * b * np.cos(knee_flexion))
+
+    @staticmethod
+    def _angle_coefficients(p: dict[str, np.ndarray]) -> np.ndarray:
+        """(22, N_BASIS, N): each FK bone's pitch-like angle (rows 0-10) and yaw (rows 11-21) as a
+        linear combination of the per-step basis signals (see ``_BASIS``)."""
+        n = len(p["speed"])
+        deg = np.radians
+        c = np.zeros((2 * N_FK, N_BASIS, n))
+        cl, sl = np.cos(ARM_LAG), np.sin(ARM_LAG)
+        trunk, head, elbow = deg(p["trunk_pitch"]), deg(p["head_pitch"]), deg(p["elbow_flexion"])
+        for row in (FK_SPINE, FK_NECK, FK_HEAD, FK_SHOULDER, FK_SHOULDER + 1):
+            c[row, B_ONE] = trunk
+            c[row, B_COS2] = deg(TRUNK_PITCH_OSCILLATION)
+            c[row, B_NOISE] = 1.0
+        c[FK_HEAD, B_ONE] += head
+        c[FK_HEAD, B_NOISE + 1] = 1.0
+        for k, sign in ((0, -1.0), (1, 1.0)):  # left arm swings forward when the right leg does
+            for row, gain, mean in ((FK_UPPER_ARM + k, 1.0, 0.0), (FK_FOREARM + k, 1.0 + ELBOW_SWING, elbow)):
+                c[row, B_ONE] = mean
+                c[row, B_NOISE + 2 + k] = 1.0
+                c[row, B_ARM_COS] = sign * gain * cl
+                c[row, B_ARM_SIN] = sign * gain * sl
+        c[FK_HIP:FK_HIP + 2, B_SIN] = deg(p["pelvis_obliquity"])
+        yaw = c[N_FK:]
+        yaw[:, B_HEADING] = 1.0
+        rot_p, rot_t = deg(p["pelvis_rotation"]), deg(p["thorax_rotation"])
+        yaw[FK_SPINE, B_COS] = 0.5 * (rot_t - rot_p)
+        for row in (FK_NECK, FK_SHOULDER, FK_SHOULDER + 1, FK_UPPER_ARM, FK_UPPER_ARM + 1, FK_FOREARM,
+                    FK_FOREARM + 1):
+            yaw[row, B_COS] = rot_t
+        yaw[FK_HIP:FK_HIP + 2, B_COS] = -rot_p
+        return c
+
+    @staticmethod
+    def _bone_templates(b: dict[str, np.ndarray]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(3, 11, N) vectors A, B, C with bone = Rz(yaw) (A sin(angle) + B cos(angle) + C)."""
+        n = len(b["height"])
+        a, bb, c = (np.zeros((3, N_FK, n)) for _ in range(3))
+        for row, length in ((FK_SPINE, b["lower_trunk"]), (FK_NECK, b["upper_trunk"]), (FK_HEAD, b["neck_head"])):
+            a[0, row], bb[2, row] = length, length
+        ca, sa = np.cos(np.radians(ARM_ABDUCTION_DEG)), np.sin(np.radians(ARM_ABDUCTION_DEG))
+        for k, side in ((0, 1.0), (1, -1.0)):
+            a[0, FK_SHOULDER + k], bb[2, FK_SHOULDER + k] = -b["shoulder_drop"], -b["shoulder_drop"]
+            c[1, FK_SHOULDER + k] = side * b["shoulder_half_width"]
+            for row, length in ((FK_UPPER_ARM + k, b["upper_arm"]), (FK_FOREARM + k, b["forearm"])):
+                a[0, row], bb[2, row], c[1, row] = length * ca, -length * ca, side * length * sa
+            # hip joint: (0, side w, -h) rolled by the obliquity about the forward axis
+            a[1, FK_HIP + k], a[2, FK_HIP + k] = b["pelvis_height"], side * b["hip_half_width"]
+            bb[1, FK_HIP + k], bb[2, FK_HIP + k] = side * b["hip_half_width"], -b["pelvis_height"]
+        return a, bb, c
+
+    @property
+    def stance(self) -> np.ndarray:
+        return self._stance.T
+
+    # --- per-step quantities -------------------------------------------------------------
+    def _gait_scalars(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Stride length, stance fraction and walking weight (0 standing .. 1 walking) at the speed."""
+        stride = np.sqrt(self._stride_k * np.maximum(self.vs, 0.1))
+        duty = np.minimum(np.maximum(self._duty_k - 0.05 * self.vs, 0.54), 0.68)
+        walk_w = _smoothstep((self.vs - MIN_SPEED) * (1.0 / (WALK_SPEED_FULL - MIN_SPEED)))
+        return stride, duty, walk_w
+
+    def _lateral(self, walk_w: np.ndarray) -> np.ndarray:
+        """(2, N) foot offsets from the root path: under the hips standing, half the step width walking."""
+        return self.side * (self.hip_lat + (self.foot_lat - self.hip_lat) * walk_w)
+
+    def _front_offset(self, stride: np.ndarray, bounce: np.ndarray, walk_w: np.ndarray) -> np.ndarray:
+        """How far ahead of the root path a foot lands: part of a step, less if the leg cannot reach."""
+        vertical = self.hip_mid - bounce - self.ankle_h
+        reach = np.sqrt(np.maximum(self._reach2 - vertical * vertical, 0.0))
+        return np.minimum((0.5 * FRONT_FRACTION) * stride, reach) * walk_w
 
     # --- state ---------------------------------------------------------------------------
     def reset(self, positions: np.ndarray, headings: np.ndarray, speeds: np.ndarray | None = None,
@@ -351,236 +448,190 @@ class CrowdGait:
         self.vs = speeds.copy()
         self.t = np.zeros(n)
         stride, duty, walk_w = self._gait_scalars()
-        fwd = np.stack([np.cos(headings), np.sin(headings)], axis=-1)
-        lat = np.stack([-fwd[:, 1], fwd[:, 0]], axis=-1)
-        local = np.mod(self.phase[:, None] - FOOT_OFFSETS, 1.0)  # (N, 2)
-        self.stance = local < duty[:, None]
+        bounce = self._bounce_k * stride * stride * walk_w
+        ch, sh = np.cos(headings), np.sin(headings)
+        local = np.mod(self.phase - FOOT_OFFSETS[:, None], 1.0)  # (2, N)
+        self._stance = local < duty
         # Each foot where it landed at its last heel strike, for a straight walk at this speed.
-        d_front = self._front_offset(stride, walk_w) * walk_w
-        along = d_front[:, None] - local * stride[:, None] * walk_w[:, None]
-        lat_off = self._lateral(walk_w)[:, None] * self.side
-        self.planted = np.empty((n, 2, 3))
-        self.planted[..., :2] = (positions[:, None, :] + along[..., None] * fwd[:, None, :]
-                                 + lat_off[..., None] * lat[:, None, :])
-        self.planted[..., 2] = self.ankle_h[:, None]
-        self.foot_dir = np.repeat(fwd[:, None, :], 2, axis=1)
+        d_front = self._front_offset(stride, bounce, walk_w)
+        along = d_front - local * stride * walk_w
+        lat_off = self._lateral(walk_w)
+        px, py = positions[:, 0], positions[:, 1]
+        self.planted = np.stack([px + along * ch - lat_off * sh, py + along * sh + lat_off * ch,
+                                 np.broadcast_to(self.ankle_h, (2, n))])
+        self.foot_dir = np.stack([np.broadcast_to(ch, (2, n)), np.broadcast_to(sh, (2, n))])
+        self.ball = self.planted[:2] + self.ball_dx * self.foot_dir  # ball of each planted foot
         # Swinging feet lifted off at the end of their stance, relative to the root at that time
         # (the swing path is root-relative), with the heel raised about TYPICAL_TOE_OFF_HEEL_RISE.
-        lift_along = (d_front - duty * stride * walk_w)[:, None]
-        self.lift_rel = np.where(self.stance[..., None], self.planted[..., :2] - positions[:, None, :],
-                                 lift_along[..., None] * fwd[:, None, :] + lat_off[..., None] * lat[:, None, :])
+        lift_along = np.where(self._stance, along, d_front - duty * stride * walk_w)
+        self.lift_rel = np.stack([lift_along * ch - lat_off * sh, lift_along * sh + lat_off * ch])
         rise = self.ball_r * (np.sin(self.ball_a0 + TYPICAL_TOE_OFF_HEEL_RISE * walk_w) - np.sin(self.ball_a0))
-        self.lift_z = np.where(self.stance, self.ankle_h[:, None], (self.ankle_h + rise)[:, None])
-        swing = self._swing(positions, fwd, lat, local, stride, duty, walk_w)
-        return self._pose(stride, duty, walk_w, swing)
-
-    def _gait_scalars(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-        """Stride length, stance fraction and walking weight (0 standing .. 1 walking) at the speed."""
-        v = np.maximum(self.vs, 0.1)
-        stride = 2.0 * np.sqrt(60.0 * self.params["walk_ratio"] * v)
-        duty = np.clip(self.params["duty"] - 0.05 * (self.vs - self.speed_ref), 0.54, 0.68)
-        walk_w = _smoothstep((self.vs - MIN_SPEED) / (WALK_SPEED_FULL - MIN_SPEED))
-        return stride, duty, walk_w
-
-    def _lateral(self, walk_w: np.ndarray) -> np.ndarray:
-        """Foot offset from the root path: under the hips when standing, half the step width walking."""
-        return self.hip_lat + (self.foot_lat - self.hip_lat) * walk_w
-
-    def _bounce(self, stride: np.ndarray, walk_w: np.ndarray) -> np.ndarray:
-        step = 0.5 * stride
-        return self.params["bounce_gain"] * step * step / (8.0 * self.leg) * walk_w
-
-    def _front_offset(self, stride: np.ndarray, walk_w: np.ndarray) -> np.ndarray:
-        """How far ahead of the root path a foot lands: part of a step, less if the leg cannot reach."""
-        hip_low = self.hip_mid - self._bounce(stride, walk_w)
-        vertical = hip_low - self.ankle_h
-        lateral = self.hip_lat - self.foot_lat
-        reach2 = (REACH * self.leg) ** 2 - vertical**2 - lateral**2
-        return np.minimum(FRONT_FRACTION * 0.5 * stride, np.sqrt(np.maximum(reach2, 0.0)))
-
-    def _swing(self, positions: np.ndarray, fwd_v: np.ndarray, lat: np.ndarray, local: np.ndarray,
-               stride: np.ndarray, duty: np.ndarray, walk_w: np.ndarray, events: bool = False) -> np.ndarray:
-        """Swing-foot ankles (N, 2, 3) toward the predicted touchdown; with ``events``, plant the feet
-        that just landed there and remember where lifting feet left the floor."""
-        n = self.n
-        d_front = self._front_offset(stride, walk_w) * walk_w
-        stance = local < duty[:, None]
-        lat_off = self._lateral(walk_w)[:, None] * self.side
-        # Touchdown point relative to the root path, and, ``remaining`` ahead, in the world.
-        land_rel = d_front[:, None, None] * fwd_v[:, None, :] + lat_off[..., None] * lat[:, None, :]
-        if events:
-            landed = stance & ~self.stance
-            lifted = ~stance & self.stance
-            if landed.any():
-                self.planted[landed, :2] = (positions[:, None, :] + land_rel)[landed]
-                self.planted[landed, 2] = np.broadcast_to(self.ankle_h[:, None], (n, 2))[landed]
-                self.foot_dir[landed] = np.broadcast_to(fwd_v[:, None, :], (n, 2, 2))[landed]
-            if lifted.any():
-                self.lift_rel[lifted] = (self._ankles[..., :2] - positions[:, None, :])[lifted]
-                self.lift_z[lifted] = self._ankles[..., 2][lifted]
-            self.stance = stance
-        # The swing path is laid out relative to the moving root, from where the foot lifted to where it
-        # lands, so it stays under the hip and within the leg's reach.
-        s = np.clip((local - duty[:, None]) / (1.0 - duty[:, None]), 0.0, 1.0)
-        e = _min_jerk(s)
-        swing = np.empty((n, 2, 3))
-        swing[..., :2] = positions[:, None, :] + self.lift_rel + (land_rel - self.lift_rel) * e[..., None]
-        lift_height = self.params["clearance"][:, None] * (0.3 + 0.7 * walk_w[:, None])
-        swing[..., 2] = self.lift_z + (self.ankle_h[:, None] - self.lift_z) * e + lift_height * _lift_bump(s)
-        return swing
+        self.lift_z = np.where(self._stance, self.ankle_h, self.ankle_h + rise)
+        return self._pose(positions, local, stride, duty, walk_w, bounce, ch, sh, events=False)
 
     def step(self, dt: float, positions: np.ndarray, velocities: np.ndarray) -> np.ndarray:
         """Advance by ``dt`` s to ground root ``positions`` (N, 2) moving at ``velocities`` (N, 2) m/s;
         returns the (N, 16, 3) world joints."""
-        if not (np.isfinite(dt) and dt > 0):
+        if not (dt > 0 and math.isfinite(dt)):
             raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
-        n = self.n
-        positions = _check_array("positions", positions, (n, 2))
-        velocities = _check_array("velocities", velocities, (n, 2))
-        delta = positions - self.pos
-        dist = np.hypot(delta[:, 0], delta[:, 1])
+        positions = np.asarray(positions, dtype=float)
+        velocities = np.asarray(velocities, dtype=float)
+        if positions.shape != (self.n, 2) or velocities.shape != (self.n, 2):
+            raise ValueError(f"positions and velocities must have shape {(self.n, 2)}, got {positions.shape} "
+                             f"and {velocities.shape}")
+        if not math.isfinite(positions.sum() + velocities.sum()):
+            raise ValueError("positions or velocities contain NaN or infinite values")
+        px, py = positions[:, 0], positions[:, 1]
+        vx, vy = velocities[:, 0], velocities[:, 1]
+        dist = np.hypot(px - self.pos[:, 0], py - self.pos[:, 1])
         self.pos = positions.copy()
-        speed = np.hypot(velocities[:, 0], velocities[:, 1])
-        self.vs += (speed - self.vs) * (1.0 - np.exp(-dt / SPEED_TAU))
-        moving = speed > MIN_SPEED
-        target = np.where(moving, np.arctan2(velocities[:, 1], velocities[:, 0]), self.heading)
-        turn = np.mod(target - self.heading + np.pi, TWO_PI) - np.pi
-        self.heading = self.heading + turn * (1.0 - np.exp(-dt / HEADING_TAU))
+        speed = np.hypot(vx, vy)
+        self.vs += (speed - self.vs) * (1.0 - math.exp(-dt / SPEED_TAU))
+        # Turn toward the velocity direction (held when not moving).
+        turn = np.mod(np.arctan2(vy, vx) - self.heading + np.pi, TWO_PI) - np.pi
+        turn *= speed > MIN_SPEED
+        self.heading += turn * (1.0 - math.exp(-dt / HEADING_TAU))
         self.t += dt
         stride, duty, walk_w = self._gait_scalars()
-        # A walker who slows down keeps stepping until both feet are down beside each other.
-        lat = np.stack([-np.sin(self.heading), np.cos(self.heading)], axis=-1)
-        home = positions[:, None, :] + (self._lateral(walk_w)[:, None] * self.side)[..., None] * lat[:, None, :]
-        off_home = np.hypot(*np.moveaxis(self.planted[..., :2] - home, -1, 0)) > SETTLED_DISTANCE
-        unsettled = ~np.all(self.stance, axis=1) | np.any(off_home, axis=1)
-        advance = np.maximum(dist / stride, unsettled * (1.0 - walk_w) * FINISH_STEP_RATE * dt)
+        bounce = self._bounce_k * stride * stride * walk_w
+        ch, sh = np.cos(self.heading), np.sin(self.heading)
+        advance = dist / stride
+        if np.count_nonzero(walk_w < 1.0):  # (count_nonzero: the cheapest test on small arrays)
+            # A walker who slows down keeps stepping until both feet are down beside each other.
+            lat_off = self._lateral(walk_w)
+            off_x = self.planted[0] - (px - lat_off * sh)
+            off_y = self.planted[1] - (py + lat_off * ch)
+            off_home = (off_x * off_x + off_y * off_y > SETTLED_DISTANCE**2).any(axis=0)
+            unsettled = ~self._stance.all(axis=0) | off_home
+            advance = np.maximum(advance, unsettled * (1.0 - walk_w) * (FINISH_STEP_RATE * dt))
         self.phase = np.mod(self.phase + advance, 1.0)
-        local = np.mod(self.phase[:, None] - FOOT_OFFSETS, 1.0)
-        body_fwd = np.stack([np.cos(self.heading), np.sin(self.heading)], axis=-1)
-        fwd_v = np.where(moving[:, None], velocities / np.maximum(speed, 1e-9)[:, None], body_fwd)
-        swing = self._swing(positions, fwd_v, lat, local, stride, duty, walk_w, events=True)
-        return self._pose(stride, duty, walk_w, swing)
+        local = np.mod(self.phase - FOOT_OFFSETS[:, None], 1.0)
+        return self._pose(positions, local, stride, duty, walk_w, bounce, ch, sh, events=True)
 
     # --- posing ----------------------------------------------------------------------------
-    def _pose(self, stride: np.ndarray, duty: np.ndarray, walk_w: np.ndarray,
-              swing: np.ndarray) -> np.ndarray:
+    def _pose(self, positions: np.ndarray, local: np.ndarray, stride: np.ndarray, duty: np.ndarray,
+              walk_w: np.ndarray, bounce: np.ndarray, ch: np.ndarray, sh: np.ndarray,
+              events: bool) -> np.ndarray:
         n = self.n
-        local = np.mod(self.phase[:, None] - FOOT_OFFSETS, 1.0)
-        out = np.empty((n, N_JOINTS, 3))
+        px, py = positions[:, 0], positions[:, 1]
+        # Feet: touchdown point relative to the root path; foot events; swing paths.
+        d_front = self._front_offset(stride, bounce, walk_w)
+        lat_off = self._lateral(walk_w)
+        land_x = d_front * ch - lat_off * sh  # (2, N)
+        land_y = d_front * sh + lat_off * ch
+        stance = local < duty
+        if events:
+            landed = stance & ~self._stance
+            if np.count_nonzero(landed):
+                np.copyto(self.planted[0], px + land_x, where=landed)
+                np.copyto(self.planted[1], py + land_y, where=landed)
+                np.copyto(self.foot_dir[0], ch, where=landed)
+                np.copyto(self.foot_dir[1], sh, where=landed)
+                np.copyto(self.ball, self.planted[:2] + self.ball_dx * self.foot_dir, where=landed)
+            lifted = self._stance & ~stance
+            if np.count_nonzero(lifted):
+                np.copyto(self.lift_rel[0], self._ankles[0] - px, where=lifted)
+                np.copyto(self.lift_rel[1], self._ankles[1] - py, where=lifted)
+                np.copyto(self.lift_z, self._ankles[2], where=lifted)
+            self._stance = stance
+        s = np.minimum(np.maximum((local - duty) / (1.0 - duty), 0.0), 1.0)
+        e = _min_jerk(s)
+        swing_z = (self.lift_z + (self.ankle_h - self.lift_z) * e
+                   + self.params["clearance"] * (0.3 + 0.7 * walk_w) * _lift_bump(s))
+        # The basis signals of all trunk, arm and pelvis angles (see _angle_coefficients).
         ph = TWO_PI * self.phase
-        cos1, sin1 = np.cos(ph), np.sin(ph)
-        h = self.heading
-        # Irregularity: band-limited noise, unit SD per channel, times the person's jitter.
-        noise = np.sin(TWO_PI * self.noise_freq * self.t[:, None, None] + self.noise_phase).sum(axis=-1)
-        noise *= (self.jitter * (0.25 + 0.75 * walk_w) / np.sqrt(0.5 * self.N_NOISE))[:, None]
-        # Pelvis.
-        bounce = self._bounce(stride, walk_w)
-        hip_z = self.hip_stand + (self.hip_mid - self.hip_stand) * walk_w
-        hip_z = hip_z - bounce * 0.5 * (1.0 + np.cos(2.0 * ph - TWO_PI * 0.1))
-        sway = self.params["sway"] * np.clip(np.sqrt(1.3 / np.maximum(self.vs, 0.1)), 0.7, 1.6) * walk_w
-        lat = np.stack([-np.sin(h), np.cos(h)], axis=-1)
-        root_xy = self.pos + (sway * sin1)[:, None] * lat
-        out[:, 0, :2] = root_xy
-        out[:, 0, 2] = hip_z + self.body["pelvis_height"]
-        yaw_p = h - self.pelvis_rot * walk_w * cos1
-        roll_p = self.pelvis_obl * walk_w * sin1
-        cy, sy = np.cos(yaw_p), np.sin(yaw_p)
-        for j, side in ((10, 1.0), (13, -1.0)):
-            y_loc = side * self.hip_lat * np.cos(roll_p) + self.body["pelvis_height"] * np.sin(roll_p)
-            z_loc = side * self.hip_lat * np.sin(roll_p) - self.body["pelvis_height"] * np.cos(roll_p)
-            out[:, j, 0] = root_xy[:, 0] - y_loc * sy
-            out[:, j, 1] = root_xy[:, 1] + y_loc * cy
-            out[:, j, 2] = out[:, 0, 2] + z_loc
-        hips = out[:, [10, 13], :]  # (N, 2, 3)
-        # Ankles: planted (with heel rise) in stance, on the swing path otherwise.
-        ankles = np.where(self.stance[..., None], self._stance_ankles(hips, local, duty, walk_w), swing)
-        knee_dir = np.stack([cy, sy, np.zeros(n)], axis=-1)
-        knees, ankles = self._leg_ik(hips, ankles, knee_dir)
-        self._ankles = ankles
-        out[:, [11, 14], :] = knees
-        out[:, [12, 15], :] = ankles
-        # Trunk and head (forward kinematics).
-        yaw_t = h + self.thorax_rot * walk_w * cos1
-        pitch = self.trunk + noise[:, 0] + np.radians(1.0) * walk_w * np.cos(2.0 * ph)
-        yaw_low = 0.5 * (yaw_p + yaw_t)
-        head_pitch = pitch + self.head + noise[:, 1]
-        for j, parent, length, yaw, pit in ((1, 0, self.body["lower_trunk"], yaw_low, pitch),
-                                            (2, 1, self.body["upper_trunk"], yaw_t, pitch),
-                                            (3, 2, self.body["neck_head"], h, head_pitch)):
-            sp = np.sin(pit)
-            out[:, j, 0] = out[:, parent, 0] + length * sp * np.cos(yaw)
-            out[:, j, 1] = out[:, parent, 1] + length * sp * np.sin(yaw)
-            out[:, j, 2] = out[:, parent, 2] + length * np.cos(pit)
-        ct, st = np.cos(yaw_t), np.sin(yaw_t)
-        sp, cp = np.sin(pitch), np.cos(pitch)
-        drop = self.body["shoulder_drop"]
-        arm_amp = self.arm_amp * np.clip(self.vs / self.speed_ref, 0.0, 1.6) ** ARM_SPEED_EXPONENT
-        arm_amp = arm_amp * walk_w
-        for sh, el, ha, side, chan, arm_phase in ((4, 5, 6, 1.0, 2, np.pi), (7, 8, 9, -1.0, 3, 0.0)):
-            # Shoulder on the thorax: (0, side * w, -drop) pitched then yawed.
-            xl, yl, zl = -drop * sp, side * self.body["shoulder_half_width"], -drop * cp
-            out[:, sh, 0] = out[:, 2, 0] + xl * ct - yl * st
-            out[:, sh, 1] = out[:, 2, 1] + xl * st + yl * ct
-            out[:, sh, 2] = out[:, 2, 2] + zl
-            swing_c = np.cos(ph - arm_phase - 0.05 * TWO_PI)
-            flex = arm_amp * swing_c + noise[:, chan]
-            elbow = self.elbow_mean + 0.5 * arm_amp * swing_c
-            ca, sa = np.cos(self.abduction), side * np.sin(self.abduction)
-            for joint, parent, length, ang in ((el, sh, self.body["upper_arm"], flex),
-                                               (ha, el, self.body["forearm"], flex + elbow)):
-                xl, zl = np.sin(ang) * ca, -np.cos(ang) * ca
-                out[:, joint, 0] = out[:, parent, 0] + length * (xl * ct - sa * st)
-                out[:, joint, 1] = out[:, parent, 1] + length * (xl * st + sa * ct)
-                out[:, joint, 2] = out[:, parent, 2] + length * zl
-        return out
+        basis = self._basis
+        trig = np.cos(ph * _TRIG_MULT + _TRIG_SHIFT)  # cos, sin, cos 2ph, cos(2ph - bounce lag)
+        np.multiply(trig[:3], walk_w, out=basis[B_COS:B_COS2 + 1])
+        noise = np.sin(self._noise_freq * self.t + self._noise_phase).sum(axis=1)
+        np.multiply(noise, self._jitter_k * (0.25 + 0.75 * walk_w), out=basis[B_NOISE:B_NOISE + 4])
+        arm = self._arm_k * np.minimum(self.vs, 1.6 * self.speed_ref) ** ARM_SPEED_EXPONENT * walk_w
+        np.multiply(trig[:2], arm, out=basis[B_ARM_COS:B_ARM_SIN + 1])
+        basis[B_HEADING] = self.heading
+        angles = (self._coef * basis).sum(axis=1)  # (22, N)
+        sin_a, cos_a = np.sin(angles), np.cos(angles)
+        local_bones = self._fk_a * sin_a[:N_FK] + self._fk_b * cos_a[:N_FK] + self._fk_c
+        cy, sy = cos_a[N_FK:], sin_a[N_FK:]
+        bones = np.empty_like(local_bones)
+        bones[0] = local_bones[0] * cy - local_bones[1] * sy
+        bones[1] = local_bones[0] * sy + local_bones[1] * cy
+        bones[2] = local_bones[2]
+        # Joints, built as (3, 16, N).
+        joints = np.empty((3, N_JOINTS, n))
+        sway = np.minimum(np.maximum(self._sway_k / np.sqrt(np.maximum(self.vs, 0.1)), self._sway_lo),
+                          self._sway_hi) * (walk_w * trig[1])
+        joints[0, 0] = px - sway * sh
+        joints[1, 0] = py + sway * ch
+        joints[2, 0] = self._hip_base + self._hip_gain * walk_w - bounce * 0.5 * (1.0 + trig[3])
+        np.add(joints[:, 0], bones[:, FK_SPINE], out=joints[:, 1])
+        np.add(joints[:, 1], bones[:, FK_NECK], out=joints[:, 2])
+        np.add(joints[:, 2], bones[:, FK_HEAD], out=joints[:, 3])
+        arms = joints[:, 4:10].reshape(3, 2, 3, n)  # side, (shoulder, elbow, hand)
+        np.add(joints[:, 2, None], bones[:, FK_SHOULDER:FK_SHOULDER + 2], out=arms[:, :, 0])
+        np.add(arms[:, :, 0], bones[:, FK_UPPER_ARM:FK_UPPER_ARM + 2], out=arms[:, :, 1])
+        np.add(arms[:, :, 1], bones[:, FK_FOREARM:FK_FOREARM + 2], out=arms[:, :, 2])
+        legs = joints[:, 10:16].reshape(3, 2, 3, n)  # side, (hip, knee, ankle)
+        hips = legs[:, :, 0]
+        np.add(joints[:, 0, None], bones[:, FK_HIP:FK_HIP + 2], out=hips)
+        # Ankles: planted (heel rising when out of reach) in stance, on the swing path otherwise.
+        stance_ankles = self._stance_ankles(hips, local, duty, walk_w)
+        target = np.empty((3, 2, n))
+        target[0] = px + self.lift_rel[0] + (land_x - self.lift_rel[0]) * e
+        target[1] = py + self.lift_rel[1] + (land_y - self.lift_rel[1]) * e
+        target[2] = swing_z
+        np.copyto(target, stance_ankles, where=stance)
+        self._knee_dir[0] = cy[FK_HIP:FK_HIP + 2]
+        self._knee_dir[1] = sy[FK_HIP:FK_HIP + 2]
+        self._leg_ik(hips, target, legs[:, :, 1], legs[:, :, 2])
+        self._ankles = legs[:, :, 2].copy()
+        return joints.transpose(2, 1, 0)
 
     def _stance_ankles(self, hips: np.ndarray, local: np.ndarray, duty: np.ndarray,
                        walk_w: np.ndarray) -> np.ndarray:
-        """Planted ankles, rolled about the ball of the foot where the hip is out of reach.
+        """(3, 2, N) planted ankles, rolled about the ball of the foot where the hip is out of reach.
 
         In pre-swing (the last ``PRESWING`` of stance) the usable reach shrinks to the leg length at
         the toe-off knee flexion, so the knee bends and the heel rises before the foot lifts.
         """
-        planted = self.planted
-        u = self.foot_dir  # (N, 2, 2) horizontal foot direction
-        r = self.ball_r[:, None]
-        a0 = self.ball_a0[:, None]
-        ball_xy = planted[..., :2] + self.ball_dx[:, None, None] * u
-        rel_xy = hips[..., :2] - ball_xy
-        h_u = (rel_xy * u).sum(axis=-1)
-        h_z = hips[..., 2]
-        norm2 = (rel_xy * rel_xy).sum(axis=-1) + h_z * h_z
-        full = REACH * self.leg[:, None]
-        toe_off = full + (self.leg_toe_off[:, None] - full) * walk_w[:, None]
-        pre = _smoothstep((local - (duty[:, None] - PRESWING)) / PRESWING)
-        reach = full + (toe_off - full) * pre
-        d0 = np.linalg.norm(hips - planted, axis=-1)
-        k = (reach * reach - norm2 - r * r) / (2.0 * r)
-        rho = np.hypot(h_u, h_z)
-        gamma = np.arccos(np.clip(k / rho, -1.0, 1.0)) - np.arctan2(h_z, h_u)
-        theta = np.where(d0 > reach, np.clip(gamma - a0, 0.0, MAX_HEEL_RISE), 0.0)
-        g = a0 + theta
-        ankles = np.empty_like(planted)
-        ankles[..., :2] = ball_xy - (r * np.cos(g))[..., None] * u
-        ankles[..., 2] = r * np.sin(g)
+        ux, uy = self.foot_dir
+        ball_x, ball_y = self.ball
+        rel_x, rel_y, h_z = hips[0] - ball_x, hips[1] - ball_y, hips[2]
+        h_u = rel_x * ux + rel_y * uy
+        full = self._reach_full
+        pre = _smoothstep((local - duty + PRESWING) * (1.0 / PRESWING))
+        reach = full + (self.leg_toe_off - full) * (walk_w * pre)
+        reach2 = reach * reach
+        dx, dy, dz = hips[0] - self.planted[0], hips[1] - self.planted[1], h_z - self.planted[2]
+        out_of_reach = dx * dx + dy * dy + dz * dz > reach2
+        ankles = np.empty((3, 2, self.n))
+        ankles[0], ankles[1], ankles[2] = self.planted
+        if np.count_nonzero(out_of_reach):
+            norm2 = rel_x * rel_x + rel_y * rel_y + h_z * h_z
+            k = (reach2 - norm2 - self.ball_r * self.ball_r) / self._two_r
+            ratio = np.minimum(np.maximum(k / np.hypot(h_u, h_z), -1.0), 1.0)
+            theta = np.arccos(ratio) - np.arctan2(h_z, h_u) - self.ball_a0
+            theta = np.minimum(np.maximum(theta, 0.0), MAX_HEEL_RISE) * out_of_reach
+            g = self.ball_a0 + theta
+            back = self.ball_r * np.cos(g)
+            ankles[0] = ball_x - back * ux
+            ankles[1] = ball_y - back * uy
+            ankles[2] = self.ball_r * np.sin(g)
         return ankles
 
-    def _leg_ik(self, hips: np.ndarray, ankles: np.ndarray,
-                knee_dir: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Two-link IK, knee toward ``knee_dir``; a target out of reach is pulled in along the leg line."""
-        a, b = self.thigh[:, None], self.shin[:, None]
-        d = ankles - hips
-        length = np.linalg.norm(d, axis=-1)
-        u = d / np.maximum(length, 1e-9)[..., None]
-        length = np.clip(length, np.abs(a - b) + 1e-3, 0.9999 * (a + b))
-        ankles = hips + u * length[..., None]
-        cos_a = (a * a + length * length - b * b) / (2.0 * a * length)
+    def _leg_ik(self, hips: np.ndarray, target: np.ndarray, knees: np.ndarray, ankles: np.ndarray) -> None:
+        """Two-link IK into ``knees`` and ``ankles`` (3, 2, N), knee toward the pelvis' forward
+        direction; a target out of reach is pulled in along the hip-target line."""
+        d = target - hips
+        length = np.sqrt((d * d).sum(axis=0))
+        u = d / np.maximum(length, 1e-9)
+        length = np.minimum(np.maximum(length, self._ik_lo), self._ik_hi)
+        np.add(hips, u * length, out=ankles)
+        cos_a = (self._ik_ab + length * length) / (2.0 * self.thigh * length)
         sin_a = np.sqrt(np.maximum(1.0 - cos_a * cos_a, 0.0))
-        k = knee_dir[:, None, :]
-        nrm = k - (k * u).sum(axis=-1, keepdims=True) * u
-        nrm /= np.maximum(np.linalg.norm(nrm, axis=-1, keepdims=True), 1e-9)
-        knees = hips + a[..., None] * (cos_a[..., None] * u + sin_a[..., None] * nrm)
-        return knees, ankles
+        k = self._knee_dir
+        nrm = k - (k * u).sum(axis=0) * u
+        nrm /= np.maximum(np.sqrt((nrm * nrm).sum(axis=0)), 1e-9)
+        np.add(hips, self.thigh * (cos_a * u + sin_a * nrm), out=knees)
 
 
 def _check_array(name: str, value: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
