@@ -287,6 +287,7 @@ Frame Time: 0.0333333
         ("0 90 1 0 0 0 0 0 0", "0 90 1 0 0 0 0 0", 20, "8 numbers"),
         ("0 90 1 0 0 0 0 0 0", "0 90 1 0 x 0 0 0 0", 20, "'x' is not a number"),
         ("Frames: 2", "Frames: 3", 17, "2 frame lines"),
+        ("0 90 1 0 0 0 0 0 0", "0 90 1 0 nan 0 0 0 0", 20, "NaN"),
         ("Frames: 2", "Frames: 1", 20, "more frame lines"),
         ("Frame Time: 0.0333333", "Frame Time: 0", 18, "positive"),
         ("      OFFSET 0 5 0\n    }\n  }\n}", "      OFFSET 0 5 0\n    }\n  }\n", 16,

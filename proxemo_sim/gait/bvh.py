@@ -245,10 +245,10 @@ class _Parser:
         self.nodes.append(_Node(name, parent, offset, (), self.n_channels, True, line))
 
     def motion(self, time_line: int, n_frames: int, frames_line: int) -> np.ndarray:
-        rows = []
+        rows: list[list[str]] = []
+        numbers: list[int] = []
         for number in range(time_line + 1, len(self.lines) + 1):
-            text = self.lines[number - 1]
-            parts = text.split()
+            parts = self.lines[number - 1].split()
             if not parts:
                 continue
             if len(rows) == n_frames:
@@ -256,18 +256,24 @@ class _Parser:
             if len(parts) != self.n_channels:
                 raise self.error(
                     f"frame has {len(parts)} numbers; the hierarchy has {self.n_channels} channels", number)
-            try:
-                rows.append(np.array(parts, dtype=float))
-            except ValueError:
-                bad = next(p for p in parts if not _is_number(p))
-                raise self.error(f"frame value {bad!r} is not a number", number) from None
-            if not np.all(np.isfinite(rows[-1])):
-                raise self.error("frame contains NaN or infinite values", number)
+            rows.append(parts)
+            numbers.append(number)
         if len(rows) != n_frames:
             raise self.error(f"'Frames: {n_frames}' but the file has {len(rows)} frame lines", frames_line)
         if n_frames == 0:
             raise self.error("the file has no frames", frames_line)
-        return np.stack(rows)
+        try:
+            motion = np.array(rows, dtype=float)  # one conversion for the whole block
+        except ValueError:
+            for parts, number in zip(rows, numbers, strict=True):  # find the line to name
+                bad = next((p for p in parts if not _is_number(p)), None)
+                if bad is not None:
+                    raise self.error(f"frame value {bad!r} is not a number", number) from None
+            raise
+        finite = np.isfinite(motion).all(axis=1)
+        if not finite.all():
+            raise self.error("frame contains NaN or infinite values", numbers[int(np.argmin(finite))])
+        return motion
 
 
 def _is_number(text: str) -> bool:
@@ -292,13 +298,26 @@ def _parse(path: Path) -> _Bvh:
 # ----------------------------------------------------------------------------------- forward kinematics
 
 
-def _forward_kinematics(bvh: _Bvh) -> np.ndarray:
-    """(T, n_nodes, 3) global positions in file units, all frames at once."""
+def _forward_kinematics(bvh: _Bvh, wanted: list[int] | None = None) -> np.ndarray:
+    """(T, n_nodes, 3) global positions in file units, all frames at once.
+
+    With ``wanted`` (node indices) only those nodes and their ancestors are computed (fingers and eyes
+    are skipped); the other rows stay zero.
+    """
     motion = bvh.motion
     t = len(motion)
+    needed = np.ones(len(bvh.nodes), dtype=bool)
+    if wanted is not None:
+        needed[:] = False
+        for j in wanted:
+            while j >= 0 and not needed[j]:
+                needed[j] = True
+                j = bvh.nodes[j].parent
     positions = np.zeros((t, len(bvh.nodes), 3))
     rotations = np.zeros((t, len(bvh.nodes), 3, 3))
     for j, node in enumerate(bvh.nodes):
+        if not needed[j]:
+            continue
         local_t = np.broadcast_to(node.offset, (t, 3)).copy()
         rot_axes = ""
         rot_cols = []
@@ -466,11 +485,12 @@ def load_bvh(
     bvh = _parse(path)
     names = _resolve_mapping(bvh, mapping, str(path))
     index = {n.name: i for i, n in enumerate(bvh.nodes)}
-    fk = _forward_kinematics(bvh)
+    sources = [[index[n] for n in ((v,) if isinstance(v, str) else v)]
+               for v in (names[j] for j in JOINT_NAMES)]
+    fk = _forward_kinematics(bvh, wanted=[i for group in sources for i in group])
     # A joint mapped to several BVH nodes sits at their mean (e.g. the head centre between the Head joint
     # and its End Site).
-    joints = np.stack([fk[:, [index[n] for n in ((v,) if isinstance(v, str) else v)]].mean(axis=1)
-                       for v in (names[j] for j in JOINT_NAMES)], axis=1)
+    joints = np.stack([fk[:, group].mean(axis=1) for group in sources], axis=1)
     start = detect_lead_in(joints) if start_frame == "auto" else int(start_frame)
     if not 0 <= start < len(joints):
         raise ValueError(f"start_frame {start_frame} is outside the file's {len(joints)} frames")
