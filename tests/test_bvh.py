@@ -481,3 +481,18 @@ def test_lead_in_detection_leaves_a_steady_motion_alone(tmp_path):
     jumped = joints.copy()
     jumped[0] += 0.5  # a reference pose far from the walk
     assert detect_lead_in(jumped) == 1
+
+
+def test_swing_rotations_including_opposite_vectors():
+    from proxemo_sim.gait.bvh import _swing
+
+    rng = np.random.default_rng(9)
+    a = rng.normal(size=(20, 3))
+    a /= np.linalg.norm(a, axis=1, keepdims=True)
+    b = rng.normal(size=(20, 3))
+    b /= np.linalg.norm(b, axis=1, keepdims=True)
+    b[:3] = -a[:3]  # opposite
+    b[3:5] = a[3:5]  # identical
+    rot = _swing(a, b)
+    np.testing.assert_allclose(np.einsum("tij,tj->ti", rot, a), b, atol=1e-9)
+    np.testing.assert_allclose(rot @ np.swapaxes(rot, 1, 2), np.broadcast_to(np.eye(3), rot.shape), atol=1e-9)
