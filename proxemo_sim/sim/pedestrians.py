@@ -1,10 +1,12 @@
-"""Pedestrian bodies in the MuJoCo scene: one mocap capsule per bone and a sphere for the head.
+"""Pedestrian bodies in the MuJoCo scene: per person, one mocap body with a capsule per bone and
+a sphere for the head.
 
-The gait generator gives 16 joint positions per person; :meth:`PedestrianBodies.pose` places every
-capsule between its two joints (body z-axis along the bone) for all pedestrians in one vectorised
-pass. Bone lengths and radii are per person: :meth:`set_bodies` writes them into the compiled
-model (``geom_size`` and the bounding radius ``geom_rbound`` that collision and rays cull with).
-Unused pedestrian slots are parked below the floor, where nothing can see or touch them.
+The gait generator gives 16 joint positions per person; :meth:`PedestrianBodies.pose` moves each
+mocap body to its person's root (on the floor) and places every capsule between its two joints
+(geom z-axis along the bone) by writing the geoms' local poses, for all pedestrians in one
+vectorised pass. Bone lengths and radii are per person: :meth:`set_bodies` writes them into the
+compiled model (``geom_size`` and the bounding radius ``geom_rbound`` that collision and rays cull
+with). Unused pedestrian slots are parked below the floor, where nothing can see or touch them.
 """
 
 from __future__ import annotations
@@ -26,22 +28,21 @@ class PedestrianBodies:
 
     def __init__(self, model: mujoco.MjModel):
         self.model = model
-        mocap, geoms = [], []
+        mocap, geoms, bodies = [], [], []
         p = 0
-        while mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"{PEDESTRIAN_PREFIX}{p}_head") >= 0:
+        while (body := mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, f"{PEDESTRIAN_PREFIX}{p}")) >= 0:
             names = [f"{PEDESTRIAN_PREFIX}{p}_bone{b}" for b in range(N_BONES)] + [f"{PEDESTRIAN_PREFIX}{p}_head"]
-            body_ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_BODY, n) for n in names]
             geom_ids = [mujoco.mj_name2id(model, mujoco.mjtObj.mjOBJ_GEOM, n) for n in names]
-            if min(body_ids) < 0 or min(geom_ids) < 0:
-                raise ValueError(f"pedestrian {p} is incomplete in the model: expected bodies and geoms {names}")
-            mocap.append([int(model.body_mocapid[b]) for b in body_ids])
+            if min(geom_ids) < 0 or model.body_mocapid[body] < 0:
+                raise ValueError(f"pedestrian {p} is incomplete in the model: expected a mocap body with geoms {names}")
+            mocap.append(int(model.body_mocapid[body]))
             geoms.append(geom_ids)
+            bodies.append(body)
             p += 1
         self.capacity = p
-        self.mocap = np.array(mocap, dtype=np.int64).reshape(p, N_BONES + 1)  # (P, 16)
-        self.geoms = np.array(geoms, dtype=np.int64).reshape(p, N_BONES + 1)
-        self.body_ids = np.array([[model.geom_bodyid[g] for g in row] for row in self.geoms],
-                                 dtype=np.int64).reshape(p, N_BONES + 1)
+        self.mocap = np.array(mocap, dtype=np.int64)  # (P,)
+        self.body_ids = np.array(bodies, dtype=np.int64)
+        self.geoms = np.array(geoms, dtype=np.int64).reshape(p, N_BONES + 1)  # (P, 16)
         self.active = 0
         # Scratch buffers for pose(), sized for the capacity.
         self._pos = np.zeros((p, N_BONES + 1, 3))
@@ -96,9 +97,15 @@ class PedestrianBodies:
         flip = w < 1e-9
         q[flip] = (0.0, 1.0, 0.0, 0.0)
         q /= np.linalg.norm(q, axis=-1, keepdims=True)
-        ids = self.mocap[:n]
-        data.mocap_pos[ids] = pos
-        data.mocap_quat[ids] = quat[:n]
+        # The body sits on the floor under the root; the geoms' local poses are world minus that.
+        origin = np.zeros((n, 3))
+        origin[:, :2] = joints[:, 0, :2]
+        pos -= origin[:, None, :]
+        m = self.model
+        m.geom_pos[self.geoms[:n]] = pos
+        m.geom_quat[self.geoms[:n]] = quat[:n]
+        data.mocap_pos[self.mocap[:n]] = origin
+        data.mocap_quat[self.mocap[:n]] = (1.0, 0.0, 0.0, 0.0)
         if n < self.capacity:
             park = self.mocap[n:]
             data.mocap_pos[park] = (0.0, 0.0, PARK_DEPTH)
