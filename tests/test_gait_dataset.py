@@ -287,6 +287,21 @@ def test_split_by_gait():
         split_by_gait(10, (0.5, 0.2), rng=np.random.default_rng(0))
 
 
+def test_cli_entry_point(tmp_path, monkeypatch, capsys):
+    # Through proxemo_sim.cli.main (with only this module's commands registered): errors are one line.
+    from proxemo_sim import cli
+
+    monkeypatch.setattr(cli, "COMMAND_MODULES", ("proxemo_sim.gait.commands",))
+    out = tmp_path / "ds"
+    make = ["gaits", "make", "--per-emotion", "1", "--seed", "1"]
+    assert cli.main([*make, "--out", str(out), "--frames", "5"]) == 0
+    assert cli.main([*make, "--out", str(out)]) == 2
+    assert "error:" in capsys.readouterr().err.splitlines()[-1]
+    assert cli.main(["gaits", "make", "--per-emotion", "0", "--seed", "1", "--out", str(tmp_path / "x")]) == 2
+    assert "per_emotion must be a positive integer" in capsys.readouterr().err
+    assert not (tmp_path / "x").exists()
+
+
 def test_gaits_from_bvh_command(tmp_path):
     from proxemo_sim.gait.bvh import save_bvh
     from proxemo_sim.gait.views import yup_to_zup
