@@ -278,9 +278,10 @@ class AugmentedGaits(Dataset):
     ``target`` (= n_view_groups * emotion + view_group, the ProxEmo cell), ``angle`` (deg),
     ``distance`` (m), ``gait_index``. View groups are those of :func:`views.view_group` (4 by default).
 
-    Gaits longer than ``window`` are cropped (``crop`` = "start" or "centre"); shorter ones are resampled in
-    time to ``window`` frames. The walking direction of each gait is its root's horizontal displacement
-    over the window, or the facing direction of its hips when it moves less than ``min_travel`` metres.
+    Gaits longer than ``window`` are cropped (``crop`` = "start" or "centre"; to use all of a long gait,
+    cut it first with :func:`gaits_from_walk`); shorter ones are resampled in time to ``window`` frames.
+    The walking direction of each gait is its root's horizontal displacement over the window, or the
+    facing direction of its hips when it moves less than ``min_travel`` metres.
 
     Indexing with a list or array of indices returns :meth:`batch` (one vectorised transform), so
     ``DataLoader(ds, sampler=BatchSampler(RandomSampler(ds, generator=g), 256, False), batch_size=None)``
