@@ -130,3 +130,11 @@ def test_metrics_by_hand():
 def test_metrics_reject_bad_labels():
     with pytest.raises(ValueError, match="labels out of range"):
         score(np.full((2, 4, 4), 1 / 16), np.array([0, 4]), np.array([0, 0]))
+
+
+def test_small_embedding_equals_bilinear_resize():
+    import torch.nn.functional as F
+
+    joints = _walk(np.random.default_rng(3), b=2)
+    expected = F.interpolate(normalise_gaits(joints), size=(32, 16), mode="bilinear", align_corners=False)
+    torch.testing.assert_close(embed_small(joints), expected, atol=1e-6, rtol=0)

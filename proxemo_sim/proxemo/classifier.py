@@ -29,13 +29,14 @@ def fill_missing(joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     other joints in each frame. Returns the filled copy
     and a (B,) mask of the windows that had no valid joint at all (those cannot be classified).
     """
-    x = np.array(joints, dtype=np.float64)
+    x = np.asarray(joints)
     if x.ndim != 4 or x.shape[2:] != (N_JOINTS, 3):
         raise ValueError(f"expected joints of shape (B, T, {N_JOINTS}, 3), got {x.shape}")
+    if np.isfinite(x).all():  # the common case: no copy
+        return x, np.zeros(len(x), dtype=bool)
+    x = x.astype(np.float64)
     bad = ~np.isfinite(x).all(axis=3)  # (B, T, 16): a joint is missing if any coordinate is
     empty = bad.all(axis=(1, 2))
-    if not bad.any():
-        return x, empty
     t = np.arange(x.shape[1])
     for b, j in zip(*np.nonzero(bad.any(axis=1)), strict=True):
         ok = ~bad[b, :, j]
@@ -72,7 +73,7 @@ class EmotionClassifier:
         Missing joints (NaN) are filled from neighbouring frames; a window with no joint at all gets
         uniform probabilities.
         """
-        x = np.asarray(joints_cam, dtype=np.float64)
+        x = np.asarray(joints_cam, dtype=np.float32)
         if x.ndim == 3:
             raise ValueError(f"predict_proba expects a batch (B, {self.window}, {N_JOINTS}, 3); got one "
                              f"window {x.shape}: add a leading batch axis")
@@ -83,9 +84,9 @@ class EmotionClassifier:
             return np.zeros((0, len(EMOTIONS), self.n_groups))
         x, empty = fill_missing(x)
         with torch.inference_mode():
-            logits = self.model(embed_for(self.kind, x.astype(np.float32)))
+            logits = self.model(embed_for(self.kind, x.astype(np.float32, copy=False)))
             probs = torch.softmax(logits.reshape(len(x), cells).double(), dim=1)
-        out = probs.numpy().reshape(len(x), len(EMOTIONS), self.n_groups)
+        out = probs.numpy().reshape(len(x), len(EMOTIONS), self.n_groups).copy()
         out[empty] = 1.0 / cells
         return out
 

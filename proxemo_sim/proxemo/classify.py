@@ -90,8 +90,6 @@ def load_walk(path: Path, key: str | None = None, up: str = "y", fps: float = CL
             if not isinstance(item, h5py.Dataset):
                 raise ValueError(f"{path}: {key!r} is a group; expected one (T, 48) dataset per gait")
             raw = np.asarray(item[()], dtype=np.float64)
-        if raw.ndim == 2 and raw.shape[1] == 3 * N_JOINTS:
-            raw = raw.reshape(len(raw), N_JOINTS, 3)
         source = f"{path}[{key}]"
     elif suffix == ".npy":
         try:
@@ -105,6 +103,8 @@ def load_walk(path: Path, key: str | None = None, up: str = "y", fps: float = CL
                          f"or .npy (T, 16, 3)")
     if not isinstance(raw, np.ndarray) or raw.dtype.kind not in "fiu":
         raise ValueError(f"{source}: expected a numeric (T, 16, 3) array")
+    if raw.ndim == 2 and raw.shape[1] == 3 * N_JOINTS:  # the Emotion-Gait (T, 48) layout
+        raw = raw.reshape(len(raw), N_JOINTS, 3)
     if raw.ndim != 3 or raw.shape[1:] != (N_JOINTS, 3):
         raise ValueError(f"{source}: expected a gait of shape (T, {N_JOINTS}, 3) or (T, 48), got {raw.shape}")
     raw = raw[start_frame:]

@@ -9,6 +9,8 @@ images, which read back as tensors in [0, 1].
 
 from __future__ import annotations
 
+from functools import lru_cache
+
 import numpy as np
 import torch
 import torch.nn.functional as F
@@ -29,7 +31,7 @@ def as_joint_tensor(joints: np.ndarray | torch.Tensor) -> torch.Tensor:
         raise ValueError(f"expected joints of shape (B, T, {N_JOINTS}, 3), got {tuple(x.shape)}")
     if x.shape[1] < 2:
         raise ValueError(f"a gait needs at least 2 frames, got {x.shape[1]}")
-    if not torch.isfinite(x).all():
+    if not torch.isfinite(x.sum()):  # one reduction: any NaN or inf makes the sum non-finite
         raise ValueError("joints contain NaN or infinite values; fill missing detections first "
                          "(proxemo_sim.proxemo.classifier.fill_missing)")
     return x
@@ -38,11 +40,11 @@ def as_joint_tensor(joints: np.ndarray | torch.Tensor) -> torch.Tensor:
 def normalise_gaits(joints: np.ndarray | torch.Tensor) -> torch.Tensor:
     """(B, T, 16, 3) joints -> (B, 3, T, 16) inverted min-max image, channels (z, y, x)."""
     x = as_joint_tensor(joints)
-    x = x[..., list(CHANNEL_AXES)].permute(0, 3, 1, 2)  # (B, 3, T, 16)
-    flat = x.reshape(x.shape[0], 3, -1)
-    lo = flat.amin(dim=2)[:, :, None, None]
-    hi = flat.amax(dim=2)[:, :, None, None]
-    return (hi - x) / (hi - lo).clamp_min(_EPS)
+    b, t = x.shape[:2]
+    # One gather puts the channels first in image order; reducing along the last axis is fast.
+    ch = x.reshape(b, t * N_JOINTS, 3).transpose(1, 2)[:, list(CHANNEL_AXES)]  # (B, 3, T * 16)
+    lo, hi = torch.aminmax(ch, dim=2, keepdim=True)
+    return ((hi - ch) / (hi - lo).clamp_min(_EPS)).view(b, 3, t, N_JOINTS)
 
 
 def embed_gaits(joints: np.ndarray | torch.Tensor, size: int = FULL_INPUT_SIZE) -> torch.Tensor:
@@ -51,10 +53,25 @@ def embed_gaits(joints: np.ndarray | torch.Tensor, size: int = FULL_INPUT_SIZE) 
     return F.interpolate(image, size=(size, size), mode="bilinear", align_corners=False)
 
 
+@lru_cache(maxsize=8)
+def time_resample_matrix(n_in: int, n_out: int) -> torch.Tensor:
+    """(n_out, n_in) matrix of linear resampling along time, the same as torch's bilinear
+    interpolation with align_corners=False (as a matrix product it is several times faster)."""
+    src = np.clip((np.arange(n_out) + 0.5) * (n_in / n_out) - 0.5, 0.0, None)
+    lo = np.minimum(np.floor(src).astype(int), n_in - 1)
+    hi = np.minimum(lo + 1, n_in - 1)
+    w = src - lo
+    m = np.zeros((n_out, n_in), dtype=np.float32)
+    np.add.at(m, (np.arange(n_out), lo), 1.0 - w)
+    np.add.at(m, (np.arange(n_out), hi), w)
+    return torch.from_numpy(m)
+
+
 def embed_small(joints: np.ndarray | torch.Tensor, frames: int = FAST_TIME) -> torch.Tensor:
     """The real-time variant's input: time resampled to ``frames`` rows, joints kept (B, 3, frames, 16)."""
     image = normalise_gaits(joints)
-    return F.interpolate(image, size=(frames, N_JOINTS), mode="bilinear", align_corners=False)
+    b, _, t, j = image.shape
+    return torch.matmul(time_resample_matrix(t, frames), image.reshape(b * 3, t, j)).view(b, 3, frames, j)
 
 
 def embed_sequence(joints: np.ndarray | torch.Tensor) -> torch.Tensor:

@@ -1,0 +1,94 @@
+"""Training, resumption, the gait-identity split and evaluation on a tiny synthetic dataset."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+import torch
+from safetensors.torch import load_file
+
+from proxemo_sim.gait.dataset import synthesize_gaits, write_emotion_gait
+from proxemo_sim.proxemo import load_classifier
+from proxemo_sim.proxemo.config import TrainConfig
+from proxemo_sim.proxemo.evaluate import evaluate, write_report
+from proxemo_sim.proxemo.train import train
+
+torch.set_num_threads(1)
+
+
+@pytest.fixture(scope="module")
+def data_dir(tmp_path_factory):
+    out = tmp_path_factory.mktemp("gaits")
+    gaits, params = synthesize_gaits(3, seed=11, n_frames=90)
+    write_emotion_gait(out, gaits, params)
+    return out
+
+
+def _cfg(data_dir, out, model="fast", epochs=2, **kw) -> TrainConfig:
+    settings = dict(model=model, data=str(data_dir), out=str(out), epochs=epochs, samples_per_epoch=48,
+                    batch_size=16, split=(0.5, 0.25, 0.25), train_angles=[0.0, 90.0, 180.0, 270.0],
+                    test_angles=[45.0, 135.0], train_distances=[2.0], test_distances=[3.0],
+                    val_samples=16, checkpoint_every=2, lr=0.002)
+    return TrainConfig(**(settings | kw))
+
+
+def test_train_writes_model_folder_and_split(data_dir, tmp_path):
+    out = tmp_path / "fast"
+    config = train(_cfg(data_dir, out), progress=False)
+    for name in ("model.safetensors", "config.json", "checkpoint.safetensors", "split.json"):
+        assert (out / name).is_file()
+    # 6 training gaits x 4 angles x 1 distance = 24 views per epoch (fewer than samples_per_epoch).
+    assert config["n_train_views"] == 24 and config["steps_per_epoch"] == 2
+    assert config["stopped"] == "done" and config["global_step"] == 4 and config["samples_seen"] == 48
+    assert config["versions"]["torch"] == torch.__version__
+    assert "git_revision" in config and config["seeds"]["split"] == 0
+    assert config["train"]["lr"] == 0.002 and config["train"]["beta1"] == 0.9
+    split = json.loads((out / "split.json").read_text())
+    assert not set(split["train"]) & set(split["test"]) and not set(split["train"]) & set(split["val"])
+    assert len(split["train"]) + len(split["val"]) + len(split["test"]) == 12
+
+    clf = load_classifier(out)
+    assert clf.name == "fast"
+    probs = clf.predict_proba(np.random.default_rng(0).normal(size=(3, 75, 16, 3)))
+    assert probs.shape == (3, 4, 4)
+    np.testing.assert_allclose(probs.reshape(3, -1).sum(axis=1), 1.0)
+
+
+def test_resume_is_bit_identical_to_an_uninterrupted_run(data_dir, tmp_path):
+    train(_cfg(data_dir, tmp_path / "straight"), progress=False)
+    train(_cfg(data_dir, tmp_path / "split", epochs=1), progress=False)
+    with pytest.raises(ValueError, match="--resume"):
+        train(_cfg(data_dir, tmp_path / "split", epochs=2), progress=False)
+    train(_cfg(data_dir, tmp_path / "split", epochs=2), resume=True, progress=False)
+    a = load_file(str(tmp_path / "straight" / "model.safetensors"))
+    b = load_file(str(tmp_path / "split" / "model.safetensors"))
+    assert a.keys() == b.keys()
+    for key in a:
+        assert torch.equal(a[key], b[key]), key
+    with pytest.raises(ValueError, match="differ"):
+        train(_cfg(data_dir, tmp_path / "split", epochs=3, seed=5), resume=True, progress=False)
+
+
+def test_lstm_trains_and_evaluation_reports(data_dir, tmp_path):
+    out = tmp_path / "lstm"
+    train(_cfg(data_dir, out, model="lstm", epochs=1), progress=False)
+    figures, pred = evaluate(out, data_dir, progress=False)
+    assert figures["n_samples"] == len(pred["probs"]) == 3 * 2 * 1  # 3 test gaits x 2 angles x 1 distance
+    assert set(figures["angles"]) == {45.0, 135.0}
+    for key in ("mean_accuracy", "mean_f1", "emotion_accuracy", "view_group_accuracy", "single_view_accuracy"):
+        assert key in figures
+    assert list(figures["per_distance"]) == ["3"]
+    write_report(figures, tmp_path / "eval.json")
+    assert (tmp_path / "eval.png").stat().st_size > 1000
+    assert json.loads((tmp_path / "eval.json").read_text())["model"] == "lstm"
+
+
+def test_config_rejects_shared_views_and_bad_values(data_dir, tmp_path):
+    with pytest.raises(ValueError, match="absent from training"):
+        train(_cfg(data_dir, tmp_path / "x", train_angles=[0.0, 45.0]), progress=False)
+    with pytest.raises(ValueError, match="model"):
+        train(_cfg(data_dir, tmp_path / "x", model="cnn"), progress=False)
+    with pytest.raises(FileNotFoundError):
+        train(_cfg(tmp_path / "nowhere", tmp_path / "x"), progress=False)
