@@ -476,3 +476,56 @@ def test_robot_on_top_of_pedestrians_gives_finite_forces():
     for robot in pos:
         crowd.step(DT, robot.copy(), np.array([0.4, 0.0]), 0.3)
         assert np.isfinite(crowd.positions).all() and np.isfinite(crowd.velocities).all()
+
+
+# ---------------------------------------------------------------- the projection on its own
+
+
+def projection_case(p0, p1, segments):
+    """Run crowd_constraints.enforce on complex positions with an independent clearance check."""
+    from proxemo_sim.sim import crowd_constraints as cc
+
+    segments = np.asarray(segments, float)
+    obs = cc.Obstacles.from_arrays(segments, np.zeros((0, 3)))
+    p0 = np.array([complex(*p) for p in p0])
+    p1 = np.array([complex(*p) for p in p1])
+    vel = (p1 - p0) / DT
+
+    def clearance():
+        pts = np.stack([p1.real, p1.imag], 1)
+        pairs_ok = len(pts) < 2 or min_pair_distance(pts) >= 0.3
+        return pairs_ok, bool(point_segment_distance(pts, segments).min() >= 0.25)
+
+    return cc, obs, p0, p1, vel, clearance
+
+
+def test_projection_pushes_overlaps_apart_and_back_across_walls():
+    wall = [[[5.0, 0.0], [5.0, 8.0]]]
+    # A pair overlapping, one walker ending just across the wall, one jumping 1 m across it.
+    start = [[1.0, 1.0], [1.5, 1.0], [4.7, 4.0], [4.7, 6.0]]
+    end = [[1.2, 1.0], [1.3, 1.0], [5.1, 4.0], [5.9, 6.1]]
+    cc, obs, p0, p1, vel, clearance = projection_case(start, end, wall)
+    reverted = cc.enforce(p0, p1, vel, obs, 0.25, 0.3, 4, clearance)
+    assert reverted == 0
+    pts = np.stack([p1.real, p1.imag], 1)
+    assert min_pair_distance(pts) >= 0.3
+    assert (pts[2:, 0] <= 4.75 + 1e-12).all()  # back on the side they came from, at the clearance
+    assert not motions_cross(np.stack([p0.real, p0.imag], 1), pts, np.asarray(wall, float)).any()
+    assert vel[2].real <= 1e-12 and vel[3].real <= 1e-12  # no velocity into the wall left
+
+
+def test_projection_falls_back_to_the_start_when_it_cannot_resolve():
+    wall = [[[5.0, 0.0], [5.0, 8.0]]]
+    start = [[1.0, 1.0], [1.5, 1.0], [4.7, 4.0]]
+    end = [[1.3, 1.0], [1.35, 1.0], [5.1, 4.0]]
+    cc, obs, p0, p1, vel, clearance = projection_case(start, end, wall)
+    reverted = cc.enforce(p0, p1, vel, obs, 0.25, 0.3, 0, clearance)  # no projection rounds
+    assert reverted == 3
+    np.testing.assert_array_equal(p1, p0)
+    np.testing.assert_array_equal(vel, 0.0)
+
+
+def test_projection_actually_runs_in_the_crossing_room():
+    crowd, desired = crossing_room(seed=4)
+    SafetyLog(crowd, desired).run(200, robot=moving_robot)
+    assert crowd.projection_count > 0

@@ -17,7 +17,9 @@ vector to its current waypoint):
   wall segment or of the cylinder's surface. This is the same closed form as f_ab with v_b = 0 and b
   measured to that nearest point, and the code evaluates both in one pass over all "partners".
 - Robot: an agent with its own velocity and radius, seen by the pedestrians marked aware of it (the
-  others ignore it entirely); b is measured to the robot's surface (|r| and |q| less its radius).
+  others ignore it entirely). **Decision**: its potential is the pedestrian one shifted outward by
+  its radius, V0 exp(-(b - r_robot) / sigma), b taken from the robot's centre (so at rest b - r_robot
+  is the distance to its surface).
 - Speed cap: |v_a| <= v_max_a = 1.3 v0_a.
 
 Parameters (REFERENCE section 7; sources: Helbing & Molnar 1995 for everything but the body radius):
@@ -100,7 +102,7 @@ class SocialForceConfig:
     waypoint_tolerance: float = 0.4  # m, a waypoint counts as reached within this distance
     substeps: int = 1  # force/integration substeps per ``step`` call (at least)
     max_substep: float = 0.1  # s, longest substep: step(dt) uses max(substeps, ceil(dt / max_substep))
-    projection_iterations: int = 4  # rounds of the hard-constraint projection before the fallback
+    projection_iterations: int = 8  # rounds of the hard-constraint projection before the fallback
 
     def __post_init__(self) -> None:
         for f in fields(self):
@@ -125,6 +127,13 @@ class SocialForceConfig:
             raise ValueError(
                 f"SocialForceConfig.out_of_view_weight must be in [0, 1], got {self.out_of_view_weight!r}"
             )
+
+
+# The ufuncs of the step, called with positional output arrays where numpy allows it (the cheapest
+# call on small arrays; maximum and minimum need out=).
+_add, _sub, _mul, _div = np.add, np.subtract, np.multiply, np.divide
+_abs, _sqrt, _exp, _max, _min = np.abs, np.sqrt, np.exp, np.maximum, np.minimum
+_gt, _lt, _vecdot = np.greater, np.less, np.vecdot
 
 
 def _as_float_array(name: str, value: object, shape: tuple[int | None, ...]) -> np.ndarray:
@@ -237,8 +246,8 @@ class SocialForceCrowd:
         self._proj[n + 1:n + 1 + m] = np.conj(obs.seg_unit) / obs.seg_length
         self._offset = np.zeros(c)
         self._offset[n + 1 + m:] = obs.circle_radius
-        self._two_offset = 2.0 * self._offset
-        # Per-partner potential constants: magnitude = exp(log_amp - 2b / (2 range)) * A / (2b).
+        # Per-partner potential constants: magnitude = exp(log_amp + offset / range - 2b / (2 range))
+        # * A / (2b), the offset (robot or cylinder radius) shifting the potential outward.
         strength = np.full(c, cfg.ped_strength)
         rng = np.full(c, cfg.ped_range)
         strength[n], rng[n] = cfg.robot_strength, cfg.robot_range
@@ -246,6 +255,7 @@ class SocialForceCrowd:
         with np.errstate(divide="ignore"):
             self._log_amp = np.log(strength / (2.0 * rng))  # -inf for a zero strength: no force
         self._half_inv_range = 0.5 / rng
+        self._inv_range = 1.0 / rng
         # Awareness of the robot enters the amplitude (log 0 = -inf: no force); out of view, pedestrian
         # and robot forces are scaled by out_of_view_weight (walls never are).
         self._log_amp_rows = np.broadcast_to(self._log_amp, (n, c)).copy()
@@ -284,11 +294,11 @@ class SocialForceCrowd:
         self._pos_col = self._anchor[:n, None]
         self._proj_f = np.broadcast_to(self._proj, full).copy()
         self._segvec_f = np.broadcast_to(self._segvec, full).copy()
-        self._two_offset_f = np.broadcast_to(self._two_offset, full).copy()
         self._half_inv_f = np.broadcast_to(self._half_inv_range, full).copy()
         self._zero_f = np.zeros(full)
         self._one_f = np.ones(full)
         self._bfloor_f = np.full(full, _B_FLOOR**2)
+        self._log_amp_h_f = np.empty(full)
         self._limit_f = np.full(full, self._view_limit)
         self._shift = np.zeros(c, dtype=np.complex128)
         self._shift_sq = np.zeros(c)
@@ -321,7 +331,10 @@ class SocialForceCrowd:
         self._drive = np.empty(n, dtype=np.complex128)
         self._speed = np.empty(n)
         self._over = np.empty(n, dtype=bool)
-        self._cached_h = None
+        self._cached_h: float | None = None
+        self._cached_dt: float | None = None
+        self._substeps = 1
+        self._robot_pos = complex(self._anchor[n])
         self._robot_radius: float | None = None
         # Exact test of the hard guarantees on the distances of the end of a substep: a pair closer
         # than the minimum centre distance, or a centre within the body radius of an obstacle.
@@ -453,6 +466,20 @@ class SocialForceCrowd:
         if self._cached_h is not None:
             np.multiply(self._drive_speed, self._cached_h / self.config.tau, out=self._drive)
 
+    def _set_step_length(self, dt: float) -> None:
+        """Substeps for calls of length ``dt``: short enough that nobody moves 2 body radii in one
+        (then a step that ends clear of every obstacle cannot have crossed one), and no longer than
+        max_substep."""
+        cfg = self.config
+        fastest = float(self._vmax.max(initial=0.0))
+        self._substeps = max(
+            cfg.substeps,
+            math.ceil(dt / cfg.max_substep - 1e-9),
+            math.ceil(fastest * dt / (_MAX_MOVE_RADII * cfg.radius)),
+        )
+        self._cached_dt = dt
+        self._set_substep_constants(dt / self._substeps)
+
     def _set_substep_constants(self, h: float) -> None:
         """Constants that depend on the substep length ``h``."""
         cfg, n = self.config, self._n
@@ -460,10 +487,14 @@ class SocialForceCrowd:
         self._damping = 1.0 - h / cfg.tau
         self._h_n = np.full(n, h, dtype=np.complex128)
         self._damping_n = np.full(n, self._damping, dtype=np.complex128)
-        # Forces come out multiplied by h: log(h) joins the log amplitude.
-        with np.errstate(divide="ignore"):
-            self._log_amp_h_f = self._log_amp_rows + math.log(h)
+        self._update_log_amplitude()
         self._update_drive()
+
+    def _update_log_amplitude(self) -> None:
+        """Log amplitudes of the substep: forces come out multiplied by h, so log(h) joins them, and
+        the offsets (robot radius, cylinder radii) shift the potentials outward."""
+        shift = math.log(self._cached_h) + self._offset * self._inv_range
+        np.add(self._log_amp_rows, shift, out=self._log_amp_h_f)
 
     def step(
         self, dt: float, robot_pos: np.ndarray, robot_vel: np.ndarray, robot_radius: float
@@ -493,29 +524,21 @@ class SocialForceCrowd:
         n = self._n
         if n == 0:
             return self._pos_view, self._vel_view
-        cfg = self.config
-        # Substeps short enough that nobody moves 2 body radii in one (then a step that ends clear of
-        # every obstacle cannot have crossed one), and no longer than max_substep.
-        fastest = float(self._vmax.max(initial=0.0))
-        substeps = max(
-            cfg.substeps,
-            math.ceil(float(dt) / cfg.max_substep - 1e-9),
-            math.ceil(fastest * float(dt) / (_MAX_MOVE_RADII * cfg.radius)),
-        )
-        h = float(dt) / substeps
-        if h != self._cached_h:
-            self._set_substep_constants(h)
+        if dt != self._cached_dt:
+            self._set_step_length(float(dt))
         robot = complex(rx, ry)
-        if robot != self._anchor[n]:  # the robot's column of the geometry
+        if robot != self._robot_pos:  # the robot's column of the geometry
+            self._robot_pos = robot
             self._anchor[n] = robot
-            np.subtract(self._pos, robot, out=self._robot_diff)
-            np.abs(self._robot_diff, out=self._robot_dist)
-            self._robot_dist += _TINY
+            _sub(self._pos, robot, self._robot_diff)
+            _abs(self._robot_diff, self._robot_dist)
+            _add(self._robot_dist, _TINY, self._robot_dist)
         self._vel[n] = complex(vx, vy)
         if rr != self._robot_radius:
             self._robot_radius = rr
-            self._two_offset_f[:, n] = 2.0 * rr
-        for _ in range(substeps):
+            self._offset[n] = rr
+            self._update_log_amplitude()
+        for _ in range(self._substeps):
             self._substep()
         return self._pos_view, self._vel_view
 
@@ -523,80 +546,80 @@ class SocialForceCrowd:
         """r (vector from every partner's nearest point to every pedestrian) and |r|, at the current
         positions. For a segment the nearest point is start + clip(t, 0, 1) d with
         t = Re((x - start) conj(d)) / |d|^2; agents and cylinders have d = 0 (a cylinder's radius
-        enters as a distance offset)."""
+        enters as an offset)."""
         z1, z2, t = self._z1, self._z2, self._t
-        np.subtract(self._pos_col, self._anchor, out=z1)
-        np.multiply(z1, self._proj_f, out=z2)
-        np.maximum(z2.real, self._zero_f, out=t)
-        np.minimum(t, self._one_f, out=t)
-        np.multiply(t, self._segvec_f, out=z2)
-        np.subtract(z1, z2, out=self._diff)
-        np.abs(self._diff, out=self._dr)
-        self._dr += self._self_far  # oneself infinitely far: no force, no constraint
+        _sub(self._pos_col, self._anchor, z1)
+        _mul(z1, self._proj_f, z2)
+        _max(z2.real, self._zero_f, out=t)
+        _min(t, self._one_f, out=t)
+        _mul(t, self._segvec_f, z2)
+        _sub(z1, z2, self._diff)
+        _abs(self._diff, self._dr)
+        _add(self._dr, self._self_far, self._dr)  # oneself infinitely far: no force, no constraint
 
     def _substep(self) -> None:
         pos, v = self._pos, self._v
         z1, z2 = self._z1, self._z2
         diff, q, dr, dq = self._diff, self._q, self._dr, self._dq
-        r_unit = self._r_unit
-        a, b, mag = self._a, self._b, self._mag
+        r_unit, a, b, mag, tmp = self._r_unit, self._a, self._b, self._mag, self._t
+        e, force = self._e, self._force
 
         # Desired directions e toward the current waypoints.
         self._advance_waypoints()
-        np.maximum(self._goal_dist, self._tiny_n, out=self._goal_dist)
-        np.divide(self._goal, self._goal_dist, out=self._e)
-        np.conjugate(self._e, out=self._e_conj)
+        _max(self._goal_dist, self._tiny_n, out=self._goal_dist)
+        _div(self._goal, self._goal_dist, e)
+        np.conjugate(e, self._e_conj)
 
         # Elliptical potential: q = r - s_b with s_b = v_b * lookahead (0 for obstacles); r and |r|
-        # are the geometry left by the previous substep.
-        np.multiply(self._vel, self._lookahead, out=self._shift_agents)
-        np.abs(self._shift, out=self._shift_sq)
-        np.multiply(self._shift_sq, self._shift_sq, out=self._shift_sq)
-        np.subtract(diff, self._shift, out=q)
-        np.abs(q, out=dq)
-        dq += self._tiny_f  # |q| > 0
-        np.divide(self._rq, self._rq_norm, out=self._rq_unit)
-        # Out of view: the partner is outside the field of view around e (r points from it to us).
-        np.multiply(r_unit, self._e_conj_col, out=z2)
-        np.greater(z2.real, self._limit_f, out=self._out_of_view)
+        # are the geometry left by the previous substep (or reset).
+        _mul(self._vel, self._lookahead, self._shift_agents)
+        _abs(self._shift, self._shift_sq)
+        _mul(self._shift_sq, self._shift_sq, self._shift_sq)
+        _sub(diff, self._shift, q)
+        _abs(q, dq)
+        _add(dq, self._tiny_f, dq)  # |q| > 0
+        _div(self._rq, self._rq_norm, self._rq_unit)
+        # Out of view (1.0) when the partner is outside the field of view around e; r points from
+        # the partner to the pedestrian.
+        _mul(r_unit, self._e_conj_col, z2)
+        _gt(z2.real, self._limit_f, self._out_of_view)
 
-        # a = |r| + |q| less twice the offset (robot or cylinder radius); b = 2b of the model;
-        # |f| / |r/|r| + q/|q|| = h (V0 / sigma) exp(-b / sigma) A / (4 b).
-        np.add(dr, dq, out=a)
-        a -= self._two_offset_f
-        np.maximum(a, self._zero_f, out=a)
-        np.multiply(a, a, out=b)
-        b -= self._shift_sq
-        np.maximum(b, self._bfloor_f, out=b)
-        np.sqrt(b, out=b)
-        np.multiply(self._out_of_view, self._log_out_weight_f, out=mag)
-        mag += self._log_amp_h_f
-        np.multiply(b, self._half_inv_f, out=self._t)
-        mag -= self._t
-        np.exp(mag, out=mag)
-        mag *= a
-        np.divide(mag, b, out=self._magc_real)
-        np.add(r_unit, self._q_unit, out=z1)
-        np.vecdot(self._magc, z1, out=self._force)  # h * sum of the interaction forces
+        # a = |r| + |q|, b = 2b of the model = sqrt(a^2 - s_b^2) (floored);
+        # |f| / |r/|r| + q/|q|| = h (V0 / sigma) exp(-(b - offset) / sigma) a / (4 b), out of view
+        # times out_of_view_weight (added in log space).
+        _add(dr, dq, a)
+        _mul(a, a, b)
+        _sub(b, self._shift_sq, b)
+        _max(b, self._bfloor_f, out=b)
+        _sqrt(b, b)
+        _mul(self._out_of_view, self._log_out_weight_f, mag)
+        _add(mag, self._log_amp_h_f, mag)
+        _mul(b, self._half_inv_f, tmp)
+        _sub(mag, tmp, mag)
+        _exp(mag, mag)
+        _mul(mag, a, mag)
+        _div(mag, b, self._magc_real)
+        _add(r_unit, self._q_unit, z1)
+        _vecdot(self._magc, z1, force)  # h * sum of the interaction forces
 
         # Semi-implicit Euler, v += h ((v0 e - v) / tau + f), with the speed cap, then x += h v.
         np.copyto(self._p0, pos)
-        v *= self._damping_n
-        v += self._force
-        np.multiply(self._drive, self._e, out=self._force)
-        v += self._force
-        np.abs(v, out=self._speed)
-        np.greater(self._speed, self._vmax, out=self._over)
+        _mul(v, self._damping_n, v)
+        _add(v, force, v)
+        _mul(self._drive, e, force)
+        _add(v, force, v)
+        _abs(v, self._speed)
+        _gt(self._speed, self._vmax, self._over)
         if np.count_nonzero(self._over):
             over = self._over
             v[over] *= self._vmax[over] / self._speed[over]
-        np.multiply(v, self._h_n, out=self._force)
-        pos += self._force
+        _mul(v, self._h_n, force)
+        _add(pos, force, pos)
 
         # Hard guarantees, checked exactly on the new geometry (which the next substep reuses).
         # Nobody moved 2 body radii, so a step that ends clear of an obstacle did not cross it.
         self._update_geometry()
-        np.less(dr, self._thr_f, out=self._at_stake)
+        _lt(dr, self._thr_f, self._at_stake)
         if np.count_nonzero(self._at_stake):
             cfg = self.config
             self.projection_count += 1

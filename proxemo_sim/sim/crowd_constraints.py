@@ -28,6 +28,9 @@ import numpy as np
 # validation (and of any caller) hold after rounding.
 _REL_SLACK = 1e-9
 _ABS_SLACK = 1e-9
+# Extra distance (m) a pair is pushed apart beyond the minimum, so that the next push of a
+# neighbour does not at once undo it.
+_PAIR_SLACK = 1e-3
 # A pedestrian that moved less than this many body radii (< 2) and ends clear of a wall segment,
 # having started clear of it, cannot have crossed it: the crossing alone takes two radii of travel.
 NO_CROSSING_RADII = 1.9
@@ -57,26 +60,32 @@ class Obstacles:
         )
 
 
-def _pair_push(p1: np.ndarray, min_dist: float) -> np.ndarray:
-    """Per-pedestrian push (N,) that moves each overlapping pair apart by half the deficit each."""
+def _pair_push(p1: np.ndarray, min_dist: float, pinned: np.ndarray) -> np.ndarray:
+    """Per-pedestrian push (N,) that moves each overlapping pair apart to the minimum distance.
+
+    The deficit is shared half and half, except that a pedestrian ``pinned`` against an obstacle
+    (pushed out of one in the previous round) does not move while its partner can.
+    """
     n = p1.shape[0]
     rel = p1[:, None] - p1[None, :]
     dist = np.abs(rel)
     dist[np.arange(n), np.arange(n)] = np.inf
-    target = min_dist * (1.0 + _REL_SLACK) + _ABS_SLACK
+    target = min_dist * (1.0 + _REL_SLACK) + _PAIR_SLACK
     deficit = target - dist
-    push = np.zeros(n, dtype=np.complex128)
-    if not (deficit > 0).any():
-        return push
-    share = np.where(deficit > 0, 0.5 * deficit, 0.0)
-    # Coincident centres (dist 0) get a fixed, deterministic direction: along +x for the lower index.
+    overlap = deficit > 0
+    if not overlap.any():
+        return np.zeros(n, dtype=np.complex128)
+    # Share of the deficit that pedestrian i (row) takes from its pair with j (column).
+    free = ~pinned
+    share_i = np.where(free[:, None] == free[None, :], 0.5, np.where(free[:, None], 1.0, 0.0))
+    amount = np.where(overlap, share_i * deficit, 0.0)
+    # Coincident centres (dist 0) get a fixed, deterministic direction: along x, by index.
     coincident = dist == 0
     direction = np.where(coincident, 0.0, rel / np.where(coincident, 1.0, dist))
     if coincident.any():
         i, j = np.nonzero(coincident)
         direction[i, j] = np.where(i < j, -1.0, 1.0)
-    push = (share * direction).sum(axis=1)
-    return push
+    return (amount * direction).sum(axis=1)
 
 
 def _wall_push(p0: np.ndarray, p1: np.ndarray, obs: Obstacles, radius: float) -> np.ndarray:
@@ -185,14 +194,16 @@ def enforce(
     correction = np.zeros(p1.shape[0], dtype=np.complex128)
     pairs_ok, obstacles_ok = clearance()
     settled = False
+    pinned = np.zeros(p1.shape[0], dtype=bool)
     for _ in range(iterations):
         if not pairs_ok and p1.shape[0] > 1:
-            pair = _pair_push(p1, min_dist)
+            pair = _pair_push(p1, min_dist, pinned)
             p1 += pair
             correction += pair
         wall = _wall_push(p0, p1, obs, radius)
         p1 += wall
         correction += wall
+        pinned |= wall != 0
         pairs_ok, obstacles_ok = clearance()
         if pairs_ok and obstacles_ok:
             settled = bool(np.abs(p1 - p0).max() < NO_CROSSING_RADII * radius)
