@@ -1,11 +1,12 @@
 """The emotional gait generator: rigid bones, planted feet, commanded speed, continuity, emotion cues."""
 
 import json
+from pathlib import Path
 
 import numpy as np
 import pytest
 
-from proxemo_sim.gait.compare import gait_metrics, walking_direction
+from proxemo_sim.gait.compare import gait_metrics, load_mocap_walks, neutral_population, walking_direction
 from proxemo_sim.gait.generator import (
     CrowdGait,
     GaitParams,
@@ -194,3 +195,30 @@ def test_emotion_cues_order_like_the_literature_and_overlap():
     sad_arm = np.array([m["arm_swing"] for m in metrics["sad"]])
     neutral_arm = np.array([m["arm_swing"] for m in metrics["neutral"]])
     assert sad_arm.max() > np.percentile(neutral_arm, 25)
+
+
+def test_metrics_recover_the_generators_cadence_and_stride():
+    body, params = _person(8)
+    fps = 60.0
+    m = gait_metrics(walk(body, params, 240, fps, np.random.default_rng(1)), fps)
+    assert abs(m["cadence"] / params.cadence - 1.0) < 0.03
+    assert abs(m["stride_length"] / params.stride_length - 1.0) < 0.03
+    with pytest.raises(ValueError, match="shape"):
+        gait_metrics(np.zeros((20, 15, 3)), fps)
+
+
+MOCAP = Path("/work/shared/data/mocap")
+
+
+@pytest.mark.skipif(not MOCAP.is_dir(), reason="no CMU mocap folder on this machine")
+def test_neutral_gait_against_real_walks():
+    """Our neutral walkers, at the five CMU walkers' speeds, land within the real people's spread
+    (widened by half of it) on the docs/gaits.md metrics."""
+    real = [gait_metrics(j, fps) for j, fps in load_mocap_walks(MOCAP).values()]
+    assert all(0.8 < m["speed"] < 1.9 and 1.4 < m["cadence"] < 2.4 for m in real)
+    ours = neutral_population(5, seed=3, fps=60.0, seconds=3.0, speeds=[m["speed"] for m in real])
+    for key in ("cadence", "stride_length", "hip_range", "knee_range", "knee_max", "arm_swing", "bounce"):
+        lo, hi = min(m[key] for m in real), max(m[key] for m in real)
+        margin = 0.5 * (hi - lo)
+        mean = np.mean([m[key] for m in ours])
+        assert lo - margin < mean < hi + margin, key

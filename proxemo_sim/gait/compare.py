@@ -197,5 +197,35 @@ def comparison_table(mocap_dir: Path = MOCAP_DIR, n_people: int = 30, seed: int 
     return "\n".join(lines)
 
 
+def emotion_separability(n_per_emotion: int = 100, seed: int = 0, fps: float = 30.0,
+                         n_frames: int = 75) -> tuple[float, np.ndarray]:
+    """How well a linear discriminant on ``METRICS`` tells the four emotions of random generated
+    walkers apart: (held-out accuracy, 4x4 confusion counts, rows true, columns predicted; EMOTIONS
+    order). Trained on 3/4 of the walkers, tested on the rest."""
+    from .generator import sample_gait_params, walk
+    from .skeleton import EMOTIONS, sample_body
+
+    rng = np.random.default_rng(seed)
+    features, labels = [], []
+    for _ in range(n_per_emotion):
+        for label, emotion in enumerate(EMOTIONS):
+            body = sample_body(rng)
+            params = sample_gait_params(emotion, rng, body)
+            m = gait_metrics(walk(body, params, n_frames, fps, rng), fps)
+            features.append([m[k] for k in METRICS])
+            labels.append(label)
+    x, y = np.array(features), np.array(labels)
+    order = rng.permutation(len(y))
+    train, test = order[: 3 * len(y) // 4], order[3 * len(y) // 4:]
+    means = np.array([x[train][y[train] == k].mean(axis=0) for k in range(len(EMOTIONS))])
+    pooled = np.mean([np.cov(x[train][y[train] == k].T) for k in range(len(EMOTIONS))], axis=0)
+    inv = np.linalg.pinv(pooled)
+    diff = x[test][:, None, :] - means[None]
+    predicted = np.argmin(np.einsum("nki,ij,nkj->nk", diff, inv, diff), axis=1)
+    confusion = np.zeros((len(EMOTIONS), len(EMOTIONS)), dtype=int)
+    np.add.at(confusion, (y[test], predicted), 1)
+    return float(np.mean(predicted == y[test])), confusion
+
+
 if __name__ == "__main__":
     print(comparison_table(Path(sys.argv[1]) if len(sys.argv) > 1 else MOCAP_DIR))

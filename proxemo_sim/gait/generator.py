@@ -33,36 +33,42 @@ speed x        1.10 +- 0.08           0.78 +- 0.08           1.18 +- 0.09       
 walk ratio x   1.03 +- 0.04           0.98 +- 0.04           0.96 +- 0.04           1 +- 0.02
 arm swing x    1.15 +- 0.12           0.75 +- 0.12           1.15 +- 0.12           1 +- 0.08
 elbow +deg     2 +- 4                 -3 +- 4                10 +- 5                0 +- 3
-trunk +deg     -2 +- 2                6 +- 3                 1 +- 2.5               0 +- 1.5
-head +deg      -3 +- 3                14 +- 6                0 +- 4                 0 +- 2.5
+trunk +deg     -2 +- 2                4 +- 3                 1 +- 2.5               0 +- 1.5
+head +deg      -3 +- 3                10 +- 6                0 +- 4                 0 +- 2.5
 jitter x       0.85 +- 0.15           1.5 +- 0.3             1.1 +- 0.2             1 +- 0.1
 ============== ====================== ====================== ====================== =========
 
 (multipliers x or additions + of the person's neutral value; trunk and head angles are forward /
-downward flexion.) Directions: speed angry > happy > neutral > sad, longer strides for happy and
-angry, shorter for sad, cadence highest for angry (Montepare et al. 1987, J Nonverbal Behav 11:33;
-Roether et al. 2009, J Vision 9(6):15; Gross, Crane & Fredrickson 2012, Hum Mov Sci 31:202;
-Halovic & Kroos 2018, Hum Mov Sci 57:478). Cadence and stride follow from speed through the
-person's walk ratio (step length / step rate, nearly constant across speeds: Sekiya & Nagasaki
-1998, Gait Posture 7:225), with the small emotion change above tilting angry toward quicker steps
-and happy toward longer ones. Arm swing grows with speed ((v / v_neutral)^0.8) and has an emotion
-part on top, since only part of the effect is speed (Roether 2009); elbows are more flexed in anger
-(Roether 2009, Montepare 1987: "heavy-footed", tense); sad walkers flex neck and thorax and look
-down, happy ones walk upright with the head up (Gross 2012, Roether 2009); sad gait is the least
-smooth (Gross 2012), modelled as a larger band-limited irregularity (``jitter``) on trunk, head and
-arm angles. The magnitudes are our choices, sized to the reported effects and kept overlapping.
-Vertical bounce, lateral sway, pelvis rotation and obliquity carry no emotion term of their own:
-they change only through speed and step length, as in normal gait (no offsets nobody observed).
+downward flexion.) The directions are those of REFERENCE section 5 and its sources (Montepare et
+al. 1987, J Nonverbal Behav 11:33; Roether et al. 2009, J Vision 9(6):15; Gross, Crane &
+Fredrickson 2012, Hum Mov Sci 31:202; Halovic & Kroos 2018, Hum Mov Sci 57:478; Kang & Gross 2016):
+speed angry > happy > neutral > sad; longer strides for happy and angry, shorter for sad; cadence
+highest for angry; larger arm swing for happy and angry, smaller for sad; more flexed elbows in
+anger; upright trunk and raised head for happy, flexed neck and thorax with the head down for sad;
+sad the least smooth. Cadence and stride follow from speed through the person's walk ratio (step
+length / step rate, nearly constant across speeds: Sekiya & Nagasaki 1998, Gait Posture 7:225);
+the small walk-ratio changes above are our way to give angry the highest cadence and happy the
+longer step. Arm swing grows with speed ((v / v_neutral)^0.8) and the emotion multiplies it on
+top, since only part of the effect is speed; the posture terms are independent of speed, as
+reported. Smoothness is a band-limited irregularity (``jitter``: three sinusoids of 1-4 Hz per
+channel) on trunk, head and arm angles, largest for sad. The magnitudes are our choices, sized to
+the reported effects and wide enough that classes overlap. Vertical bounce, lateral sway, pelvis
+rotation and obliquity have no emotion term: they change only through speed and step length, as in
+normal gait, so no emotion carries an offset nobody observed.
 
-Neutral style (per person): preferred speed N(1.30, 0.14) m/s scaled by sqrt(leg / 0.86 m)
-(Bohannon 1997: 1.27-1.46; Moussaid 2009: 1.29 +- 0.19), walk ratio 0.00365 H +- 8% m per
-step/min (about 0.0064 m/(steps/min) at 1.75 m, cadence ~1.8 steps/s at 1.3 m/s), stance 60% of
-the cycle at the preferred speed, falling with speed (Perry & Burnfield 2010), shoulder swing
-amplitude N(15, 4) deg (total arc ~30 deg), elbow flexion N(18, 5) deg, pelvis rotation
-N(5, 1.5) deg and obliquity N(4, 1.2) deg (Perry & Burnfield), thorax counter-rotation N(4, 1.5)
-deg, stance knee flexion N(12, 3) deg at midstance, bounce gain N(0.55, 0.08) of the inverted
-pendulum drop (about 4 cm peak to peak at 1.3 m/s), sway N(0.022, 0.005) m, step width
-N(0.10, 0.02) m x H / 1.75.
+Neutral style (per person; the CMU figures are those of docs/gaits.md): preferred speed
+N(1.30, 0.14) m/s times sqrt(leg / 0.86 m) (Bohannon 1997, Age Ageing 26:15: 1.27-1.46;
+Moussaid 2009: 1.29 +- 0.19); walk ratio 0.00365 H +- 8% m per step/min (about 0.0064 at 1.75 m,
+so ~1.8 steps/s at 1.3 m/s); stance 60% of the cycle at the preferred speed, less when faster
+(Perry & Burnfield 2010, Gait Analysis, 2nd ed.); shoulder swing amplitude N(15, 4) deg (total arc
+~30 deg, REFERENCE section 5); elbow flexion N(35, 8) deg (CMU walks: 24-48 deg); trunk pitch
+N(0.5, 1.5) deg and head pitch N(4, 6) deg (CMU: -1 to 3 and -11 to 17 deg); pelvis rotation
+N(5, 1.5) and obliquity N(4, 1.2) deg (Perry & Burnfield); thorax counter-rotation N(4, 1.5) deg;
+stance knee flexion N(12, 3) deg at midstance and 40 deg at toe-off (Perry & Burnfield); bounce
+gain N(0.33, 0.06) of the inverted-pendulum drop (about 2 cm of root travel at 1.3 m/s; CMU:
+1.5-2.7 cm); sway N(0.036, 0.008) m (CMU: 2.5-4.8 cm); step width N(0.10, 0.02) m and swing
+clearance N(0.15, 0.02) m, both times H / 1.75 (the clearance sets the early-swing knee peak,
+CMU: 73-84 deg).
 """
 
 from __future__ import annotations
@@ -159,7 +165,7 @@ def sample_style(rng: np.random.Generator, body: BodyShape | None = None) -> Gai
         arm_swing=n(15.0, 4.0, 5.0, 27.0),
         elbow_flexion=n(35.0, 8.0, 15.0, 60.0),
         trunk_pitch=n(0.5, 1.5, -3.0, 5.0),
-        head_pitch=n(5.0, 4.0, -5.0, 15.0),
+        head_pitch=n(4.0, 6.0, -12.0, 20.0),
         jitter=n(0.8, 0.2, 0.3, 1.5),
         knee_midstance=n(12.0, 3.0, 5.0, 20.0),
         bounce_gain=n(0.33, 0.06, 0.2, 0.5),
@@ -178,7 +184,7 @@ EMOTION_EFFECTS: dict[str, dict[str, tuple[float, float]]] = {
               "elbow_flexion": (2.0, 4.0), "trunk_pitch": (-2.0, 2.0), "head_pitch": (-3.0, 3.0),
               "jitter": (0.85, 0.15)},
     "sad": {"speed": (0.78, 0.08), "walk_ratio": (0.98, 0.04), "arm_swing": (0.75, 0.12),
-            "elbow_flexion": (-3.0, 4.0), "trunk_pitch": (6.0, 3.0), "head_pitch": (14.0, 6.0),
+            "elbow_flexion": (-3.0, 4.0), "trunk_pitch": (4.0, 3.0), "head_pitch": (10.0, 6.0),
             "jitter": (1.5, 0.3)},
     "angry": {"speed": (1.18, 0.09), "walk_ratio": (0.96, 0.04), "arm_swing": (1.15, 0.12),
               "elbow_flexion": (10.0, 5.0), "trunk_pitch": (1.0, 2.5), "head_pitch": (0.0, 4.0),
