@@ -29,7 +29,7 @@ Parameters (REFERENCE section 7; sources: Helbing & Molnar 1995 for everything b
 | tau                  | 0.5   | s      | relaxation time of the driving term                           |
 | ped_strength (V0)    | 2.1   | m^2/s^2| pedestrian potential strength                                  |
 | ped_range (sigma)    | 0.3   | m      | pedestrian potential range                                     |
-| lookahead (Delta t)  | 2.0   | s      | step time of the elliptical potential, s_b = v_b Delta t (H-M) |
+| lookahead (Delta t)  | 2.0   | s      | step time of the elliptical potential, s_b = v_b Delta t (*)   |
 | wall_strength (U0)   | 10.0  | m^2/s^2| wall/obstacle potential strength                               |
 | wall_range (R)       | 0.2   | m      | wall/obstacle potential range                                  |
 | fov_deg              | 200   | deg    | field of view                                                  |
@@ -39,6 +39,9 @@ Parameters (REFERENCE section 7; sources: Helbing & Molnar 1995 for everything b
 |                      |       |        | about 0.35 m; 0.25 m is our shoulder half-width)               |
 | min_center_distance  | 0.3   | m      | hard floor on pedestrian centre distances                      |
 
+(*) **Decision**: REFERENCE section 7 does not list H-M's step time Delta t; we take 2 s, the value
+used with their elliptical potential. ``lookahead = 0`` turns it into the circular potential.
+
 Desired speeds come from the caller (the scenario draws them per emotion; H-M: N(1.34, 0.26) m/s).
 
 **Why Helbing-Molnar and not Moussaid 2009**: REFERENCE section 7 gives H-M's full parameter set
@@ -46,15 +49,26 @@ Desired speeds come from the caller (the scenario draws them per emotion; H-M: N
 closed-form exponentials that vectorise into a handful of numpy calls per step; Moussaid's model needs
 per-pair interaction frames and angular terms for the same job.
 
-Hard guarantees (geometric projections, not forces; see ``crowd_constraints``): after each force
-step, a pedestrian centre never comes within ``radius`` of a wall segment or of a cylinder's surface,
-never crosses a segment or passes through a cylinder, and no two centres are closer than
-``min_center_distance``. The robot is not a hard constraint: pedestrians unaware of it walk through
-its position, as their model says (the simulator's physics decides what a contact does).
+Hard guarantees (geometric projections, not forces; see ``crowd_constraints``): at the end of every
+substep, no pedestrian centre is within ``radius`` of a wall segment or of a cylinder's surface, no
+step crossed a segment or passed through a cylinder, and no two centres are closer than
+``min_center_distance``. How: each substep ends by measuring the distances from every pedestrian to
+every partner at the new positions (the same geometry the next substep's forces use, so the check
+costs two numpy calls). Substeps are short enough that nobody moves 1.9 body radii in one, so a
+step that starts and ends clear of a wall cannot have crossed it. Only when a distance is short does
+the projection run (pairs pushed apart, centres pushed out of obstacles on the side they came from,
+the velocity component into the push cancelled); a pedestrian it cannot settle in a few rounds is
+put back to its start of substep, at rest (counted in ``reverted_total``; rare in normal crowds).
+The robot is not a hard constraint: pedestrians unaware of it walk through its position, as their
+model says (the simulator's physics decides what a contact does).
 
-Integration: semi-implicit Euler (velocity first, then position with the new velocity) with
-``substeps`` substeps per call. At the control period 0.1 s one substep is stable: the stiffest term,
-the wall force at contact, has U0/R^2 = 250 s^-2, so omega dt = 1.6 < 2.
+Velocities: the returned velocity is the model's (capped) velocity; after a projection the
+displacement of that substep differs from velocity * dt by the push.
+
+Integration: semi-implicit Euler (velocity first, then position with the new velocity), with
+max(substeps, ceil(dt / max_substep), ceil(v_max dt / (1.9 radius))) substeps per call: one at the
+control period 0.1 s for walking speeds. One substep of 0.1 s is stable: the stiffest term, the wall
+force at contact, has U0/R^2 = 250 s^-2, so omega dt = 1.6 < 2.
 
 All 2D quantities are stored as complex numbers x + iy: one numpy call then handles both components,
 and the (N, 2) float arrays the caller sees are views of the same memory.
@@ -74,9 +88,9 @@ from proxemo_sim.sim.crowd_constraints import Obstacles
 # distances that are divided by.
 _FAR = 1e9
 _TINY = 1e-12
-# Floor of 2b in the elliptical potential. 2b -> 0 only on the segment between a partner and its
-# look-ahead point, where the closed-form gradient is 0/0; for the robot (distances less its radius)
-# |r| + |q| can even drop below s_b. The floor keeps the force finite there (b >= 5 cm).
+# Floor of 2b in the elliptical potential: 2b -> 0 on the segment between a partner and its
+# look-ahead point, where the closed-form gradient is 0/0 (its limit is finite). The floor keeps it
+# finite in a thin band about that segment (b >= 5 cm), where it slightly underestimates the force.
 _B_FLOOR = 0.1
 # A substep moves nobody further than this many body radii (must stay below 2; see step()).
 _MAX_MOVE_RADII = crowd_constraints.NO_CROSSING_RADII
@@ -162,8 +176,13 @@ class SocialForceCrowd:
     """N pedestrians walking waypoint lists among wall segments and cylinders, around a robot.
 
     ``step`` returns the positions and velocities as (N, 2) float64 **views** of the crowd's own
-    buffers (read-only; updated in place by the next ``step`` or ``reset``): copy them to keep them.
-    ``positions``, ``velocities`` and ``reached`` are the same views.
+    buffers (read-only, updated in place by the next ``step``): copy them to keep them. ``reset``
+    makes new buffers, so take the views again after it. ``positions``, ``velocities`` and
+    ``reached`` are the same views; ``waypoint_index`` is a copy.
+
+    Counters: ``projection_count`` (substeps whose end needed the hard-constraint projection) and
+    ``reverted_total`` (pedestrians its fallback put back to their start of substep).
+    Deterministic: no randomness inside, same inputs give bit-identical outputs.
     """
 
     def __init__(self, config: SocialForceConfig, segments: np.ndarray, circles: np.ndarray):
