@@ -529,3 +529,18 @@ def test_projection_actually_runs_in_the_crossing_room():
     crowd, desired = crossing_room(seed=4)
     SafetyLog(crowd, desired).run(200, robot=moving_robot)
     assert crowd.projection_count > 0
+
+
+def test_draw_awareness_and_invalid_starts():
+    from proxemo_sim.sim.crowd import draw_awareness
+
+    aware = draw_awareness(np.random.default_rng(0), 10, 0.3)
+    assert aware.dtype == bool and aware.shape == (10,) and (~aware).sum() == 3
+    np.testing.assert_array_equal(aware, draw_awareness(np.random.default_rng(0), 10, 0.3))
+    assert draw_awareness(np.random.default_rng(1), 4, 0.0).all()
+    assert not draw_awareness(np.random.default_rng(1), 4, 1.0).any()
+    with pytest.raises(ValueError, match="ignore_share"):
+        draw_awareness(np.random.default_rng(0), 4, 1.5)
+    crowd = SocialForceCrowd(SocialForceConfig(), ROOM, np.array([[5.0, 4.0, 0.5]]))
+    starts = np.array([[2.0, 2.0], [2.2, 2.0], [0.1, 4.0], [5.6, 4.0], [8.0, 6.0]])
+    np.testing.assert_array_equal(crowd.invalid_starts(starts), [True, True, True, True, False])

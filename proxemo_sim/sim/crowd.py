@@ -172,6 +172,19 @@ def _complex(points: np.ndarray) -> np.ndarray:
     return points[..., 0] + 1j * points[..., 1]
 
 
+def draw_awareness(rng: np.random.Generator, n: int, ignore_share: float) -> np.ndarray:
+    """(n,) bool ``aware_of_robot``: round(ignore_share * n) pedestrians, drawn by ``rng``, ignore it."""
+    if not isinstance(rng, np.random.Generator):
+        raise ValueError(f"rng must be a numpy.random.Generator, got {type(rng).__name__}")
+    if not (isinstance(n, (int, np.integer)) and n >= 0):
+        raise ValueError(f"n must be an int >= 0, got {n!r}")
+    if not (isinstance(ignore_share, (int, float)) and 0.0 <= ignore_share <= 1.0):
+        raise ValueError(f"ignore_share must be a number in [0, 1], got {ignore_share!r}")
+    aware = np.ones(n, dtype=bool)
+    aware[rng.permutation(n)[: round(ignore_share * n)]] = False
+    return aware
+
+
 class SocialForceCrowd:
     """N pedestrians walking waypoint lists among wall segments and cylinders, around a robot.
 
@@ -218,9 +231,12 @@ class SocialForceCrowd:
     ) -> None:
         """Start a new episode. Initial positions must satisfy the hard guarantees (ValueError if not).
 
-        Each pedestrian walks its waypoints in order; when it reaches the last one its ``reached`` flag
-        is set, and if it loops it walks the list back again (ping-pong), else it stops there.
-        Initial velocities above 1.3 v0 are scaled down to it.
+        Each pedestrian walks its waypoints in order (a waypoint counts as reached within
+        ``waypoint_tolerance``); when it reaches the last one its ``reached`` flag is set, and if it
+        loops it walks the list back again (ping-pong), else it stops there. Initial velocities above
+        1.3 v0 are scaled down to it. The model steers straight at the current waypoint, so put
+        waypoints round obstacles, in open space: a walker pressing into a wall settles about 0.6 m
+        off it, and one aiming through a box stays stuck in front of it.
         """
         pos = _as_float_array("positions", positions, (None, 2))
         n = pos.shape[0]
@@ -382,6 +398,13 @@ class SocialForceCrowd:
         self._update_geometry()
         # Pedestrians starting within the tolerance of their first waypoint move on at once.
         self._advance_waypoints()
+
+    def invalid_starts(self, positions: np.ndarray) -> np.ndarray:
+        """(N,) bool: which of these start positions break the hard guarantees (too close to another
+        one, or within the body radius of a wall or cylinder). For spawners that resample."""
+        pos = _complex(_as_float_array("positions", positions, (None, 2)))
+        cfg = self.config
+        return crowd_constraints.violations(pos, pos, self._obstacles, cfg.radius, cfg.min_center_distance)
 
     def _check_initial(self, pos: np.ndarray) -> None:
         """ValueError unless the initial positions satisfy the hard guarantees."""
