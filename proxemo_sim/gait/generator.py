@@ -9,9 +9,9 @@ stay planted whatever speed the crowd model gives the root. Each foot is either
 * in stance: its ankle stays on the floor where it landed; late in stance, when the hip has moved
   too far ahead for the leg to reach, the heel rises and the ankle rolls about the ball of the foot
   (the forefoot rocker), which is what lets a real trailing leg stay on the ground; or
-* in swing: the ankle moves from where it lifted off to the predicted next touchdown (the root's
-  path one remaining-phase ahead, plus a foot placement in front of the hip and half the step
-  width to the side), with a minimum-jerk profile and a clearance bump peaking early in swing.
+* in swing: the ankle moves, relative to the moving root, from where it lifted off to where it will
+  land (half a step ahead of the hip along the body's heading, less if the leg could not reach, and
+  half the step width to the side), with a minimum-jerk profile and a clearance bump early in swing.
 
 The pelvis rides at a height set by the stance knee flexion, bounces twice per cycle (lowest in
 double support; amplitude a fraction of the inverted-pendulum drop step^2 / 8L, so it grows with
@@ -19,7 +19,11 @@ step length), sways toward the stance foot, rotates about the vertical and tilts
 are solved by analytic two-link inverse kinematics from the hip to the ankle, knee forward; trunk,
 head and arms are posed by forward kinematics from joint angles (trunk pitch, counter-rotation of
 the thorax, head pitch, shoulder flexion swinging opposite the legs, elbow flexion). Every bone is a
-fixed-length vector, so bone lengths are exact by construction.
+fixed-length vector, so bone lengths are exact by construction. The body turns toward the velocity
+with a 0.2 s time constant and the pattern adapts to the speed smoothed over 0.25 s, so sudden
+commands give no jumps; below 0.4 m/s it blends into standing, and a walker that stops keeps
+stepping until both feet are under the hips. Above about 2.2 m/s (running speeds) the legs can no
+longer reach the feet and stance feet start to slide.
 
 Emotion
 -------
@@ -64,10 +68,11 @@ so ~1.8 steps/s at 1.3 m/s); stance 60% of the cycle at the preferred speed, les
 ~30 deg, REFERENCE section 5); elbow flexion N(35, 8) deg (CMU walks: 24-48 deg); trunk pitch
 N(0.5, 1.5) deg and head pitch N(4, 6) deg (CMU: -1 to 3 and -11 to 17 deg); pelvis rotation
 N(5, 1.5) and obliquity N(4, 1.2) deg (Perry & Burnfield); thorax counter-rotation N(4, 1.5) deg;
-stance knee flexion N(12, 3) deg at midstance and 40 deg at toe-off (Perry & Burnfield); bounce
-gain N(0.33, 0.06) of the inverted-pendulum drop (about 2 cm of root travel at 1.3 m/s; CMU:
-1.5-2.7 cm); sway N(0.036, 0.008) m (CMU: 2.5-4.8 cm); step width N(0.10, 0.02) m and swing
-clearance N(0.15, 0.02) m, both times H / 1.75 (the clearance sets the early-swing knee peak,
+stance knee flexion N(16, 3) deg at midstance (at least 12, so the stance leg is within reach; CMU
+minimum knee flexion: 0-22 deg, mean 11) and 40 deg at toe-off (Perry & Burnfield); bounce gain
+N(0.33, 0.06) of the inverted-pendulum drop (about 2 cm of root travel at 1.3 m/s; CMU: 1.5-2.7
+cm); sway N(0.036, 0.008) m (CMU: 2.5-4.8 cm); step width N(0.10, 0.02) m and swing clearance
+N(0.15, 0.02) m, both times H / 1.75 (the clearance sets the early-swing knee peak,
 CMU: 73-84 deg).
 """
 
@@ -167,7 +172,7 @@ def sample_style(rng: np.random.Generator, body: BodyShape | None = None) -> Gai
         trunk_pitch=n(0.5, 1.5, -3.0, 5.0),
         head_pitch=n(4.0, 6.0, -12.0, 20.0),
         jitter=n(0.8, 0.2, 0.3, 1.5),
-        knee_midstance=n(12.0, 3.0, 5.0, 20.0),
+        knee_midstance=n(16.0, 3.0, 12.0, 24.0),
         bounce_gain=n(0.33, 0.06, 0.2, 0.5),
         sway=n(0.036, 0.008, 0.018, 0.055),
         pelvis_rotation=n(5.0, 1.5, 2.0, 9.0),
@@ -458,6 +463,7 @@ class CrowdGait:
         ch, sh = np.cos(headings), np.sin(headings)
         local = np.mod(self.phase - FOOT_OFFSETS[:, None], 1.0)  # (2, N)
         self._stance = local < duty
+        self._early = np.zeros((2, n), dtype=bool)  # feet lifted before their phase's toe-off
         # Each foot where it landed at its last heel strike, for a straight walk at this speed.
         d_front = self._front_offset(stride, bounce, walk_w)
         along = d_front - local * stride * walk_w
@@ -527,6 +533,8 @@ class CrowdGait:
         land_y = d_front * sh + lat_off * ch
         stance = local < duty
         if events:
+            self._early &= stance
+            stance &= ~self._early
             landed = stance & ~self._stance
             if np.count_nonzero(landed):
                 np.copyto(self.planted[0], px + land_x, where=landed)
@@ -568,7 +576,9 @@ class CrowdGait:
                           self._sway_hi) * (walk_w * trig[1])
         joints[0, 0] = px - sway * sh
         joints[1, 0] = py + sway * ch
-        joints[2, 0] = self._hip_base + self._hip_gain * walk_w - bounce * 0.5 * (1.0 + trig[3])
+        # The obliquity raises the stance-side hip: lower the root by as much, so that hip stays at its height.
+        joints[2, 0] = (self._hip_base + self._hip_gain * walk_w - bounce * 0.5 * (1.0 + trig[3])
+                        - self.hip_lat * np.abs(sin_a[FK_HIP]))
         np.add(joints[:, 0], bones[:, FK_SPINE], out=joints[:, 1])
         np.add(joints[:, 1], bones[:, FK_NECK], out=joints[:, 2])
         np.add(joints[:, 2], bones[:, FK_HEAD], out=joints[:, 3])
@@ -581,6 +591,18 @@ class CrowdGait:
         np.add(joints[:, 0, None], bones[:, FK_HIP:FK_HIP + 2], out=hips)
         # Ankles: planted (heel rising when out of reach) in stance, on the swing path otherwise.
         stance_ankles = self._stance_ankles(hips, local, duty, walk_w)
+        if events:
+            # A foot the leg cannot reach even with the heel fully raised leaves the floor now (an
+            # early toe-off) instead of being dragged; it waits at the lift point until its swing.
+            gap = stance_ankles - hips
+            lost = stance & ((gap * gap).sum(axis=0) > self._ik_hi * self._ik_hi)
+            if np.count_nonzero(lost):
+                self._early |= lost
+                stance = stance & ~lost
+                self._stance = stance
+                np.copyto(self.lift_rel[0], stance_ankles[0] - px, where=lost)
+                np.copyto(self.lift_rel[1], stance_ankles[1] - py, where=lost)
+                np.copyto(self.lift_z, stance_ankles[2], where=lost)
         target = np.empty((3, 2, n))
         target[0] = px + self.lift_rel[0] + (land_x - self.lift_rel[0]) * e
         target[1] = py + self.lift_rel[1] + (land_y - self.lift_rel[1]) * e
