@@ -90,7 +90,7 @@ class World:
     """One scenario's scene and everything that moves in it."""
 
     def __init__(self, scenario: Scenario, lidar_config: LidarConfig | None = None,
-                 max_pedestrians: int | None = None, timestep: float = 0.005,
+                 max_pedestrians: int | None = None, timestep: float = 0.005, gait_rate: float = 30.0,
                  limits: jackal.JackalLimits | None = None, crowd_config: SocialForceConfig | None = None,
                  render_size: tuple[int, int] = (640, 480)):
         self.scenario = scenario
@@ -118,6 +118,13 @@ class World:
         self._wall_geom = np.array([(mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_GEOM, g) or "")
                                     .startswith(WALL_PREFIX) for g in range(self.model.ngeom)])
         self.n_substeps = 0
+        if not (math.isfinite(gait_rate) and gait_rate > 0):
+            raise ValueError(f"gait_rate must be a positive number of frames per second, got {gait_rate!r}")
+        self.gait_rate = float(gait_rate)
+        # Skeleton frames of the last step, at the gait rate (what a 30 Hz camera sees): (F, N, 16, 3)
+        # and their simulation times.
+        self.joint_frames = np.zeros((0, 0, 16, 3))
+        self.frame_times = np.zeros(0)
 
     # ------------------------------------------------------------------------------------------
     def _sample_free(self, region, rng: np.random.Generator, clearance: float,
@@ -191,20 +198,34 @@ class World:
             state.joints = np.zeros((0, 16, 3))
         self.pedestrians = state
         self.pedestrian_bodies.pose(d, state.joints)
+        self.joint_frames = state.joints[None].copy()
+        self.frame_times = np.zeros(1)
         mujoco.mj_forward(m, d)
 
     # ------------------------------------------------------------------------------------------
     def step(self, command: np.ndarray, duration: float) -> None:
-        """Drive with the (v, omega) target for ``duration`` s: the crowd and the gaits advance once,
-        the physics in substeps of the model's timestep."""
+        """Drive with the (v, omega) target for ``duration`` s.
+
+        The crowd advances once over the step; the gaits advance at ``gait_rate`` along the crowd's
+        motion (roots interpolated linearly), giving ``joint_frames`` for the camera; the bodies are
+        posed with the last frame; then the physics runs in substeps of the model's timestep.
+        """
         m, d = self.model, self.data
         target = self.drive.clip_target(float(command[0]), float(command[1]))
         n_sub = max(1, int(round(duration / m.opt.timestep)))
         if self.gait is not None:
             pose = self.robot.pose2d(d)
             vel = d.qvel[self.robot.qvel_adr:self.robot.qvel_adr + 2]
+            start = np.array(self.crowd.positions)
             pos, velocity = self.crowd.step(duration, pose[:2], vel, jackal.FOOTPRINT_RADIUS)
-            self.pedestrians.joints = self.gait.step(duration, pos, velocity)
+            n_frames = max(1, int(round(duration * self.gait_rate)))
+            frames = np.empty((n_frames, len(start), 16, 3))
+            for k in range(1, n_frames + 1):
+                f = k / n_frames
+                frames[k - 1] = self.gait.step(duration / n_frames, start + f * (pos - start), velocity)
+            self.joint_frames = frames
+            self.frame_times = d.time + duration * np.arange(1, n_frames + 1) / n_frames
+            self.pedestrians.joints = frames[-1]
             self.pedestrian_bodies.pose(d, self.pedestrians.joints)
         jackal.drive_substeps(m, d, self.robot, self.drive, target, n_sub)
         self.n_substeps = n_sub

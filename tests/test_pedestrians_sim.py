@@ -1,0 +1,77 @@
+"""Pedestrians in the simulation: a crowd of 10 for 60 s stays physical and is seen by the lidar."""
+
+import mujoco
+import numpy as np
+import pytest
+
+from proxemo_sim.sensors.lidar import HitKind
+from proxemo_sim.sim.scenario import load_scenario, with_pedestrian_count
+from proxemo_sim.sim.world import World, clearance_to_arena
+
+
+@pytest.fixture(scope="module")
+def minute_of_crowd():
+    world = World(with_pedestrian_count(load_scenario("social_nav"), 10))
+    rng = np.random.default_rng(0)
+    world.reset(rng)
+    # Park the robot in a corner, out of the way, so the crowd walks freely.
+    world.robot.set_pose2d(world.model, world.data, -5.4, -4.4, 0.0)
+    mujoco.mj_forward(world.model, world.data)
+    positions, min_pair, leg_hits, warnings, finite = [], [], 0, 0, True
+    for _ in range(600):
+        world.step(np.zeros(2), 0.1)
+        p = world.pedestrian_positions()
+        positions.append(p)
+        diff = p[:, None] - p[None]
+        dist = np.hypot(diff[..., 0], diff[..., 1]) + np.eye(len(p)) * 1e9
+        min_pair.append(dist.min())
+        scan = world.scan(None)
+        leg_hits += int(np.sum(scan.hit_kind == HitKind.PEDESTRIAN))
+        warnings += sum(w.number for w in world.data.warning)
+        finite &= bool(np.all(np.isfinite(world.data.qpos)) and np.all(np.isfinite(world.pedestrians.joints)))
+    return world, np.array(positions), np.array(min_pair), leg_hits, warnings, finite
+
+
+def test_no_warning_no_nan(minute_of_crowd):
+    world, positions, _, _, warnings, finite = minute_of_crowd
+    assert warnings == 0 and finite
+    assert positions.shape == (600, 10, 2)
+
+
+def test_nobody_walks_through_walls_or_into_obstacles(minute_of_crowd):
+    world, positions, *_ = minute_of_crowd
+    clearance = clearance_to_arena(positions.reshape(-1, 2), world.segments, world.circles)
+    assert clearance.min() >= 0.2  # the crowd's hard radius is 0.25 m
+    half = np.array(world.scenario.arena.size) / 2
+    assert np.all(np.abs(positions) <= half)
+
+
+def test_centres_never_closer_than_30_cm(minute_of_crowd):
+    _, _, min_pair, *_ = minute_of_crowd
+    assert min_pair.min() >= 0.3 - 1e-9
+
+
+def test_the_crowd_moves_and_the_lidar_sees_legs(minute_of_crowd):
+    _, positions, _, leg_hits, *_ = minute_of_crowd
+    walked = np.hypot(*np.diff(positions, axis=0).transpose(2, 0, 1)).sum(axis=0)
+    assert np.all(walked > 5.0)  # everyone keeps walking (the slowest sad walkers too)
+    assert leg_hits > 600
+
+
+def test_joint_frames_come_at_the_gait_rate_and_join_up(minute_of_crowd):
+    world, *_ = minute_of_crowd
+    assert world.joint_frames.shape == (3, 10, 16, 3)
+    assert np.allclose(np.diff(world.frame_times), 1 / 30)
+    assert np.array_equal(world.joint_frames[-1], world.pedestrians.joints)
+    step = np.linalg.norm(np.diff(world.joint_frames, axis=0), axis=-1)
+    assert step.max() < 0.25  # no joint jumps between camera frames
+
+
+def test_touching_a_pedestrian_is_a_contact():
+    world = World(with_pedestrian_count(load_scenario("social_nav"), 1))
+    world.reset(np.random.default_rng(1))
+    x, y = world.pedestrian_positions()[0]
+    world.robot.set_pose2d(world.model, world.data, x - 0.12, y, 0.0)
+    mujoco.mj_forward(world.model, world.data)
+    touching, kind, who = world.robot_contacts()
+    assert touching and kind == "pedestrian" and who == 0
