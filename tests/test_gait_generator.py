@@ -222,3 +222,27 @@ def test_neutral_gait_against_real_walks():
         margin = 0.5 * (hi - lo)
         mean = np.mean([m[key] for m in ours])
         assert lo - margin < mean < hi + margin, key
+
+
+def test_a_crowd_poses_each_person_as_if_alone():
+    """Vectorising over pedestrians must not mix them up (irregularity off, phases fixed)."""
+    import dataclasses
+
+    rng = np.random.default_rng(30)
+    n, dt, steps = 4, 1 / 30, 60
+    bodies = [sample_body(rng) for _ in range(n)]
+    params = [dataclasses.replace(sample_gait_params(EMOTIONS[i], rng, b), jitter=0.0)
+              for i, b in enumerate(bodies)]
+    speed = np.array([p.speed for p in params]) * np.linspace(1.0, 0.3, steps)[:, None]
+    heading = np.linspace(0.0, 1.5, steps)[:, None] * np.arange(1, n + 1)
+    pos, vel = _path(speed, heading, dt)
+    phases = np.array([0.1, 0.4, 0.7, 0.95])
+    crowd = CrowdGait(bodies, params, rng)
+    together = [crowd.reset(pos[0], heading[0], speed[0], phases)]
+    together += [crowd.step(dt, pos[t], vel[t]) for t in range(1, steps)]
+    together = np.array(together)
+    for i in range(n):
+        alone = CrowdGait([bodies[i]], [params[i]], rng)
+        frames = [alone.reset(pos[0, i:i + 1], heading[0, i:i + 1], speed[0, i:i + 1], phases[i:i + 1])]
+        frames += [alone.step(dt, pos[t, i:i + 1], vel[t, i:i + 1]) for t in range(1, steps)]
+        np.testing.assert_allclose(np.array(frames)[:, 0], together[:, i], atol=1e-12)
