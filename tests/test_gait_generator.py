@@ -14,6 +14,7 @@ from proxemo_sim.gait.generator import (
     sample_gait_params,
     sample_style,
     walk,
+    with_speed,
 )
 from proxemo_sim.gait.skeleton import BONES, EMOTIONS, JOINT_INDEX, sample_body
 
@@ -148,6 +149,9 @@ def test_params_are_consistent_and_serialisable():
         assert GaitParams.from_dict(d) == p
     with pytest.raises(ValueError, match="emotion"):
         sample_gait_params("bored", rng)
+    slower = with_speed(p, 0.8 * p.speed)  # same person, slower: shorter steps and lower cadence
+    assert slower.stride_length < p.stride_length and slower.cadence < p.cadence
+    assert abs(slower.cadence * slower.stride_length / 2 - slower.speed) < 1e-9
 
 
 def test_bad_inputs_are_rejected():
