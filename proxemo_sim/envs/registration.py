@@ -5,8 +5,15 @@ from __future__ import annotations
 import gymnasium as gym
 
 # id -> (entry point, scenario file stem, max_episode_steps)
+_ENTRY = "proxemo_sim.envs.social_nav:SocialNavEnv"
 ENVIRONMENTS = {
-    "proxemo_sim/SocialNav-v0": ("proxemo_sim.envs.social_nav:SocialNavEnv", "social_nav", 600),
+    "proxemo_sim/SocialNav-v0": (_ENTRY, "social_nav", 600),
+    "proxemo_sim/Plaza-v0": (_ENTRY, "plaza", 400),
+    "proxemo_sim/Corridor-v0": (_ENTRY, "corridor", 500),
+    "proxemo_sim/Crossing-v0": (_ENTRY, "crossing", 450),
+    "proxemo_sim/Doorway-v0": (_ENTRY, "doorway", 500),
+    "proxemo_sim/Overtake-v0": (_ENTRY, "overtake", 450),
+    "proxemo_sim/AngryApproach-v0": (_ENTRY, "angry_approach", 300),
 }
 
 
