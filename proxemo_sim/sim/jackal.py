@@ -77,42 +77,50 @@ class SkidSteerDrive:
 
     def __init__(self, limits: JackalLimits | None = None):
         self.limits = limits or JackalLimits()
-        self.command = np.zeros(2)  # the rate-limited command currently applied (v, omega)
+        # The rate-limited command currently applied (v, omega), as plain floats: this runs every
+        # physics substep, where numpy's per-call overhead would cost more than the arithmetic.
+        self.v = 0.0
+        self.omega = 0.0
         self._yaw_integral = 0.0
+
+    @property
+    def command(self) -> np.ndarray:
+        return np.array([self.v, self.omega])
 
     def reset(self) -> None:
-        self.command[:] = 0.0
-        self._yaw_integral = 0.0
-
-    def yaw_corrected(self, measured_yaw_rate: float, dt: float) -> np.ndarray:
-        """The applied command with omega corrected by the gyro loop over ``dt``."""
-        lim = self.limits
-        error = self.command[1] - measured_yaw_rate
-        cap = lim.yaw_boost_limit
-        if lim.yaw_ki > 0:
-            # Clamp the integral so it can never ask for more than the cap (anti wind-up).
-            self._yaw_integral = float(np.clip(self._yaw_integral + error * dt, -cap / lim.yaw_ki,
-                                               cap / lim.yaw_ki))
-        boost = np.clip(lim.yaw_kp * error + lim.yaw_ki * self._yaw_integral, -cap, cap)
-        return np.array([self.command[0], self.command[1] + boost])
+        self.v = self.omega = self._yaw_integral = 0.0
 
     def clip_target(self, v: float, omega: float) -> np.ndarray:
         lim = self.limits
-        return np.array([
-            np.clip(v, -lim.max_linear_speed, lim.max_linear_speed),
-            np.clip(omega, -lim.max_angular_speed, lim.max_angular_speed),
-        ])
+        return np.array([min(max(float(v), -lim.max_linear_speed), lim.max_linear_speed),
+                         min(max(float(omega), -lim.max_angular_speed), lim.max_angular_speed)])
 
     def advance(self, target: np.ndarray, dt: float) -> np.ndarray:
         """Move the applied command toward ``target`` within the acceleration limits over ``dt``."""
         lim = self.limits
-        step = np.array([lim.max_linear_accel, lim.max_angular_accel]) * dt
-        self.command += np.clip(target - self.command, -step, step)
+        dv, dw = lim.max_linear_accel * dt, lim.max_angular_accel * dt
+        self.v += min(max(float(target[0]) - self.v, -dv), dv)
+        self.omega += min(max(float(target[1]) - self.omega, -dw), dw)
         return self.command
+
+    def yaw_corrected(self, measured_yaw_rate: float, dt: float) -> np.ndarray:
+        """The applied command with omega corrected by the gyro loop over ``dt``."""
+        return np.array([self.v, self._corrected_omega(float(measured_yaw_rate), dt)])
+
+    def _corrected_omega(self, measured_yaw_rate: float, dt: float) -> float:
+        lim = self.limits
+        error = self.omega - measured_yaw_rate
+        cap = lim.yaw_boost_limit
+        if lim.yaw_ki > 0:
+            # Clamp the integral so it can never ask for more than the cap (anti wind-up).
+            bound = cap / lim.yaw_ki
+            self._yaw_integral = min(max(self._yaw_integral + error * dt, -bound), bound)
+        boost = min(max(lim.yaw_kp * error + lim.yaw_ki * self._yaw_integral, -cap), cap)
+        return self.omega + boost
 
     def wheel_speeds(self, command: np.ndarray | None = None) -> np.ndarray:
         """Wheel angular speeds (rad/s) in WHEEL_NAMES order for a (v, omega) command."""
-        v, omega = self.command if command is None else command
+        v, omega = (self.v, self.omega) if command is None else command
         half = 0.5 * self.limits.effective_separation
         return (v - WHEEL_SIDE * omega * half) / self.limits.wheel_radius
 
@@ -175,9 +183,16 @@ def drive_substeps(model: mujoco.MjModel, data: mujoco.MjData, robot: JackalHand
                    target: np.ndarray, n_substeps: int) -> None:
     """Step the physics ``n_substeps`` times, driving the wheels toward the (v, omega) ``target``."""
     dt = model.opt.timestep
-    actuators = robot.actuators
+    fl, fr, rl, rr = (int(a) for a in robot.actuators)  # WHEEL_NAMES order: left, right, left, right
     yaw_rate = robot.qvel_adr + 5
+    half = 0.5 * drive.limits.effective_separation
+    inv_r = 1.0 / drive.limits.wheel_radius
+    ctrl, qvel = data.ctrl, data.qvel
     for _ in range(n_substeps):
         drive.advance(target, dt)
-        data.ctrl[actuators] = drive.wheel_speeds(drive.yaw_corrected(data.qvel[yaw_rate], dt))
+        omega = drive._corrected_omega(float(qvel[yaw_rate]), dt)
+        left = (drive.v - omega * half) * inv_r
+        right = (drive.v + omega * half) * inv_r
+        ctrl[fl] = ctrl[rl] = left
+        ctrl[fr] = ctrl[rr] = right
         mujoco.mj_step(model, data)
