@@ -683,7 +683,8 @@ class SocialForceCrowd:
             self._update_geometry()
             np.less(self._dr, self._thr_f, out=self._at_stake)
         n = self._n
-        return not self._at_stake[:, :n].any(), not self._at_stake[:, n + 1:].any()
+        stake = self._at_stake
+        return not np.count_nonzero(stake[:, :n]), not np.count_nonzero(stake[:, n + 1:])
 
     @staticmethod
     def box_segments(center_xy: np.ndarray, size_xy: np.ndarray, yaw: float) -> np.ndarray:

@@ -31,6 +31,8 @@ _ABS_SLACK = 1e-9
 # Extra distance (m) a pair is pushed apart beyond the minimum, so that the next push of a
 # neighbour does not at once undo it.
 _PAIR_SLACK = 1e-3
+# Gauss-Seidel sweeps over the overlapping pairs per projection round.
+_PAIR_SWEEPS = 4
 # A pedestrian that moved less than this many body radii (< 2) and ends clear of a wall segment,
 # having started clear of it, cannot have crossed it: the crossing alone takes two radii of travel.
 NO_CROSSING_RADII = 1.9
@@ -61,31 +63,42 @@ class Obstacles:
 
 
 def _pair_push(p1: np.ndarray, min_dist: float, pinned: np.ndarray) -> np.ndarray:
-    """Per-pedestrian push (N,) that moves each overlapping pair apart to the minimum distance.
+    """Per-pedestrian push (N,) that moves overlapping pairs apart to the minimum distance.
 
-    The deficit is shared half and half, except that a pedestrian ``pinned`` against an obstacle
-    (pushed out of one in the previous round) does not move while its partner can.
+    The overlapping pairs are found vectorised, then resolved one after the other (Gauss-Seidel, a
+    few sweeps, in index order: deterministic), which settles a jam of many contacts much faster
+    than pushing all pairs at once. The deficit is shared half and half, except that a pedestrian
+    ``pinned`` against an obstacle (pushed out of one in an earlier round) does not move while its
+    partner can.
     """
     n = p1.shape[0]
-    rel = p1[:, None] - p1[None, :]
-    dist = np.abs(rel)
-    dist[np.arange(n), np.arange(n)] = np.inf
     target = min_dist * (1.0 + _REL_SLACK) + _PAIR_SLACK
-    deficit = target - dist
-    overlap = deficit > 0
-    if not overlap.any():
+    dist = np.abs(p1[:, None] - p1[None, :])
+    close = np.triu(dist < target, 1)
+    if not close.any():
         return np.zeros(n, dtype=np.complex128)
-    # Share of the deficit that pedestrian i (row) takes from its pair with j (column).
-    free = ~pinned
-    share_i = np.where(free[:, None] == free[None, :], 0.5, np.where(free[:, None], 1.0, 0.0))
-    amount = np.where(overlap, share_i * deficit, 0.0)
-    # Coincident centres (dist 0) get a fixed, deterministic direction: along x, by index.
-    coincident = dist == 0
-    direction = np.where(coincident, 0.0, rel / np.where(coincident, 1.0, dist))
-    if coincident.any():
-        i, j = np.nonzero(coincident)
-        direction[i, j] = np.where(i < j, -1.0, 1.0)
-    return (amount * direction).sum(axis=1)
+    pairs = list(zip(*(idx.tolist() for idx in np.nonzero(close)), strict=True))
+    pts = p1.tolist()
+    start = p1.copy()
+    free = (~pinned).tolist()
+    for _ in range(_PAIR_SWEEPS):
+        moved = False
+        for i, j in pairs:
+            rel = pts[i] - pts[j]
+            d = abs(rel)
+            if d >= target:
+                continue
+            # Coincident centres get a fixed direction: the lower index toward -x.
+            unit = rel / d if d > 0 else complex(-1.0 if i < j else 1.0, 0.0)
+            share_i = 0.5 if free[i] == free[j] else (1.0 if free[i] else 0.0)
+            push = (target - d) * unit
+            pts[i] += share_i * push
+            pts[j] -= (1.0 - share_i) * push
+            moved = True
+        if not moved:
+            break
+    p1[:] = pts
+    return p1 - start
 
 
 def _wall_push(p0: np.ndarray, p1: np.ndarray, obs: Obstacles, radius: float) -> np.ndarray:
@@ -197,14 +210,14 @@ def enforce(
     pinned = np.zeros(p1.shape[0], dtype=bool)
     for _ in range(iterations):
         if not pairs_ok and p1.shape[0] > 1:
-            pair = _pair_push(p1, min_dist, pinned)
-            p1 += pair
-            correction += pair
-        wall = _wall_push(p0, p1, obs, radius)
-        p1 += wall
-        correction += wall
-        pinned |= wall != 0
-        pairs_ok, obstacles_ok = clearance()
+            correction += _pair_push(p1, min_dist, pinned)  # moves p1 itself
+            pairs_ok, obstacles_ok = clearance()
+        if not obstacles_ok:
+            wall = _wall_push(p0, p1, obs, radius)
+            p1 += wall
+            correction += wall
+            pinned |= wall != 0
+            pairs_ok, obstacles_ok = clearance()
         if pairs_ok and obstacles_ok:
             settled = bool(np.abs(p1 - p0).max() < NO_CROSSING_RADII * radius)
             break
