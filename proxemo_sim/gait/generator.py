@@ -40,6 +40,7 @@ elbow +deg     2 +- 4                 -3 +- 4                10 +- 5            
 trunk +deg     -2 +- 2                4 +- 3                 1 +- 2.5               0 +- 1.5
 head +deg      -3 +- 3                10 +- 6                0 +- 4                 0 +- 2.5
 jitter x       0.85 +- 0.15           1.5 +- 0.3             1.1 +- 0.2             1 +- 0.1
+stomp +        0                      0                      0.35 +- 0.2            0
 ============== ====================== ====================== ====================== =========
 
 (multipliers x or additions + of the person's neutral value; trunk and head angles are forward /
@@ -48,7 +49,8 @@ al. 1987, J Nonverbal Behav 11:33; Roether et al. 2009, J Vision 9(6):15; Gross,
 Fredrickson 2012, Hum Mov Sci 31:202; Halovic & Kroos 2018, Hum Mov Sci 57:478; Kang & Gross 2016):
 speed angry > happy > neutral > sad; longer strides for happy and angry, shorter for sad; cadence
 highest for angry; larger arm swing for happy and angry, smaller for sad; more flexed elbows in
-anger; upright trunk and raised head for happy, flexed neck and thorax with the head down for sad;
+anger, and a heavy-footed, stomping gait (``stomp``: the swinging foot comes down with vertical
+speed instead of settling); upright trunk and raised head for happy, flexed neck and thorax with the head down for sad;
 sad the least smooth. Cadence and stride follow from speed through the person's walk ratio (step
 length / step rate, nearly constant across speeds: Sekiya & Nagasaki 1998, Gait Posture 7:225);
 the small walk-ratio changes above are our way to give angry the highest cadence and happy the
@@ -73,7 +75,7 @@ minimum knee flexion: 0-22 deg, mean 11) and 40 deg at toe-off (Perry & Burnfiel
 N(0.33, 0.06) of the inverted-pendulum drop (about 2 cm of root travel at 1.3 m/s; CMU: 1.5-2.7
 cm); sway N(0.036, 0.008) m (CMU: 2.5-4.8 cm); step width N(0.10, 0.02) m and swing clearance
 N(0.15, 0.02) m, both times H / 1.75 (the clearance sets the early-swing knee peak,
-CMU: 73-84 deg).
+CMU: 73-84 deg); stomp N(0.15, 0.1).
 """
 
 from __future__ import annotations
@@ -153,6 +155,7 @@ class GaitStyle:
     thorax_rotation: float  # deg amplitude
     step_width: float       # m between the ankle lines
     clearance: float        # m, ankle lift in swing above the line from lift-off to touchdown
+    stomp: float            # 0..1: 0 sets the foot down softly, 1 comes down with speed (heavy-footed)
 
 
 def sample_style(rng: np.random.Generator, body: BodyShape | None = None) -> GaitStyle:
@@ -180,6 +183,7 @@ def sample_style(rng: np.random.Generator, body: BodyShape | None = None) -> Gai
         thorax_rotation=n(4.0, 1.5, 1.0, 8.0),
         step_width=h * n(0.10, 0.02, 0.05, 0.15),
         clearance=h * n(0.15, 0.02, 0.10, 0.20),
+        stomp=n(0.15, 0.1, 0.0, 1.0),
     )
 
 
@@ -193,7 +197,7 @@ EMOTION_EFFECTS: dict[str, dict[str, tuple[float, float]]] = {
             "jitter": (1.5, 0.3)},
     "angry": {"speed": (1.18, 0.09), "walk_ratio": (0.96, 0.04), "arm_swing": (1.15, 0.12),
               "elbow_flexion": (10.0, 5.0), "trunk_pitch": (1.0, 2.5), "head_pitch": (0.0, 4.0),
-              "jitter": (1.1, 0.2)},
+              "jitter": (1.1, 0.2), "stomp": (0.35, 0.2)},
     "neutral": {"speed": (1.0, 0.04), "walk_ratio": (1.0, 0.02), "arm_swing": (1.0, 0.08),
                 "elbow_flexion": (0.0, 3.0), "trunk_pitch": (0.0, 1.5), "head_pitch": (0.0, 2.5),
                 "jitter": (1.0, 0.1)},
@@ -226,6 +230,7 @@ class GaitParams:
     thorax_rotation: float
     step_width: float
     clearance: float
+    stomp: float
 
     def to_dict(self) -> dict:
         return {k: (v if isinstance(v, str) else float(v)) for k, v in asdict(self).items()}
@@ -260,6 +265,7 @@ def apply_emotion(style: GaitStyle, emotion: str, rng: np.random.Generator) -> G
     values["arm_swing"] = float(np.clip(values["arm_swing"] * speed_gain, 2.0, 40.0))
     values["elbow_flexion"] = float(np.clip(values["elbow_flexion"], 0.0, 70.0))
     values["jitter"] = float(np.clip(values["jitter"], 0.1, 4.0))
+    values["stomp"] = float(np.clip(values["stomp"], 0.0, 1.0))
     step = np.sqrt(60.0 * values["walk_ratio"] * values["speed"])
     return GaitParams(emotion=emotion, cadence=float(values["speed"] / step), stride_length=float(2 * step),
                       **values)
@@ -284,10 +290,17 @@ def _smoothstep(x: np.ndarray) -> np.ndarray:
     return x * x * (3.0 - 2.0 * x)
 
 
-def _lift_bump(s: np.ndarray) -> np.ndarray:
-    """Swing clearance profile: 0 at lift-off, peak 1 at a third of the swing, 0 with zero slope at
-    touchdown (the peak knee flexion of real gait comes early in swing)."""
-    return 6.75 * s * (1.0 - s) ** 2
+def _lift_bump(s: np.ndarray, exponent: np.ndarray, scale: np.ndarray) -> np.ndarray:
+    """Swing clearance profile ``scale * s * (1 - s)^exponent``: 0 at lift-off, peak 1 early in the
+    swing (where real gait has its peak knee flexion), 0 at touchdown; with ``exponent`` 2 the foot
+    arrives with zero vertical speed, with 1 it comes down with speed (a stomp)."""
+    return scale * s * (1.0 - s) ** exponent
+
+
+def _bump_scale(exponent: np.ndarray) -> np.ndarray:
+    """Makes the peak of s (1 - s)^q, at s = 1 / (1 + q), equal to 1."""
+    peak = 1.0 / (1.0 + exponent)
+    return 1.0 / (peak * (1.0 - peak) ** exponent)
 
 
 def _min_jerk(s: np.ndarray) -> np.ndarray:
@@ -346,6 +359,8 @@ class CrowdGait:
         self._arm_k = deg(p["arm_swing"]) / self.speed_ref**ARM_SPEED_EXPONENT
         self._jitter_k = deg(p["jitter"]) / np.sqrt(0.5 * self.N_NOISE)
         self._sway_k = p["sway"] * np.sqrt(1.3)  # sway grows at low speed as sqrt(1.3 / v), within bounds
+        self._bump_q = 2.0 - p["stomp"]
+        self._bump_k = _bump_scale(self._bump_q)
         self._sway_lo, self._sway_hi = 0.7 * p["sway"], 1.6 * p["sway"]
         self._hip_base = self.hip_stand + b["pelvis_height"]
         self._hip_gain = self.hip_mid - self.hip_stand
@@ -551,7 +566,7 @@ class CrowdGait:
         s = np.minimum(np.maximum((local - duty) / (1.0 - duty), 0.0), 1.0)
         e = _min_jerk(s)
         swing_z = (self.lift_z + (self.ankle_h - self.lift_z) * e
-                   + self.params["clearance"] * (0.3 + 0.7 * walk_w) * _lift_bump(s))
+                   + self.params["clearance"] * (0.3 + 0.7 * walk_w) * _lift_bump(s, self._bump_q, self._bump_k))
         # The basis signals of all trunk, arm and pelvis angles (see _angle_coefficients).
         ph = TWO_PI * self.phase
         basis = self._basis
