@@ -262,12 +262,21 @@ class SocialForceCrowd:
             )
         self._check_initial(_complex(pos))
 
-        cfg = self.config
         obs = self._obstacles
-        m, k = obs.seg_start.size, obs.circle_center.size
-        c = n + 1 + m + k  # partners: pedestrians, the robot, segments, cylinders
+        c = n + 1 + obs.seg_start.size + obs.circle_center.size  # pedestrians, robot, segments, cylinders
         self._n, self._c = n, c
-        self._ped = slice(0, n)
+        self._setup_partners(pos, aware)
+        self._setup_state(vel, speeds, wps, loops)
+        self._setup_buffers()
+        self._ready = True
+        self._update_geometry()
+        # Pedestrians starting within the tolerance of their first waypoint move on at once.
+        self._advance_waypoints()
+
+    def _setup_partners(self, pos: np.ndarray, aware: np.ndarray) -> None:
+        """Constants of the partners (pedestrians, the robot, segments, cylinders) of every pedestrian."""
+        cfg, obs, n, c = self.config, self._obstacles, self._n, self._c
+        m = obs.seg_start.size
 
         # Partner geometry: anchor (position / segment start / cylinder centre), segment vector and
         # its projection factor conj(d)/|d|^2, distance offset (robot radius, cylinder radius).
@@ -305,7 +314,9 @@ class SocialForceCrowd:
         # cos of the half field of view: b is in view when e_a . (x_b - x_a)/|.| >= cos(fov/2).
         self._view_limit = -math.cos(math.radians(cfg.fov_deg) / 2.0)
 
-        # Pedestrian state.
+    def _setup_state(self, vel: np.ndarray, speeds: np.ndarray, wps: list[np.ndarray], loops: np.ndarray) -> None:
+        """Velocities, speeds and waypoint progress of the pedestrians."""
+        cfg, n = self.config, self._n
         self._vel = np.zeros(n + 1, dtype=np.complex128)  # pedestrians, then the robot
         self._vel[:n] = _complex(vel)
         self._v0 = speeds.copy()
@@ -320,8 +331,10 @@ class SocialForceCrowd:
         self._target = np.array([w[0] for w in wps], dtype=np.complex128)
         self._loop = np.broadcast_to(loops, (n,)).copy()
         self._reached = np.zeros(n, dtype=bool)
-        self._aware = aware.copy()
 
+    def _setup_buffers(self) -> None:
+        """Preallocated arrays of the step, and the views handed out."""
+        cfg, n, c = self.config, self._n, self._c
         # Buffers of the step. Constants are stored at full (N, C) shape, and float factors that
         # multiply complex arrays as complex: numpy's per-call cost on these small arrays is mostly
         # broadcasting and casting, which this avoids.
@@ -394,10 +407,6 @@ class SocialForceCrowd:
         self._reached_view = self._reached.view()
         for view in (self._pos_view, self._vel_view, self._reached_view):
             view.flags.writeable = False
-        self._ready = True
-        self._update_geometry()
-        # Pedestrians starting within the tolerance of their first waypoint move on at once.
-        self._advance_waypoints()
 
     def invalid_starts(self, positions: np.ndarray) -> np.ndarray:
         """(N,) bool: which of these start positions break the hard guarantees (too close to another
