@@ -314,7 +314,9 @@ class SocialForceCrowd:
         # cos of the half field of view: b is in view when e_a . (x_b - x_a)/|.| >= cos(fov/2).
         self._view_limit = -math.cos(math.radians(cfg.fov_deg) / 2.0)
 
-    def _setup_state(self, vel: np.ndarray, speeds: np.ndarray, wps: list[np.ndarray], loops: np.ndarray) -> None:
+    def _setup_state(
+        self, vel: np.ndarray, speeds: np.ndarray, wps: list[np.ndarray], loops: np.ndarray
+    ) -> None:
         """Velocities, speeds and waypoint progress of the pedestrians."""
         cfg, n = self.config, self._n
         self._vel = np.zeros(n + 1, dtype=np.complex128)  # pedestrians, then the robot
