@@ -169,6 +169,12 @@ def test_bad_inputs_are_rejected():
         walk(body, params, 0, 30.0, rng)
     with pytest.raises(ValueError, match="as many"):
         CrowdGait([body], [], rng)
+    import dataclasses
+
+    with pytest.raises(ValueError, match="not finite"):
+        CrowdGait([body], [dataclasses.replace(params, arm_swing=float("nan"))], rng)
+    with pytest.raises(ValueError, match="not finite"):
+        GaitParams.from_dict({**params.to_dict(), "speed": "nan"})
 
 
 def test_emotion_cues_order_like_the_literature_and_overlap():

@@ -241,7 +241,12 @@ class GaitParams:
         missing = names - set(data)
         if missing:
             raise ValueError(f"gait parameters lack {sorted(missing)}")
-        return cls(**{k: data[k] for k in names})
+        _check_emotion(data["emotion"])
+        values = {k: data[k] if k == "emotion" else float(data[k]) for k in names}
+        bad = [k for k, v in values.items() if k != "emotion" and not math.isfinite(v)]
+        if bad:
+            raise ValueError(f"gait parameters {bad} are not finite numbers")
+        return cls(**values)
 
 
 def _check_emotion(emotion: str) -> None:
@@ -331,6 +336,11 @@ class CrowdGait:
 
         b = {f.name: col(bodies, f.name) for f in fields(BodyShape)}
         p = {f.name: col(params, f.name) for f in fields(GaitParams) if f.name != "emotion"}
+        for name, values in (*b.items(), *p.items()):
+            if not np.all(np.isfinite(values)):
+                raise ValueError(f"body or gait parameter {name!r} is not finite for some pedestrian")
+        if np.any(p["speed"] <= 0) or np.any(p["walk_ratio"] <= 0) or np.any(b["height"] <= 0):
+            raise ValueError("gait speed, walk ratio and body height must be positive")
         self.body, self.params = b, p
         deg = np.radians
         self.thigh, self.shin = b["thigh"], b["shin"]
