@@ -544,3 +544,12 @@ def test_draw_awareness_and_invalid_starts():
     crowd = SocialForceCrowd(SocialForceConfig(), ROOM, np.array([[5.0, 4.0, 0.5]]))
     starts = np.array([[2.0, 2.0], [2.2, 2.0], [0.1, 4.0], [5.6, 4.0], [8.0, 6.0]])
     np.testing.assert_array_equal(crowd.invalid_starts(starts), [True, True, True, True, False])
+
+
+def test_benchmark_reports_the_step_time_keys():
+    from proxemo_sim.sim import crowd_benchmarks
+
+    result = crowd_benchmarks.run(quick=True)
+    assert set(result) == {"crowd_step_us", "crowd_step_p90_us"}
+    assert all(math.isfinite(v) and v > 0 for v in result.values())
+    assert result["crowd_step_p90_us"] >= result["crowd_step_us"]

@@ -3,7 +3,8 @@
 Scenario: 10 pedestrians walking back and forth across a 10 x 8 m room with a box and a cylinder,
 at the control period 0.1 s, around a robot driving a circle. Every step is timed on its own; the
 figures are the median and 90th percentile in microseconds. Steps where the hard-constraint
-projection runs (close contacts) are the slow tail; the share of them is reported too.
+projection runs (close contacts, about 1 step in 11 here) are the slow tail; ``python -m
+proxemo_sim.sim.crowd_benchmarks`` also prints their share.
 """
 
 from __future__ import annotations
@@ -37,6 +38,15 @@ def crossing_crowd(seed: int = 0, n: int = 10) -> SocialForceCrowd:
 
 def run(quick: bool = False) -> dict[str, float]:
     """crowd_step_us: median time of one ``SocialForceCrowd.step`` for 10 pedestrians (and p90)."""
+    times, _ = _time_steps(quick)
+    return {
+        "crowd_step_us": float(np.median(times)),
+        "crowd_step_p90_us": float(np.percentile(times, 90)),
+    }
+
+
+def _time_steps(quick: bool) -> tuple[np.ndarray, float]:
+    """Per-step times (us) of the benchmark crowd, and the share of steps that ran the projection."""
     crowd = crossing_crowd()
     warmup, steps = (20, 300) if quick else (100, 3000)
     robot_pos, robot_vel = np.zeros(2), np.zeros(2)
@@ -53,13 +63,11 @@ def run(quick: bool = False) -> dict[str, float]:
         if k >= warmup:
             times[k - warmup] = (t1 - t0) * 1e-3
             projected += crowd.projection_count != before
-    return {
-        "crowd_step_us": float(np.median(times)),
-        "crowd_step_p90_us": float(np.percentile(times, 90)),
-        "crowd_projection_step_share": projected / steps,
-    }
+    return times, projected / steps
 
 
 if __name__ == "__main__":
-    for key, value in run().items():
-        print(f"{key}: {value:.3f}")
+    step_times, share = _time_steps(quick=False)
+    print(f"crowd_step_us: {np.median(step_times):.1f}")
+    print(f"crowd_step_p90_us: {np.percentile(step_times, 90):.1f}")
+    print(f"share of steps that ran the projection: {share:.3f}")
