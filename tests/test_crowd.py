@@ -365,6 +365,7 @@ def test_step_returns_read_only_views_of_the_state():
     with pytest.raises(ValueError):
         p[0, 0] = 1.0
     assert crowd.reached.shape == (10,) and crowd.reached.dtype == bool
+    np.testing.assert_allclose(np.linalg.norm(crowd.desired_directions, axis=1), 1.0)
 
 
 def test_box_segments_outline():

@@ -272,6 +272,7 @@ class SocialForceCrowd:
         self._update_geometry()
         # Pedestrians starting within the tolerance of their first waypoint move on at once.
         self._advance_waypoints()
+        self._update_directions()
 
     def _setup_partners(self, pos: np.ndarray, aware: np.ndarray) -> None:
         """Constants of the partners (pedestrians, the robot, segments, cylinders) of every pedestrian."""
@@ -407,7 +408,8 @@ class SocialForceCrowd:
         self._pos_view = self._anchor[:n].view(np.float64).reshape(n, 2)
         self._vel_view = self._vel[:n].view(np.float64).reshape(n, 2)
         self._reached_view = self._reached.view()
-        for view in (self._pos_view, self._vel_view, self._reached_view):
+        self._e_view = self._e.view(np.float64).reshape(n, 2)
+        for view in (self._pos_view, self._vel_view, self._reached_view, self._e_view):
             view.flags.writeable = False
 
     def invalid_starts(self, positions: np.ndarray) -> np.ndarray:
@@ -466,6 +468,13 @@ class SocialForceCrowd:
     def reached(self) -> np.ndarray:
         self._require_ready()
         return self._reached_view
+
+    @property
+    def desired_directions(self) -> np.ndarray:
+        """(N, 2) unit vectors toward the current waypoints, as of the last step (a read-only view;
+        a heading for pedestrians standing still)."""
+        self._require_ready()
+        return self._e_view
 
     @property
     def waypoint_index(self) -> np.ndarray:
@@ -595,6 +604,12 @@ class SocialForceCrowd:
             self._substep()
         return self._pos_view, self._vel_view
 
+    def _update_directions(self) -> None:
+        """e = unit vector to the current waypoint (0 when standing on it), and its conjugate."""
+        _max(self._goal_dist, self._tiny_n, out=self._goal_dist)
+        _div(self._goal, self._goal_dist, self._e)
+        np.conjugate(self._e, self._e_conj)
+
     def _update_geometry(self) -> None:
         """r (vector from every partner's nearest point to every pedestrian) and |r|, at the current
         positions. For a segment the nearest point is start + clip(t, 0, 1) d with
@@ -619,9 +634,7 @@ class SocialForceCrowd:
 
         # Desired directions e toward the current waypoints.
         self._advance_waypoints()
-        _max(self._goal_dist, self._tiny_n, out=self._goal_dist)
-        _div(self._goal, self._goal_dist, e)
-        np.conjugate(e, self._e_conj)
+        self._update_directions()
 
         # Elliptical potential: q = r - s_b with s_b = v_b * lookahead (0 for obstacles); r and |r|
         # are the geometry left by the previous substep (or reset).
