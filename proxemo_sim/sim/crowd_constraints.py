@@ -7,12 +7,14 @@ end a step too close. These functions enforce two guarantees geometrically, afte
   and no step's motion crosses a wall segment or passes through a cylinder;
 - no two pedestrian centres are closer than the minimum centre distance.
 
-It is a projection, not physics: overlapping positions are pushed apart (half the deficit each for
-pairs, to the clearance for walls), the velocity component into the push is cancelled, and a
+It is a projection, not physics: overlapping pairs are pushed apart (Gauss-Seidel, half the
+deficit each unless one is pinned against an obstacle), centres are pushed out of obstacles to the
+clearance on the side they came from, the velocity component into the push is cancelled, and a
 pedestrian whose step still breaks a guarantee after a few rounds is put back where it started the
 step, at rest. The start of a step is valid by induction (``reset`` checks the initial positions), so
-the result is always valid. The projection only runs on steps where a cheap bound says a guarantee
-could be at stake (see ``SocialForceCrowd``).
+the result is always valid. The projection only runs when the exact distances at the end of a
+substep show a violation (see ``SocialForceCrowd``). In a jam with the soft forces switched off,
+the fallback can hold several pedestrians in place for a while; with the forces on it is rare.
 
 All 2D points are complex numbers (x + iy), as in ``crowd.py``.
 """
