@@ -554,3 +554,12 @@ def test_benchmark_reports_the_step_time_keys():
     assert set(result) == {"crowd_step_us", "crowd_step_p90_us"}
     assert all(math.isfinite(v) and v > 0 for v in result.values())
     assert result["crowd_step_p90_us"] >= result["crowd_step_us"]
+
+
+def test_violations_flag_crossings_including_along_a_wall_line():
+    from proxemo_sim.sim import crowd_constraints as cc
+
+    obs = cc.Obstacles.from_arrays(np.array([[[0.0, 0.0], [2.0, 0.0]]]), np.array([[5.0, 0.0, 0.5]]))
+    p0 = np.array([1.0 + 1.0j, -1.0 + 0.0j, 3.0 + 0.3j, 1.0 + 3.0j])
+    p1 = np.array([1.0 - 1.0j, 3.0 + 0.0j, 7.0 + 0.3j, 1.2 + 3.0j])  # across, along the line, through
+    np.testing.assert_array_equal(cc.violations(p0, p1, obs, 0.25, 0.3), [True, True, True, False])

@@ -172,9 +172,11 @@ def violations(p0: np.ndarray, p1: np.ndarray, obs: Obstacles, radius: float, mi
         loc1 = (p1[:, None] - obs.seg_start) * conj_u
         nearest_t = np.clip(loc1.real, 0.0, obs.seg_length)
         bad |= (np.abs(loc1 - nearest_t) < radius).any(axis=1)
-        bad |= _crossed(loc0.real, loc0.imag, loc1.real, loc1.imag, obs.seg_length).any(axis=1)
-        # Motion exactly along a segment's line through it (h0 == h1 == 0) ends inside the clearance
-        # or passes an end point, which the distance check above or the end-point check below catches.
+        t0, h0, t1, h1 = loc0.real, loc0.imag, loc1.real, loc1.imag
+        bad |= _crossed(t0, h0, t1, h1, obs.seg_length).any(axis=1)
+        # A motion along a segment's own line that overlaps the segment walked through it.
+        along = (h0 == 0) & (h1 == 0) & (np.minimum(t0, t1) <= obs.seg_length) & (np.maximum(t0, t1) >= 0)
+        bad |= along.any(axis=1)
     if obs.circle_center.size:
         rel1 = p1[:, None] - obs.circle_center
         bad |= (np.abs(rel1) < obs.circle_radius + radius).any(axis=1)
