@@ -20,6 +20,7 @@ from proxemo_sim.sim.arena import N_BONES, PEDESTRIAN_PREFIX
 _PARENT = np.array([p for p, _ in BONES])
 _CHILD = np.array([c for _, c in BONES])
 _HEAD = JOINT_INDEX["head"]
+_NECK_BONE = [c for _, c in BONES].index(_HEAD)  # the bone that ends at the head joint
 PARK_DEPTH = -50.0  # m: z of parked bodies
 
 
@@ -44,6 +45,7 @@ class PedestrianBodies:
         self.body_ids = np.array(bodies, dtype=np.int64)
         self.geoms = np.array(geoms, dtype=np.int64).reshape(p, N_BONES + 1)  # (P, 16)
         self.active = 0
+        self._head_offset = np.zeros(p)  # m beyond the head joint (skull base) along neck -> head
         # Scratch buffers for pose(), sized for the capacity.
         self._pos = np.zeros((p, N_BONES + 1, 3))
         self._quat = np.zeros((p, N_BONES + 1, 4))
@@ -70,6 +72,7 @@ class PedestrianBodies:
             head = self.geoms[i, N_BONES]
             m.geom_size[head, 0] = body.head_radius
             m.geom_rbound[head] = body.head_radius
+            self._head_offset[i] = body.head_center_offset
         self.active = len(bodies)
 
     def pose(self, data: mujoco.MjData, joints: np.ndarray) -> None:
@@ -82,10 +85,11 @@ class PedestrianBodies:
         pos, quat = self._pos[:n], self._quat[:n]
         a, b = joints[:, _PARENT], joints[:, _CHILD]
         pos[:, :N_BONES] = 0.5 * (a + b)
-        pos[:, N_BONES] = joints[:, _HEAD]
         axis = b - a
         length = np.linalg.norm(axis, axis=-1, keepdims=True)
         u = axis / np.maximum(length, 1e-9)
+        # The head joint is the skull base; the sphere's centre lies beyond it along the neck.
+        pos[:, N_BONES] = joints[:, _HEAD] + self._head_offset[:n, None] * u[:, _NECK_BONE]
         # Shortest rotation taking +z to u: q = (1 + u_z, -u_y, u_x, 0), normalised; u = -z is
         # handled by a half turn about x.
         w = 1.0 + u[..., 2]

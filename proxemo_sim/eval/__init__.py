@@ -1,0 +1,1 @@
+"""Evaluation: social-navigation metrics with the peers' definitions, and episode runners."""
