@@ -386,6 +386,8 @@ class SocialForceCrowd:
         self._cached_dt: float | None = None
         self._substeps = 1
         self._robot_pos = complex(self._anchor[n])
+        self._robot_0d = np.array(self._robot_pos)
+        self._tiny_0d = np.array(_TINY)
         self._robot_radius: float | None = None
         # Exact test of the hard guarantees on the distances of the end of a substep: a pair closer
         # than the minimum centre distance, or a centre within the body radius of an obstacle.
@@ -592,9 +594,10 @@ class SocialForceCrowd:
         if robot != self._robot_pos:  # the robot's column of the geometry
             self._robot_pos = robot
             self._anchor[n] = robot
-            _sub(self._pos, robot, self._robot_diff)
+            self._robot_0d[()] = robot  # 0-d arrays: far cheaper ufunc operands than Python scalars
+            _sub(self._pos, self._robot_0d, self._robot_diff)
             _abs(self._robot_diff, self._robot_dist)
-            _add(self._robot_dist, _TINY, self._robot_dist)
+            _add(self._robot_dist, self._tiny_0d, self._robot_dist)
         self._vel[n] = complex(vx, vy)
         if rr != self._robot_radius:
             self._robot_radius = rr
