@@ -672,7 +672,7 @@ class SocialForceCrowd:
         _vecdot(self._magc, z1, force)  # h * sum of the interaction forces
 
         # Semi-implicit Euler, v += h ((v0 e - v) / tau + f), with the speed cap, then x += h v.
-        np.copyto(self._p0, pos)
+        self._p0[...] = pos
         _mul(v, self._damping_n, v)
         _add(v, force, v)
         _mul(self._drive, e, force)
