@@ -189,10 +189,11 @@ class World:
             pos = np.array(positions)
             first = np.array([w[0] for w in waypoints])
             heading = np.arctan2(first[:, 1] - pos[:, 1], first[:, 0] - pos[:, 0])
-            self.crowd.reset(pos, np.zeros((n, 2)), state.desired_speed, waypoints, state.aware,
-                             np.array(loops, bool))
+            # Everyone is already walking toward their first waypoint when the episode starts.
+            velocity = state.desired_speed[:, None] * np.stack([np.cos(heading), np.sin(heading)], axis=1)
+            self.crowd.reset(pos, velocity, state.desired_speed, waypoints, state.aware, np.array(loops, bool))
             self.gait = CrowdGait(bodies, params, np.random.default_rng(rng.integers(2**63)))
-            state.joints = self.gait.reset(pos, heading)
+            state.joints = self.gait.reset(pos, heading, speeds=state.desired_speed)
         else:
             self.gait = None
             state.joints = np.zeros((0, 16, 3))
