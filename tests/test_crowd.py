@@ -326,7 +326,7 @@ def test_wall_and_cylinder_forces_follow_the_exponential_law():
 # ---------------------------------------------------------------- property test of the guarantees
 
 
-@settings(max_examples=15, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=15, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(0, 2**31 - 1), soft=st.booleans())
 def test_random_crowds_keep_the_guarantees(seed: int, soft: bool):
     rng = np.random.default_rng(seed)
@@ -337,13 +337,16 @@ def test_random_crowds_keep_the_guarantees(seed: int, soft: bool):
     crowd = SocialForceCrowd(cfg, segments, circles)
     n = 8
     pos = []
-    while len(pos) < n:  # rejection-sample valid starting positions
+    for _ in range(10_000):  # rejection-sample valid starting positions
+        if len(pos) == n:
+            break
         p = rng.uniform([0.4, 0.4], [9.6, 7.6])
         ok = point_segment_distance(p[None], segments).min() > 0.3
         ok &= np.linalg.norm(p - circles[0, :2]) > circles[0, 2] + 0.3
         ok &= all(np.linalg.norm(p - q) > 0.4 for q in pos)
         if ok:
             pos.append(p)
+    assert len(pos) == n
     pos = np.array(pos)
     goals = [rng.uniform([0.5, 0.5], [9.5, 7.5], (3, 2)) for _ in range(n)]
     desired = rng.uniform(0.5, 2.0, n)
