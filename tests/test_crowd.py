@@ -326,7 +326,7 @@ def test_wall_and_cylinder_forces_follow_the_exponential_law():
 # ---------------------------------------------------------------- property test of the guarantees
 
 
-@settings(max_examples=15, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=40, deadline=None, derandomize=True, suppress_health_check=[HealthCheck.too_slow])
 @given(seed=st.integers(0, 2**31 - 1), soft=st.booleans())
 def test_random_crowds_keep_the_guarantees(seed: int, soft: bool):
     rng = np.random.default_rng(seed)
