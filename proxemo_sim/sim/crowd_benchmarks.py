@@ -5,6 +5,11 @@ at the control period 0.1 s, around a robot driving a circle. Every step is time
 figures are the median and 90th percentile in microseconds. Steps where the hard-constraint
 projection runs (close contacts, about 1 step in 11 here) are the slow tail; ``python -m
 proxemo_sim.sim.crowd_benchmarks`` also prints their share.
+
+Measured on the project machine (2 shared cores): about 90 us median, 130-200 us p90. The step is
+about 50 numpy calls on (10, 21) arrays, and one call costs about 1 us there whatever it does, so
+the 20 us target is out of reach for numpy on this machine (see ``crowd.py`` for the layout that
+keeps the count low).
 """
 
 from __future__ import annotations
