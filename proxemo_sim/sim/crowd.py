@@ -268,6 +268,7 @@ class SocialForceCrowd:
         self._setup_partners(pos, aware)
         self._setup_state(vel, speeds, wps, loops)
         self._setup_buffers()
+        self._build_kernel()
         self._ready = True
         self._update_geometry()
         # Pedestrians starting within the tolerance of their first waypoint move on at once.
@@ -382,6 +383,8 @@ class SocialForceCrowd:
         self._drive = np.empty(n, dtype=np.complex128)
         self._speed = np.empty(n)
         self._over = np.empty(n, dtype=bool)
+        self._h_n = np.zeros(n, dtype=np.complex128)
+        self._damping_n = np.ones(n, dtype=np.complex128)
         self._cached_h: float | None = None
         self._cached_dt: float | None = None
         self._substeps = 1
@@ -546,11 +549,10 @@ class SocialForceCrowd:
 
     def _set_substep_constants(self, h: float) -> None:
         """Constants that depend on the substep length ``h``."""
-        cfg, n = self.config, self._n
+        cfg = self.config
         self._cached_h = h
-        self._damping = 1.0 - h / cfg.tau
-        self._h_n = np.full(n, h, dtype=np.complex128)
-        self._damping_n = np.full(n, self._damping, dtype=np.complex128)
+        self._h_n[:] = h  # in place: the step kernel holds these arrays
+        self._damping_n[:] = 1.0 - h / cfg.tau
         self._update_log_amplitude()
         self._update_drive()
 
@@ -608,98 +610,129 @@ class SocialForceCrowd:
         return self._pos_view, self._vel_view
 
     def _update_directions(self) -> None:
-        """e = unit vector to the current waypoint (0 when standing on it), and its conjugate."""
+        """e = unit vector to the current waypoint (0 when standing on it), and its conjugate
+        (the step kernel does the same inline)."""
         _max(self._goal_dist, self._tiny_n, out=self._goal_dist)
         _div(self._goal, self._goal_dist, self._e)
         np.conjugate(self._e, self._e_conj)
 
-    def _update_geometry(self) -> None:
-        """r (vector from every partner's nearest point to every pedestrian) and |r|, at the current
-        positions. For a segment the nearest point is start + clip(t, 0, 1) d with
-        t = Re((x - start) conj(d)) / |d|^2; agents and cylinders have d = 0 (a cylinder's radius
-        enters as an offset)."""
+    def _build_kernel(self) -> None:
+        """Make ``_update_geometry`` and ``_substep``: closures over the preallocated buffers (a
+        closure's variables are the cheapest lookups Python has, which counts at ~45 numpy calls on
+        small arrays per substep). Every array they hold is updated in place, never rebound."""
+        pos, v, vel, anchor, pos_col = self._pos, self._v, self._vel, self._anchor, self._pos_col
         z1, z2, t = self._z1, self._z2, self._t
-        _sub(self._pos_col, self._anchor, z1)
-        _mul(z1, self._proj_f, z2)
-        _max(z2.real, self._zero_f, out=t)
-        _min(t, self._one_f, out=t)
-        _mul(t, self._segvec_f, z2)
-        _sub(z1, z2, self._diff)
-        _abs(self._diff, self._dr)
-        _add(self._dr, self._self_far, self._dr)  # oneself infinitely far: no force, no constraint
-
-    def _substep(self) -> None:
-        pos, v = self._pos, self._v
-        z1, z2 = self._z1, self._z2
         diff, q, dr, dq = self._diff, self._q, self._dr, self._dq
-        r_unit, a, b, mag, tmp = self._r_unit, self._a, self._b, self._mag, self._t
-        e, force = self._e, self._force
+        rq, rq_norm, rq_unit = self._rq, self._rq_norm, self._rq_unit
+        r_unit, q_unit = self._r_unit, self._q_unit
+        a, b, mag, magc, magc_real = self._a, self._b, self._mag, self._magc, self._magc_real
+        proj_f, segvec_f, self_far = self._proj_f, self._segvec_f, self._self_far
+        zero_f, one_f = self._zero_f, self._one_f
+        shift, shift_sq = self._shift, self._shift_sq
+        shift_agents, lookahead = self._shift_agents, self._lookahead
+        tiny_f, limit_f, bfloor_f, half_inv_f = self._tiny_f, self._limit_f, self._bfloor_f, self._half_inv_f
+        out_of_view, log_amp_h_f = self._out_of_view, self._log_amp_h_f
+        log_out_weight_f = self._log_out_weight_f
+        e, e_conj, e_conj_col = self._e, self._e_conj, self._e_conj_col
+        force, drive = self._force, self._drive
+        goal, goal_dist, target = self._goal, self._goal_dist, self._target
+        tolerance, tiny_n = self._tolerance, self._tiny_n
+        arrived, p0, damping_n, h_n = self._arrived, self._p0, self._damping_n, self._h_n
+        speed, vmax, over, thr_f, at_stake = self._speed, self._vmax, self._over, self._thr_f, self._at_stake
+        conj, count = np.conjugate, np.count_nonzero
 
-        # Desired directions e toward the current waypoints.
-        self._advance_waypoints()
-        self._update_directions()
+        def update_geometry() -> None:
+            """r (vector from every partner's nearest point to every pedestrian) and |r| at the
+            current positions. For a segment the nearest point is start + clip(t, 0, 1) d with
+            t = Re((x - start) conj(d)) / |d|^2; agents and cylinders have d = 0 (a cylinder's
+            radius enters as an offset)."""
+            _sub(pos_col, anchor, z1)
+            _mul(z1, proj_f, z2)
+            _max(z2.real, zero_f, out=t)
+            _min(t, one_f, out=t)
+            _mul(t, segvec_f, z2)
+            _sub(z1, z2, diff)
+            _abs(diff, dr)
+            _add(dr, self_far, dr)  # oneself infinitely far: no force, no constraint
 
-        # Elliptical potential: q = r - s_b with s_b = v_b * lookahead (0 for obstacles); r and |r|
-        # are the geometry left by the previous substep (or reset).
-        _mul(self._vel, self._lookahead, self._shift_agents)
-        _abs(self._shift, self._shift_sq)
-        _mul(self._shift_sq, self._shift_sq, self._shift_sq)
-        _sub(diff, self._shift, q)
-        _abs(q, dq)
-        _add(dq, self._tiny_f, dq)  # |q| > 0
-        _div(self._rq, self._rq_norm, self._rq_unit)
-        # Out of view (1.0) when the partner is outside the field of view around e; r points from
-        # the partner to the pedestrian.
-        _mul(r_unit, self._e_conj_col, z2)
-        _gt(z2.real, self._limit_f, self._out_of_view)
+        def substep() -> None:
+            # Desired directions e toward the current waypoints (arrivals: rare, in Python).
+            _sub(target, pos, goal)
+            _abs(goal, goal_dist)
+            _lt(goal_dist, tolerance, arrived)
+            if count(arrived):
+                self._advance_waypoints()
+            _max(goal_dist, tiny_n, out=goal_dist)
+            _div(goal, goal_dist, e)
+            conj(e, e_conj)
 
-        # a = |r| + |q|, b = 2b of the model = sqrt(a^2 - s_b^2) (floored);
-        # |f| / |r/|r| + q/|q|| = h (V0 / sigma) exp(-(b - offset) / sigma) a / (4 b), out of view
-        # times out_of_view_weight (added in log space).
-        _add(dr, dq, a)
-        _mul(a, a, b)
-        _sub(b, self._shift_sq, b)
-        _max(b, self._bfloor_f, out=b)
-        _sqrt(b, b)
-        _mul(self._out_of_view, self._log_out_weight_f, mag)
-        _add(mag, self._log_amp_h_f, mag)
-        _mul(b, self._half_inv_f, tmp)
-        _sub(mag, tmp, mag)
-        _exp(mag, mag)
-        _mul(mag, a, mag)
-        _div(mag, b, self._magc_real)
-        _add(r_unit, self._q_unit, z1)
-        _vecdot(self._magc, z1, force)  # h * sum of the interaction forces
+            # Elliptical potential: q = r - s_b with s_b = v_b * lookahead (0 for obstacles); r and
+            # |r| are the geometry left by the previous substep (or reset).
+            _mul(vel, lookahead, shift_agents)
+            _abs(shift, shift_sq)
+            _mul(shift_sq, shift_sq, shift_sq)
+            _sub(diff, shift, q)
+            _abs(q, dq)
+            _add(dq, tiny_f, dq)  # |q| > 0
+            _div(rq, rq_norm, rq_unit)
+            # Out of view (1.0) when the partner is outside the field of view around e; r points
+            # from the partner to the pedestrian.
+            _mul(r_unit, e_conj_col, z2)
+            _gt(z2.real, limit_f, out_of_view)
 
-        # Semi-implicit Euler, v += h ((v0 e - v) / tau + f), with the speed cap, then x += h v.
-        self._p0[...] = pos
-        _mul(v, self._damping_n, v)
-        _add(v, force, v)
-        _mul(self._drive, e, force)
-        _add(v, force, v)
-        _abs(v, self._speed)
-        _gt(self._speed, self._vmax, self._over)
-        if np.count_nonzero(self._over):
-            over = self._over
-            v[over] *= self._vmax[over] / self._speed[over]
-        _mul(v, self._h_n, force)
-        _add(pos, force, pos)
+            # a = |r| + |q|, b = 2b of the model = sqrt(a^2 - s_b^2) (floored);
+            # |f| / |r/|r| + q/|q|| = h (V0 / sigma) exp(-(b - offset) / sigma) a / (4 b), out of
+            # view times out_of_view_weight (added in log space).
+            _add(dr, dq, a)
+            _mul(a, a, b)
+            _sub(b, shift_sq, b)
+            _max(b, bfloor_f, out=b)
+            _sqrt(b, b)
+            _mul(out_of_view, log_out_weight_f, mag)
+            _add(mag, log_amp_h_f, mag)
+            _mul(b, half_inv_f, t)
+            _sub(mag, t, mag)
+            _exp(mag, mag)
+            _mul(mag, a, mag)
+            _div(mag, b, magc_real)
+            _add(r_unit, q_unit, z1)
+            _vecdot(magc, z1, force)  # h * sum of the interaction forces
 
-        # Hard guarantees, checked exactly on the new geometry (which the next substep reuses).
-        # Nobody moved 2 body radii, so a step that ends clear of an obstacle did not cross it.
-        self._update_geometry()
-        _lt(dr, self._thr_f, self._at_stake)
-        if np.count_nonzero(self._at_stake):
-            cfg = self.config
-            self.projection_count += 1
-            self._clearance_fresh = True
-            reverted = crowd_constraints.enforce(
-                self._p0, pos, v, self._obstacles, cfg.radius, cfg.min_center_distance,
-                cfg.projection_iterations, self._clearance,
-            )
-            if reverted:
-                self.reverted_total += reverted
-                self._update_geometry()
+            # Semi-implicit Euler, v += h ((v0 e - v) / tau + f), with the speed cap, then x += h v.
+            p0[...] = pos
+            _mul(v, damping_n, v)
+            _add(v, force, v)
+            _mul(drive, e, force)
+            _add(v, force, v)
+            _abs(v, speed)
+            _gt(speed, vmax, over)
+            if count(over):
+                v[over] *= vmax[over] / speed[over]
+            _mul(v, h_n, force)
+            _add(pos, force, pos)
+
+            # Hard guarantees, checked exactly on the new geometry (which the next substep reuses).
+            # Nobody moved 2 body radii, so a step that ends clear of an obstacle did not cross it.
+            update_geometry()
+            _lt(dr, thr_f, at_stake)
+            if count(at_stake):
+                self._project()
+
+        self._update_geometry = update_geometry
+        self._substep = substep
+
+    def _project(self) -> None:
+        """The hard-constraint projection of the substep just taken (some distance is too short)."""
+        cfg = self.config
+        self.projection_count += 1
+        self._clearance_fresh = True
+        reverted = crowd_constraints.enforce(
+            self._p0, self._pos, self._v, self._obstacles, cfg.radius, cfg.min_center_distance,
+            cfg.projection_iterations, self._clearance,
+        )
+        if reverted:
+            self.reverted_total += reverted
+            self._update_geometry()
 
     def _clearance(self) -> tuple[bool, bool]:
         """Exact check of the current positions: (pairs far enough apart, centres clear of obstacles).
