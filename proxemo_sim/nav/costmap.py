@@ -1,0 +1,239 @@
+"""A robot-centred costmap from one lidar scan, with ProxEmo's proxemic fusion of the pedestrians.
+
+The costmap is in configuration space for the robot CENTRE: a cell is lethal when the robot's
+centre there would put its circumscribed footprint circle (radius ``footprint_radius``) on an
+obstacle point, or a pedestrian inside their comfort space. So
+
+- an ordinary lidar point (wall, obstacle, any beam not given to a person) is dilated by a disc of
+  radius ``footprint_radius``;
+- a person's lidar points are dilated by a disc of radius ``r_eff + footprint_radius``: the
+  Minkowski sum of the person's points with their comfort disc ``r_eff``
+  (:mod:`proxemo_sim.nav.proxemics`), grown by the footprint like every obstacle.
+
+Cost levels (uint8), from the signed clearance ``E`` of a cell centre (metres to the nearest
+lethal boundary, negative inside):
+
+| cost     | where                                   | meaning                                           |
+|----------|-----------------------------------------|---------------------------------------------------|
+| 254      | ``E <= 0``                              | lethal: the robot centre may not be here          |
+| 253      | ``0 < E <= inscribed_margin``           | inscribed: one cell of margin for the rasterisation |
+| 252 .. 1 | ``inscribed_margin < E <= inflation_radius`` | ``252 exp(-decay (E - inscribed_margin))``, at least 1 |
+| 0        | beyond, and everything off the map      | free (nothing seen there)                        |
+
+Geometry: x forward = +col, y left = +row; the grid has ``2 h + 1`` cells a side with
+``h = round(size / (2 resolution))`` so the robot sits exactly on the centre cell ``(h, h)``.
+Lidar points are rasterised to cell centres, and a cell's distance to a point is measured between
+cell centres (as a Euclidean distance transform of the point cells would).
+
+Why not ``scipy.ndimage.distance_transform_edt``: it does the same job exactly, but one transform of
+the 201 x 201 grid took 6.3 ms on this machine (the feature transform is computed for every cell),
+against a 2 ms budget for costmap and planner together. Distances matter only within
+``r + inflation_radius`` of a point, so a numba loop stamps a disc around each distinct point cell
+instead (about 10x faster here). ``tests/test_costmap.py`` checks it against the scipy transform.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+LIDAR_OFFSET: tuple[float, float] = (0.12, 0.0)
+"""The lidar's position in the robot frame (m): the URDF's front laser mount."""
+
+
+@dataclass(frozen=True)
+class CostmapConfig:
+    """Size and cost levels of the local costmap (metres and uint8 costs)."""
+
+    size: float = 10.0  # m, side of the square map
+    resolution: float = 0.05  # m per cell
+    footprint_radius: float = math.hypot(0.254, 0.215)  # m, the Jackal's circumscribed radius (0.333)
+    inflation_radius: float = 0.30  # m, width of the decaying band beyond lethal (nav stack)
+    inscribed_margin: float = 0.05  # m, the 253 band just outside lethal (one cell)
+    decay: float = 10.0  # 1/m, exponential fall-off of the band's cost
+    lethal: int = 254
+    inscribed: int = 253
+
+    def __post_init__(self) -> None:
+        for name in ("size", "resolution", "footprint_radius", "inflation_radius", "inscribed_margin", "decay"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise ValueError(f"CostmapConfig.{name} must be a finite number >= 0, got {value!r}")
+        if self.resolution <= 0 or self.size < self.resolution:
+            raise ValueError("CostmapConfig needs resolution > 0 and size >= resolution, got "
+                             f"size={self.size!r}, resolution={self.resolution!r}")
+        if self.inscribed_margin > self.inflation_radius:
+            raise ValueError(f"CostmapConfig.inscribed_margin ({self.inscribed_margin}) must not exceed "
+                             f"inflation_radius ({self.inflation_radius})")
+        if not (0 < self.inscribed < self.lethal <= 255):
+            raise ValueError(f"CostmapConfig needs 0 < inscribed < lethal <= 255, got inscribed={self.inscribed!r}, "
+                             f"lethal={self.lethal!r}")
+
+    @property
+    def half_cells(self) -> int:
+        """h: cells from the centre cell to the edge; the grid is (2h + 1) cells a side."""
+        return int(round(self.size / (2 * self.resolution)))
+
+    @property
+    def clearance_cap(self) -> float:
+        """The clearance field stops counting here (m): one cell beyond the cost band."""
+        return self.inflation_radius + self.resolution
+
+
+@dataclass
+class Costmap:
+    """A robot-centred costmap: ``grid[row, col]``, row = y (left +), col = x (forward +)."""
+
+    grid: np.ndarray  # (H, W) uint8 costs, see the module table
+    clearance: np.ndarray  # (H, W) float32 signed metres to the lethal boundary, capped at clearance_cap
+    resolution: float
+    size: float  # m, the grid's actual side: (2h + 1) * resolution
+    clearance_cap: float  # m, the largest clearance the field records ("at least this far")
+
+    @property
+    def half_cells(self) -> int:
+        return (self.grid.shape[0] - 1) // 2
+
+    def world_to_cell(self, xy: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Robot-frame points (..., 2) -> (row, col) integer arrays (may fall outside the grid)."""
+        p = np.asarray(xy, dtype=np.float64)
+        if p.shape[-1:] != (2,):
+            raise ValueError(f"world_to_cell: expected points of shape (..., 2), got {p.shape}")
+        h = self.half_cells
+        cols = np.rint(p[..., 0] / self.resolution).astype(np.int64) + h
+        rows = np.rint(p[..., 1] / self.resolution).astype(np.int64) + h
+        return rows, cols
+
+    def inside(self, rows: np.ndarray, cols: np.ndarray) -> np.ndarray:
+        n = self.grid.shape[0]
+        return (rows >= 0) & (rows < n) & (cols >= 0) & (cols < n)
+
+    def cost_at(self, xy: np.ndarray) -> np.ndarray:
+        """Costs (uint8, shape ...) at robot-frame points (..., 2); 0 off the map."""
+        rows, cols = self.world_to_cell(xy)
+        ok = self.inside(rows, cols)
+        out = np.zeros(rows.shape, dtype=np.uint8)
+        out[ok] = self.grid[rows[ok], cols[ok]]
+        return out[()] if out.ndim == 0 else out
+
+    def clearance_at(self, xy: np.ndarray, off_map: float | None = None) -> np.ndarray:
+        """Signed clearance (m) at robot-frame points (..., 2); ``off_map`` (default: the cap) off the map."""
+        rows, cols = self.world_to_cell(xy)
+        ok = self.inside(rows, cols)
+        out = np.full(rows.shape, self.clearance_cap if off_map is None else off_map, dtype=np.float32)
+        out[ok] = self.clearance[rows[ok], cols[ok]]
+        return out[()] if out.ndim == 0 else out
+
+
+@numba.njit(cache=True)
+def _stamp_discs(field, xs, ys, radius, group, cap, resolution, half):
+    """field = min(field, |cell - point cell| - radius) over each point's disc of radius + cap.
+
+    Points are rasterised to their cell; a cell already stamped by the same ``group`` (one radius per
+    group) is skipped. Rows of a disc are walked in memory order, distances come from a table.
+    """
+    n_rows, n_cols = field.shape
+    k_max = 0
+    for p in range(xs.size):
+        k_max = max(k_max, int(math.ceil((radius[p] + cap) / resolution)))
+    table = np.empty((k_max + 1, 2 * k_max + 1), dtype=np.float32)
+    for a in range(k_max + 1):
+        for b in range(2 * k_max + 1):
+            table[a, b] = math.sqrt(a * a + (b - k_max) ** 2) * resolution
+    seen = np.full((n_rows, n_cols), -1, dtype=np.int32)
+    for p in range(xs.size):
+        c0 = int(math.floor(xs[p] / resolution + 0.5)) + half
+        r0 = int(math.floor(ys[p] / resolution + 0.5)) + half
+        if 0 <= r0 < n_rows and 0 <= c0 < n_cols:
+            if seen[r0, c0] == group[p]:
+                continue
+            seen[r0, c0] = group[p]
+        rad = radius[p]
+        reach = rad + cap
+        k = int(math.ceil(reach / resolution))
+        for i in range(max(r0 - k, 0), min(r0 + k, n_rows - 1) + 1):
+            di = abs(i - r0)
+            w = int(math.sqrt(max(reach * reach - (di * resolution) ** 2, 0.0)) / resolution) + 1
+            trow = table[di]
+            off = k_max - c0
+            for j in range(max(c0 - w, 0), min(c0 + w, n_cols - 1) + 1):
+                e = trow[j + off] - rad
+                if e < field[i, j]:
+                    field[i, j] = e
+
+
+@numba.njit(cache=True)
+def _costs_from_clearance(field, grid, margin, band, decay, lethal, inscribed):
+    top = inscribed - 1
+    for i in range(field.shape[0]):
+        for j in range(field.shape[1]):
+            e = field[i, j]
+            if e <= 0.0:
+                grid[i, j] = lethal
+            elif e <= margin:
+                grid[i, j] = inscribed
+            elif e <= band:
+                grid[i, j] = max(1, min(top, int(round(top * math.exp(-decay * (e - margin))))))
+            else:
+                grid[i, j] = 0
+
+
+def scan_points(ranges: np.ndarray, angles: np.ndarray, max_range: float) -> tuple[np.ndarray, np.ndarray]:
+    """Robot-frame (n, 2) points of a scan and the (n,) mask of beams with a return (range < max_range)."""
+    r = np.asarray(ranges, dtype=np.float64)
+    a = np.asarray(angles, dtype=np.float64)
+    if r.ndim != 1 or a.shape != r.shape:
+        raise ValueError(f"ranges and angles must be 1-D of the same length, got shapes {r.shape} and {a.shape}")
+    if not (np.all(np.isfinite(r)) and np.all(np.isfinite(a))):
+        raise ValueError("ranges and angles must be finite (no-return beams read max_range, not inf or NaN)")
+    if np.any(r < 0):
+        raise ValueError("ranges must be >= 0")
+    if not (math.isfinite(max_range) and max_range > 0):
+        raise ValueError(f"max_range must be a positive finite number, got {max_range!r}")
+    xy = np.stack([LIDAR_OFFSET[0] + r * np.cos(a), LIDAR_OFFSET[1] + r * np.sin(a)], axis=-1)
+    return xy, (r > 0) & (r < max_range)
+
+
+def build_costmap(ranges: np.ndarray, angles: np.ndarray, humans: Sequence[tuple[np.ndarray, float]] = (),
+                  config: CostmapConfig | None = None, max_range: float = 30.0) -> Costmap:
+    """Costmap of one scan: ``humans`` lists (beam indices, r_eff metres) per person.
+
+    A person's beams are taken out of the ordinary obstacle points and dilated by
+    ``r_eff + footprint_radius`` instead; beams without a return (``range >= max_range``) are ignored.
+    """
+    cfg = CostmapConfig() if config is None else config
+    xy, has_return = scan_points(ranges, angles, max_range)
+    n = xy.shape[0]
+    h, res = cfg.half_cells, cfg.resolution
+    cap = cfg.clearance_cap
+
+    radius = np.full(n, cfg.footprint_radius)
+    group = np.zeros(n, dtype=np.int32)  # 0: ordinary obstacle points, k + 1: person k
+    for k, item in enumerate(humans):
+        if not (isinstance(item, (tuple, list)) and len(item) == 2):
+            raise ValueError(f"humans[{k}] must be a (beam indices, r_eff) pair, got {item!r}")
+        beams = np.asarray(item[0])
+        r_eff = float(item[1])
+        if beams.ndim != 1 or (beams.size and not np.issubdtype(beams.dtype, np.integer)):
+            raise ValueError(f"humans[{k}]: beam indices must be a 1-D integer array, got {beams!r}")
+        if beams.size and (beams.min() < 0 or beams.max() >= n):
+            raise ValueError(f"humans[{k}]: beam indices must lie in [0, {n}), got {beams.min()}..{beams.max()}")
+        if not (math.isfinite(r_eff) and r_eff >= 0):
+            raise ValueError(f"humans[{k}]: r_eff must be a finite number >= 0 (metres), got {item[1]!r}")
+        radius[beams] = r_eff + cfg.footprint_radius
+        group[beams] = k + 1
+    # Points whose disc cannot reach the map are dropped before the loop.
+    keep = has_return & np.all(np.abs(xy) <= (h + 0.5) * res + (radius + cap)[:, None], axis=1)
+    order = np.argsort(group[keep], kind="stable")  # a group's points together, for the dedupe
+    side = 2 * h + 1
+    field = np.full((side, side), cap, dtype=np.float32)
+    _stamp_discs(field, xy[keep, 0][order], xy[keep, 1][order], radius[keep][order].astype(np.float32),
+                 group[keep][order], np.float32(cap), np.float32(res), h)
+    grid = np.empty((side, side), dtype=np.uint8)
+    _costs_from_clearance(field, grid, np.float32(cfg.inscribed_margin), np.float32(cfg.inflation_radius),
+                          np.float32(cfg.decay), np.uint8(cfg.lethal), np.uint8(cfg.inscribed))
+    return Costmap(grid=grid, clearance=field, resolution=res, size=side * res, clearance_cap=cap)
