@@ -12,9 +12,11 @@ from gymnasium import spaces
 from proxemo_sim.sensors.lidar import LidarConfig
 from proxemo_sim.sim import jackal
 from proxemo_sim.sim.scenario import Scenario, load_scenario, with_pedestrian_count
-from proxemo_sim.sim.world import PEDESTRIAN_RADIUS, World
+from proxemo_sim.sim.world import World
 
 RENDER_CAMERAS = ("top_down", "robot_camera")
+OBSERVATION_KEYS = ("lidar", "goal", "velocity", "costmap", "pedestrians")
+CLASSIFIERS = ("fast", "full", "lstm", "oracle", "none")
 
 
 class SocialNavEnv(gym.Env):
@@ -46,6 +48,21 @@ class SocialNavEnv(gym.Env):
     |            |                |           | reads ``lidar_max_range``; float32                       |
     | ``goal``   | (2,)           | m, rad    | distance to the goal; bearing in the robot frame (CCW +) |
     | ``velocity`` | (2,)         | m/s, rad/s | measured forward speed and yaw rate (body frame)        |
+    | ``pedestrians`` | (K, 17)     | m, m/s, - | optional: up to ``max_tracked`` camera tracks, nearest   |
+    |            |                |           | first, robot frame; columns below; padding rows are 0    |
+    | ``costmap``  | (1, H, W) uint8 | cost   | optional: robot-centred proxemic costmap, row = y (left  |
+    |            |                |           | +), column = x (forward +), robot in the centre cell;    |
+    |            |                |           | 254 lethal (for the robot's centre), decaying band, 0 free |
+
+    Observations are chosen with ``observations`` (default ``("lidar", "goal", "velocity")``).
+    ``pedestrians`` columns (``proxemo_sim.envs.social_features.PEDESTRIAN_FIELDS``): x, y, vx, vy;
+    the classifier's emotion marginals p_happy, p_sad, p_angry, p_neutral and view-group marginals
+    g0..g3 (all 0 before the first classification or with ``classifier="none"``); comfort (the
+    comfort radius c the robot believes, m; 0.30 without emotions); beam_start, beam_end (the lidar
+    beams associated with the person, -1 if none); dh_spread (max - min of their ranges, m); valid.
+    These come from perception: the mast camera's skeletons at 30 Hz, tracks, the classifier
+    (``classifier``: fast, full, lstm, oracle = true emotion and view, none) every
+    ``classifier_period`` s, and lidar association by the detection's bearing and depth.
 
     ## Rewards
 
@@ -66,6 +83,18 @@ class SocialNavEnv(gym.Env):
     ``robot.min_goal_distance`` away. Pedestrians start in their groups' regions with emotions,
     body sizes, gait styles and robot awareness drawn per person. Everything comes from the
     environment's seeded ``np_random``.
+
+    ## Info
+
+    Every step: ``is_success``, ``collision``, ``collided_with`` (wall, obstacle, pedestrian),
+    ``physics_fault``, ``reward_terms``, ``robot_pose`` (x, y, yaw), ``robot_velocity``,
+    ``goal_position``, ``distance_to_goal``, ``sim_time``, ``pedestrian_positions``; per
+    pedestrian (true index): ``clearances`` (robot footprint circle to body circle, m),
+    ``true_emotions`` (EMOTIONS index), ``true_view_groups`` (0..3, from the robot's camera),
+    ``true_comfort`` (max(v_g c_emotion, 0.30) m), ``comfort_intrusions`` (the footprint is within
+    the true comfort radius of the person's centre), ``predicted_emotions`` (-1 when not
+    classified) and ``predicted_confidence``; ``pedestrian_clearance`` (the minimum) and
+    ``tracked`` (number of camera tracks).
 
     ## Episode end
 
@@ -92,10 +121,18 @@ class SocialNavEnv(gym.Env):
     | max_linear_speed, max_angular_speed | 2.0, 4.0 | action scale, m/s and rad/s                      |
     | goal_tolerance      | None           | m; None: the scenario's ``robot.goal_tolerance`` (0.3)    |
     | progress_weight, goal_reward, collision_reward, time_reward | 1.0, 10.0, -10.0, -0.01 | reward terms |
+    | observations        | lidar, goal, velocity | which observations, from ``OBSERVATION_KEYS``      |
+    | classifier          | "fast"         | fast, full, lstm, oracle, none (perception only)          |
+    | classifier_period   | 0.5            | s between classifier runs                                 |
+    | perception          | None           | None: run when an observation needs it; True: always      |
+    | max_tracked         | 8              | rows K of the ``pedestrians`` observation                 |
+    | costmap_size / costmap_resolution | 10.0 / 0.05 | m                                          |
 
     ## Version history
 
-    - v0: first release: lidar, goal and velocity observations; crowd of emotional walkers.
+    - v0: first release: lidar, goal and velocity observations; crowd of emotional walkers;
+      optional ``pedestrians`` and ``costmap`` observations (off by default, so the default
+      observation keeps its shape).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
@@ -122,6 +159,13 @@ class SocialNavEnv(gym.Env):
         goal_reward: float = 10.0,
         collision_reward: float = -10.0,
         time_reward: float = -0.01,
+        observations: tuple[str, ...] = ("lidar", "goal", "velocity"),
+        classifier: str = "fast",
+        classifier_period: float = 0.5,
+        perception: bool | None = None,
+        max_tracked: int = 8,
+        costmap_size: float = 10.0,
+        costmap_resolution: float = 0.05,
         **unknown: Any,
     ):
         super().__init__()
@@ -169,6 +213,34 @@ class SocialNavEnv(gym.Env):
             raise ValueError(f"goal_tolerance must be a positive number, got {goal_tolerance!r}")
         self.reward_weights = {"progress": float(progress_weight), "goal": float(goal_reward),
                                "collision": float(collision_reward), "time": float(time_reward)}
+        observations = tuple(observations)
+        bad = [k for k in observations if k not in OBSERVATION_KEYS]
+        if bad or len(set(observations)) != len(observations) or not observations:
+            raise ValueError(f"observations must be distinct names from {OBSERVATION_KEYS}, got {observations!r}")
+        if classifier not in CLASSIFIERS:
+            raise ValueError(f"classifier must be one of {CLASSIFIERS}, got {classifier!r}")
+        if isinstance(max_tracked, bool) or not isinstance(max_tracked, int) or max_tracked < 1:
+            raise ValueError(f"max_tracked must be an integer >= 1, got {max_tracked!r}")
+        self.observation_keys = observations
+        self.classifier_name = classifier
+        self.max_tracked = max_tracked
+        # Perception (camera, tracks, classifier, lidar association) costs time: it runs only when an
+        # observation needs it, unless asked for explicitly (for info["predicted_emotions"]).
+        needs = "pedestrians" in observations or "costmap" in observations
+        self.perception_enabled = needs if perception is None else bool(perception)
+        if needs and perception is False:
+            raise ValueError("the 'pedestrians' and 'costmap' observations need perception; drop perception=False")
+        self.perception = None
+        if self.perception_enabled:
+            from proxemo_sim.sensors.perception import Perception, PerceptionConfig
+
+            self.perception = Perception(self.world, PerceptionConfig(classifier=classifier, period=classifier_period,
+                                                                      max_tracks=max_tracked))
+        self.costmap_config = None
+        if "costmap" in observations:
+            from proxemo_sim.nav.costmap import CostmapConfig
+
+            self.costmap_config = CostmapConfig(size=costmap_size, resolution=costmap_resolution)
         self.render_mode = render_mode
         self.render_camera = render_camera
         self._render_size = (render_width, render_height)
@@ -176,7 +248,7 @@ class SocialNavEnv(gym.Env):
 
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
         arena_diag = float(math.hypot(*self.scenario.arena.size))
-        self.observation_space = spaces.Dict({
+        all_spaces = {
             "lidar": spaces.Box(0.0, self.lidar_config.max_range, shape=(self.lidar_config.n_beams,),
                                 dtype=np.float32),
             "goal": spaces.Box(np.array([0.0, -math.pi], np.float32),
@@ -184,7 +256,20 @@ class SocialNavEnv(gym.Env):
             "velocity": spaces.Box(np.array([-limits.max_linear_speed, -limits.max_angular_speed], np.float32),
                                    np.array([limits.max_linear_speed, limits.max_angular_speed], np.float32),
                                    dtype=np.float32),
-        })
+        }
+        if "pedestrians" in observations:
+            from proxemo_sim.envs.social_features import PEDESTRIAN_FIELDS
+
+            all_spaces["pedestrians"] = spaces.Box(-1e3, 1e3, shape=(max_tracked, len(PEDESTRIAN_FIELDS)),
+                                                   dtype=np.float32)
+        if self.costmap_config is not None:
+            cells = 2 * self.costmap_config.half_cells + 1
+            all_spaces["costmap"] = spaces.Box(0, 255, shape=(1, cells, cells), dtype=np.uint8)
+        self.observation_space = spaces.Dict({k: all_spaces[k] for k in observations})
+        self._all_spaces_goal, self._all_spaces_velocity = all_spaces["goal"], all_spaces["velocity"]
+        self.lidar = self.world.lidar
+        self.estimates: list = []
+        self.costmap = None
         self._prev_distance = 0.0
         self._steps = 0
 
@@ -196,44 +281,76 @@ class SocialNavEnv(gym.Env):
         return math.hypot(dx, dy), math.atan2(math.sin(bearing), math.cos(bearing))
 
     def _observation(self) -> dict[str, np.ndarray]:
-        scan = self.world.scan(self.np_random)
+        world = self.world
+        scan = world.scan(self.np_random)
         self._last_scan = scan
+        self.estimates = []
+        if self.perception is not None:
+            for frame_time, joints in zip(world.frame_times, world.joint_frames, strict=True):
+                self.perception.camera_frame(world.data, joints, self.np_random, float(frame_time))
+            self.estimates = self.perception.update(scan, float(world.data.time), self.np_random)
         dist, bearing = self._goal_polar()
-        vel = self.world.robot.body_velocity(self.world.data)
-        space = self.observation_space
-        return {
+        vel = world.robot.body_velocity(world.data)
+        goal_box, vel_box = self._all_spaces_goal, self._all_spaces_velocity
+        obs = {
             "lidar": scan.ranges.astype(np.float32),
-            "goal": np.clip(np.array([dist, bearing], np.float32), space["goal"].low, space["goal"].high),
-            "velocity": np.clip(np.array([vel[0], vel[2]], np.float32), space["velocity"].low,
-                                space["velocity"].high),
+            "goal": np.clip(np.array([dist, bearing], np.float32), goal_box.low, goal_box.high),
+            "velocity": np.clip(np.array([vel[0], vel[2]], np.float32), vel_box.low, vel_box.high),
         }
+        if "pedestrians" in self.observation_keys:
+            from proxemo_sim.envs.social_features import pedestrian_table
 
-    def _pedestrian_clearance(self) -> float:
-        """Distance from the robot's footprint circle to the nearest pedestrian body circle."""
-        peds = self.world.pedestrian_positions()
-        if len(peds) == 0:
-            return math.inf
-        x, y, _ = self.world.robot.pose2d(self.world.data)
-        d = np.hypot(peds[:, 0] - x, peds[:, 1] - y)
-        return float(d.min() - jackal.FOOTPRINT_RADIUS - PEDESTRIAN_RADIUS)
+            obs["pedestrians"] = pedestrian_table(self.estimates, self.max_tracked)
+        if self.costmap_config is not None:
+            from proxemo_sim.envs.social_features import proxemic_humans
+            from proxemo_sim.nav.costmap import build_costmap
+
+            humans = proxemic_humans(self.estimates, use_emotions=self.classifier_name != "none")
+            self.costmap = build_costmap(scan.ranges, self.lidar.angles, humans, self.costmap_config,
+                                         self.lidar_config.max_range)
+            obs["costmap"] = self.costmap.grid[None]
+        return {k: obs[k] for k in self.observation_keys}
 
     def _info(self) -> dict[str, Any]:
-        x, y, yaw = self.world.robot.pose2d(self.world.data)
+        from proxemo_sim.envs.social_features import true_social_state
+
+        world = self.world
+        x, y, yaw = world.robot.pose2d(world.data)
+        truth = true_social_state(world)
+        n = len(truth["clearance"])
+        predicted = np.full(n, -1, np.int64)
+        confidence = np.zeros(n)
+        for est in self.estimates:
+            if est.emotion_probs is not None and 0 <= est.true_index < n:
+                emo = np.asarray(est.emotion_probs).sum(axis=1)
+                predicted[est.true_index] = int(np.argmax(emo))
+                confidence[est.true_index] = float(emo.max())
         return {
             "robot_pose": np.array([x, y, yaw]),
-            "goal_position": np.array(self.world.goal, dtype=float),
+            "robot_velocity": world.robot.body_velocity(world.data)[[0, 2]],
+            "goal_position": np.array(world.goal, dtype=float),
             "distance_to_goal": self._goal_polar()[0],
-            "sim_time": float(self.world.data.time),
-            "pedestrian_clearance": self._pedestrian_clearance(),
-            "true_emotions": self.world.pedestrians.emotions.copy(),
+            "sim_time": float(world.data.time),
+            "pedestrian_positions": world.pedestrian_positions(),
+            "pedestrian_clearance": float(truth["clearance"].min()) if n else math.inf,
+            "clearances": truth["clearance"],
+            "true_emotions": world.pedestrians.emotions.copy(),
+            "true_view_groups": truth["view_groups"],
+            "true_comfort": truth["comfort"],
+            "comfort_intrusions": truth["intrusion"],
+            "predicted_emotions": predicted,
+            "predicted_confidence": confidence,
+            "tracked": len(self.estimates),
         }
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         self.world.reset(self.np_random)
+        if self.perception is not None:
+            self.perception.reset()
         self._steps = 0
         obs = self._observation()
-        self._prev_distance = float(obs["goal"][0])
+        self._prev_distance = self._goal_polar()[0]
         info = self._info()
         info.update(is_success=False, collision=False, collided_with=None, physics_fault=False)
         return obs, info
@@ -252,13 +369,13 @@ class SocialNavEnv(gym.Env):
         fault = self.world.unstable()
         if fault:
             # Keep the observation inside its space; the episode ends and reset() starts clean.
-            obs = {k: np.clip(np.nan_to_num(np.zeros(s.shape, np.float32)), s.low, s.high)
+            obs = {k: np.clip(np.zeros(s.shape, s.dtype), s.low, s.high).astype(s.dtype)
                    for k, s in self.observation_space.spaces.items()}
             collided, kind = False, None
         else:
             obs = self._observation()
             collided, kind, _ = self.world.robot_contacts()
-        distance = float(obs["goal"][0]) if not fault else self._prev_distance
+        distance = self._goal_polar()[0] if not fault else self._prev_distance
         reached = (not fault) and self._goal_polar()[0] <= self.goal_tolerance
         w = self.reward_weights
         terms = {
