@@ -160,3 +160,14 @@ def load_walk_from(joints_yup: np.ndarray):
     from proxemo_sim.proxemo.classify import Walk
 
     return Walk(yup_to_zup(joints_yup.astype(float)), 30.0, "test")
+
+
+def test_leading_reference_pose_is_trimmed(gaits):
+    from proxemo_sim.proxemo.classify import trim_start_transient
+
+    walk = yup_to_zup(gaits[0].joints.astype(float))
+    tpose = walk[:1].copy()
+    tpose[0, 4:10, 2] += 0.4  # arms raised: a jump no walking frame makes
+    joints = np.concatenate([tpose, walk])
+    assert len(trim_start_transient(joints)) == len(walk)
+    assert len(trim_start_transient(walk)) == len(walk)

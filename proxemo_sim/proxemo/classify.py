@@ -46,12 +46,30 @@ def _check_skeleton(joints: np.ndarray, source: str, up_hint: str) -> None:
                          f"(root, spine, neck, head, ...){up_hint}")
 
 
+def trim_start_transient(joints: np.ndarray, max_frames: int = 15, factor: float = 4.0) -> np.ndarray:
+    """Drop leading frames that jump to the walk (a mocap reference pose or T-pose blend-in).
+
+    A frame is dropped while its largest joint displacement relative to the root, to the next frame,
+    exceeds ``factor`` times the walk's median, within the first ``max_frames`` frames.
+    """
+    if len(joints) < 3:
+        return joints
+    rel = joints - joints[:, :1]
+    jump = np.linalg.norm(np.diff(rel, axis=0), axis=2).max(axis=1)
+    typical = float(np.median(jump))
+    start = 0
+    while start < min(max_frames, len(jump)) and jump[start] > factor * typical > 0:
+        start += 1
+    return joints[start:]
+
+
 def load_walk(path: Path, key: str | None = None, up: str = "y", fps: float = CLASSIFIER_FPS,
-              start_frame: int = 0) -> Walk:
+              start_frame: int = 0, trim_start: bool = True) -> Walk:
     """Read a walk from a BVH file, an Emotion-Gait features file or a (T, 16, 3) .npy array.
 
     ``up`` (the file's up axis, "y" or "z") and ``fps`` apply to .h5 and .npy files; a BVH file states
-    its frame rate and is read by ``gait.bvh.load_bvh``. ``start_frame`` drops file frames at the start.
+    its frame rate and is read by ``gait.bvh.load_bvh``. ``start_frame`` drops file frames at the start;
+    ``trim_start`` then drops a leading transient (``trim_start_transient``).
     """
     path = Path(path)
     if not path.is_file():
@@ -70,7 +88,7 @@ def load_walk(path: Path, key: str | None = None, up: str = "y", fps: float = CL
         motion = load_bvh(path, start_frame=start_frame)
         joints = resample(motion.joints, motion.fps, CLASSIFIER_FPS)
         _check_skeleton(joints, str(path), "")
-        return Walk(joints, CLASSIFIER_FPS, str(path))
+        return Walk(trim_start_transient(joints) if trim_start else joints, CLASSIFIER_FPS, str(path))
     if suffix in (".h5", ".hdf5"):
         import h5py
 
@@ -114,7 +132,7 @@ def load_walk(path: Path, key: str | None = None, up: str = "y", fps: float = CL
         from proxemo_sim.gait.bvh import resample
 
         joints = resample(joints, fps, CLASSIFIER_FPS)
-    return Walk(joints, CLASSIFIER_FPS, source)
+    return Walk(trim_start_transient(joints) if trim_start else joints, CLASSIFIER_FPS, source)
 
 
 def heading_of(window: np.ndarray) -> float:

@@ -85,6 +85,8 @@ def register(subparsers) -> None:
     cl.add_argument("--up", default="y", choices=("y", "z"), help="up axis of .h5 / .npy files")
     cl.add_argument("--fps", type=float, default=30.0, help="frame rate of .h5 / .npy files")
     cl.add_argument("--start-frame", type=int, default=0, help="file frames to drop at the start")
+    cl.add_argument("--keep-start", action="store_true",
+                    help="keep leading frames that jump to the walk (dropped by default: mocap reference poses)")
     cl.set_defaults(func=_classify)
 
 
@@ -132,7 +134,8 @@ def _classify(args: argparse.Namespace) -> int:
     from proxemo_sim.proxemo.classifier import load_classifier
     from proxemo_sim.proxemo.classify import classify_walk, load_walk
 
-    walk = load_walk(args.path, key=args.key, up=args.up, fps=args.fps, start_frame=args.start_frame)
+    walk = load_walk(args.path, key=args.key, up=args.up, fps=args.fps, start_frame=args.start_frame,
+                     trim_start=not args.keep_start)
     classifier = load_classifier(args.model)
     result = classify_walk(classifier, walk, args.camera_yaw, args.camera_distance, args.stride)
     if args.json:
