@@ -1,0 +1,259 @@
+"""The robot's perception of people: skeleton camera -> tracks -> ProxEmo -> lidar association.
+
+Call :meth:`Perception.camera_frame` once per camera frame (30 Hz) with that frame's pedestrian
+joints, and :meth:`Perception.update` once per control step after the lidar scan. ``update``
+
+1. takes the alive tracks, nearest first, at most ``max_tracks`` of them;
+2. when the classifier period has elapsed (a fixed grid of ``period`` s from the first update),
+   classifies every ready track (a full 75-frame window) among them in **one batch**; each track
+   keeps its last probabilities until the next run. ``classifier`` is a shipped model ("fast",
+   the default, or "full"), a model folder, ``"oracle"`` (one-hot at the true emotion and the
+   true view group) or ``"none"`` (no probabilities);
+3. finds each track's lidar beams from the camera detection's bearing and distance in the lidar
+   frame (``association="camera"``): the beams within the angle that a body of
+   ``body_half_width`` subtends at that distance (plus ``bearing_margin_deg``) whose range is within
+   ``depth_gate`` of it, split into contiguous runs, runs whose facing end points are closer than
+   ``merge_distance`` joined (the two legs), and the group nearest the bearing kept.
+   ``association="oracle"`` takes the beams whose ``hit_id`` says they hit that person instead;
+4. returns one :class:`PedestrianEstimate` per track, with ``dh`` the ranges of its beams (the
+   quantity of REFERENCE section 1: r = c - (max(dh) - min(dh))).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from proxemo_sim.gait.skeleton import EMOTIONS, JOINT_INDEX
+from proxemo_sim.gait.views import N_VIEW_GROUPS, view_angle, view_group
+from proxemo_sim.sensors.camera import CameraConfig, CameraFrame, SkeletonCamera, world_to_robot_xy
+from proxemo_sim.sensors.lidar import HitKind, LidarScan
+from proxemo_sim.sensors.tracking import Track, Tracker, TrackerConfig, rotate_to_robot
+
+CLASSIFIER_MODES = ("fast", "full", "oracle", "none")
+ASSOCIATION_MODES = ("camera", "oracle")
+_EMPTY_BEAMS = np.zeros(0, dtype=np.int64)
+
+
+@dataclass(frozen=True)
+class PerceptionConfig:
+    classifier: str = "fast"  # "fast" | "full" | a model folder | "oracle" | "none"
+    period: float = 0.5  # s between classifier runs
+    window: int = 75  # frames per gait window (the classifier's input length)
+    camera: CameraConfig = field(default_factory=CameraConfig)
+    tracker: TrackerConfig = field(default_factory=TrackerConfig)
+    association: str = "camera"  # "camera" (bearing and depth) or "oracle" (the lidar's hit ids)
+    body_radius: float = 0.5  # m: how far from the detected centre a person's lidar returns can lie
+    bearing_margin_deg: float = 1.0  # deg added on each side of the beams' window (camera-lidar calibration)
+    depth_gate: float = 0.6  # m: a beam's range must be within this of the detection's distance
+    max_tracks: int = 8  # estimates returned, nearest first
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.classifier, str) or not self.classifier:
+            raise ValueError(f"PerceptionConfig.classifier must be one of {CLASSIFIER_MODES} or a model "
+                             f"folder, got {self.classifier!r}")
+        if self.association not in ASSOCIATION_MODES:
+            raise ValueError(f"PerceptionConfig.association must be one of {ASSOCIATION_MODES}, "
+                             f"got {self.association!r}")
+        for name in ("period", "body_radius", "depth_gate"):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value > 0):
+                raise ValueError(f"PerceptionConfig.{name} must be a positive finite number, got {value!r}")
+        for name in ("bearing_margin_deg",):
+            value = getattr(self, name)
+            if not (np.isfinite(value) and value >= 0):
+                raise ValueError(f"PerceptionConfig.{name} must be a finite number >= 0, got {value!r}")
+        for name in ("window", "max_tracks"):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"PerceptionConfig.{name} must be a positive integer, got {value!r}")
+
+
+@dataclass
+class PedestrianEstimate:
+    track_id: int
+    true_index: int  # the person the track follows now (evaluation and oracle only)
+    position: np.ndarray  # (2,) robot frame, m (at the last detection)
+    velocity: np.ndarray  # (2,) ground velocity in the robot frame's axes, m/s
+    emotion_probs: np.ndarray | None  # (4, G) rows EMOTIONS, columns view groups; None if not classified
+    beams: np.ndarray  # (k,) sorted lidar beam indices of this person (may be empty)
+    dh: np.ndarray  # (k,) lidar ranges of those beams, m
+    missed: int = 0  # camera frames since the person was last detected
+    n_frames: int = 0  # frames in the track so far
+
+
+class Perception:
+    """Camera, tracker, classifier and lidar association for one :class:`~proxemo_sim.sim.world.World`."""
+
+    def __init__(self, world, config: PerceptionConfig | None = None, classifier=None):
+        """``classifier``: an object with ``predict_proba`` to use instead of loading ``config.classifier``
+        (tests, or a model already in memory)."""
+        self.world = world
+        self.config = cfg = config or PerceptionConfig()
+        self.camera = SkeletonCamera(world.model, world.robot.camera, cfg.camera, base_body=world.robot.body,
+                                     bodies=world.pedestrian_bodies)
+        self.tracker = Tracker(cfg.tracker, cfg.window)
+        self.mode = cfg.classifier if cfg.classifier in ("oracle", "none") else "model"
+        if self.mode != "model" and classifier is not None:
+            raise ValueError(f"a classifier object was given but PerceptionConfig.classifier is "
+                             f"{cfg.classifier!r}; pass it with a model name such as 'fast'")
+        if classifier is None and self.mode == "model":
+            from proxemo_sim.proxemo.classifier import load_classifier
+
+            classifier = load_classifier(cfg.classifier)
+        if classifier is not None:
+            window = getattr(classifier, "window", cfg.window)
+            if window != cfg.window:
+                raise ValueError(f"the classifier takes {window}-frame windows but "
+                                 f"PerceptionConfig.window is {cfg.window}")
+        self.classifier = classifier
+        angles = world.lidar.angles
+        self._lidar_angles = angles
+        self._lidar_a0 = float(angles[0])
+        self._lidar_da = float(angles[1] - angles[0]) if len(angles) > 1 else 1.0
+        self._lidar_cos, self._lidar_sin = np.cos(angles), np.sin(angles)
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget every track and restart the classifier's clock (call at each episode start)."""
+        self.tracker.reset()
+        self.last_frame: CameraFrame | None = None
+        self._next_run: float | None = None
+        self.n_classifier_runs = 0
+        self.last_batch_size = 0
+
+    # -----------------------------------------------------------------------------------------
+    def camera_frame(self, data, joints_world: np.ndarray, rng: np.random.Generator | None,
+                     sim_time: float) -> None:
+        """One camera frame (call at the camera's rate) with the world joints (N, 16, 3) of that instant."""
+        frame = self.camera.observe(data, joints_world, rng, time=sim_time)
+        self.tracker.update(frame, rng)
+        self.last_frame = frame
+
+    def update(self, scan: LidarScan, sim_time: float, rng: np.random.Generator | None = None,
+               true_view: np.ndarray | None = None) -> list[PedestrianEstimate]:
+        """Estimates of the tracked people, nearest first (call once per control step, after the scan).
+
+        ``true_view``: (N,) true view-group index per pedestrian for the oracle classifier; when None
+        it is computed from the crowd's velocities and the camera position. ``rng`` is not drawn
+        from (the classifier and the association are deterministic); it is accepted so that every
+        sensing call takes the same generator.
+        """
+        del rng
+        cfg = self.config
+        base_pose = self.world.robot.pose2d(self.world.data)
+        tracks = self.tracker.tracks
+        rel = [world_to_robot_xy(t.world_position, base_pose) for t in tracks]
+        order = sorted(range(len(tracks)), key=lambda i: (float(rel[i] @ rel[i]), tracks[i].track_id))
+        chosen = [tracks[i] for i in order[:cfg.max_tracks]]
+
+        if self._next_run is None:
+            self._next_run = sim_time
+        if sim_time >= self._next_run - 1e-9:
+            self._classify(chosen, sim_time, true_view)
+            while self._next_run <= sim_time + 1e-9:
+                self._next_run += cfg.period
+
+        estimates = []
+        for track, beams in zip(chosen, self._associate(chosen, scan, sim_time), strict=True):
+            position = world_to_robot_xy(track.world_position, base_pose)
+            velocity = rotate_to_robot(track.world_velocity, base_pose[2])
+            estimates.append(PedestrianEstimate(
+                track_id=track.track_id, true_index=track.true_index, position=position, velocity=velocity,
+                emotion_probs=track.emotion_probs, beams=beams, dh=scan.ranges[beams], missed=track.missed,
+                n_frames=track.n_frames))
+        return estimates
+
+    # -----------------------------------------------------------------------------------------
+    def _classify(self, tracks: list[Track], sim_time: float, true_view: np.ndarray | None) -> None:
+        ready = [t for t in tracks if t.ready]
+        self.last_batch_size = len(ready)
+        if not ready or self.mode == "none":
+            return
+        if self.mode == "oracle":
+            views = self.true_view_groups() if true_view is None else np.asarray(true_view)
+            emotions = self.world.pedestrians.emotions
+            for track in ready:
+                probs = np.zeros((len(EMOTIONS), N_VIEW_GROUPS))
+                probs[int(emotions[track.true_index]), int(views[track.true_index])] = 1.0
+                track.emotion_probs = probs
+                track.classified_at = sim_time
+        else:
+            batch = np.stack([t.window() for t in ready])
+            probs = self.classifier.predict_proba(batch)
+            for track, p in zip(ready, probs, strict=True):
+                track.emotion_probs = p
+                track.classified_at = sim_time
+        self.n_classifier_runs += 1
+
+    def true_view_groups(self) -> np.ndarray:
+        """(N,) view group of each pedestrian seen from the camera, from its walking direction (its
+        facing, from the hips, when it stands still)."""
+        joints = self.world.pedestrians.joints
+        if len(joints) == 0:
+            return np.zeros(0, dtype=np.int64)
+        walk = np.array(self.world.pedestrian_velocities(), dtype=float).reshape(-1, 2)
+        hips = joints[:, JOINT_INDEX["l_hip"], :2] - joints[:, JOINT_INDEX["r_hip"], :2]
+        facing = np.stack([hips[:, 1], -hips[:, 0]], axis=1)  # the left-hip vector turned -90 deg
+        still = np.linalg.norm(walk, axis=1) < 1e-3
+        walk[still] = facing[still]
+        cam_xy = self.world.data.cam_xpos[self.camera.camera, :2]
+        return np.asarray(view_group(view_angle(walk, joints[:, 0, :2], cam_xy)), dtype=np.int64).reshape(-1)
+
+    def _associate(self, tracks: list[Track], scan: LidarScan, sim_time: float) -> list[np.ndarray]:
+        """Each track's lidar beams (sorted indices), all tracks at once so that no beam goes to two."""
+        cfg = self.config
+        if cfg.association == "oracle":
+            ped = scan.hit_kind == HitKind.PEDESTRIAN
+            return [np.flatnonzero(ped & (scan.hit_id == t.true_index)) for t in tracks]
+        n = len(scan.ranges)
+        ranges = scan.ranges
+        px, py = ranges * self._lidar_cos, ranges * self._lidar_sin  # hit points in the lidar frame
+        owner = np.full(n, -1)
+        owner_gap = np.full(n, np.inf)
+        windows = []
+        margin = math.radians(cfg.bearing_margin_deg)
+        reach = cfg.body_radius
+        for k, track in enumerate(tracks):
+            # Where the person is now: the last detection, moved on by its velocity while it coasts.
+            centre = track.world_position + track.world_velocity * max(sim_time - track.last_time, 0.0)
+            local = scan.rotation.T @ (np.array([centre[0], centre[1], scan.origin[2]]) - scan.origin)
+            cx, cy = float(local[0]), float(local[1])
+            distance = math.hypot(cx, cy)
+            bearing = math.atan2(cy, cx)
+            half = math.atan2(reach, distance) + margin if distance > reach else math.pi
+            lo = max(int(math.ceil((bearing - half - self._lidar_a0) / self._lidar_da)), 0)
+            hi = min(int(math.floor((bearing + half - self._lidar_a0) / self._lidar_da)), n - 1)
+            windows.append((lo, hi))
+            if hi < lo:
+                continue
+            sl = slice(lo, hi + 1)
+            gap = np.hypot(px[sl] - cx, py[sl] - cy)
+            # A beam is this person's if it ends within body reach of the detection and near its
+            # distance, and no other detection is nearer to where it ends.
+            take = (gap <= reach) & (np.abs(ranges[sl] - distance) <= cfg.depth_gate) & (gap < owner_gap[sl])
+            owner[sl][take] = k
+            owner_gap[sl][take] = gap[take]
+        result = []
+        for k, (lo, hi) in enumerate(windows):
+            if hi < lo:
+                result.append(_EMPTY_BEAMS)
+                continue
+            idx = lo + np.flatnonzero(owner[lo:hi + 1] == k)
+            if idx.size == 0:
+                result.append(idx)
+                continue
+            # Runs of consecutive beams; a run that goes on past the window at about the same
+            # distance is a wall or an obstacle beside the person, not a leg.
+            breaks = np.flatnonzero(np.diff(idx) > 1)
+            starts = idx[np.concatenate([[0], breaks + 1])]
+            ends = idx[np.concatenate([breaks, [idx.size - 1]])]
+            keep = np.ones(idx.size, dtype=bool)
+            for a, b in zip(starts, ends, strict=True):
+                outside = [i for i in (a - 1, b + 1) if (i < lo or i > hi) and 0 <= i < n]
+                if any(abs(ranges[i] - ranges[a if i < a else b]) < cfg.depth_gate / 2 for i in outside):
+                    keep[(idx >= a) & (idx <= b)] = False
+            result.append(idx[keep])
+        return result

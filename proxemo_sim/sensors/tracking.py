@@ -1,0 +1,198 @@
+"""Tracks over camera frames: ids, 75-frame gait windows, positions and velocities, with tracker errors.
+
+Detections carry the true pedestrian index (:attr:`CameraFrame.index`), so association itself is
+perfect; a real tracker's failures are then injected on purpose, each frame, with the
+generator passed in:
+
+* **drops** (``drop_prob`` per track and frame): the track ends and the person, when next seen,
+  starts a new track with a new id and an empty window;
+* **id switches** (``id_switch_prob`` per pair of tracks closer than ``switch_distance``, per frame):
+  the two tracks swap the people they follow, so each keeps its id and window but the frames that
+  follow are the other person's (what a switch does to a real gait window);
+* **short occlusions**: a person not seen in a frame keeps the track for ``max_missed`` frames
+  (the window gets an all-NaN frame, so time stays uniform); after that the track ends.
+
+Positions are tracked in the world (the robot's odometry is taken as known) and reported in the
+robot frame; the velocity is the pedestrian's ground velocity, a least-squares slope of the last
+``velocity_frames`` positions, expressed in the robot frame's axes (not relative to the moving robot).
+"""
+
+from __future__ import annotations
+
+from collections import deque
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from proxemo_sim.gait.skeleton import N_JOINTS
+from proxemo_sim.sensors.camera import CameraFrame, detection_centres, world_to_robot_xy
+
+
+@dataclass(frozen=True)
+class TrackerConfig:
+    drop_prob: float = 0.0  # per track and frame: the track is lost and restarts with a new id
+    id_switch_prob: float = 0.0  # per nearby pair and frame: the two tracks swap people
+    switch_distance: float = 1.0  # m: tracks closer than this can switch
+    max_missed: int = 15  # frames without a detection before a track ends (0.5 s at 30 Hz)
+    velocity_frames: int = 15  # detections in the velocity fit (0.5 s at 30 Hz)
+
+    def __post_init__(self) -> None:
+        for name in ("drop_prob", "id_switch_prob"):
+            value = getattr(self, name)
+            if not (0 <= value <= 1):
+                raise ValueError(f"TrackerConfig.{name} must be a probability in [0, 1], got {value!r}")
+        if not (np.isfinite(self.switch_distance) and self.switch_distance >= 0):
+            raise ValueError(f"TrackerConfig.switch_distance must be a finite number >= 0, got "
+                             f"{self.switch_distance!r}")
+        for name, low in (("max_missed", 0), ("velocity_frames", 2)):
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < low:
+                raise ValueError(f"TrackerConfig.{name} must be an integer >= {low}, got {value!r}")
+
+
+@dataclass
+class Track:
+    """One tracked person. ``true_index`` is for evaluation (and the oracle) only."""
+
+    track_id: int
+    true_index: int
+    ring: np.ndarray  # (W, 16, 3) camera-frame joints, NaN where missing; frame k at (start + k) % W
+    n_frames: int = 0  # frames since the track started (missed ones included)
+    missed: int = 0  # consecutive frames without a detection
+    last_time: float = 0.0  # s, time of the last detection
+    world_position: np.ndarray = field(default_factory=lambda: np.zeros(2))  # at the last detection
+    world_velocity: np.ndarray = field(default_factory=lambda: np.zeros(2))
+    position: np.ndarray = field(default_factory=lambda: np.zeros(2))  # robot frame, at the last detection
+    velocity: np.ndarray = field(default_factory=lambda: np.zeros(2))  # robot-frame axes
+    last_joints: np.ndarray = field(default_factory=lambda: np.full((N_JOINTS, 3), np.nan))  # camera frame
+    emotion_probs: np.ndarray | None = None  # (4, G) from the last classifier run, None before
+    classified_at: float | None = None  # s, time of that run
+    history: deque = field(default_factory=deque)  # (time, x, y) world centres of recent detections
+
+    @property
+    def window_length(self) -> int:
+        return len(self.ring)
+
+    @property
+    def ready(self) -> bool:
+        """The window holds a full ``window_length`` frames."""
+        return self.n_frames >= len(self.ring)
+
+    def window(self) -> np.ndarray:
+        """(W, 16, 3) camera-frame joints, oldest frame first (NaN before the track started)."""
+        head = self.n_frames % len(self.ring)
+        return np.roll(self.ring, -head, axis=0) if head else self.ring.copy()
+
+    def push(self, joints_cam: np.ndarray | None) -> None:
+        """Append one frame (None: not seen in it)."""
+        slot = self.ring[self.n_frames % len(self.ring)]
+        if joints_cam is None:
+            slot[:] = np.nan
+        else:
+            slot[:] = joints_cam
+        self.n_frames += 1
+
+
+class Tracker:
+    """Keeps one track per seen person across frames and injects the configured errors."""
+
+    def __init__(self, config: TrackerConfig | None = None, window: int = 75):
+        if isinstance(window, bool) or not isinstance(window, int) or window < 1:
+            raise ValueError(f"the tracker's window must be a positive integer of frames, got {window!r}")
+        self.config = config or TrackerConfig()
+        self.window = window
+        self.reset()
+
+    def reset(self) -> None:
+        self.tracks: list[Track] = []  # alive tracks, in id order
+        self._next_id = 0
+        self.n_drops = 0
+        self.n_switches = 0
+
+    def _new_track(self, index: int) -> Track:
+        track = Track(self._next_id, index, np.full((self.window, N_JOINTS, 3), np.nan))
+        self._next_id += 1
+        return track
+
+    def update(self, frame: CameraFrame, rng: np.random.Generator | None) -> list[Track]:
+        """Fold one camera frame into the tracks; returns the alive tracks in id order.
+
+        ``rng`` draws the drops and switches (None: an error-free tracker).
+        """
+        cfg = self.config
+        tracks = self.tracks
+        if rng is not None and cfg.drop_prob > 0 and tracks:
+            keep = rng.random(len(tracks)) >= cfg.drop_prob
+            self.n_drops += int(len(tracks) - keep.sum())
+            tracks = [t for t, k in zip(tracks, keep, strict=True) if k]
+        if rng is not None and cfg.id_switch_prob > 0 and len(tracks) > 1:
+            self._switch(tracks, rng)
+
+        by_person = {t.true_index: t for t in tracks}
+        seen = set()
+        if len(frame.index):
+            centres_cam = detection_centres(frame.joints)
+            centres = frame.to_world(centres_cam)[:, :2]
+        for row, index in enumerate(frame.index.tolist()):
+            track = by_person.get(index)
+            if track is None:
+                track = self._new_track(index)
+                tracks.append(track)
+            track.push(frame.joints[row])
+            track.missed = 0
+            track.last_time = frame.time
+            track.last_joints = frame.joints[row]
+            track.world_position = centres[row]
+            track.history.append((frame.time, centres[row, 0], centres[row, 1]))
+            while len(track.history) > cfg.velocity_frames:
+                track.history.popleft()
+            track.world_velocity = _slope(track.history)
+            seen.add(track.track_id)
+        alive = []
+        for track in tracks:
+            if track.track_id not in seen:
+                track.push(None)
+                track.missed += 1
+                if track.missed > cfg.max_missed:
+                    continue
+            track.position = world_to_robot_xy(track.world_position, frame.base_pose)
+            track.velocity = rotate_to_robot(track.world_velocity, frame.base_pose[2])
+            alive.append(track)
+        alive.sort(key=lambda t: t.track_id)
+        self.tracks = alive
+        return alive
+
+    def _switch(self, tracks: list[Track], rng: np.random.Generator) -> None:
+        """Swap the people of nearby pairs, each track at most once per frame."""
+        cfg = self.config
+        pos = np.array([t.world_position for t in tracks])
+        gap = np.linalg.norm(pos[:, None] - pos[None], axis=-1)
+        pairs = [(i, j) for i in range(len(tracks)) for j in range(i + 1, len(tracks))
+                 if gap[i, j] < cfg.switch_distance]
+        if not pairs:
+            return
+        draws = rng.random(len(pairs))
+        used = set()
+        for (i, j), u in zip(pairs, draws, strict=True):
+            if u < cfg.id_switch_prob and i not in used and j not in used:
+                tracks[i].true_index, tracks[j].true_index = tracks[j].true_index, tracks[i].true_index
+                used.update((i, j))
+                self.n_switches += 1
+
+
+def rotate_to_robot(vector_xy: np.ndarray, yaw: float) -> np.ndarray:
+    """A world horizontal vector expressed in the axes of a robot heading ``yaw``."""
+    c, s = np.cos(yaw), np.sin(yaw)
+    return np.array([c * vector_xy[0] + s * vector_xy[1], -s * vector_xy[0] + c * vector_xy[1]])
+
+
+def _slope(history: deque) -> np.ndarray:
+    """Least-squares velocity (2,) of (time, x, y) samples; zero with fewer than two."""
+    if len(history) < 2:
+        return np.zeros(2)
+    h = np.array(history)
+    t = h[:, 0] - h[:, 0].mean()
+    den = float(t @ t)
+    if den <= 0:
+        return np.zeros(2)
+    return t @ (h[:, 1:] - h[:, 1:].mean(axis=0)) / den
