@@ -19,8 +19,9 @@ scores the arcs:
 - **speed**: ``v / max_speed``.
 
 The weighted sum picks the command. If every arc is forbidden, the robot is already inside a lethal
-or inscribed region (a person stepped close): the planner then escapes, taking the arc whose worst
-clearance is largest (the one leaving the region fastest) rather than freezing in place.
+or inscribed region (a person stepped close): the planner then escapes, taking the arc that
+maximises its worst plus its final clearance (out of the region, going least deep on the way)
+rather than freezing in place.
 Velocities are in the robot frame: v forward m/s, omega counter-clockwise rad/s.
 """
 
@@ -322,11 +323,12 @@ class DWAPlanner:
             scores = np.where(admissible, score, -np.inf)
             best = int(np.argmax(scores))
         else:
-            # Already inside a forbidden region: leave it by the arc whose worst clearance is largest,
-            # preferring (slightly) the one that also ends farthest out, then the usual score.
+            # Already inside a forbidden region (a person stepped close): take the arc that ends
+            # farthest out while going least deep on the way (turning on the spot alone would not
+            # leave), ties broken by the usual score.
             mode = "escape"
             scores = np.full(len(pairs), -np.inf)
-            escape = worst + 0.5 * end_clearance + 1e-3 * score
+            escape = worst + end_clearance + 1e-3 * score
             best = int(np.argmax(escape))
         command = pairs[best].copy()
         if g[0] <= cfg.arrival_distance:

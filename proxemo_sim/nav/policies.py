@@ -1,0 +1,181 @@
+"""Dynamic Window policies for ``SocialNav``, with stable-baselines3's ``predict``.
+
+| name          | pedestrians in the costmap                                                     |
+|---------------|--------------------------------------------------------------------------------|
+| ``dwa``       | none: every lidar point, people included, gets the plain footprint inflation    |
+| ``dwa-fixed`` | every person the same comfort space ``fixed_comfort`` (default 1.0 m)           |
+| ``dwa-proxemo`` | ProxEmo: comfort space from the classifier's probabilities in the observation |
+| ``dwa-oracle``  | as dwa-proxemo, but the env runs ``classifier="oracle"``: true emotion and view, one-hot |
+
+For the last three, a person's inflation radius is ``r_eff = max(c - dh_spread, 0.30)``
+(:func:`proxemo_sim.nav.proxemics.inflation_radius_from_spread`). ``fixed_comfort = 1.0 m`` is about
+the mean of the four comfort constants (0.986 m), i.e. what ProxEmo gives a front-facing walker of
+unknown emotion, and inside Hall's personal zone (0.45-1.2 m).
+
+The observation has no 4x4 table, only the two marginals, so the policy rebuilds the table as their
+outer product ``E[j, g] = p_emotion[j] * p_group[g]`` (independence). Then ``m_j = p_emotion[j] *
+max_g p_group[g]`` and ``c = v_g(g_hat) * sum_j c_j p_emotion[j]`` (the common factor cancels), with
+``g_hat`` the arg-max of ``p_group``. A person whose probabilities are all zero (not classified yet)
+gets ``c = 0``, hence ``r_eff = r_fixed``.
+
+A tracked person's points are the beams ``beam_start..beam_end`` (inclusive) whose lidar point lies
+within ``person_point_radius`` of the track's position: the range may hold a wall seen between the legs.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from proxemo_sim.nav.costmap import Costmap, CostmapConfig, build_costmap, scan_points
+from proxemo_sim.nav.dwa import DWAConfig, DWAPlanner, PlanInfo
+from proxemo_sim.nav.proxemics import FIXED_INNER_SPACE, comfort_space, inflation_radius_from_spread
+
+PEDESTRIAN_FIELDS = ("x", "y", "vx", "vy", "p_happy", "p_sad", "p_angry", "p_neutral", "g0", "g1", "g2", "g3",
+                     "comfort", "beam_start", "beam_end", "dh_spread", "valid")
+"""Columns of the env's ``pedestrians`` observation (K, 17), robot frame, one row per tracked person."""
+_COL = {name: i for i, name in enumerate(PEDESTRIAN_FIELDS)}
+_EMOTION_COLS = slice(_COL["p_happy"], _COL["p_neutral"] + 1)
+_GROUP_COLS = slice(_COL["g0"], _COL["g3"] + 1)
+
+POLICY_NAMES = ("dwa", "dwa-fixed", "dwa-proxemo", "dwa-oracle")
+
+
+class DWAPolicy:
+    """A Dynamic Window planner over the proxemic costmap; ``predict`` returns normalised (v, omega)."""
+
+    def __init__(self, mode: str = "dwa-proxemo", config: DWAConfig | None = None,
+                 costmap: CostmapConfig | None = None, fixed_comfort: float = 1.0, max_linear_speed: float = 2.0,
+                 max_angular_speed: float = 4.0, lidar_fov_deg: float = 270.0, lidar_max_range: float = 30.0,
+                 r_fixed: float = FIXED_INNER_SPACE, person_point_radius: float = 0.6):
+        if mode not in POLICY_NAMES:
+            raise ValueError(f"unknown DWA policy mode {mode!r}; expected one of {', '.join(POLICY_NAMES)}")
+        for name, value in (("fixed_comfort", fixed_comfort), ("max_linear_speed", max_linear_speed),
+                            ("max_angular_speed", max_angular_speed), ("lidar_fov_deg", lidar_fov_deg),
+                            ("lidar_max_range", lidar_max_range), ("r_fixed", r_fixed),
+                            ("person_point_radius", person_point_radius)):
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
+                raise ValueError(f"DWAPolicy: {name} must be a finite number >= 0, got {value!r}")
+        if max_linear_speed <= 0 or max_angular_speed <= 0 or lidar_max_range <= 0 or not 0 < lidar_fov_deg <= 360:
+            raise ValueError("DWAPolicy needs max_linear_speed, max_angular_speed, lidar_max_range > 0 and "
+                             f"0 < lidar_fov_deg <= 360, got {max_linear_speed}, {max_angular_speed}, "
+                             f"{lidar_max_range}, {lidar_fov_deg}")
+        self.mode = mode
+        self.planner = DWAPlanner(config)
+        self.costmap_config = CostmapConfig() if costmap is None else costmap
+        self.fixed_comfort = float(fixed_comfort)
+        self.max_linear_speed = float(max_linear_speed)
+        self.max_angular_speed = float(max_angular_speed)
+        self.lidar_fov_deg = float(lidar_fov_deg)
+        self.lidar_max_range = float(lidar_max_range)
+        self.r_fixed = float(r_fixed)
+        self.person_point_radius = float(person_point_radius)
+        self.last_plan: PlanInfo | None = None
+        self.last_costmap: Costmap | None = None
+        self._angles: np.ndarray | None = None
+
+    def angles(self, n_beams: int) -> np.ndarray:
+        """Beam angles (lidar frame): beam 0 at -fov/2, counter-clockwise, as the env's lidar."""
+        if self._angles is None or len(self._angles) != n_beams:
+            half = math.radians(self.lidar_fov_deg) / 2
+            if self.lidar_fov_deg >= 360:
+                self._angles = -half + np.arange(n_beams) * (2 * half / n_beams)
+            else:
+                self._angles = np.linspace(-half, half, n_beams)
+        return self._angles
+
+    def comfort(self, pedestrians: np.ndarray) -> np.ndarray:
+        """Comfort space c (m) per row of a (K, 17) table, as this policy's mode sees people."""
+        if self.mode == "dwa-fixed":
+            return np.full(len(pedestrians), self.fixed_comfort)
+        emotions = pedestrians[:, _EMOTION_COLS].astype(np.float64)
+        groups = pedestrians[:, _GROUP_COLS].astype(np.float64)
+        if np.any(emotions < 0) or np.any(groups < 0):
+            raise ValueError("pedestrians: emotion and view-group probabilities must be >= 0")
+        table = emotions[:, :, None] * groups[:, None, :]  # (K, 4, 4) outer product of the marginals
+        known = table.max(axis=(1, 2)) > 0
+        c = np.zeros(len(pedestrians))
+        if known.any():
+            c[known] = comfort_space(table[known])
+        return c
+
+    def humans(self, ranges: np.ndarray, angles: np.ndarray, pedestrians: np.ndarray
+               ) -> list[tuple[np.ndarray, float]]:
+        """(beam indices, r_eff) of the tracked people, for :func:`build_costmap`; empty for ``dwa``."""
+        if self.mode == "dwa" or len(pedestrians) == 0:
+            return []
+        rows = pedestrians[pedestrians[:, _COL["valid"]] > 0.5]
+        rows = rows[rows[:, _COL["beam_start"]] >= 0]
+        if len(rows) == 0:
+            return []
+        n = len(ranges)
+        start = rows[:, _COL["beam_start"]]
+        end = rows[:, _COL["beam_end"]]
+        if np.any(end < start) or np.any(end >= n) or np.any(start != np.round(start)) or np.any(end != np.round(end)):
+            raise ValueError(f"pedestrians: beam_start..beam_end must be integer beam indices with start <= end < "
+                             f"{n}, got {start.tolist()}..{end.tolist()}")
+        r_eff = inflation_radius_from_spread(self.comfort(rows), rows[:, _COL["dh_spread"]].astype(np.float64),
+                                             self.r_fixed)
+        xy, _ = scan_points(ranges, angles, self.lidar_max_range)
+        people = []
+        for row, r in zip(rows, r_eff, strict=True):
+            beams = np.arange(int(row[_COL["beam_start"]]), int(row[_COL["beam_end"]]) + 1)
+            near = np.hypot(xy[beams, 0] - row[_COL["x"]], xy[beams, 1] - row[_COL["y"]]) <= self.person_point_radius
+            people.append((beams[near], float(r)))
+        return people
+
+    def _act(self, lidar: np.ndarray, goal: np.ndarray, velocity: np.ndarray, pedestrians: np.ndarray | None
+             ) -> np.ndarray:
+        ranges = np.asarray(lidar, dtype=np.float64)
+        if ranges.ndim != 1:
+            raise ValueError(f"observation['lidar'] must be (n_beams,) per observation, got shape {ranges.shape}")
+        angles = self.angles(len(ranges))
+        if pedestrians is None:
+            if self.mode != "dwa":
+                raise ValueError(f"policy {self.mode!r} needs the 'pedestrians' observation; make the env with "
+                                 "observations including 'pedestrians'")
+            peds = np.zeros((0, len(PEDESTRIAN_FIELDS)))
+        else:
+            peds = np.asarray(pedestrians, dtype=np.float64)
+            if peds.ndim != 2 or peds.shape[1] != len(PEDESTRIAN_FIELDS):
+                raise ValueError(f"observation['pedestrians'] must be (K, {len(PEDESTRIAN_FIELDS)}) per observation "
+                                 f"(columns {', '.join(PEDESTRIAN_FIELDS)}), got shape {peds.shape}")
+            if not np.all(np.isfinite(peds)):
+                raise ValueError("observation['pedestrians'] must be finite")
+        humans = self.humans(ranges, angles, peds)
+        costmap = build_costmap(ranges, angles, humans, self.costmap_config, self.lidar_max_range)
+        command, plan = self.planner.plan(costmap, np.asarray(goal, dtype=np.float64),
+                                          np.asarray(velocity, dtype=np.float64))
+        self.last_costmap, self.last_plan = costmap, plan
+        return np.clip(command / np.array([self.max_linear_speed, self.max_angular_speed]), -1, 1).astype(np.float32)
+
+    def predict(self, observation: dict, state=None, episode_start=None, deterministic: bool = True):
+        """(action, state): action (2,) or, for batched observations, (n, 2), in [-1, 1]."""
+        for key in ("lidar", "goal", "velocity"):
+            if key not in observation:
+                raise ValueError(f"observation lacks {key!r}; expected keys lidar, goal, velocity (and pedestrians)")
+        goal = np.asarray(observation["goal"])
+        peds = observation.get("pedestrians")
+        if goal.ndim == 1:
+            return self._act(observation["lidar"], goal, observation["velocity"], peds), state
+        if goal.ndim != 2:
+            raise ValueError(f"observation['goal'] must be (2,) or (n, 2), got shape {goal.shape}")
+        actions = [self._act(observation["lidar"][i], goal[i], observation["velocity"][i],
+                             None if peds is None else peds[i]) for i in range(goal.shape[0])]
+        return np.stack(actions), state
+
+
+def make_policy(name: str, **kwargs) -> DWAPolicy:
+    """The policy called ``name`` (one of ``POLICY_NAMES``); ``kwargs`` go to :class:`DWAPolicy`."""
+    if name not in POLICY_NAMES:
+        raise ValueError(f"unknown policy {name!r}; expected one of {', '.join(POLICY_NAMES)}")
+    return DWAPolicy(mode=name, **kwargs)
+
+
+def env_kwargs_for(name: str) -> dict:
+    """Environment arguments a policy needs: the classifier that fills its fields, and the pedestrians table."""
+    if name not in POLICY_NAMES:
+        raise ValueError(f"unknown policy {name!r}; expected one of {', '.join(POLICY_NAMES)}")
+    return {"classifier": "oracle" if name == "dwa-oracle" else "fast",
+            "observations": ("lidar", "goal", "velocity", "pedestrians")}

@@ -1,0 +1,311 @@
+"""The Dynamic Window planner and the DWA policies, on hand-built scans and a kinematic rollout loop."""
+
+import math
+
+import numpy as np
+import pytest
+
+from proxemo_sim.nav import benchmarks
+from proxemo_sim.nav.benchmarks import default_angles, legs, room_segments, synthetic_scan
+from proxemo_sim.nav.costmap import LIDAR_OFFSET, CostmapConfig, build_costmap
+from proxemo_sim.nav.dwa import DWAConfig, DWAPlanner, rollout
+from proxemo_sim.nav.policies import (
+    PEDESTRIAN_FIELDS,
+    POLICY_NAMES,
+    DWAPolicy,
+    env_kwargs_for,
+    make_policy,
+)
+
+FOOT = math.hypot(0.254, 0.215)
+EMPTY = build_costmap(np.array([30.0]), np.array([0.0]))
+
+
+def test_rollout_arcs_in_closed_form():
+    t = np.array([0.5, 1.0, 2.0])
+    poses = rollout(np.array([1.0, 0.0, 1.0]), np.array([0.0, 1.0, 0.5]), t)
+    np.testing.assert_allclose(poses[0], [[0.5, 0, 0], [1.0, 0, 0], [2.0, 0, 0]], atol=1e-12)  # straight
+    np.testing.assert_allclose(poses[1, :, :2], 0.0, atol=1e-12)  # turning on the spot
+    np.testing.assert_allclose(poses[1, :, 2], [0.5, 1.0, 2.0])
+    # v = 1, omega = 0.5: a circle of radius 2 about (0, 2).
+    np.testing.assert_allclose(np.hypot(poses[2, :, 0], poses[2, :, 1] - 2.0), 2.0, atol=1e-12)
+    np.testing.assert_allclose(poses[2, -1], [2 * math.sin(1.0), 2 * (1 - math.cos(1.0)), 1.0])
+
+
+def test_candidate_arcs_match_the_closed_form():
+    planner = DWAPlanner()
+    _, info = planner.plan(EMPTY, np.array([4.0, 0.0]), np.zeros(2))
+    pairs = info.candidate_velocities
+    expected = rollout(pairs[:, 0], pairs[:, 1], planner.times)[..., :2]
+    np.testing.assert_allclose(info.candidates, expected, atol=1e-12)
+    assert info.candidates.shape == (11 * 21, 20, 2)
+    assert info.trajectory.shape == (20, 2)
+
+
+def test_free_space_drives_straight_at_cruise_speed():
+    command, info = DWAPlanner().plan(EMPTY, np.array([5.0, 0.0]), np.array([0.5, 0.0]))
+    np.testing.assert_allclose(command, [1.0, 0.0])
+    assert info.mode == "track" and info.admissible.all()
+
+
+def test_dynamic_window_follows_the_accelerations():
+    cfg = DWAConfig(max_accel=1.0, max_yaw_accel=2.0, control_period=0.1, n_speeds=3, n_yaw_rates=3)
+    pairs = DWAPlanner(cfg).candidates(np.array([0.5, 1.0]))
+    np.testing.assert_allclose(np.unique(pairs[:, 0]), [0.4, 0.5, 0.6])
+    np.testing.assert_allclose(np.unique(pairs[:, 1]), [0.8, 1.0, 1.2])
+    pairs = DWAPlanner(cfg).candidates(np.array([0.0, 0.0]))  # clipped at min_speed = 0
+    np.testing.assert_allclose(np.unique(pairs[:, 0]), [0.0, 0.05, 0.1])
+
+
+@pytest.mark.parametrize("bearing", [math.pi / 2, -2.5])
+def test_turns_toward_a_goal_to_the_side(bearing):
+    command, _ = DWAPlanner().plan(EMPTY, np.array([3.0, bearing]), np.zeros(2))
+    assert np.sign(command[1]) == np.sign(bearing) and abs(command[1]) > 0.5
+
+
+def test_arrival_stops():
+    command, info = DWAPlanner().plan(EMPTY, np.array([0.02, 1.0]), np.array([0.3, 0.0]))
+    np.testing.assert_array_equal(command, [0.0, 0.0])
+    assert info.mode == "arrived"
+
+
+def wall_scan(x: float) -> tuple[np.ndarray, np.ndarray]:
+    angles = default_angles(360)
+    ranges, _ = synthetic_scan(angles, segments=np.array([[x, -3.0, x, 3.0]]))
+    return ranges, angles
+
+
+def test_never_picks_an_arc_into_forbidden_cells():
+    ranges, angles = wall_scan(1.5)
+    cm = build_costmap(ranges, angles)
+    command, info = DWAPlanner().plan(cm, np.array([5.0, 0.0]), np.array([1.0, 0.0]))
+    assert info.mode == "track"
+    assert np.all(cm.cost_at(info.trajectory) < 253)
+    straight = np.flatnonzero((info.candidate_velocities[:, 0] == 1.0) & (info.candidate_velocities[:, 1] == 0.0))
+    assert not info.admissible[straight].any()  # 2 m at full speed would cross the wall
+    assert np.all(np.isneginf(info.scores[~info.admissible]))
+    assert command[1] != 0.0
+
+
+def drive(costmap_of, goal_world: np.ndarray, steps: int = 160, dt: float = 0.1, planner: DWAPlanner | None = None):
+    """Unicycle-integrate the planner's own commands; ``costmap_of(pose)`` gives the costmap at a pose.
+
+    Returns (reached, steps taken, min over steps of the robot's cost on the map it planned on, poses).
+    """
+    planner = DWAPlanner() if planner is None else planner
+    pose = np.zeros(3)
+    velocity = np.zeros(2)
+    worst_cost, poses = 0, [pose.copy()]
+    for k in range(steps):
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        to_goal = np.array([[c, s], [-s, c]]) @ (goal_world - pose[:2])
+        distance = float(np.hypot(*to_goal))
+        if distance < 0.3:
+            return True, k, worst_cost, np.array(poses)
+        costmap = costmap_of(pose)
+        worst_cost = max(worst_cost, int(costmap.cost_at(np.zeros(2))))
+        velocity, _ = planner.plan(costmap, np.array([distance, math.atan2(to_goal[1], to_goal[0])]), velocity)
+        pose[2] += velocity[1] * dt
+        pose[:2] += velocity[0] * dt * np.array([math.cos(pose[2]), math.sin(pose[2])])
+        poses.append(pose.copy())
+    return False, steps, worst_cost, np.array(poses)
+
+
+def static_person_costmap(person: np.ndarray, r_eff: float | None, angles: np.ndarray):
+    def costmap_of(pose):
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        local = np.array([[c, s], [-s, c]]) @ (person - pose[:2])
+        ranges, hit = synthetic_scan(angles, legs(local[0], local[1], math.pi - pose[2]))
+        humans = [] if r_eff is None else [(np.flatnonzero(hit >= 0), r_eff)]
+        return build_costmap(ranges, angles, humans)
+    return costmap_of
+
+
+def test_escapes_when_already_inside_a_comfort_space():
+    """A person 0.8 m ahead with r_eff 0.8: the robot centre starts deep inside the dilated region."""
+    angles = default_angles(360)
+    person = np.array([0.8, 0.0])
+    costmap_of = static_person_costmap(person, 0.8, angles)
+    cm = costmap_of(np.zeros(3))
+    assert cm.cost_at(np.zeros(2)) == 254
+    command, info = DWAPlanner().plan(cm, np.array([5.0, 0.0]), np.zeros(2))
+    assert info.mode == "escape" and np.any(command != 0)
+    assert info.trajectory[-1] @ person < 0.5  # it leaves sideways or back, not into the person
+    _, _, _, poses = drive(costmap_of, np.array([5.0, 0.0]), steps=15)
+    start = float(cm.clearance_at(np.zeros(2)))
+    final = costmap_of(poses[-1]).clearance_at(np.zeros(2))
+    assert final > start + 0.3  # out of the comfort space within 1.5 s, no freezing in place
+
+
+def test_reaches_a_goal_past_a_static_dilated_person():
+    """The person stands on the straight line to the goal; the planner goes around, not through or stop."""
+    angles = default_angles(360)
+    person, goal = np.array([2.5, 0.0]), np.array([5.0, 0.0])
+    clearances = {}
+    for r_eff in (None, 0.9):
+        reached, steps, worst, poses = drive(static_person_costmap(person, r_eff, angles), goal)
+        assert reached, f"r_eff={r_eff}: stuck after {steps} steps at {poses[-1]}"
+        assert worst < 254  # never on a lethal cell (253 can appear: the scan is re-rasterised each step)
+        clearances[r_eff] = np.min(np.hypot(*(poses[:, :2] - person).T))
+    assert clearances[0.9] > 0.9 + FOOT  # honoured the comfort space (legs add a little more)
+    assert clearances[0.9] > clearances[None] + 0.4
+
+
+def test_goes_through_a_doorway():
+    angles = default_angles(360)
+    walls = np.array([[2.0, -4.0, 2.0, -0.6], [2.0, 0.6, 2.0, 4.0]])  # a 1.2 m gap at x = 2
+
+    def costmap_of(pose):
+        c, s = math.cos(pose[2]), math.sin(pose[2])
+        rot = np.array([[c, s], [-s, c]])
+        local = (rot @ (walls.reshape(-1, 2) - pose[:2]).T).T.reshape(-1, 4)
+        return build_costmap(synthetic_scan(angles, segments=local)[0], angles)
+
+    reached, steps, worst, _ = drive(costmap_of, np.array([4.0, 1.5]))
+    assert reached and worst < 254
+
+
+# ---------------------------------------------------------------- policies
+
+
+def pedestrian_row(ranges: np.ndarray, angles: np.ndarray, beams: np.ndarray, emotion: np.ndarray,
+                   group: np.ndarray, position) -> np.ndarray:
+    row = np.zeros(len(PEDESTRIAN_FIELDS), np.float32)
+    col = {n: i for i, n in enumerate(PEDESTRIAN_FIELDS)}
+    row[col["x"]], row[col["y"]] = position
+    row[col["p_happy"]:col["p_neutral"] + 1] = emotion
+    row[col["g0"]:col["g3"] + 1] = group
+    row[col["beam_start"]], row[col["beam_end"]] = beams.min(), beams.max()
+    row[col["dh_spread"]] = np.ptp(ranges[beams])
+    row[col["valid"]] = 1.0
+    return row
+
+
+def angry_observation(group: int, with_wall: bool = False):
+    angles = default_angles()
+    segments = room_segments(-1.0, 6.0, -3.0, 3.0) if with_wall else None
+    ranges, hit = synthetic_scan(angles, legs(3.0, 0.0, math.pi), segments)
+    beams = np.flatnonzero(hit >= 0)
+    one_hot_group = np.eye(4)[group]
+    peds = np.zeros((3, len(PEDESTRIAN_FIELDS)), np.float32)
+    peds[:, 13:15] = -1
+    peds[0] = pedestrian_row(ranges, angles, beams, np.array([0, 0, 1, 0]), one_hot_group, (3.0, 0.0))
+    obs = {"lidar": ranges.astype(np.float32), "goal": np.array([5.0, 0.0], np.float32),
+           "velocity": np.zeros(2, np.float32), "pedestrians": peds}
+    return obs, ranges, angles, beams
+
+
+def test_policy_names_and_env_kwargs():
+    assert POLICY_NAMES == ("dwa", "dwa-fixed", "dwa-proxemo", "dwa-oracle")
+    assert env_kwargs_for("dwa-oracle")["classifier"] == "oracle"
+    assert env_kwargs_for("dwa-proxemo")["classifier"] == "fast"
+    assert "pedestrians" in env_kwargs_for("dwa-fixed")["observations"]
+    with pytest.raises(ValueError, match="dwa, dwa-fixed, dwa-proxemo, dwa-oracle"):
+        make_policy("dwb")
+    with pytest.raises(ValueError, match="dwa-oracle"):
+        env_kwargs_for("ppo")
+    assert make_policy("dwa-fixed", fixed_comfort=1.2).fixed_comfort == 1.2
+
+
+def test_modes_dilate_the_angry_walker_as_documented():
+    obs, ranges, angles, beams = angry_observation(group=0)
+    spread = float(np.ptp(ranges[beams]))
+    assert make_policy("dwa").humans(ranges, angles, obs["pedestrians"]) == []
+    ((b, r),) = make_policy("dwa-fixed").humans(ranges, angles, obs["pedestrians"])
+    np.testing.assert_array_equal(b, beams)
+    assert r == pytest.approx(1.0 - spread, abs=1e-6)
+    for name in ("dwa-proxemo", "dwa-oracle"):
+        ((_, r),) = make_policy(name).humans(ranges, angles, obs["pedestrians"])
+        assert r == pytest.approx(0.9975 - spread, abs=1e-6)
+    obs_back, *_ = angry_observation(group=2)
+    ((_, r),) = make_policy("dwa-proxemo").humans(ranges, angles, obs_back["pedestrians"])
+    assert r == 0.30
+
+
+def test_outer_product_of_marginals_and_unclassified_people():
+    policy = make_policy("dwa-proxemo")
+    peds = np.zeros((2, len(PEDESTRIAN_FIELDS)))
+    peds[0, 4:8] = [0.1, 0.6, 0.2, 0.1]  # emotion marginal
+    peds[0, 8:12] = [0.2, 0.5, 0.2, 0.1]  # view marginal: g_hat = 1, v = 0.5
+    expected = 0.5 * (0.1 * 0.9004 + 0.6 * 1.1271 + 0.2 * 0.9975 + 0.1 * 0.9203)
+    np.testing.assert_allclose(policy.comfort(peds), [expected, 0.0])
+
+
+def test_beams_far_from_the_track_are_not_the_person():
+    # The track's beam range also covers the wall seen between the legs: only near points count.
+    obs, ranges, angles, beams = angry_observation(group=0, with_wall=True)
+    peds = obs["pedestrians"].copy()
+    peds[0, 13], peds[0, 14] = beams.min() - 5, beams.max() + 5
+    ((b, _),) = make_policy("dwa-proxemo").humans(ranges, angles, peds)
+    np.testing.assert_array_equal(b, beams)
+
+
+def test_predict_single_and_batched():
+    obs, ranges, angles, beams = angry_observation(group=0)
+    policy = make_policy("dwa-proxemo")
+    action, state = policy.predict(obs)
+    assert action.shape == (2,) and action.dtype == np.float32 and state is None
+    assert np.all(np.abs(action) <= 1)
+    probe = np.array([3.0 - 0.07 - 0.9, 0.0])  # 0.9 m in front of the legs
+    assert policy.last_costmap.cost_at(probe) == 254
+    assert policy.last_plan is not None and np.all(policy.last_costmap.cost_at(policy.last_plan.trajectory) < 253)
+    plain = make_policy("dwa")
+    plain.predict(obs)
+    assert plain.last_costmap.cost_at(probe) == 0
+    # The action is (v, omega) over the env's action scale.
+    np.testing.assert_allclose(action, policy.last_plan.velocity / np.array([2.0, 4.0]), atol=1e-6)
+    batch = {k: np.stack([v, v]) for k, v in obs.items()}
+    batch["goal"][1] = [4.0, 1.0]
+    actions, _ = policy.predict(batch, state=None, episode_start=np.ones(2, bool), deterministic=True)
+    assert actions.shape == (2, 2)
+    np.testing.assert_allclose(actions[0], action)
+
+
+def test_predict_refuses_bad_observations():
+    obs, *_ = angry_observation(group=0)
+    policy = make_policy("dwa-proxemo")
+    with pytest.raises(ValueError, match="lidar"):
+        policy.predict({k: v for k, v in obs.items() if k != "lidar"})
+    with pytest.raises(ValueError, match="pedestrians"):
+        policy.predict({k: v for k, v in obs.items() if k != "pedestrians"})
+    with pytest.raises(ValueError, match=r"\(K, 17\)"):
+        policy.predict({**obs, "pedestrians": obs["pedestrians"][:, :5]})
+    bad = obs["pedestrians"].copy()
+    bad[0, 14] = bad[0, 13] - 1
+    with pytest.raises(ValueError, match="beam_start"):
+        policy.predict({**obs, "pedestrians": bad})
+    with pytest.raises(ValueError, match="goal"):
+        policy.predict({**obs, "goal": np.array([np.nan, 0.0])})
+    assert make_policy("dwa").predict({k: v for k, v in obs.items() if k != "pedestrians"})[0].shape == (2,)
+
+
+def test_config_validation():
+    with pytest.raises(ValueError, match="max_speed"):
+        DWAConfig(max_speed=0.0)
+    with pytest.raises(ValueError, match="n_speeds"):
+        DWAConfig(n_speeds=0)
+    with pytest.raises(ValueError, match="horizon"):
+        DWAConfig(time_step=3.0)
+    with pytest.raises(ValueError, match="heading_weight"):
+        DWAConfig(heading_weight=float("nan"))
+    with pytest.raises(ValueError, match="mode"):
+        DWAPolicy(mode="nope")
+    with pytest.raises(ValueError, match="max_linear_speed"):
+        DWAPolicy(max_linear_speed=0.0)
+
+
+def test_costmap_config_reaches_the_policy():
+    obs, *_ = angry_observation(group=0)
+    policy = DWAPolicy(costmap=CostmapConfig(size=4.0, resolution=0.1))
+    policy.predict(obs)
+    assert policy.last_costmap.grid.shape == (41, 41)
+
+
+def test_bench_runs_quickly():
+    figures = benchmarks.run(quick=True)
+    assert set(figures) == {"costmap_us", "planner_us"}
+    assert all(v > 0 and math.isfinite(v) for v in figures.values())
+
+
+def test_lidar_offset_is_the_mount():
+    assert LIDAR_OFFSET == (0.12, 0.0)
