@@ -1,16 +1,31 @@
-"""Commands of the environment stage: ``demo`` and ``bench``."""
+"""Commands of the environment stage: ``demo`` (one recorded episode) and ``bench``."""
 
 from __future__ import annotations
 
 import argparse
+import importlib.util
+from pathlib import Path
+
+# The demo drives with the proxemic planner once the planners exist; the greedy controller before.
+DEMO_POLICY = "dwa-proxemo" if importlib.util.find_spec("proxemo_sim.nav.policies") is not None else "greedy"
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    demo = sub.add_parser("demo", help="run one seeded episode and print its outcome")
+    demo = sub.add_parser("demo", help="run one seeded episode, record it for rerun and print its metrics")
     demo.add_argument("--env", default="proxemo_sim/SocialNav-v0", help="environment id")
     demo.add_argument("--seed", type=int, default=0, help="episode seed")
-    demo.add_argument("--policy", default="greedy", choices=["greedy", "random"],
-                      help="greedy: turn to the goal and drive; random: uniform actions")
+    demo.add_argument("--policy", default=DEMO_POLICY,
+                      help=f"greedy, dwa, dwa-fixed, dwa-proxemo, dwa-oracle or a saved agent folder "
+                           f"(default {DEMO_POLICY})")
+    sink = demo.add_mutually_exclusive_group()
+    sink.add_argument("--out", metavar="FILE.rrd", default=None,
+                      help="recording to write (default runs/demo/<env>-seed<N>.rrd)")
+    sink.add_argument("--connect", metavar="URL", nargs="?", const="", default=None,
+                      help="stream to a running rerun viewer (default URL: the local viewer)")
+    sink.add_argument("--serve", action="store_true",
+                      help="serve the recording to a web viewer from this process (Ctrl-C ends it)")
+    demo.add_argument("--camera-frames", action="store_true", help="also record the mast camera's RGB frames")
+    demo.add_argument("--max-steps", type=int, default=None, help="end the episode after this many steps")
     demo.set_defaults(func=_demo)
 
     bench = sub.add_parser("bench", help="time the simulation's stages; prints a table, writes JSON")
@@ -23,37 +38,46 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _demo(args: argparse.Namespace) -> int:
-    import gymnasium as gym
-    import numpy as np
+    from proxemo_sim.viz.blueprint import episode_blueprint
+    from proxemo_sim.viz.episode import (
+        check_env_id,
+        default_recording_path,
+        format_metrics,
+        new_recording,
+        record_to_file,
+        run_episode,
+    )
+    from proxemo_sim.viz.rerun_logger import RecorderConfig
 
-    import proxemo_sim  # noqa: F401  (registers the environments)
-    from proxemo_sim.nav.greedy import GreedyGoalPolicy
+    check_env_id(args.env)
+    config = RecorderConfig(camera_frames=args.camera_frames)
+    if args.connect is None and not args.serve:
+        path = default_recording_path(args.env, args.seed) if args.out is None else Path(args.out)
+        result = record_to_file(path, args.env, args.policy, args.seed, config, max_steps=args.max_steps)
+        print(format_metrics(result))
+        print(f"recording: {path} (open it with: rerun {path})")
+        return 0
+    rec = new_recording(args.env, args.policy, args.seed)
+    if args.serve:
+        import time
 
-    if args.env not in gym.registry:
-        known = ", ".join(k for k in gym.registry if k.startswith("proxemo_sim/"))
-        raise ValueError(f"unknown environment {args.env!r}; expected one of {known}")
-    env = gym.make(args.env)
-    policy = GreedyGoalPolicy()
-    obs, info = env.reset(seed=args.seed)
-    total, steps, clearance = 0.0, 0, np.inf
-    while True:
-        if args.policy == "greedy":
-            action, _ = policy.predict(obs)
-        else:
-            action = env.action_space.sample()
-        obs, reward, terminated, truncated, info = env.step(action)
-        total += reward
-        steps += 1
-        clearance = min(clearance, info.get("pedestrian_clearance", np.inf))
-        if terminated or truncated:
-            break
-    outcome = ("success" if info["is_success"] else f"collision with {info['collided_with']}"
-               if info["collision"] else "physics fault" if info["physics_fault"] else "timeout")
-    print(f"{args.env} seed {args.seed} policy {args.policy}: {outcome} after {steps} steps "
-          f"({info['sim_time']:.1f} s simulated), return {total:.2f}, "
-          f"distance to goal {info.get('distance_to_goal', float('nan')):.2f} m, "
-          f"closest pedestrian clearance {clearance:.2f} m")
-    env.close()
+        import rerun as rr
+
+        url = rec.serve_grpc(default_blueprint=episode_blueprint())
+        rr.serve_web_viewer(connect_to=url, open_browser=False)
+        print(f"serving the recording at {url} (web viewer on http://localhost:9090); Ctrl-C ends it")
+    else:
+        rec.connect_grpc(args.connect or None, default_blueprint=episode_blueprint())
+    result = run_episode(rec, args.env, args.policy, args.seed, config, max_steps=args.max_steps)
+    rec.flush()
+    print(format_metrics(result))
+    if args.serve:
+        try:
+            while True:
+                time.sleep(1.0)
+        except KeyboardInterrupt:
+            pass
+    rec.disconnect()
     return 0
 
 

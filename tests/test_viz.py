@@ -1,0 +1,206 @@
+"""Rerun recordings of episodes, read back from the .rrd files: entities, one row per step, verify."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from rerun.chunk import RrdReader
+
+import proxemo_sim  # noqa: F401  (registers the environments)
+from proxemo_sim.cli import main
+from proxemo_sim.gait.skeleton import EMOTIONS
+from proxemo_sim.sensors.lidar import HitKind
+from proxemo_sim.viz.episode import record_to_file
+from proxemo_sim.viz.rerun_logger import (
+    EMOTION_COLORS,
+    HIT_COLORS,
+    RecorderConfig,
+    _costmap_colors,
+    _max_pool,
+)
+
+ENV = "proxemo_sim/SocialNav-v0"
+STEPS = 28
+RERUN = Path(sys.executable).with_name("rerun")
+
+
+def _rgba(rgb: tuple[int, int, int]) -> int:
+    """rerun's packed 0xRRGGBBAA colour of an opaque RGB triple."""
+    return (rgb[0] << 24) | (rgb[1] << 16) | (rgb[2] << 8) | 255
+
+
+def read_recording(path: Path) -> tuple[dict[str, list], set[str]]:
+    """{entity: [record batches of its temporal chunks]}, and the entities with static data."""
+    temporal: dict[str, list] = {}
+    static: set[str] = set()
+    for chunk in RrdReader(path).stream():
+        entity = str(chunk.entity_path)
+        if chunk.is_static:
+            static.add(entity)
+        else:
+            temporal.setdefault(entity, []).append(chunk.to_record_batch())
+    return temporal, static
+
+
+def steps_of(batches: list) -> list[int]:
+    return sorted(int(s) for b in batches for s in b.column("step").to_pylist())
+
+
+def column(batches: list, name: str) -> list:
+    return [v for b in batches for v in b.column(name).to_pylist()]
+
+
+@pytest.fixture(scope="module")
+def dwa_recording(tmp_path_factory) -> tuple[Path, dict]:
+    path = tmp_path_factory.mktemp("viz") / "episode.rrd"
+    result = record_to_file(path, ENV, "dwa-proxemo", 3, RecorderConfig(), max_steps=STEPS)
+    return path, result
+
+
+def test_every_entity_is_present_with_one_row_per_step(dwa_recording):
+    path, result = dwa_recording
+    n = result["steps"]
+    assert 1 <= n <= STEPS and result["outcome"] in ("success", "collision", "timeout")
+    temporal, static = read_recording(path)
+    env = gym.make(ENV)
+    _, info = env.reset(seed=3)
+    n_peds = len(env.unwrapped.world.pedestrians.emotions)
+    env.close()
+    assert n_peds > 0
+
+    for entity in ("/world", "/world/arena/walls", "/world/arena/boxes", "/world/arena/cylinders",
+                   "/world/robot/chassis", "/world/robot/lidar", "/world/robot/camera", "/world/pedestrians"):
+        assert entity in static, f"{entity} has no static data"
+    states = ["/world/robot", "/world/robot/lidar", "/scalars/speed", "/scalars/yaw_rate",
+              "/scalars/distance_to_goal", "/scalars/clearance"]
+    states += [f"/world/pedestrians/{i}" for i in range(n_peds)]
+    states += [f"/world/pedestrians/{i}/comfort" for i in range(n_peds)]
+    for entity in states:  # reset (step 0) and every step after it
+        assert steps_of(temporal[entity]) == list(range(n + 1)), entity
+    for entity in ("/world/plan", "/world/plan/chosen", "/world/plan/candidates", "/world/costmap"):
+        # One plan per action, computed from the observation of steps 0 .. n-1.
+        assert steps_of(temporal[entity]) == list(range(n)), entity
+    for term in ("progress", "goal", "collision", "time", "total"):
+        assert steps_of(temporal[f"/scalars/reward/{term}"]) == list(range(1, n + 1)), term
+    assert steps_of(temporal["/world/goal"]) == [0]
+    assert f"/world/pedestrians/{n_peds}" not in temporal
+
+    # sim_time runs with the step: 0.1 s control period (durations are stored in nanoseconds).
+    batches = temporal["/world/robot"]
+    pairs = sorted(zip(column(batches, "step"), column(batches, "sim_time"), strict=True))
+    times = np.array([t.total_seconds() if hasattr(t, "total_seconds") else t * 1e-9 for _, t in pairs])
+    np.testing.assert_allclose(np.diff(times), 0.1, atol=1e-6)
+
+
+def test_contents_match_the_episode(dwa_recording):
+    path, result = dwa_recording
+    temporal, _ = read_recording(path)
+    env = gym.make(ENV)
+    env.reset(seed=3)
+    emotions = env.unwrapped.world.pedestrians.emotions.copy()
+    scan0 = env.unwrapped._last_scan
+    env.close()
+
+    # Pedestrians: 16 keypoints, class = true emotion, one label.
+    for i, emotion in enumerate(emotions):
+        batches = temporal[f"/world/pedestrians/{i}"]
+        first = batches[0]
+        assert len(first.column("Points3D:positions")[0]) == 16
+        assert first.column("Points3D:class_ids")[0].as_py() == [int(emotion)]
+        assert first.column("Points3D:keypoint_ids")[0].as_py() == list(range(16))
+        label = first.column("Points3D:labels")[0].as_py()[0]
+        assert label == "not classified" or label.split()[0] in EMOTIONS
+        comfort_colors = set(column(temporal[f"/world/pedestrians/{i}/comfort"], "LineStrips3D:colors")[0])
+        assert comfort_colors == {_rgba(EMOTION_COLORS[EMOTIONS[int(emotion)]])}
+    # Someone gets classified within the episode, and says so on their label.
+    labels = [lab for i in range(len(emotions))
+              for row in column(temporal[f"/world/pedestrians/{i}"], "Points3D:labels") for lab in row]
+    assert any(lab.split()[0] in EMOTIONS and 0 < float(lab.split()[1]) <= 1 for lab in labels)
+
+    # Lidar at reset: one point per beam that hit something, coloured by what it hit.
+    lidar = sorted(((b, i) for b in temporal["/world/robot/lidar"] for i in range(b.num_rows)),
+                   key=lambda bi: bi[0].column("step")[bi[1]].as_py())
+    batch, row = lidar[0]
+    hit = scan0.hit_kind[scan0.hit_kind != HitKind.NOTHING]
+    colors = batch.column("Points3D:colors")[row].as_py()
+    assert len(colors) == len(hit) > 0
+    assert colors == [_rgba(HIT_COLORS[HitKind(k)]) for k in hit]
+
+    # The plan: one chosen arc, several candidates.
+    chosen = column(temporal["/world/plan/chosen"], "LineStrips3D:strips")
+    assert all(len(strips) == 1 and len(strips[0]) > 2 for strips in chosen)
+    assert all(len(c) > 10 for c in column(temporal["/world/plan/candidates"], "LineStrips3D:strips"))
+
+
+def test_rrd_verify_passes_and_blueprint_is_stored(dwa_recording):
+    path, _ = dwa_recording
+    proc = subprocess.run([str(RERUN), "rrd", "verify", str(path)], capture_output=True, text=True, timeout=60,
+                          env={"RERUN_ANALYTICS": "0", "PATH": "/usr/bin:/bin"})
+    assert proc.returncode == 0, proc.stderr
+    assert "verified without error" in proc.stdout + proc.stderr
+    assert [b.application_id for b in RrdReader(path).blueprints()] == ["proxemo_sim"]
+
+
+def test_demo_writes_the_recording_and_prints_metrics(tmp_path, capsys):
+    out = tmp_path / "sub" / "demo.rrd"
+    assert main(["demo", "--policy", "greedy", "--seed", "1", "--max-steps", "6", "--out", str(out)]) == 0
+    text = capsys.readouterr().out
+    assert "proxemo_sim/SocialNav-v0 seed 1 policy greedy: timeout after 6 steps" in text
+    for metric in ("path_length", "min_clearance", "comfort_intrusion_rate", "jerk"):
+        assert metric in text
+    assert f"recording: {out}" in text
+    temporal, _ = read_recording(out)
+    assert steps_of(temporal["/world/robot"]) == list(range(7))
+    assert "/world/plan" not in temporal  # the greedy controller plans nothing
+    assert sorted(p.name for p in out.parent.iterdir()) == ["demo.rrd"]
+
+
+def test_demo_default_path_is_under_runs_demo(tmp_path, monkeypatch, capsys):
+    monkeypatch.chdir(tmp_path)
+    assert main(["demo", "--policy", "greedy", "--env", "proxemo_sim/Plaza-v0", "--seed", "2",
+                 "--max-steps", "2"]) == 0
+    assert "recording: runs/demo/Plaza-v0-seed2.rrd" in capsys.readouterr().out
+    assert (tmp_path / "runs/demo/Plaza-v0-seed2.rrd").stat().st_size > 0
+
+
+def test_record_writes_one_file_per_episode(tmp_path, capsys):
+    assert main(["record", "--policy", "greedy", "--episodes", "2", "--seed", "5", "--max-steps", "3",
+                 "--out-dir", str(tmp_path), "--no-progress"]) == 0
+    assert "2 episodes of greedy" in capsys.readouterr().out
+    names = sorted(p.name for p in tmp_path.iterdir())
+    assert names == ["SocialNav-v0-greedy-seed5.rrd", "SocialNav-v0-greedy-seed6.rrd", "metrics.json"]
+    summary = json.loads((tmp_path / "metrics.json").read_text())
+    assert [e["seed"] for e in summary["episodes"]] == [5, 6]
+    assert all(e["steps"] == 3 and e["outcome"] == "timeout" for e in summary["episodes"])
+
+
+def test_bad_input_is_one_clear_line_and_leaves_no_file(tmp_path, capsys):
+    assert main(["demo", "--out", str(tmp_path / "x.txt"), "--policy", "greedy"]) == 2
+    assert "must end in .rrd" in capsys.readouterr().err
+    assert main(["demo", "--out", str(tmp_path / "x.rrd"), "--policy", "nobody"]) == 2
+    assert "unknown policy 'nobody'" in capsys.readouterr().err
+    assert main(["record", "--env", "proxemo_sim/Nowhere-v9", "--out-dir", str(tmp_path)]) == 2
+    assert "unknown environment" in capsys.readouterr().err
+    assert list(tmp_path.iterdir()) == []
+    with pytest.raises(ValueError, match="max_steps"):
+        record_to_file(tmp_path / "y.rrd", ENV, "greedy", 0, max_steps=0)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_costmap_texture_keeps_lethal_cells():
+    grid = np.zeros((5, 5), np.uint8)
+    grid[4, 4] = 254
+    grid[0, 1] = 120
+    pooled = _max_pool(grid, 2)
+    assert pooled.shape == (3, 3) and pooled[2, 2] == 254 and pooled[0, 0] == 120 and pooled[1, 1] == 0
+    rgb = _costmap_colors(pooled)
+    assert rgb.shape == (3, 3, 3) and rgb.dtype == np.uint8
+    assert tuple(rgb[2, 2]) != tuple(rgb[1, 1]) != tuple(rgb[0, 0])
+    with pytest.raises(ValueError, match="max_candidates"):
+        RecorderConfig(max_candidates=0)
