@@ -1,10 +1,11 @@
 """The numba gait kernels reproduce the original vectorised-numpy ``CrowdGait`` to 1e-9 m.
 
-``tests/data/gait_reference.npz`` holds the joints (every second frame), stance, phase, heading and smoothed speed of a
-crowd that starts (some standing, some walking), speeds up to running, turns sharply, stops and
-walks again, with a mid-run reset and changing time steps. It was recorded with the numpy
-implementation before the port (``python tests/test_gait_kernels.py --record``, run at commit
-34b110f); re-recording it with the current code would make this test compare the code with itself.
+``tests/data/gait_reference.npz`` holds the joints (every second frame), stance, phase, heading and
+smoothed speed of a crowd that starts (some standing, some walking), speeds up to running, turns
+sharply, stops and walks again, with a mid-run reset and changing time steps. It was recorded with
+the numpy implementation before the port (``python tests/test_gait_kernels.py --record``, run at
+commit 34b110f); re-recording it with the current code would make this test compare the code with
+itself.
 """
 
 import sys
@@ -13,7 +14,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from proxemo_sim.gait.generator import CrowdGait, sample_gait_params
+from proxemo_sim.gait.generator import CrowdGait, _crowd_kernel, sample_gait_params
 from proxemo_sim.gait.skeleton import EMOTIONS, sample_body
 
 REFERENCE = Path(__file__).parent / "data" / "gait_reference.npz"
@@ -103,9 +104,12 @@ def test_step_returns_fresh_arrays_and_rejects_bad_values_without_changing_state
     assert np.array_equal(crowd.vs, vs) and np.array_equal(crowd.pos, pos)
     second = crowd.step(1 / 30, np.array([[0.08, 0.0]]), np.array([[1.2, 0.0]]))
     assert np.array_equal(first, kept) and not np.array_equal(first, second)
-    # non-contiguous and integer inputs are accepted like arrays of floats
+    # non-contiguous, read-only and integer inputs are accepted like arrays of floats, without
+    # compiling the kernel again
     third = crowd.step(1 / 30, np.array([[0.12, 7.0, 0.0]])[:, ::2], np.array([[1, 0]]))
-    assert third.shape == (1, 16, 3) and np.all(np.isfinite(third))
+    fourth = crowd.step(1 / 30, np.broadcast_to([0.16, 0.0], (1, 2)), np.broadcast_to([1.2, 0.0], (1, 2)))
+    assert np.all(np.isfinite(third)) and np.all(np.isfinite(fourth))
+    assert len(_crowd_kernel.signatures) == 1
 
 
 if __name__ == "__main__" and "--record" in sys.argv:

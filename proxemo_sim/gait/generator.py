@@ -84,6 +84,7 @@ import math
 from dataclasses import asdict, dataclass, fields, replace
 
 import numpy as np
+from numba import njit
 
 from .skeleton import ARM_ABDUCTION_DEG, EMOTIONS, N_JOINTS, BodyShape, sample_body
 
@@ -125,8 +126,6 @@ N_FK = 11
 # 4 noise channels, arm amplitude x cos(ph) and x sin(ph), heading.
 B_ONE, B_COS, B_SIN, B_COS2, B_NOISE, B_ARM_COS, B_ARM_SIN, B_HEADING = 0, 1, 2, 3, 4, 8, 9, 10
 N_BASIS = 11
-_TRIG_MULT = np.array([1.0, 1.0, 2.0, 2.0])[:, None]
-_TRIG_SHIFT = np.array([0.0, -0.5 * np.pi, 0.0, -0.2 * np.pi])[:, None]
 ARM_LAG = 0.05 * TWO_PI
 """Arm swing lags the opposite leg by 5% of the cycle."""
 ELBOW_SWING = 0.5
@@ -295,30 +294,278 @@ def _smoothstep(x: np.ndarray) -> np.ndarray:
     return x * x * (3.0 - 2.0 * x)
 
 
-def _lift_bump(s: np.ndarray, exponent: np.ndarray, scale: np.ndarray) -> np.ndarray:
-    """Swing clearance profile ``scale * s * (1 - s)^exponent``: 0 at lift-off, peak 1 early in the
-    swing (where real gait has its peak knee flexion), 0 at touchdown; with ``exponent`` 2 the foot
-    arrives with zero vertical speed, with 1 it comes down with speed (a stomp)."""
-    return scale * s * (1.0 - s) ** exponent
-
-
 def _bump_scale(exponent: np.ndarray) -> np.ndarray:
-    """Makes the peak of s (1 - s)^q, at s = 1 / (1 + q), equal to 1."""
+    """Makes the peak of the swing clearance profile s (1 - s)^q, at s = 1 / (1 + q), equal to 1."""
     peak = 1.0 / (1.0 + exponent)
     return 1.0 / (peak * (1.0 - peak) ** exponent)
 
 
-def _min_jerk(s: np.ndarray) -> np.ndarray:
-    return s * s * s * (10.0 + s * (-15.0 + 6.0 * s))
+# Packed per-person constants of the step kernel: rows of CrowdGait._const (N_CONST, N).
+(C_STRIDE_K, C_DUTY_K, C_BOUNCE_K, C_HIP_MID, C_ANKLE_H, C_REACH2, C_HIP_LAT, C_FOOT_LAT, C_BALL_DX,
+ C_CLEARANCE, C_BUMP_Q, C_BUMP_K, C_JITTER_K, C_ARM_K, C_SPEED_REF, C_SWAY_K, C_SWAY_LO, C_SWAY_HI,
+ C_HIP_BASE, C_HIP_GAIN, C_REACH_FULL, C_LEG_TOE_OFF, C_BALL_R, C_BALL_A0, C_TWO_R, C_IK_LO, C_IK_HI,
+ C_IK_AB, C_THIGH) = range(29)
+N_CONST = 29
+# Rows of the per-person state CrowdGait._state (N_STATE, N).
+S_PHASE, S_HEADING, S_VS, S_T, S_X, S_Y = range(6)
+N_STATE = 6
+# Rows of the per-foot state CrowdGait._feet (N_FEET, 2, N): planted ankle (x, y, z), foot direction
+# (x, y), ball of the foot (x, y), lift-off point relative to the root (x, y) and its height, last ankle.
+F_PLANTED, F_DIR, F_BALL, F_LIFT, F_LIFT_Z, F_ANKLE = 0, 3, 5, 7, 9, 10
+N_FEET = 13
+_COS_TO_SIN = -0.5 * np.pi  # cos(ph - pi / 2) = sin(ph)
+_BOUNCE_LAG = -0.2 * np.pi  # the lowest root lags the double support a little
+
+
+@njit(cache=True)
+def _crowd_kernel(dt: float, positions: np.ndarray, velocities: np.ndarray, const: np.ndarray,
+                  coef: np.ndarray, same_angle: np.ndarray, fk: np.ndarray, noise: np.ndarray,
+                  state: np.ndarray, feet: np.ndarray, flags: np.ndarray, out: np.ndarray,
+                  advance: bool) -> bool:
+    """One CrowdGait step for every pedestrian, posed into ``out`` (N, 16, 3).
+
+    With ``advance`` the state moves on by ``dt`` to the roots ``positions`` moving at
+    ``velocities`` (N, 2) and feet land and lift; without it (after a reset) the current state is
+    only posed. ``flags`` (2, 2, N) are the stance and early-lift flags of each foot. Angle row r has
+    the same coefficients as row ``same_angle[r]`` <= r, whose sine and cosine it reuses (half the
+    rows are such copies). Returns False, changing nothing, if a position or velocity is not finite.
+    """
+    n = out.shape[0]
+    if advance:
+        for i in range(n):
+            for c in range(2):
+                if not (math.isfinite(positions[i, c]) and math.isfinite(velocities[i, c])):
+                    return False
+    speed_gain = 1.0 - math.exp(-dt / SPEED_TAU)
+    heading_gain = 1.0 - math.exp(-dt / HEADING_TAU)
+    basis = np.empty(N_BASIS)
+    basis[B_ONE] = 1.0
+    sin_a = np.empty(2 * N_FK)
+    cos_a = np.empty(2 * N_FK)
+    bones = np.empty((3, N_FK))
+    land = np.empty((2, 2))
+    local = np.empty(2)
+    ease = np.empty(2)
+    swing_z = np.empty(2)
+    stance = np.empty(2, dtype=np.bool_)
+    for i in range(n):
+        px, py = positions[i, 0], positions[i, 1]
+        if advance:
+            vx, vy = velocities[i, 0], velocities[i, 1]
+            dist = math.hypot(px - state[S_X, i], py - state[S_Y, i])
+            state[S_X, i], state[S_Y, i] = px, py
+            speed = math.hypot(vx, vy)
+            state[S_VS, i] += (speed - state[S_VS, i]) * speed_gain
+            if speed > MIN_SPEED:  # turn toward the velocity direction (held when not moving)
+                turn = (math.atan2(vy, vx) - state[S_HEADING, i] + math.pi) % TWO_PI - math.pi
+                state[S_HEADING, i] += turn * heading_gain
+            state[S_T, i] += dt
+        vs, heading, t = state[S_VS, i], state[S_HEADING, i], state[S_T, i]
+        # Gait scalars at the smoothed speed (as CrowdGait._gait_scalars).
+        stride = math.sqrt(const[C_STRIDE_K, i] * max(vs, 0.1))
+        duty = min(max(const[C_DUTY_K, i] - 0.05 * vs, 0.54), 0.68)
+        walk_w = min(max((vs - MIN_SPEED) * (1.0 / (WALK_SPEED_FULL - MIN_SPEED)), 0.0), 1.0)
+        walk_w = walk_w * walk_w * (3.0 - 2.0 * walk_w)
+        bounce = const[C_BOUNCE_K, i] * stride * stride * walk_w
+        ch, sh = math.cos(heading), math.sin(heading)
+        hip_lat = const[C_HIP_LAT, i]
+        lat = hip_lat + (const[C_FOOT_LAT, i] - hip_lat) * walk_w  # left foot's offset, right is -lat
+        if advance:
+            step = dist / stride
+            if walk_w < 1.0:
+                # A walker who slows down keeps stepping until both feet are down beside each other.
+                unsettled = not (flags[0, 0, i] and flags[0, 1, i])
+                for k in range(2):
+                    lat_k = lat if k == 0 else -lat
+                    off_x = feet[F_PLANTED, k, i] - (px - lat_k * sh)
+                    off_y = feet[F_PLANTED + 1, k, i] - (py + lat_k * ch)
+                    if off_x * off_x + off_y * off_y > SETTLED_DISTANCE**2:
+                        unsettled = True
+                if unsettled:
+                    step = max(step, (1.0 - walk_w) * (FINISH_STEP_RATE * dt))
+            state[S_PHASE, i] = (state[S_PHASE, i] + step) % 1.0
+        phase = state[S_PHASE, i]
+        # Feet: touchdown point relative to the root path; foot events; swing paths.
+        ankle_h = const[C_ANKLE_H, i]
+        vertical = const[C_HIP_MID, i] - bounce - ankle_h
+        reach = math.sqrt(max(const[C_REACH2, i] - vertical * vertical, 0.0))
+        d_front = min((0.5 * FRONT_FRACTION) * stride, reach) * walk_w
+        lift_k = const[C_CLEARANCE, i] * (0.3 + 0.7 * walk_w)
+        for k in range(2):
+            lat_k = lat if k == 0 else -lat
+            land[0, k] = d_front * ch - lat_k * sh
+            land[1, k] = d_front * sh + lat_k * ch
+            local[k] = (phase - FOOT_OFFSETS[k]) % 1.0
+            if advance:
+                on = local[k] < duty
+                early = flags[1, k, i] and on
+                flags[1, k, i] = early
+                on = on and not early
+                was_on = flags[0, k, i]
+                if on and not was_on:  # heel strike
+                    feet[F_PLANTED, k, i] = px + land[0, k]
+                    feet[F_PLANTED + 1, k, i] = py + land[1, k]
+                    feet[F_DIR, k, i], feet[F_DIR + 1, k, i] = ch, sh
+                    for c in range(2):
+                        feet[F_BALL + c, k, i] = (feet[F_PLANTED + c, k, i]
+                                                  + const[C_BALL_DX, i] * feet[F_DIR + c, k, i])
+                if was_on and not on:  # toe-off: the swing path starts where the ankle was
+                    feet[F_LIFT, k, i] = feet[F_ANKLE, k, i] - px
+                    feet[F_LIFT + 1, k, i] = feet[F_ANKLE + 1, k, i] - py
+                    feet[F_LIFT_Z, k, i] = feet[F_ANKLE + 2, k, i]
+                flags[0, k, i] = on
+            stance[k] = flags[0, k, i]
+            s = min(max((local[k] - duty) / (1.0 - duty), 0.0), 1.0)
+            ease[k] = s * s * s * (10.0 + s * (-15.0 + 6.0 * s))  # minimum jerk
+            # Clearance profile scale s (1 - s)^q: 0 at lift-off, peak 1 early in the swing (where real
+            # gait has its peak knee flexion), 0 at touchdown; with q = 2 the foot arrives with zero
+            # vertical speed, with q = 1 it comes down with speed (a stomp).
+            bump = const[C_BUMP_K, i] * s * (1.0 - s) ** const[C_BUMP_Q, i]
+            lift_z = feet[F_LIFT_Z, k, i]
+            swing_z[k] = lift_z + (ankle_h - lift_z) * ease[k] + lift_k * bump
+        # The basis signals of all trunk, arm and pelvis angles (see CrowdGait._angle_coefficients).
+        ph = TWO_PI * phase
+        trig_cos, trig_sin = math.cos(ph), math.cos(ph + _COS_TO_SIN)
+        trig_cos2, trig_bounce = math.cos(2.0 * ph), math.cos(2.0 * ph + _BOUNCE_LAG)
+        basis[B_COS] = trig_cos * walk_w
+        basis[B_SIN] = trig_sin * walk_w
+        basis[B_COS2] = trig_cos2 * walk_w
+        jitter = const[C_JITTER_K, i] * (0.25 + 0.75 * walk_w)
+        for c in range(4):
+            wave = 0.0
+            for j in range(noise.shape[2]):
+                wave += math.sin(noise[0, c, j, i] * t + noise[1, c, j, i])
+            basis[B_NOISE + c] = wave * jitter
+        arm = const[C_ARM_K, i] * min(vs, 1.6 * const[C_SPEED_REF, i]) ** ARM_SPEED_EXPONENT * walk_w
+        basis[B_ARM_COS] = trig_cos * arm
+        basis[B_ARM_SIN] = trig_sin * arm
+        basis[B_HEADING] = heading
+        for r in range(2 * N_FK):
+            q = same_angle[r]
+            if q != r:
+                sin_a[r], cos_a[r] = sin_a[q], cos_a[q]
+                continue
+            angle = 0.0
+            for b in range(N_BASIS):
+                angle += coef[r, b, i] * basis[b]
+            sin_a[r], cos_a[r] = math.sin(angle), math.cos(angle)
+        # Bones: Rz(yaw) (A sin(angle) + B cos(angle) + C).
+        for r in range(N_FK):
+            b0 = fk[0, 0, r, i] * sin_a[r] + fk[1, 0, r, i] * cos_a[r] + fk[2, 0, r, i]
+            b1 = fk[0, 1, r, i] * sin_a[r] + fk[1, 1, r, i] * cos_a[r] + fk[2, 1, r, i]
+            b2 = fk[0, 2, r, i] * sin_a[r] + fk[1, 2, r, i] * cos_a[r] + fk[2, 2, r, i]
+            cy, sy = cos_a[N_FK + r], sin_a[N_FK + r]
+            bones[0, r] = b0 * cy - b1 * sy
+            bones[1, r] = b0 * sy + b1 * cy
+            bones[2, r] = b2
+        # Joints: the root, then down the chains.
+        sway = min(max(const[C_SWAY_K, i] / math.sqrt(max(vs, 0.1)), const[C_SWAY_LO, i]),
+                   const[C_SWAY_HI, i]) * (walk_w * trig_sin)
+        joints = out[i]
+        joints[0, 0] = px - sway * sh
+        joints[0, 1] = py + sway * ch
+        # The obliquity raises the stance-side hip: lower the root by as much, so that hip stays at its height.
+        joints[0, 2] = (const[C_HIP_BASE, i] + const[C_HIP_GAIN, i] * walk_w
+                        - bounce * 0.5 * (1.0 + trig_bounce) - hip_lat * abs(sin_a[FK_HIP]))
+        for c in range(3):
+            joints[1, c] = joints[0, c] + bones[c, FK_SPINE]
+            joints[2, c] = joints[1, c] + bones[c, FK_NECK]
+            joints[3, c] = joints[2, c] + bones[c, FK_HEAD]
+            for k in range(2):  # arms: shoulder, elbow, hand; hips
+                joints[4 + 3 * k, c] = joints[2, c] + bones[c, FK_SHOULDER + k]
+                joints[5 + 3 * k, c] = joints[4 + 3 * k, c] + bones[c, FK_UPPER_ARM + k]
+                joints[6 + 3 * k, c] = joints[5 + 3 * k, c] + bones[c, FK_FOREARM + k]
+                joints[10 + 3 * k, c] = joints[0, c] + bones[c, FK_HIP + k]
+        ball_r, ball_a0 = const[C_BALL_R, i], const[C_BALL_A0, i]
+        reach_full = const[C_REACH_FULL, i]
+        ik_lo, ik_hi, thigh = const[C_IK_LO, i], const[C_IK_HI, i], const[C_THIGH, i]
+        for k in range(2):
+            hip = 10 + 3 * k
+            hx, hy, hz = joints[hip, 0], joints[hip, 1], joints[hip, 2]
+            # The planted ankle, rolled about the ball of the foot where the hip is out of reach. In
+            # pre-swing (the last PRESWING of stance) the usable reach shrinks to the leg length at the
+            # toe-off knee flexion, so the knee bends and the heel rises before the foot lifts.
+            ax, ay, az = feet[F_PLANTED, k, i], feet[F_PLANTED + 1, k, i], feet[F_PLANTED + 2, k, i]
+            pre = min(max((local[k] - duty + PRESWING) * (1.0 / PRESWING), 0.0), 1.0)
+            pre = pre * pre * (3.0 - 2.0 * pre)
+            reach = reach_full + (const[C_LEG_TOE_OFF, i] - reach_full) * (walk_w * pre)
+            reach2 = reach * reach
+            dx, dy, dz = hx - ax, hy - ay, hz - az
+            if dx * dx + dy * dy + dz * dz > reach2:
+                ux, uy = feet[F_DIR, k, i], feet[F_DIR + 1, k, i]
+                ball_x, ball_y = feet[F_BALL, k, i], feet[F_BALL + 1, k, i]
+                rel_x, rel_y = hx - ball_x, hy - ball_y
+                h_u = rel_x * ux + rel_y * uy
+                norm2 = rel_x * rel_x + rel_y * rel_y + hz * hz
+                kk = (reach2 - norm2 - ball_r * ball_r) / const[C_TWO_R, i]
+                ratio = min(max(kk / math.hypot(h_u, hz), -1.0), 1.0)
+                theta = math.acos(ratio) - math.atan2(hz, h_u) - ball_a0
+                g = ball_a0 + min(max(theta, 0.0), MAX_HEEL_RISE)
+                back = ball_r * math.cos(g)
+                ax, ay, az = ball_x - back * ux, ball_y - back * uy, ball_r * math.sin(g)
+            if advance and stance[k]:
+                # A foot the leg cannot reach even with the heel fully raised leaves the floor now (an
+                # early toe-off) instead of being dragged; it waits at the lift point until its swing.
+                gx, gy, gz = ax - hx, ay - hy, az - hz
+                if gx * gx + gy * gy + gz * gz > ik_hi * ik_hi:
+                    flags[1, k, i] = True
+                    flags[0, k, i] = False
+                    stance[k] = False
+                    feet[F_LIFT, k, i], feet[F_LIFT + 1, k, i] = ax - px, ay - py
+                    feet[F_LIFT_Z, k, i] = az
+            if stance[k]:
+                tx, ty, tz = ax, ay, az
+            else:
+                lift_x, lift_y = feet[F_LIFT, k, i], feet[F_LIFT + 1, k, i]
+                tx = px + lift_x + (land[0, k] - lift_x) * ease[k]
+                ty = py + lift_y + (land[1, k] - lift_y) * ease[k]
+                tz = swing_z[k]
+            # Two-link IK, knee toward the pelvis' forward direction; a target out of reach is pulled
+            # in along the hip-target line.
+            dx, dy, dz = tx - hx, ty - hy, tz - hz
+            length = math.sqrt(dx * dx + dy * dy + dz * dz)
+            scale = max(length, 1e-9)
+            ux, uy, uz = dx / scale, dy / scale, dz / scale
+            length = min(max(length, ik_lo), ik_hi)
+            cos_k = (const[C_IK_AB, i] + length * length) / (2.0 * thigh * length)
+            sin_k = math.sqrt(max(1.0 - cos_k * cos_k, 0.0))
+            kx, ky = cos_a[N_FK + FK_HIP + k], sin_a[N_FK + FK_HIP + k]
+            along = kx * ux + ky * uy
+            nx, ny, nz = kx - along * ux, ky - along * uy, -along * uz
+            scale = max(math.sqrt(nx * nx + ny * ny + nz * nz), 1e-9)
+            nx, ny, nz = nx / scale, ny / scale, nz / scale
+            joints[hip + 1, 0] = hx + thigh * (cos_k * ux + sin_k * nx)
+            joints[hip + 1, 1] = hy + thigh * (cos_k * uy + sin_k * ny)
+            joints[hip + 1, 2] = hz + thigh * (cos_k * uz + sin_k * nz)
+            joints[hip + 2, 0] = hx + ux * length
+            joints[hip + 2, 1] = hy + uy * length
+            joints[hip + 2, 2] = hz + uz * length
+            for c in range(3):
+                feet[F_ANKLE + c, k, i] = joints[hip + 2, c]
+    return True
+
+
+def _state_row(row: int, doc: str) -> property:
+    """A CrowdGait attribute that is one row of its packed state (a live view; assigning writes it)."""
+
+    def get(self: CrowdGait) -> np.ndarray:
+        return self._state[row]
+
+    def put(self: CrowdGait, value: np.ndarray) -> None:
+        self._state[row] = value
+
+    return property(get, put, doc=doc)
 
 
 class CrowdGait:
     """Animates N pedestrians at once; the crowd model (someone else's) moves their roots.
 
-    Every step is one vectorised pass over all N: per-person constants are precomputed arrays, the
-    state is kept as (..., N) arrays (left/right foot first, components first), the joints are built
-    as (3, 16, N) and returned as an (N, 16, 3) view. ``phase`` (N,) is the gait phase
-    (0 = left heel strike) and ``stance`` (N, 2) tells which feet (left, right) are on the floor.
+    Per-person constants are folded once into packed arrays; each ``step`` is one call of the
+    compiled ``_crowd_kernel``, looping over pedestrians and feet, which updates the packed state in
+    place and writes a fresh (N, 16, 3) joint array. ``phase`` (N,) is the gait phase (0 = left heel
+    strike), ``heading``, ``vs`` (smoothed speed), ``t`` and ``pos`` (N, 2) are views of the live
+    state (changed in place by ``step``: copy them to keep a value), and ``stance`` (N, 2) is a copy
+    telling which feet (left, right) are on the floor.
     """
 
     N_NOISE = 3  # sinusoids per irregularity channel
@@ -378,11 +625,36 @@ class CrowdGait:
         self._noise_freq = TWO_PI * rng.uniform(1.0, 4.0, size=shape)
         self._noise_phase = rng.uniform(0.0, TWO_PI, size=shape)
         self._coef = self._angle_coefficients(p)
-        self._fk_a, self._fk_b, self._fk_c = self._bone_templates(b)
-        self._basis = np.zeros((N_BASIS, n))
-        self._basis[0] = 1.0
-        self._knee_dir = np.zeros((3, 2, n))
-        self.phase = np.zeros(n)
+        # Many bones share an angle (the trunk segments, the arm yaws): each distinct row is computed once.
+        coef = self._coef
+        self._same_angle = np.array([next(q for q in range(r + 1) if np.array_equal(coef[q], coef[r]))
+                                     for r in range(2 * N_FK)], dtype=np.int64)
+        self._fk = np.stack(self._bone_templates(b))  # (3 templates, 3, N_FK, N)
+        # The kernel's packed inputs (few arguments keep the call cheap).
+        rows = {C_STRIDE_K: self._stride_k, C_DUTY_K: self._duty_k, C_BOUNCE_K: self._bounce_k,
+                C_HIP_MID: self.hip_mid, C_ANKLE_H: self.ankle_h, C_REACH2: self._reach2,
+                C_HIP_LAT: self.hip_lat, C_FOOT_LAT: self.foot_lat, C_BALL_DX: self.ball_dx,
+                C_CLEARANCE: p["clearance"], C_BUMP_Q: self._bump_q, C_BUMP_K: self._bump_k,
+                C_JITTER_K: self._jitter_k, C_ARM_K: self._arm_k, C_SPEED_REF: self.speed_ref,
+                C_SWAY_K: self._sway_k, C_SWAY_LO: self._sway_lo, C_SWAY_HI: self._sway_hi,
+                C_HIP_BASE: self._hip_base, C_HIP_GAIN: self._hip_gain, C_REACH_FULL: self._reach_full,
+                C_LEG_TOE_OFF: self.leg_toe_off, C_BALL_R: self.ball_r, C_BALL_A0: self.ball_a0,
+                C_TWO_R: self._two_r, C_IK_LO: self._ik_lo, C_IK_HI: self._ik_hi, C_IK_AB: self._ik_ab,
+                C_THIGH: self.thigh}
+        assert sorted(rows) == list(range(N_CONST))
+        self._const = np.stack([rows[row] for row in range(N_CONST)])
+        self._noise = np.stack([self._noise_freq, self._noise_phase])  # (2, channels, sinusoids, N)
+        self._state = np.zeros((N_STATE, n))
+        self._feet = np.zeros((N_FEET, 2, n))
+        self._flags = np.zeros((2, 2, n), dtype=bool)
+        self.planted = self._feet[F_PLANTED:F_PLANTED + 3]  # (3, 2, N) views of the foot state
+        self.foot_dir = self._feet[F_DIR:F_DIR + 2]
+        self.ball = self._feet[F_BALL:F_BALL + 2]
+        self.lift_rel = self._feet[F_LIFT:F_LIFT + 2]
+        self.lift_z = self._feet[F_LIFT_Z]
+        self._ankles = self._feet[F_ANKLE:F_ANKLE + 3]
+        self._stance, self._early = self._flags[0], self._flags[1]
+        self._placed = False
 
     def _hip_to_ankle(self, knee_flexion: float | np.ndarray) -> np.ndarray:
         """Hip-to-ankle distance with the knee flexed by ``knee_flexion`` rad."""
@@ -439,11 +711,27 @@ class CrowdGait:
             bb[1, FK_HIP + k], bb[2, FK_HIP + k] = side * b["hip_half_width"], -b["pelvis_height"]
         return a, bb, c
 
+    # --- live state (views of the packed arrays the kernel updates) -------------------------
+    phase = _state_row(S_PHASE, "(N,) gait phase in [0, 1), 0 = left heel strike.")
+    heading = _state_row(S_HEADING, "(N,) body heading, rad counter-clockwise from +x.")
+    vs = _state_row(S_VS, "(N,) speed the gait adapts to (m/s, smoothed over SPEED_TAU).")
+    t = _state_row(S_T, "(N,) s since the last reset (drives the irregularity).")
+
+    @property
+    def pos(self) -> np.ndarray:
+        """(N, 2) ground root positions of the last step or reset."""
+        return self._state[S_X:S_Y + 1].T
+
+    @pos.setter
+    def pos(self, value: np.ndarray) -> None:
+        self._state[S_X:S_Y + 1] = np.asarray(value, dtype=float).T
+
     @property
     def stance(self) -> np.ndarray:
-        return self._stance.T
+        """(N, 2) whether each foot (left, right) is on the floor (a copy)."""
+        return self._stance.T.copy()
 
-    # --- per-step quantities -------------------------------------------------------------
+    # --- per-step quantities (numpy forms, used by reset; the kernel has the same formulas) -----
     def _gait_scalars(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """Stride length, stance fraction and walking weight (0 standing .. 1 walking) at the speed."""
         stride = np.sqrt(self._stride_k * np.maximum(self.vs, 0.1))
@@ -471,220 +759,69 @@ class CrowdGait:
         standers). Returns the (N, 16, 3) pose.
         """
         n = self.n
-        positions = _check_array("positions", positions, (n, 2))
+        positions = np.ascontiguousarray(_check_array("positions", positions, (n, 2)))
         headings = _check_array("headings", headings, (n,))
         speeds = np.zeros(n) if speeds is None else _check_array("speeds", speeds, (n,))
         if np.any(speeds < 0):
             raise ValueError("speeds must be >= 0")
         if phases is None:
             phases = np.where(speeds > MIN_SPEED, self.rng.random(n), STANDING_PHASE)
-        self.phase = np.mod(_check_array("phases", phases, (n,)), 1.0)
-        self.pos = positions.copy()
-        self.heading = headings.copy()
-        self.vs = speeds.copy()
-        self.t = np.zeros(n)
+        phases = _check_array("phases", phases, (n,))
+        self.phase = np.mod(phases, 1.0)
+        self.pos = positions
+        self.heading = headings
+        self.vs = speeds
+        self.t = 0.0
         stride, duty, walk_w = self._gait_scalars()
         bounce = self._bounce_k * stride * stride * walk_w
         ch, sh = np.cos(headings), np.sin(headings)
         local = np.mod(self.phase - FOOT_OFFSETS[:, None], 1.0)  # (2, N)
-        self._stance = local < duty
-        self._early = np.zeros((2, n), dtype=bool)  # feet lifted before their phase's toe-off
+        self._stance[:] = local < duty
+        self._early[:] = False  # feet lifted before their phase's toe-off
         # Each foot where it landed at its last heel strike, for a straight walk at this speed.
         d_front = self._front_offset(stride, bounce, walk_w)
         along = d_front - local * stride * walk_w
         lat_off = self._lateral(walk_w)
         px, py = positions[:, 0], positions[:, 1]
-        self.planted = np.stack([px + along * ch - lat_off * sh, py + along * sh + lat_off * ch,
-                                 np.broadcast_to(self.ankle_h, (2, n))])
-        self.foot_dir = np.stack([np.broadcast_to(ch, (2, n)), np.broadcast_to(sh, (2, n))])
-        self.ball = self.planted[:2] + self.ball_dx * self.foot_dir  # ball of each planted foot
+        self.planted[0] = px + along * ch - lat_off * sh
+        self.planted[1] = py + along * sh + lat_off * ch
+        self.planted[2] = self.ankle_h
+        self.foot_dir[0], self.foot_dir[1] = ch, sh
+        self.ball[:] = self.planted[:2] + self.ball_dx * self.foot_dir  # ball of each planted foot
         # Swinging feet lifted off at the end of their stance, relative to the root at that time
         # (the swing path is root-relative), with the heel raised about TYPICAL_TOE_OFF_HEEL_RISE.
         lift_along = np.where(self._stance, along, d_front - duty * stride * walk_w)
-        self.lift_rel = np.stack([lift_along * ch - lat_off * sh, lift_along * sh + lat_off * ch])
+        self.lift_rel[0] = lift_along * ch - lat_off * sh
+        self.lift_rel[1] = lift_along * sh + lat_off * ch
         rise = self.ball_r * (np.sin(self.ball_a0 + TYPICAL_TOE_OFF_HEEL_RISE * walk_w) - np.sin(self.ball_a0))
-        self.lift_z = np.where(self._stance, self.ankle_h, self.ankle_h + rise)
-        return self._pose(positions, local, stride, duty, walk_w, bounce, ch, sh, events=False)
+        self.lift_z[:] = np.where(self._stance, self.ankle_h, self.ankle_h + rise)
+        self._placed = True
+        return self._run_kernel(0.0, positions, positions, advance=False)
 
     def step(self, dt: float, positions: np.ndarray, velocities: np.ndarray) -> np.ndarray:
         """Advance by ``dt`` s to ground root ``positions`` (N, 2) moving at ``velocities`` (N, 2) m/s;
-        returns the (N, 16, 3) world joints."""
+        returns the (N, 16, 3) world joints (a new array each step)."""
         if not (dt > 0 and math.isfinite(dt)):
             raise ValueError(f"dt must be a positive number of seconds, got {dt!r}")
-        positions = np.asarray(positions, dtype=float)
-        velocities = np.asarray(velocities, dtype=float)
+        if not self._placed:
+            raise ValueError("CrowdGait.step needs the pedestrians placed first: call reset()")
+        # One dtype, layout and writeability, so that the kernel is compiled (and cached) once.
+        positions = np.ascontiguousarray(positions, dtype=np.float64)
+        velocities = np.ascontiguousarray(velocities, dtype=np.float64)
+        if not (positions.flags.writeable and velocities.flags.writeable):
+            positions, velocities = positions.copy(), velocities.copy()
         if positions.shape != (self.n, 2) or velocities.shape != (self.n, 2):
             raise ValueError(f"positions and velocities must have shape {(self.n, 2)}, got {positions.shape} "
                              f"and {velocities.shape}")
-        if not math.isfinite(positions.sum() + velocities.sum()):
+        return self._run_kernel(float(dt), positions, velocities, advance=True)
+
+    def _run_kernel(self, dt: float, positions: np.ndarray, velocities: np.ndarray,
+                    advance: bool) -> np.ndarray:
+        joints = np.empty((self.n, N_JOINTS, 3))
+        if not _crowd_kernel(dt, positions, velocities, self._const, self._coef, self._same_angle, self._fk,
+                             self._noise, self._state, self._feet, self._flags, joints, advance):
             raise ValueError("positions or velocities contain NaN or infinite values")
-        px, py = positions[:, 0], positions[:, 1]
-        vx, vy = velocities[:, 0], velocities[:, 1]
-        dist = np.hypot(px - self.pos[:, 0], py - self.pos[:, 1])
-        self.pos = positions.copy()
-        speed = np.hypot(vx, vy)
-        self.vs += (speed - self.vs) * (1.0 - math.exp(-dt / SPEED_TAU))
-        # Turn toward the velocity direction (held when not moving).
-        turn = np.mod(np.arctan2(vy, vx) - self.heading + np.pi, TWO_PI) - np.pi
-        turn *= speed > MIN_SPEED
-        self.heading += turn * (1.0 - math.exp(-dt / HEADING_TAU))
-        self.t += dt
-        stride, duty, walk_w = self._gait_scalars()
-        bounce = self._bounce_k * stride * stride * walk_w
-        ch, sh = np.cos(self.heading), np.sin(self.heading)
-        advance = dist / stride
-        if np.count_nonzero(walk_w < 1.0):  # (count_nonzero: the cheapest test on small arrays)
-            # A walker who slows down keeps stepping until both feet are down beside each other.
-            lat_off = self._lateral(walk_w)
-            off_x = self.planted[0] - (px - lat_off * sh)
-            off_y = self.planted[1] - (py + lat_off * ch)
-            off_home = (off_x * off_x + off_y * off_y > SETTLED_DISTANCE**2).any(axis=0)
-            unsettled = ~self._stance.all(axis=0) | off_home
-            advance = np.maximum(advance, unsettled * (1.0 - walk_w) * (FINISH_STEP_RATE * dt))
-        self.phase = np.mod(self.phase + advance, 1.0)
-        local = np.mod(self.phase - FOOT_OFFSETS[:, None], 1.0)
-        return self._pose(positions, local, stride, duty, walk_w, bounce, ch, sh, events=True)
-
-    # --- posing ----------------------------------------------------------------------------
-    def _pose(self, positions: np.ndarray, local: np.ndarray, stride: np.ndarray, duty: np.ndarray,
-              walk_w: np.ndarray, bounce: np.ndarray, ch: np.ndarray, sh: np.ndarray,
-              events: bool) -> np.ndarray:
-        n = self.n
-        px, py = positions[:, 0], positions[:, 1]
-        # Feet: touchdown point relative to the root path; foot events; swing paths.
-        d_front = self._front_offset(stride, bounce, walk_w)
-        lat_off = self._lateral(walk_w)
-        land_x = d_front * ch - lat_off * sh  # (2, N)
-        land_y = d_front * sh + lat_off * ch
-        stance = local < duty
-        if events:
-            self._early &= stance
-            stance &= ~self._early
-            landed = stance & ~self._stance
-            if np.count_nonzero(landed):
-                np.copyto(self.planted[0], px + land_x, where=landed)
-                np.copyto(self.planted[1], py + land_y, where=landed)
-                np.copyto(self.foot_dir[0], ch, where=landed)
-                np.copyto(self.foot_dir[1], sh, where=landed)
-                np.copyto(self.ball, self.planted[:2] + self.ball_dx * self.foot_dir, where=landed)
-            lifted = self._stance & ~stance
-            if np.count_nonzero(lifted):
-                np.copyto(self.lift_rel[0], self._ankles[0] - px, where=lifted)
-                np.copyto(self.lift_rel[1], self._ankles[1] - py, where=lifted)
-                np.copyto(self.lift_z, self._ankles[2], where=lifted)
-            self._stance = stance
-        s = np.minimum(np.maximum((local - duty) / (1.0 - duty), 0.0), 1.0)
-        e = _min_jerk(s)
-        swing_z = (self.lift_z + (self.ankle_h - self.lift_z) * e
-                   + self.params["clearance"] * (0.3 + 0.7 * walk_w) * _lift_bump(s, self._bump_q, self._bump_k))
-        # The basis signals of all trunk, arm and pelvis angles (see _angle_coefficients).
-        ph = TWO_PI * self.phase
-        basis = self._basis
-        trig = np.cos(ph * _TRIG_MULT + _TRIG_SHIFT)  # cos, sin, cos 2ph, cos(2ph - bounce lag)
-        np.multiply(trig[:3], walk_w, out=basis[B_COS:B_COS2 + 1])
-        noise = np.sin(self._noise_freq * self.t + self._noise_phase).sum(axis=1)
-        np.multiply(noise, self._jitter_k * (0.25 + 0.75 * walk_w), out=basis[B_NOISE:B_NOISE + 4])
-        arm = self._arm_k * np.minimum(self.vs, 1.6 * self.speed_ref) ** ARM_SPEED_EXPONENT * walk_w
-        np.multiply(trig[:2], arm, out=basis[B_ARM_COS:B_ARM_SIN + 1])
-        basis[B_HEADING] = self.heading
-        angles = (self._coef * basis).sum(axis=1)  # (22, N)
-        sin_a, cos_a = np.sin(angles), np.cos(angles)
-        local_bones = self._fk_a * sin_a[:N_FK] + self._fk_b * cos_a[:N_FK] + self._fk_c
-        cy, sy = cos_a[N_FK:], sin_a[N_FK:]
-        bones = np.empty_like(local_bones)
-        bones[0] = local_bones[0] * cy - local_bones[1] * sy
-        bones[1] = local_bones[0] * sy + local_bones[1] * cy
-        bones[2] = local_bones[2]
-        # Joints, built as (3, 16, N).
-        joints = np.empty((3, N_JOINTS, n))
-        sway = np.minimum(np.maximum(self._sway_k / np.sqrt(np.maximum(self.vs, 0.1)), self._sway_lo),
-                          self._sway_hi) * (walk_w * trig[1])
-        joints[0, 0] = px - sway * sh
-        joints[1, 0] = py + sway * ch
-        # The obliquity raises the stance-side hip: lower the root by as much, so that hip stays at its height.
-        joints[2, 0] = (self._hip_base + self._hip_gain * walk_w - bounce * 0.5 * (1.0 + trig[3])
-                        - self.hip_lat * np.abs(sin_a[FK_HIP]))
-        np.add(joints[:, 0], bones[:, FK_SPINE], out=joints[:, 1])
-        np.add(joints[:, 1], bones[:, FK_NECK], out=joints[:, 2])
-        np.add(joints[:, 2], bones[:, FK_HEAD], out=joints[:, 3])
-        arms = joints[:, 4:10].reshape(3, 2, 3, n)  # side, (shoulder, elbow, hand)
-        np.add(joints[:, 2, None], bones[:, FK_SHOULDER:FK_SHOULDER + 2], out=arms[:, :, 0])
-        np.add(arms[:, :, 0], bones[:, FK_UPPER_ARM:FK_UPPER_ARM + 2], out=arms[:, :, 1])
-        np.add(arms[:, :, 1], bones[:, FK_FOREARM:FK_FOREARM + 2], out=arms[:, :, 2])
-        legs = joints[:, 10:16].reshape(3, 2, 3, n)  # side, (hip, knee, ankle)
-        hips = legs[:, :, 0]
-        np.add(joints[:, 0, None], bones[:, FK_HIP:FK_HIP + 2], out=hips)
-        # Ankles: planted (heel rising when out of reach) in stance, on the swing path otherwise.
-        stance_ankles = self._stance_ankles(hips, local, duty, walk_w)
-        if events:
-            # A foot the leg cannot reach even with the heel fully raised leaves the floor now (an
-            # early toe-off) instead of being dragged; it waits at the lift point until its swing.
-            gap = stance_ankles - hips
-            lost = stance & ((gap * gap).sum(axis=0) > self._ik_hi * self._ik_hi)
-            if np.count_nonzero(lost):
-                self._early |= lost
-                stance = stance & ~lost
-                self._stance = stance
-                np.copyto(self.lift_rel[0], stance_ankles[0] - px, where=lost)
-                np.copyto(self.lift_rel[1], stance_ankles[1] - py, where=lost)
-                np.copyto(self.lift_z, stance_ankles[2], where=lost)
-        target = np.empty((3, 2, n))
-        target[0] = px + self.lift_rel[0] + (land_x - self.lift_rel[0]) * e
-        target[1] = py + self.lift_rel[1] + (land_y - self.lift_rel[1]) * e
-        target[2] = swing_z
-        np.copyto(target, stance_ankles, where=stance)
-        self._knee_dir[0] = cy[FK_HIP:FK_HIP + 2]
-        self._knee_dir[1] = sy[FK_HIP:FK_HIP + 2]
-        self._leg_ik(hips, target, legs[:, :, 1], legs[:, :, 2])
-        self._ankles = legs[:, :, 2].copy()
-        return joints.transpose(2, 1, 0)
-
-    def _stance_ankles(self, hips: np.ndarray, local: np.ndarray, duty: np.ndarray,
-                       walk_w: np.ndarray) -> np.ndarray:
-        """(3, 2, N) planted ankles, rolled about the ball of the foot where the hip is out of reach.
-
-        In pre-swing (the last ``PRESWING`` of stance) the usable reach shrinks to the leg length at
-        the toe-off knee flexion, so the knee bends and the heel rises before the foot lifts.
-        """
-        ux, uy = self.foot_dir
-        ball_x, ball_y = self.ball
-        rel_x, rel_y, h_z = hips[0] - ball_x, hips[1] - ball_y, hips[2]
-        h_u = rel_x * ux + rel_y * uy
-        full = self._reach_full
-        pre = _smoothstep((local - duty + PRESWING) * (1.0 / PRESWING))
-        reach = full + (self.leg_toe_off - full) * (walk_w * pre)
-        reach2 = reach * reach
-        dx, dy, dz = hips[0] - self.planted[0], hips[1] - self.planted[1], h_z - self.planted[2]
-        out_of_reach = dx * dx + dy * dy + dz * dz > reach2
-        ankles = np.empty((3, 2, self.n))
-        ankles[0], ankles[1], ankles[2] = self.planted
-        if np.count_nonzero(out_of_reach):
-            norm2 = rel_x * rel_x + rel_y * rel_y + h_z * h_z
-            k = (reach2 - norm2 - self.ball_r * self.ball_r) / self._two_r
-            ratio = np.minimum(np.maximum(k / np.hypot(h_u, h_z), -1.0), 1.0)
-            theta = np.arccos(ratio) - np.arctan2(h_z, h_u) - self.ball_a0
-            theta = np.minimum(np.maximum(theta, 0.0), MAX_HEEL_RISE) * out_of_reach
-            g = self.ball_a0 + theta
-            back = self.ball_r * np.cos(g)
-            ankles[0] = ball_x - back * ux
-            ankles[1] = ball_y - back * uy
-            ankles[2] = self.ball_r * np.sin(g)
-        return ankles
-
-    def _leg_ik(self, hips: np.ndarray, target: np.ndarray, knees: np.ndarray, ankles: np.ndarray) -> None:
-        """Two-link IK into ``knees`` and ``ankles`` (3, 2, N), knee toward the pelvis' forward
-        direction; a target out of reach is pulled in along the hip-target line."""
-        d = target - hips
-        length = np.sqrt((d * d).sum(axis=0))
-        u = d / np.maximum(length, 1e-9)
-        length = np.minimum(np.maximum(length, self._ik_lo), self._ik_hi)
-        np.add(hips, u * length, out=ankles)
-        cos_a = (self._ik_ab + length * length) / (2.0 * self.thigh * length)
-        sin_a = np.sqrt(np.maximum(1.0 - cos_a * cos_a, 0.0))
-        k = self._knee_dir
-        nrm = k - (k * u).sum(axis=0) * u
-        nrm /= np.maximum(np.sqrt((nrm * nrm).sum(axis=0)), 1e-9)
-        np.add(hips, self.thigh * (cos_a * u + sin_a * nrm), out=knees)
+        return joints
 
 
 def _check_array(name: str, value: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
