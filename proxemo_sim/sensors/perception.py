@@ -24,13 +24,14 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 
 from proxemo_sim.gait.skeleton import EMOTIONS, JOINT_INDEX
 from proxemo_sim.gait.views import N_VIEW_GROUPS, view_angle, view_group
 from proxemo_sim.sensors.camera import CameraConfig, CameraFrame, SkeletonCamera, world_to_robot_xy
 from proxemo_sim.sensors.lidar import HitKind, LidarScan
-from proxemo_sim.sensors.tracking import Track, Tracker, TrackerConfig, rotate_to_robot
+from proxemo_sim.sensors.tracking import Track, Tracker, TrackerConfig
 
 CLASSIFIER_MODES = ("fast", "full", "oracle", "none")
 ASSOCIATION_MODES = ("camera", "oracle")
@@ -82,6 +83,7 @@ class PedestrianEstimate:
     dh: np.ndarray  # (k,) lidar ranges of those beams, m
     missed: int = 0  # camera frames since the person was last detected
     n_frames: int = 0  # frames in the track so far
+    classified_at: float | None = None  # s, time of the classifier run that gave emotion_probs
 
 
 class Perception:
@@ -125,6 +127,14 @@ class Perception:
         self.last_batch_size = 0
 
     # -----------------------------------------------------------------------------------------
+    def frame_times(self, start: float, duration: float) -> np.ndarray:
+        """Times of the camera frames in (start, start + duration]: the grid k / rate_hz, so a 0.1 s
+        control step holds 3 frames at 30 Hz."""
+        rate = self.config.camera.rate_hz
+        first = math.floor(start * rate + 1e-6) + 1
+        last = math.floor((start + duration) * rate + 1e-6)
+        return np.arange(first, last + 1) / rate
+
     def camera_frame(self, data, joints_world: np.ndarray, rng: np.random.Generator | None,
                      sim_time: float) -> None:
         """One camera frame (call at the camera's rate) with the world joints (N, 16, 3) of that instant."""
@@ -145,9 +155,13 @@ class Perception:
         cfg = self.config
         base_pose = self.world.robot.pose2d(self.world.data)
         tracks = self.tracker.tracks
-        rel = [world_to_robot_xy(t.world_position, base_pose) for t in tracks]
+        if not tracks:
+            return []
+        world_xy = np.array([t.world_position for t in tracks])
+        rel = world_to_robot_xy(world_xy, base_pose)
         order = sorted(range(len(tracks)), key=lambda i: (float(rel[i] @ rel[i]), tracks[i].track_id))
-        chosen = [tracks[i] for i in order[:cfg.max_tracks]]
+        order = order[:cfg.max_tracks]
+        chosen = [tracks[i] for i in order]
 
         if self._next_run is None:
             self._next_run = sim_time
@@ -156,14 +170,15 @@ class Perception:
             while self._next_run <= sim_time + 1e-9:
                 self._next_run += cfg.period
 
+        c, sn = math.cos(base_pose[2]), math.sin(base_pose[2])
         estimates = []
-        for track, beams in zip(chosen, self._associate(chosen, scan, sim_time), strict=True):
-            position = world_to_robot_xy(track.world_position, base_pose)
-            velocity = rotate_to_robot(track.world_velocity, base_pose[2])
+        for track, row, beams in zip(chosen, order, self._associate(chosen, scan, sim_time), strict=True):
+            vx, vy = track.world_velocity
             estimates.append(PedestrianEstimate(
-                track_id=track.track_id, true_index=track.true_index, position=position, velocity=velocity,
-                emotion_probs=track.emotion_probs, beams=beams, dh=scan.ranges[beams], missed=track.missed,
-                n_frames=track.n_frames))
+                track_id=track.track_id, true_index=track.true_index, position=rel[row],
+                velocity=np.array([c * vx + sn * vy, -sn * vx + c * vy]), emotion_probs=track.emotion_probs,
+                beams=beams, dh=scan.ranges[beams], missed=track.missed, n_frames=track.n_frames,
+                classified_at=track.classified_at))
         return estimates
 
     # -----------------------------------------------------------------------------------------
@@ -208,52 +223,71 @@ class Perception:
         if cfg.association == "oracle":
             ped = scan.hit_kind == HitKind.PEDESTRIAN
             return [np.flatnonzero(ped & (scan.hit_id == t.true_index)) for t in tracks]
-        n = len(scan.ranges)
-        ranges = scan.ranges
-        px, py = ranges * self._lidar_cos, ranges * self._lidar_sin  # hit points in the lidar frame
-        owner = np.full(n, -1)
-        owner_gap = np.full(n, np.inf)
-        windows = []
-        margin = math.radians(cfg.bearing_margin_deg)
-        reach = cfg.body_radius
-        for k, track in enumerate(tracks):
-            # Where the person is now: the last detection, moved on by its velocity while it coasts.
-            centre = track.world_position + track.world_velocity * max(sim_time - track.last_time, 0.0)
-            local = scan.rotation.T @ (np.array([centre[0], centre[1], scan.origin[2]]) - scan.origin)
-            cx, cy = float(local[0]), float(local[1])
-            distance = math.hypot(cx, cy)
-            bearing = math.atan2(cy, cx)
-            half = math.atan2(reach, distance) + margin if distance > reach else math.pi
-            lo = max(int(math.ceil((bearing - half - self._lidar_a0) / self._lidar_da)), 0)
-            hi = min(int(math.floor((bearing + half - self._lidar_a0) / self._lidar_da)), n - 1)
-            windows.append((lo, hi))
-            if hi < lo:
+        if not tracks:
+            return []
+        # Where each person is now: the last detection, moved on by its velocity while it coasts.
+        ages = np.array([max(sim_time - t.last_time, 0.0) for t in tracks])
+        velocities = np.array([t.world_velocity for t in tracks])
+        centres = np.array([t.world_position for t in tracks]) + velocities * ages[:, None]
+        # Into the scan frame, in its plane: R^T (p - origin) with p at the scan's height.
+        rot = scan.rotation
+        rel = centres - scan.origin[:2]
+        local = np.ascontiguousarray(rel @ rot[:2, :2])
+        windows = np.empty((len(tracks), 2), dtype=np.int64)
+        label = np.empty(len(scan.ranges), dtype=np.int64)
+        _label_beams(local, scan.ranges, self._lidar_cos, self._lidar_sin, self._lidar_a0, self._lidar_da,
+                     cfg.body_radius, math.radians(cfg.bearing_margin_deg), cfg.depth_gate, windows, label)
+        out = []
+        for k, (lo, hi) in enumerate(windows.tolist()):
+            out.append(lo + np.flatnonzero(label[lo:hi + 1] == k) if hi >= lo else _EMPTY_BEAMS)
+        return out
+
+
+@numba.njit(cache=True)
+def _label_beams(centres, ranges, cos_a, sin_a, a0, da, reach, margin, gate, windows, label):
+    """Label each beam with the track (row of ``centres``, scan frame) it belongs to, or -1.
+
+    A beam can be track k's if it lies in the angle that a disc of radius ``reach`` around the
+    centre subtends (plus ``margin``), its range is within ``gate`` of the centre's distance and it
+    ends within ``reach`` of the centre; among several tracks the nearest centre takes it. Then a
+    run of a track's beams that goes on past the track's window at about the same range (a wall or
+    an obstacle beside the person, not a leg) is dropped. ``windows`` (K, 2) gets each track's
+    first and last beam (last < first when the person is outside the scan's field).
+    """
+    n = ranges.size
+    gap_best = np.full(n, np.inf)
+    label[:] = -1
+    for k in range(centres.shape[0]):
+        cx, cy = centres[k, 0], centres[k, 1]
+        distance = math.sqrt(cx * cx + cy * cy)
+        bearing = math.atan2(cy, cx)
+        half = math.atan2(reach, distance) + margin if distance > reach else math.pi
+        lo = max(int(math.ceil((bearing - half - a0) / da)), 0)
+        hi = min(int(math.floor((bearing + half - a0) / da)), n - 1)
+        windows[k, 0], windows[k, 1] = lo, hi
+        for i in range(lo, hi + 1):
+            r = ranges[i]
+            if abs(r - distance) > gate:
                 continue
-            sl = slice(lo, hi + 1)
-            gap = np.hypot(px[sl] - cx, py[sl] - cy)
-            # A beam is this person's if it ends within body reach of the detection and near its
-            # distance, and no other detection is nearer to where it ends.
-            take = (gap <= reach) & (np.abs(ranges[sl] - distance) <= cfg.depth_gate) & (gap < owner_gap[sl])
-            owner[sl][take] = k
-            owner_gap[sl][take] = gap[take]
-        result = []
-        for k, (lo, hi) in enumerate(windows):
-            if hi < lo:
-                result.append(_EMPTY_BEAMS)
+            ex, ey = r * cos_a[i] - cx, r * sin_a[i] - cy
+            gap = math.sqrt(ex * ex + ey * ey)
+            if gap <= reach and gap < gap_best[i]:
+                gap_best[i] = gap
+                label[i] = k
+    for k in range(centres.shape[0]):
+        lo, hi = windows[k, 0], windows[k, 1]
+        i = lo
+        while i <= hi:
+            if label[i] != k:
+                i += 1
                 continue
-            idx = lo + np.flatnonzero(owner[lo:hi + 1] == k)
-            if idx.size == 0:
-                result.append(idx)
-                continue
-            # Runs of consecutive beams; a run that goes on past the window at about the same
-            # distance is a wall or an obstacle beside the person, not a leg.
-            breaks = np.flatnonzero(np.diff(idx) > 1)
-            starts = idx[np.concatenate([[0], breaks + 1])]
-            ends = idx[np.concatenate([breaks, [idx.size - 1]])]
-            keep = np.ones(idx.size, dtype=bool)
-            for a, b in zip(starts, ends, strict=True):
-                outside = [i for i in (a - 1, b + 1) if (i < lo or i > hi) and 0 <= i < n]
-                if any(abs(ranges[i] - ranges[a if i < a else b]) < cfg.depth_gate / 2 for i in outside):
-                    keep[(idx >= a) & (idx <= b)] = False
-            result.append(idx[keep])
-        return result
+            a = i
+            while i + 1 <= hi and label[i + 1] == k:
+                i += 1
+            b = i
+            extended = (a == lo and a > 0 and abs(ranges[a - 1] - ranges[a]) < gate / 2) or \
+                (b == hi and b < n - 1 and abs(ranges[b + 1] - ranges[b]) < gate / 2)
+            if extended:
+                for j in range(a, b + 1):
+                    label[j] = -1
+            i += 1

@@ -19,13 +19,14 @@ robot frame; the velocity is the pedestrian's ground velocity, a least-squares s
 
 from __future__ import annotations
 
-from collections import deque
+import math
 from dataclasses import dataclass, field
 
+import numba
 import numpy as np
 
 from proxemo_sim.gait.skeleton import N_JOINTS
-from proxemo_sim.sensors.camera import CameraFrame, detection_centres, world_to_robot_xy
+from proxemo_sim.sensors.camera import CameraFrame, detection_centres
 
 
 @dataclass(frozen=True)
@@ -67,7 +68,8 @@ class Track:
     last_joints: np.ndarray = field(default_factory=lambda: np.full((N_JOINTS, 3), np.nan))  # camera frame
     emotion_probs: np.ndarray | None = None  # (4, G) from the last classifier run, None before
     classified_at: float | None = None  # s, time of that run
-    history: deque = field(default_factory=deque)  # (time, x, y) world centres of recent detections
+    history: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # (time, x, y) ring of detections
+    n_history: int = 0  # detections written to ``history`` so far
 
     @property
     def window_length(self) -> int:
@@ -110,7 +112,8 @@ class Tracker:
         self.n_switches = 0
 
     def _new_track(self, index: int) -> Track:
-        track = Track(self._next_id, index, np.full((self.window, N_JOINTS, 3), np.nan))
+        track = Track(self._next_id, index, np.full((self.window, N_JOINTS, 3), np.nan),
+                      history=np.zeros((self.config.velocity_frames, 3)))
         self._next_id += 1
         return track
 
@@ -143,20 +146,23 @@ class Tracker:
             track.last_time = frame.time
             track.last_joints = frame.joints[row]
             track.world_position = centres[row]
-            track.history.append((frame.time, centres[row, 0], centres[row, 1]))
-            while len(track.history) > cfg.velocity_frames:
-                track.history.popleft()
-            track.world_velocity = _slope(track.history)
+            slot = track.n_history % len(track.history)
+            track.history[slot] = (frame.time, centres[row, 0], centres[row, 1])
+            track.n_history += 1
+            track.world_velocity = _slope(track.history, min(track.n_history, len(track.history)))
             seen.add(track.track_id)
         alive = []
+        c, sn = math.cos(frame.base_pose[2]), math.sin(frame.base_pose[2])
+        bx, by = frame.base_pose[0], frame.base_pose[1]
         for track in tracks:
             if track.track_id not in seen:
                 track.push(None)
                 track.missed += 1
                 if track.missed > cfg.max_missed:
                     continue
-            track.position = world_to_robot_xy(track.world_position, frame.base_pose)
-            track.velocity = rotate_to_robot(track.world_velocity, frame.base_pose[2])
+            (px, py), (vx, vy) = track.world_position - (bx, by), track.world_velocity
+            track.position = np.array([c * px + sn * py, -sn * px + c * py])
+            track.velocity = np.array([c * vx + sn * vy, -sn * vx + c * vy])
             alive.append(track)
         alive.sort(key=lambda t: t.track_id)
         self.tracks = alive
@@ -186,13 +192,24 @@ def rotate_to_robot(vector_xy: np.ndarray, yaw: float) -> np.ndarray:
     return np.array([c * vector_xy[0] + s * vector_xy[1], -s * vector_xy[0] + c * vector_xy[1]])
 
 
-def _slope(history: deque) -> np.ndarray:
-    """Least-squares velocity (2,) of (time, x, y) samples; zero with fewer than two."""
-    if len(history) < 2:
-        return np.zeros(2)
-    h = np.array(history)
-    t = h[:, 0] - h[:, 0].mean()
-    den = float(t @ t)
-    if den <= 0:
-        return np.zeros(2)
-    return t @ (h[:, 1:] - h[:, 1:].mean(axis=0)) / den
+@numba.njit(cache=True)
+def _slope(history: np.ndarray, count: int) -> np.ndarray:
+    """Least-squares velocity (2,) of the first ``count`` (time, x, y) rows (any order); zero with
+    fewer than two. Compiled: it runs for every detection of every frame."""
+    out = np.zeros(2)
+    if count < 2:
+        return out
+    mt = mx = my = 0.0
+    for i in range(count):
+        mt += history[i, 0] / count
+        mx += history[i, 1] / count
+        my += history[i, 2] / count
+    stt = stx = sty = 0.0
+    for i in range(count):
+        dt = history[i, 0] - mt
+        stt += dt * dt
+        stx += dt * (history[i, 1] - mx)
+        sty += dt * (history[i, 2] - my)
+    if stt > 0:
+        out[0], out[1] = stx / stt, sty / stt
+    return out

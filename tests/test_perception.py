@@ -1,0 +1,241 @@
+"""Tracking, ProxEmo in the loop and lidar association, on scenes of the real world."""
+
+import math
+
+import mujoco
+import numpy as np
+import pytest
+import torch
+
+from proxemo_sim.sensors.lidar import HitKind
+from proxemo_sim.sensors.perception import Perception, PerceptionConfig
+from proxemo_sim.sensors.tracking import TrackerConfig
+from proxemo_sim.sim.scenario import load_scenario, with_pedestrian_count
+from proxemo_sim.sim.world import World
+
+RATE = 30.0
+
+
+def _world(n):
+    world = World(with_pedestrian_count(load_scenario("social_nav"), n))
+    world.reset(np.random.default_rng(0))
+    world.robot.set_pose2d(world.model, world.data, -4.0, 0.0, 0.0)
+    mujoco.mj_forward(world.model, world.data)
+    return world
+
+
+def _stand(world, base, positions, headings):
+    """The reset's bodies (``base`` joints) stood at ``positions`` (N, 2) facing ``headings``."""
+    joints = np.empty((len(positions), 16, 3))
+    for i, (xy, yaw) in enumerate(zip(positions, headings, strict=True)):
+        hips = base[i, 10, :2] - base[i, 13, :2]
+        turn = yaw - (math.atan2(hips[1], hips[0]) - math.pi / 2)
+        c, s = math.cos(turn), math.sin(turn)
+        rot = np.array([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]])
+        joints[i] = (base[i] - [base[i, 0, 0], base[i, 0, 1], 0.0]) @ rot.T + [xy[0], xy[1], 0.0]
+    world.pedestrian_bodies.pose(world.data, joints)
+    mujoco.mj_forward(world.model, world.data)
+    return joints
+
+
+def _walk(world, perception, starts, velocity, seconds, rng=None, every=3, true_view=None):
+    """Walkers from ``starts`` at constant ``velocity`` (N, 2); camera at 30 Hz, an update every
+    ``every`` frames. Returns [(time, estimates)]."""
+    base = world.pedestrians.joints.copy()
+    starts, velocity = np.asarray(starts, float), np.asarray(velocity, float)
+    headings = np.arctan2(velocity[:, 1], velocity[:, 0])
+    out = []
+    for k in range(1, int(round(seconds * RATE)) + 1):
+        t = k / RATE
+        joints = _stand(world, base, starts + velocity * t, headings)
+        perception.camera_frame(world.data, joints, rng, t)
+        if k % every == 0:
+            out.append((t, perception.update(world.scan(None), t, true_view=true_view)))
+    return out
+
+
+def test_a_steady_walker_keeps_one_track_id():
+    world = _world(1)
+    perception = Perception(world, PerceptionConfig(classifier="none"))
+    log = _walk(world, perception, [(-0.5, -1.0)], [(0.0, 0.6)], 2.0, np.random.default_rng(1))
+    ids = {e.track_id for _, est in log for e in est}
+    assert ids == {0}
+    assert all(len(est) == 1 and est[0].true_index == 0 and est[0].emotion_probs is None for _, est in log)
+    # The ground velocity, in the robot frame (the robot faces +x, so the axes agree).
+    np.testing.assert_allclose(log[-1][1][0].velocity, [0.0, 0.6], atol=0.15)
+    assert log[-1][1][0].position[0] == pytest.approx(3.5, abs=0.2)
+
+
+def test_drop_prob_one_gives_a_new_id_every_frame():
+    world = _world(1)
+    config = PerceptionConfig(classifier="none", tracker=TrackerConfig(drop_prob=1.0))
+    perception = Perception(world, config)
+    log = _walk(world, perception, [(-0.5, 0.0)], [(0.0, 0.3)], 1.0, np.random.default_rng(1))
+    ids = [est[0].track_id for _, est in log]
+    assert len(set(ids)) == len(ids) and all(b - a == 3 for a, b in zip(ids, ids[1:], strict=False))
+    assert all(est[0].n_frames == 1 for _, est in log)
+
+
+def test_an_id_switch_swaps_the_people_of_two_nearby_tracks():
+    world = _world(2)
+    tracker = TrackerConfig(id_switch_prob=1.0, switch_distance=1.0)
+    config = PerceptionConfig(classifier="none", tracker=tracker)
+    perception = Perception(world, config)
+    log = _walk(world, perception, [(-1.0, -0.35), (-1.0, 0.35)], [(0.0, 0.2), (0.0, 0.2)], 0.2,
+                np.random.default_rng(2), every=1)
+    first = {e.track_id: e.true_index for e in log[0][1]}
+    second = {e.track_id: e.true_index for e in log[1][1]}
+    assert set(first) == set(second) == {0, 1}
+    assert all(second[k] == 1 - first[k] for k in first)
+    assert perception.tracker.n_switches >= 1
+
+
+def test_windows_fill_to_75_frames_then_the_oracle_runs_at_the_period():
+    world = _world(1)
+    perception = Perception(world, PerceptionConfig(classifier="oracle", period=0.5))
+    # Walking straight at the robot: view group 0 (front). The crowd model's velocities are not
+    # these walkers', so the true view is given.
+    log = _walk(world, perception, [(2.5, 0.0)], [(-0.5, 0.0)], 4.0, np.random.default_rng(3),
+                true_view=np.array([0]))
+    emotion = int(world.pedestrians.emotions[0])
+    times = []
+    for t, (estimate,) in log:
+        if estimate.n_frames < 75:
+            assert estimate.emotion_probs is None
+        if t > 2.6 - 1e-9:  # the first run on the 0.5 s grid after the window is full
+            assert estimate.emotion_probs is not None
+            expected = np.zeros((4, 4))
+            expected[emotion, 0] = 1.0
+            np.testing.assert_array_equal(estimate.emotion_probs, expected)
+        times.append(estimate.classified_at)
+    runs = sorted({round(t, 6) for t in times if t is not None})
+    # The first update (0.1 s) starts the 0.5 s grid; the window is full at 2.5 s.
+    assert runs == pytest.approx([2.6, 3.1, 3.6])
+
+
+class _CountingClassifier:
+    """A real classifier that records the batch sizes it is asked for."""
+
+    def __init__(self):
+        from proxemo_sim.proxemo.classifier import EmotionClassifier, load_classifier
+        from proxemo_sim.proxemo.network import build_model
+
+        try:
+            self.inner = load_classifier("fast")
+        except (FileNotFoundError, ValueError, KeyError, RuntimeError):  # weights not shipped yet
+            torch.manual_seed(0)
+            config = {"model": "fast", "n_groups": 4, "window": 75}
+            self.inner = EmotionClassifier(build_model("fast"), config, "fast")
+        self.window = self.inner.window
+        self.batches = []
+
+    def predict_proba(self, joints):
+        self.batches.append(joints.shape)
+        return self.inner.predict_proba(joints)
+
+
+def test_the_classifier_runs_once_per_period_on_all_ready_tracks():
+    torch.set_num_threads(1)
+    world = _world(3)
+    spy = _CountingClassifier()
+    perception = Perception(world, PerceptionConfig(classifier="fast"), classifier=spy)
+    log = _walk(world, perception, [(1.0, -1.0), (1.5, 0.0), (1.0, 1.0)], [(-0.3, 0.0)] * 3, 3.2)
+    assert spy.batches == [(3, 75, 16, 3)] * 2  # at 2.6 and 3.1 s
+    for estimate in log[-1][1]:
+        assert estimate.emotion_probs.shape == (4, 4)
+        assert estimate.emotion_probs.sum() == pytest.approx(1.0)
+
+
+def test_windows_are_oldest_first_and_frames_fall_on_the_camera_grid():
+    from proxemo_sim.sensors.tracking import Track
+
+    track = Track(0, 0, np.full((4, 16, 3), np.nan))
+    for k in range(6):
+        track.push(np.full((16, 3), float(k)) if k != 4 else None)
+    window = track.window()
+    assert track.ready and window[:, 0, 0].tolist()[:2] == [2.0, 3.0] and np.isnan(window[2]).all()
+    assert window[3, 0, 0] == 5.0
+    perception = Perception(_world(1), PerceptionConfig(classifier="none"))
+    np.testing.assert_allclose(perception.frame_times(0.0, 0.1), [1 / 30, 2 / 30, 3 / 30])
+    np.testing.assert_allclose(perception.frame_times(0.1, 0.1), [4 / 30, 5 / 30, 6 / 30])
+
+
+def _crowd_run(config, seed=0, steps=45, classifier=None):
+    world = World(with_pedestrian_count(load_scenario("social_nav"), 10))
+    rng = np.random.default_rng(seed)
+    world.reset(rng)
+    perception = Perception(world, config, classifier=classifier)
+    log, t = [], 0.0
+    for _ in range(steps):
+        world.step(np.array([0.3, 0.0]), 0.1)
+        for k in range(3):  # the step's end pose stands in for the camera's three frames
+            perception.camera_frame(world.data, world.pedestrians.joints, rng, t + (k + 1) / RATE)
+        t += 0.1
+        scan = world.scan(rng)
+        log.append((scan, perception.update(scan, t)))
+    return log
+
+
+def test_lidar_association_agrees_with_the_lidar_hit_ids():
+    log = _crowd_run(PerceptionConfig(classifier="none"))
+    scores = []
+    for scan, estimates in log:
+        for e in estimates:
+            truth = np.flatnonzero((scan.hit_kind == HitKind.PEDESTRIAN) & (scan.hit_id == e.true_index))
+            union = np.union1d(truth, e.beams)
+            if union.size:
+                scores.append(np.intersect1d(truth, e.beams).size / union.size)
+            np.testing.assert_array_equal(e.dh, scan.ranges[e.beams])
+    assert len(scores) > 50
+    assert np.mean(scores) > 0.8
+    # The oracle takes exactly the beams whose hit ids name the person.
+    for scan, estimates in _crowd_run(PerceptionConfig(classifier="none", association="oracle"), steps=30):
+        for e in estimates:
+            truth = np.flatnonzero((scan.hit_kind == HitKind.PEDESTRIAN) & (scan.hit_id == e.true_index))
+            np.testing.assert_array_equal(e.beams, truth)
+
+
+def test_the_whole_pipeline_is_deterministic_for_a_seed():
+    torch.set_num_threads(1)
+    config = PerceptionConfig(tracker=TrackerConfig(drop_prob=0.01, id_switch_prob=0.05))
+    runs = [_crowd_run(config, seed=4, steps=35, classifier=_CountingClassifier()) for _ in range(2)]
+    n_probs = 0
+    for (scan_a, est_a), (scan_b, est_b) in zip(*runs, strict=True):
+        np.testing.assert_array_equal(scan_a.ranges, scan_b.ranges)
+        assert len(est_a) == len(est_b)
+        for a, b in zip(est_a, est_b, strict=True):
+            assert (a.track_id, a.true_index) == (b.track_id, b.true_index)
+            np.testing.assert_array_equal(a.position, b.position)
+            np.testing.assert_array_equal(a.velocity, b.velocity)
+            np.testing.assert_array_equal(a.beams, b.beams)
+            assert (a.emotion_probs is None) == (b.emotion_probs is None)
+            if a.emotion_probs is not None:
+                n_probs += 1
+                np.testing.assert_array_equal(a.emotion_probs, b.emotion_probs)
+    assert n_probs > 0
+
+
+@pytest.mark.parametrize("kwargs, name", [
+    ({"association": "geoms"}, "association"), ({"period": 0.0}, "period"), ({"max_tracks": 0}, "max_tracks"),
+    ({"depth_gate": -1.0}, "depth_gate"), ({"classifier": ""}, "classifier"),
+])
+def test_config_rejects_bad_values(kwargs, name):
+    with pytest.raises(ValueError, match=name):
+        PerceptionConfig(**kwargs)
+
+
+@pytest.mark.parametrize("kwargs, name", [
+    ({"drop_prob": 2.0}, "drop_prob"), ({"max_missed": -1}, "max_missed"),
+    ({"velocity_frames": 1}, "velocity_frames"),
+])
+def test_tracker_config_rejects_bad_values(kwargs, name):
+    with pytest.raises(ValueError, match=name):
+        TrackerConfig(**kwargs)
+
+
+def test_a_classifier_object_needs_a_model_mode_and_a_matching_window():
+    world = _world(1)
+    with pytest.raises(ValueError, match="classifier object"):
+        Perception(world, PerceptionConfig(classifier="oracle"), classifier=_CountingClassifier())
+    with pytest.raises(ValueError, match="window"):
+        Perception(world, PerceptionConfig(window=50), classifier=_CountingClassifier())
