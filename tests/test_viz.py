@@ -204,3 +204,52 @@ def test_costmap_texture_keeps_lethal_cells():
     assert tuple(rgb[2, 2]) != tuple(rgb[1, 1]) != tuple(rgb[0, 0])
     with pytest.raises(ValueError, match="max_candidates"):
         RecorderConfig(max_candidates=0)
+
+
+def _static_transform(path: Path, entity: str) -> tuple[np.ndarray, np.ndarray]:
+    for chunk in RrdReader(path).stream():
+        batch = chunk.to_record_batch()
+        if chunk.is_static and str(chunk.entity_path) == entity and "Transform3D:mat3x3" in batch.schema.names:
+            flat = np.array(batch.column("Transform3D:mat3x3")[0].as_py()[0])
+            return np.array(batch.column("Transform3D:translation")[0].as_py()[0]), flat.reshape(3, 3).T  # columns
+    raise AssertionError(f"no static transform on {entity}")
+
+
+def test_frames_put_the_scan_on_the_walls_and_people_and_the_camera_forward(dwa_recording):
+    from scipy.spatial.transform import Rotation
+
+    path, result = dwa_recording
+    temporal, _ = read_recording(path)
+    t_lidar, r_lidar = _static_transform(path, "/world/robot/lidar")
+    t_cam, r_cam = _static_transform(path, "/world/robot/camera")
+
+    def at_step(entity: str, name: str, step: int):
+        for b in temporal[entity]:
+            steps = b.column("step").to_pylist()
+            if step in steps and name in b.schema.names:
+                return b.column(name)[steps.index(step)].as_py()
+        raise AssertionError(f"{entity} has no {name} at step {step}")
+
+    half = np.array([6.0, 5.0])  # SocialNav's 12 x 10 m interior
+    for step in (0, result["steps"]):
+        t_robot = np.array(at_step("/world/robot", "Transform3D:translation", step)[0])
+        r_robot = Rotation.from_quat(at_step("/world/robot", "Transform3D:quaternion", step)[0]).as_matrix()
+        points = np.array(at_step("/world/robot/lidar", "Points3D:positions", step))
+        colors = np.array(at_step("/world/robot/lidar", "Points3D:colors", step))
+        world = (r_robot @ (r_lidar @ points.T + t_lidar[:, None])).T + t_robot
+        walls = world[colors == _rgba(HIT_COLORS[HitKind.WALL])]
+        assert len(walls) > 0
+        # Every wall return lies on the interior's boundary rectangle (walls are 0.2 m thick).
+        gap = np.minimum(np.abs(np.abs(walls[:, 0]) - half[0]), np.abs(np.abs(walls[:, 1]) - half[1]))
+        assert gap.max() < 0.05
+        people = world[colors == _rgba(HIT_COLORS[HitKind.PEDESTRIAN])]
+        n_peds = sum(1 for e in temporal if e.count("/") == 3 and e.startswith("/world/pedestrians/"))
+        roots = np.array([at_step(f"/world/pedestrians/{i}", "Points3D:positions", step)[0]
+                          for i in range(n_peds)])
+        if len(people):
+            dist = np.hypot(*(people[:, None, :2] - roots[None, :, :2]).transpose(2, 0, 1)).min(axis=1)
+            assert dist.max() < 0.5
+        # The camera looks along -z of its frame: forward, along the robot's heading, nearly level.
+        forward = r_robot @ r_cam @ np.array([0.0, 0.0, -1.0])
+        heading = r_robot @ np.array([1.0, 0.0, 0.0])
+        assert forward @ heading > 0.99
