@@ -78,12 +78,7 @@ def run_bench(scenario: str = "social_nav", steps: int = 1000, pedestrians: int 
     multiray_us = _median_us(lambda: world.lidar.scan_multiray(d), max(10, reps // 3))
 
     def pedestrians_stage():
-        if world.gait is None:
-            return
-        pose = world.robot.pose2d(d)
-        pos, vel = world.crowd.step(env.control_period, pose[:2], np.zeros(2), 0.33)
-        joints = world.gait.step(env.control_period, pos, vel)
-        world.pedestrian_bodies.pose(d, joints)
+        world.advance_pedestrians(env.control_period)
 
     pedestrians_us = _median_us(pedestrians_stage, reps)
     raw_us = physics_us + lidar_us

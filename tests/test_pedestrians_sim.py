@@ -12,6 +12,7 @@ from proxemo_sim.sim.world import World, clearance_to_arena
 @pytest.fixture(scope="module")
 def minute_of_crowd():
     world = World(with_pedestrian_count(load_scenario("social_nav"), 10))
+    world.camera_frames = True
     rng = np.random.default_rng(0)
     world.reset(rng)
     # Park the robot in a corner, out of the way, so the crowd walks freely.
@@ -60,7 +61,7 @@ def test_the_crowd_moves_and_the_lidar_sees_legs(minute_of_crowd):
 
 def test_joint_frames_come_at_the_gait_rate_and_join_up(minute_of_crowd):
     world, *_ = minute_of_crowd
-    assert world.joint_frames.shape == (3, 10, 16, 3)
+    assert world.joint_frames.shape == (3, 10, 16, 3)  # camera_frames is on in this fixture
     assert np.allclose(np.diff(world.frame_times), 1 / 30)
     assert np.array_equal(world.joint_frames[-1], world.pedestrians.joints)
     step = np.linalg.norm(np.diff(world.joint_frames, axis=0), axis=-1)

@@ -34,7 +34,12 @@ PEDESTRIAN_FIELDS = ("x", "y", "vx", "vy", "p_happy", "p_sad", "p_angry", "p_neu
 
 
 def true_social_state(world: World) -> dict[str, np.ndarray]:
-    """Per pedestrian (true index): view group from the robot's camera, comfort radius, clearance."""
+    """Per pedestrian (true index): view group from the robot's camera, comfort radius, clearance.
+
+    Clearance is the gap between the robot's footprint rectangle (the manual's outer size) and the
+    person's body circle (radius ``PEDESTRIAN_RADIUS``, the crowd model's 0.25 m); it is 0 or less
+    only in, or very near, contact.
+    """
     pos = world.pedestrian_positions()
     n = len(pos)
     if n == 0:
@@ -50,10 +55,15 @@ def true_social_state(world: World) -> dict[str, np.ndarray]:
     direction = np.where(speed[:, None] > 0.05, vel, np.stack([np.cos(heading), np.sin(heading)], axis=1))
     groups = np.asarray(view_group(view_angle(direction, pos, np.broadcast_to(cam, pos.shape))), dtype=np.int64)
     comfort = np.maximum(_V[groups] * _C[world.pedestrians.emotions], FIXED_INNER_SPACE)
-    centre_dist = np.hypot(pos[:, 0] - x, pos[:, 1] - y)
-    clearance = centre_dist - jackal.FOOTPRINT_RADIUS - PEDESTRIAN_RADIUS
+    # Distance from each person's centre to the robot's footprint rectangle (robot frame).
+    c, s = math.cos(yaw), math.sin(yaw)
+    dx, dy = pos[:, 0] - x, pos[:, 1] - y
+    fx, fy = np.abs(c * dx + s * dy), np.abs(-s * dx + c * dy)
+    to_footprint = np.hypot(np.maximum(fx - jackal.FOOTPRINT_HALF_LENGTH, 0.0),
+                            np.maximum(fy - jackal.FOOTPRINT_HALF_WIDTH, 0.0))
+    clearance = to_footprint - PEDESTRIAN_RADIUS
     # Inside the comfort space: the robot's footprint reaches within c of the person's centre.
-    intrusion = centre_dist - jackal.FOOTPRINT_RADIUS < comfort
+    intrusion = to_footprint < comfort
     return {"view_groups": groups, "comfort": comfort, "clearance": clearance, "intrusion": intrusion}
 
 

@@ -89,7 +89,7 @@ class SocialNavEnv(gym.Env):
     Every step: ``is_success``, ``collision``, ``collided_with`` (wall, obstacle, pedestrian),
     ``physics_fault``, ``reward_terms``, ``robot_pose`` (x, y, yaw), ``robot_velocity``,
     ``goal_position``, ``distance_to_goal``, ``sim_time``, ``pedestrian_positions``; per
-    pedestrian (true index): ``clearances`` (robot footprint circle to body circle, m),
+    pedestrian (true index): ``clearances`` (robot footprint rectangle to body circle, m),
     ``true_emotions`` (EMOTIONS index), ``true_view_groups`` (0..3, from the robot's camera),
     ``true_comfort`` (max(v_g c_emotion, 0.30) m), ``comfort_intrusions`` (the footprint is within
     the true comfort radius of the person's centre), ``predicted_emotions`` (-1 when not
@@ -234,6 +234,7 @@ class SocialNavEnv(gym.Env):
         if self.perception_enabled:
             from proxemo_sim.sensors.perception import Perception, PerceptionConfig
 
+            self.world.camera_frames = True
             self.perception = Perception(self.world, PerceptionConfig(classifier=classifier, period=classifier_period,
                                                                       max_tracks=max_tracked))
         self.costmap_config = None

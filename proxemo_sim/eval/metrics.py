@@ -10,7 +10,7 @@ episodes into means (or rates) with 95% confidence intervals.
 | nav_time | seconds to the goal, successful episodes only | CrowdNav |
 | path_length | metres driven (sum of the robot's displacements) | SocNavBench |
 | path_irregularity | mean absolute angle between the robot's heading and the direction to the goal, rad | SocNavBench |
-| min_clearance | smallest robot-to-person clearance of the episode (footprint circle to body circle), m | CrowdNav |
+| min_clearance | smallest robot-to-person clearance of the episode (footprint rectangle to body circle), m | CrowdNav |
 | danger_rate | share of steps with clearance < 0.2 m | CrowdNav, CrowdNav++ |
 | personal_space_compliance | share of steps with no person within 0.45 m (clearance) | SocNavGym |
 | comfort_intrusion_rate | share of steps inside some person's true comfort space | ours (ProxEmo) |

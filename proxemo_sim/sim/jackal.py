@@ -181,18 +181,31 @@ class JackalHandles:
 
 def drive_substeps(model: mujoco.MjModel, data: mujoco.MjData, robot: JackalHandles, drive: SkidSteerDrive,
                    target: np.ndarray, n_substeps: int) -> None:
-    """Step the physics ``n_substeps`` times, driving the wheels toward the (v, omega) ``target``."""
+    """Step the physics ``n_substeps`` times, driving the wheels toward the (v, omega) ``target``.
+
+    The same arithmetic as :meth:`SkidSteerDrive.advance` and ``yaw_corrected``, inlined on local
+    floats: at 20 substeps per control step the method calls cost more than the physics.
+    """
     dt = model.opt.timestep
+    lim = drive.limits
     fl, fr, rl, rr = (int(a) for a in robot.actuators)  # WHEEL_NAMES order: left, right, left, right
     yaw_rate = robot.qvel_adr + 5
-    half = 0.5 * drive.limits.effective_separation
-    inv_r = 1.0 / drive.limits.wheel_radius
+    half = 0.5 * lim.effective_separation
+    inv_r = 1.0 / lim.wheel_radius
+    dv, dw = lim.max_linear_accel * dt, lim.max_angular_accel * dt
+    tv, tw = float(target[0]), float(target[1])
+    kp, ki, cap = lim.yaw_kp, lim.yaw_ki, lim.yaw_boost_limit
+    bound = cap / ki if ki > 0 else 0.0
+    v, w, integral = drive.v, drive.omega, drive._yaw_integral
     ctrl, qvel = data.ctrl, data.qvel
     for _ in range(n_substeps):
-        drive.advance(target, dt)
-        omega = drive._corrected_omega(float(qvel[yaw_rate]), dt)
-        left = (drive.v - omega * half) * inv_r
-        right = (drive.v + omega * half) * inv_r
-        ctrl[fl] = ctrl[rl] = left
-        ctrl[fr] = ctrl[rr] = right
+        v += min(max(tv - v, -dv), dv)
+        w += min(max(tw - w, -dw), dw)
+        error = w - qvel[yaw_rate]
+        if ki > 0:
+            integral = min(max(integral + error * dt, -bound), bound)
+        omega = w + min(max(kp * error + ki * integral, -cap), cap)
+        ctrl[fl] = ctrl[rl] = (v - omega * half) * inv_r
+        ctrl[fr] = ctrl[rr] = (v + omega * half) * inv_r
         mujoco.mj_step(model, data)
+    drive.v, drive.omega, drive._yaw_integral = v, w, integral

@@ -12,6 +12,7 @@ with). Unused pedestrian slots are parked below the floor, where nothing can see
 from __future__ import annotations
 
 import mujoco
+import numba
 import numpy as np
 
 from proxemo_sim.gait.skeleton import BONES, JOINT_INDEX, BodyShape
@@ -45,11 +46,10 @@ class PedestrianBodies:
         self.body_ids = np.array(bodies, dtype=np.int64)
         self.geoms = np.array(geoms, dtype=np.int64).reshape(p, N_BONES + 1)  # (P, 16)
         self.active = 0
+        self._geom_pos, self._geom_quat = model.geom_pos, model.geom_quat
+        self._data = None
+        self._mocap_arrays = ()
         self._head_offset = np.zeros(p)  # m beyond the head joint (skull base) along neck -> head
-        # Scratch buffers for pose(), sized for the capacity.
-        self._pos = np.zeros((p, N_BONES + 1, 3))
-        self._quat = np.zeros((p, N_BONES + 1, 4))
-        self._quat[..., 0] = 1.0
 
     def geom_owner(self) -> dict[int, int]:
         """Map geom id -> pedestrian index, for contact and sensor classification."""
@@ -80,37 +80,72 @@ class PedestrianBodies:
         n = self.active
         if joints.shape != (n, 16, 3):
             raise ValueError(f"expected joints of shape ({n}, 16, 3), got {joints.shape}")
-        if not np.all(np.isfinite(joints)):
+        if joints.dtype != np.float64 or not joints.flags.c_contiguous:
+            joints = np.ascontiguousarray(joints, dtype=np.float64)
+        if data is not self._data:
+            # The bindings build a new array object on every attribute access: keep the views.
+            self._data = data
+            self._mocap_arrays = (data.mocap_pos, data.mocap_quat)
+        if not _pose_kernel(joints, self._head_offset, self.geoms, self.mocap, n, self._geom_pos, self._geom_quat,
+                            *self._mocap_arrays, PARK_DEPTH):
             raise ValueError("pedestrian joints contain NaN or inf")
-        pos, quat = self._pos[:n], self._quat[:n]
-        a, b = joints[:, _PARENT], joints[:, _CHILD]
-        pos[:, :N_BONES] = 0.5 * (a + b)
-        axis = b - a
-        length = np.linalg.norm(axis, axis=-1, keepdims=True)
-        u = axis / np.maximum(length, 1e-9)
-        # The head joint is the skull base; the sphere's centre lies beyond it along the neck.
-        pos[:, N_BONES] = joints[:, _HEAD] + self._head_offset[:n, None] * u[:, _NECK_BONE]
-        # Shortest rotation taking +z to u: q = (1 + u_z, -u_y, u_x, 0), normalised; u = -z is
-        # handled by a half turn about x.
-        w = 1.0 + u[..., 2]
-        q = quat[:, :N_BONES]
-        q[..., 0] = w
-        q[..., 1] = -u[..., 1]
-        q[..., 2] = u[..., 0]
-        q[..., 3] = 0.0
-        flip = w < 1e-9
-        q[flip] = (0.0, 1.0, 0.0, 0.0)
-        q /= np.linalg.norm(q, axis=-1, keepdims=True)
-        # The body sits on the floor under the root; the geoms' local poses are world minus that.
-        origin = np.zeros((n, 3))
-        origin[:, :2] = joints[:, 0, :2]
-        pos -= origin[:, None, :]
-        m = self.model
-        m.geom_pos[self.geoms[:n]] = pos
-        m.geom_quat[self.geoms[:n]] = quat[:n]
-        data.mocap_pos[self.mocap[:n]] = origin
-        data.mocap_quat[self.mocap[:n]] = (1.0, 0.0, 0.0, 0.0)
-        if n < self.capacity:
-            park = self.mocap[n:]
-            data.mocap_pos[park] = (0.0, 0.0, PARK_DEPTH)
-            data.mocap_quat[park] = (1.0, 0.0, 0.0, 0.0)
+
+
+@numba.njit(cache=True)
+def _pose_kernel(joints, head_offset, geoms, mocap, n, geom_pos, geom_quat, mocap_pos, mocap_quat, park_depth):
+    """Write bodies and limb geoms for ``n`` active pedestrians; park the other slots.
+
+    Each capsule sits at its bone's midpoint with its z-axis along the bone: the shortest rotation
+    taking +z to the bone direction u, q = (1 + u_z, -u_y, u_x, 0) normalised (a half turn about x
+    when u = -z). The head sphere sits beyond the head joint (the skull base) along the neck.
+    Geom poses are local to the person's body, which stands on the floor under the root.
+    Returns False, writing nothing, if a joint is not finite.
+    """
+    for p in range(n):
+        for j in range(joints.shape[1]):
+            for k in range(3):
+                if not np.isfinite(joints[p, j, k]):
+                    return False
+    n_bones = _CHILD.size
+    for p in range(n):
+        ox, oy = joints[p, 0, 0], joints[p, 0, 1]
+        neck_u = np.zeros(3)
+        for b in range(n_bones):
+            pa, ch = _PARENT[b], _CHILD[b]
+            ux = joints[p, ch, 0] - joints[p, pa, 0]
+            uy = joints[p, ch, 1] - joints[p, pa, 1]
+            uz = joints[p, ch, 2] - joints[p, pa, 2]
+            length = max(np.sqrt(ux * ux + uy * uy + uz * uz), 1e-9)
+            ux, uy, uz = ux / length, uy / length, uz / length
+            g = geoms[p, b]
+            geom_pos[g, 0] = 0.5 * (joints[p, pa, 0] + joints[p, ch, 0]) - ox
+            geom_pos[g, 1] = 0.5 * (joints[p, pa, 1] + joints[p, ch, 1]) - oy
+            geom_pos[g, 2] = 0.5 * (joints[p, pa, 2] + joints[p, ch, 2])
+            w = 1.0 + uz
+            if w < 1e-9:
+                qw, qx, qy = 0.0, 1.0, 0.0
+            else:
+                qw, qx, qy = w, -uy, ux
+            norm = np.sqrt(qw * qw + qx * qx + qy * qy)
+            geom_quat[g, 0] = qw / norm
+            geom_quat[g, 1] = qx / norm
+            geom_quat[g, 2] = qy / norm
+            geom_quat[g, 3] = 0.0
+            if b == _NECK_BONE:
+                neck_u[0], neck_u[1], neck_u[2] = ux, uy, uz
+        head = geoms[p, n_bones]
+        geom_pos[head, 0] = joints[p, _HEAD, 0] + head_offset[p] * neck_u[0] - ox
+        geom_pos[head, 1] = joints[p, _HEAD, 1] + head_offset[p] * neck_u[1] - oy
+        geom_pos[head, 2] = joints[p, _HEAD, 2] + head_offset[p] * neck_u[2]
+        mocap_pos[mocap[p], 0] = ox
+        mocap_pos[mocap[p], 1] = oy
+        mocap_pos[mocap[p], 2] = 0.0
+        mocap_quat[mocap[p], 0] = 1.0
+        mocap_quat[mocap[p], 1:] = 0.0
+    for p in range(n, mocap.size):
+        mocap_pos[mocap[p], 0] = 0.0
+        mocap_pos[mocap[p], 1] = 0.0
+        mocap_pos[mocap[p], 2] = park_depth
+        mocap_quat[mocap[p], 0] = 1.0
+        mocap_quat[mocap[p], 1:] = 0.0
+    return True

@@ -121,6 +121,7 @@ class World:
         if not (math.isfinite(gait_rate) and gait_rate > 0):
             raise ValueError(f"gait_rate must be a positive number of frames per second, got {gait_rate!r}")
         self.gait_rate = float(gait_rate)
+        self.camera_frames = False  # set by whoever needs skeleton frames at gait_rate (the camera)
         # Skeleton frames of the last step, at the gait rate (what a 30 Hz camera sees): (F, N, 16, 3)
         # and their simulation times.
         self.joint_frames = np.zeros((0, 0, 16, 3))
@@ -205,31 +206,41 @@ class World:
 
     # ------------------------------------------------------------------------------------------
     def step(self, command: np.ndarray, duration: float) -> None:
-        """Drive with the (v, omega) target for ``duration`` s.
-
-        The crowd advances once over the step; the gaits advance at ``gait_rate`` along the crowd's
-        motion (roots interpolated linearly), giving ``joint_frames`` for the camera; the bodies are
-        posed with the last frame; then the physics runs in substeps of the model's timestep.
-        """
+        """Drive with the (v, omega) target for ``duration`` s: the pedestrians advance (see
+        :meth:`advance_pedestrians`), then the physics runs in substeps of the model's timestep."""
         m, d = self.model, self.data
         target = self.drive.clip_target(float(command[0]), float(command[1]))
         n_sub = max(1, int(round(duration / m.opt.timestep)))
-        if self.gait is not None:
-            pose = self.robot.pose2d(d)
-            vel = d.qvel[self.robot.qvel_adr:self.robot.qvel_adr + 2]
-            start = np.array(self.crowd.positions)
-            pos, velocity = self.crowd.step(duration, pose[:2], vel, jackal.FOOTPRINT_RADIUS)
-            n_frames = max(1, int(round(duration * self.gait_rate)))
+        self.advance_pedestrians(duration)
+        jackal.drive_substeps(m, d, self.robot, self.drive, target, n_sub)
+        self.n_substeps = n_sub
+
+    def advance_pedestrians(self, duration: float) -> None:
+        """The crowd moves once over ``duration``; the gaits follow; the bodies are posed.
+
+        With ``camera_frames`` on, the gaits advance at ``gait_rate`` along the crowd's motion (roots
+        interpolated linearly), giving ``joint_frames`` for a 30 Hz camera; otherwise in one step,
+        since nothing looks at the frames in between.
+        """
+        if self.gait is None:
+            return
+        d = self.data
+        pose = self.robot.pose2d(d)
+        vel = d.qvel[self.robot.qvel_adr:self.robot.qvel_adr + 2]
+        start = self.crowd.positions.copy()
+        pos, velocity = self.crowd.step(duration, pose[:2], vel, jackal.FOOTPRINT_RADIUS)
+        n_frames = max(1, int(round(duration * self.gait_rate))) if self.camera_frames else 1
+        if n_frames == 1:
+            frames = self.gait.step(duration, pos, velocity)[None]
+        else:
             frames = np.empty((n_frames, len(start), 16, 3))
             for k in range(1, n_frames + 1):
                 f = k / n_frames
                 frames[k - 1] = self.gait.step(duration / n_frames, start + f * (pos - start), velocity)
-            self.joint_frames = frames
-            self.frame_times = d.time + duration * np.arange(1, n_frames + 1) / n_frames
-            self.pedestrians.joints = frames[-1]
-            self.pedestrian_bodies.pose(d, self.pedestrians.joints)
-        jackal.drive_substeps(m, d, self.robot, self.drive, target, n_sub)
-        self.n_substeps = n_sub
+        self.joint_frames = frames
+        self.frame_times = d.time + duration * np.arange(1, n_frames + 1) / n_frames
+        self.pedestrians.joints = frames[-1]
+        self.pedestrian_bodies.pose(d, self.pedestrians.joints)
 
     def scan(self, rng: np.random.Generator | None) -> LidarScan:
         return self.lidar.scan(self.data, rng)
