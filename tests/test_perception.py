@@ -131,6 +131,7 @@ class _CountingClassifier:
 
     def predict_proba(self, joints):
         self.batches.append(joints.shape)
+        self.last = joints
         return self.inner.predict_proba(joints)
 
 
@@ -141,6 +142,10 @@ def test_the_classifier_runs_once_per_period_on_all_ready_tracks():
     perception = Perception(world, PerceptionConfig(classifier="fast"), classifier=spy)
     log = _walk(world, perception, [(1.0, -1.0), (1.5, 0.0), (1.0, 1.0)], [(-0.3, 0.0)] * 3, 3.2)
     assert spy.batches == [(3, 75, 16, 3)] * 2  # at 2.6 and 3.1 s
+    # Centred windows: each person on the optical axis of a camera looking at them.
+    roots = spy.last[:, :, 0]
+    np.testing.assert_allclose(roots[..., 0].mean(axis=1), 0.0, atol=0.05)
+    assert np.all(roots[..., 2].mean(axis=1) > 3.5)
     for estimate in log[-1][1]:
         assert estimate.emotion_probs.shape == (4, 4)
         assert estimate.emotion_probs.sum() == pytest.approx(1.0)
@@ -218,6 +223,7 @@ def test_the_whole_pipeline_is_deterministic_for_a_seed():
 @pytest.mark.parametrize("kwargs, name", [
     ({"association": "geoms"}, "association"), ({"period": 0.0}, "period"), ({"max_tracks": 0}, "max_tracks"),
     ({"depth_gate": -1.0}, "depth_gate"), ({"classifier": ""}, "classifier"),
+    ({"window_frame": "x"}, "window_frame"),
 ])
 def test_config_rejects_bad_values(kwargs, name):
     with pytest.raises(ValueError, match=name):

@@ -8,7 +8,13 @@ joints, and :meth:`Perception.update` once per control step after the lidar scan
    classifies every ready track (a full 75-frame window) among them in **one batch**; each track
    keeps its last probabilities until the next run. ``classifier`` is a shipped model ("fast",
    the default, or "full"), a model folder, ``"oracle"`` (one-hot at the true emotion and the
-   true view group) or ``"none"`` (no probabilities);
+   true view group) or ``"none"`` (no probabilities). With ``window_frame="centred"`` (default)
+   the network sees each window as a level camera at the robot camera's current position looking
+   at the person would: the robot's own motion during the window is removed (its odometry is
+   known) and the person sits on the optical axis, as in the training views, where the view group
+   is the walking direction against the line of sight. ``"camera"`` passes the raw per-frame
+   camera-frame joints. (In social_nav with the robot driving, the shipped "fast" model's view
+   group agreed with the truth 68% of the time centred against 53% raw.);
 3. finds each track's lidar beams from the camera detection's bearing and distance in the lidar
    frame (``association="camera"``): the beams within the angle that a body of
    ``body_half_width`` subtends at that distance (plus ``bearing_margin_deg``) whose range is within
@@ -28,13 +34,14 @@ import numba
 import numpy as np
 
 from proxemo_sim.gait.skeleton import EMOTIONS, JOINT_INDEX
-from proxemo_sim.gait.views import N_VIEW_GROUPS, view_angle, view_group
+from proxemo_sim.gait.views import N_VIEW_GROUPS, view_angle, view_group, world_to_camera_matrix
 from proxemo_sim.sensors.camera import CameraConfig, CameraFrame, SkeletonCamera, world_to_robot_xy
 from proxemo_sim.sensors.lidar import HitKind, LidarScan
 from proxemo_sim.sensors.tracking import Track, Tracker, TrackerConfig
 
 CLASSIFIER_MODES = ("fast", "full", "oracle", "none")
 ASSOCIATION_MODES = ("camera", "oracle")
+WINDOW_FRAMES = ("centred", "camera")
 _EMPTY_BEAMS = np.zeros(0, dtype=np.int64)
 
 
@@ -46,6 +53,7 @@ class PerceptionConfig:
     camera: CameraConfig = field(default_factory=CameraConfig)
     tracker: TrackerConfig = field(default_factory=TrackerConfig)
     association: str = "camera"  # "camera" (bearing and depth) or "oracle" (the lidar's hit ids)
+    window_frame: str = "centred"  # classifier input: "centred" (see the module docstring) or "camera"
     body_radius: float = 0.5  # m: how far from the detected centre a person's lidar returns can lie
     bearing_margin_deg: float = 1.0  # deg added on each side of the beams' window (camera-lidar calibration)
     depth_gate: float = 0.6  # m: a beam's range must be within this of the detection's distance
@@ -55,6 +63,9 @@ class PerceptionConfig:
         if not isinstance(self.classifier, str) or not self.classifier:
             raise ValueError(f"PerceptionConfig.classifier must be one of {CLASSIFIER_MODES} or a model "
                              f"folder, got {self.classifier!r}")
+        if self.window_frame not in WINDOW_FRAMES:
+            raise ValueError(f"PerceptionConfig.window_frame must be one of {WINDOW_FRAMES}, "
+                             f"got {self.window_frame!r}")
         if self.association not in ASSOCIATION_MODES:
             raise ValueError(f"PerceptionConfig.association must be one of {ASSOCIATION_MODES}, "
                              f"got {self.association!r}")
@@ -196,12 +207,27 @@ class Perception:
                 track.emotion_probs = probs
                 track.classified_at = sim_time
         else:
-            batch = np.stack([t.window() for t in ready])
+            if self.config.window_frame == "camera":
+                batch = np.stack([t.window() for t in ready])
+            else:
+                batch = np.stack([self.centred_window(t) for t in ready])
             probs = self.classifier.predict_proba(batch)
             for track, p in zip(ready, probs, strict=True):
                 track.emotion_probs = p
                 track.classified_at = sim_time
         self.n_classifier_runs += 1
+
+    def centred_window(self, track: Track) -> np.ndarray:
+        """The track's window seen by a level camera at the camera's current position, looking at the
+        window's mean position: ego-motion removed (odometry is known) and the person on the optical
+        axis, as in the classifier's training views."""
+        world = track.world_window()
+        position = self.last_frame.position if self.last_frame is not None else self.camera.pose(
+            self.world.data)[0]
+        with np.errstate(invalid="ignore"):
+            centre = np.nanmean(world[..., :2].reshape(-1, 2), axis=0)
+        yaw = math.atan2(centre[1] - position[1], centre[0] - position[0])
+        return (world - position) @ world_to_camera_matrix(yaw).T
 
     def true_view_groups(self) -> np.ndarray:
         """(N,) view group of each pedestrian seen from the camera, from its walking direction (its

@@ -70,6 +70,11 @@ class Track:
     classified_at: float | None = None  # s, time of that run
     history: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # (time, x, y) ring of detections
     n_history: int = 0  # detections written to ``history`` so far
+    world_ring: np.ndarray | None = None  # (W, 16, 3) the same frames in world coordinates
+
+    def __post_init__(self) -> None:
+        if self.world_ring is None:
+            self.world_ring = np.full_like(self.ring, np.nan)
 
     @property
     def window_length(self) -> int:
@@ -81,17 +86,27 @@ class Track:
         return self.n_frames >= len(self.ring)
 
     def window(self) -> np.ndarray:
-        """(W, 16, 3) camera-frame joints, oldest frame first (NaN before the track started)."""
-        head = self.n_frames % len(self.ring)
-        return np.roll(self.ring, -head, axis=0) if head else self.ring.copy()
+        """(W, 16, 3) camera-frame joints (each in its own frame's camera pose), oldest frame first
+        (NaN before the track started)."""
+        return self._ordered(self.ring)
 
-    def push(self, joints_cam: np.ndarray | None) -> None:
+    def world_window(self) -> np.ndarray:
+        """(W, 16, 3) the window's joints in the world frame, oldest frame first."""
+        return self._ordered(self.world_ring)
+
+    def _ordered(self, ring: np.ndarray) -> np.ndarray:
+        head = self.n_frames % len(ring)
+        return np.roll(ring, -head, axis=0) if head else ring.copy()
+
+    def push(self, joints_cam: np.ndarray | None, joints_world: np.ndarray | None = None) -> None:
         """Append one frame (None: not seen in it)."""
-        slot = self.ring[self.n_frames % len(self.ring)]
+        slot = self.n_frames % len(self.ring)
         if joints_cam is None:
-            slot[:] = np.nan
+            self.ring[slot] = np.nan
+            self.world_ring[slot] = np.nan
         else:
-            slot[:] = joints_cam
+            self.ring[slot] = joints_cam
+            self.world_ring[slot] = np.nan if joints_world is None else joints_world
         self.n_frames += 1
 
 
@@ -134,14 +149,14 @@ class Tracker:
         by_person = {t.true_index: t for t in tracks}
         seen = set()
         if len(frame.index):
-            centres_cam = detection_centres(frame.joints)
-            centres = frame.to_world(centres_cam)[:, :2]
+            centres = frame.to_world(detection_centres(frame.joints))[:, :2]
+            joints_world = frame.to_world(frame.joints)
         for row, index in enumerate(frame.index.tolist()):
             track = by_person.get(index)
             if track is None:
                 track = self._new_track(index)
                 tracks.append(track)
-            track.push(frame.joints[row])
+            track.push(frame.joints[row], joints_world[row])
             track.missed = 0
             track.last_time = frame.time
             track.last_joints = frame.joints[row]
