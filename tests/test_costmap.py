@@ -157,8 +157,10 @@ def test_bad_input_is_refused():
         build_costmap(r, a, [(np.array([0]), -1.0)])
     with pytest.raises(ValueError, match="integer"):
         build_costmap(r, a, [(np.array([0.0]), 0.5)])
-    with pytest.raises(ValueError, match="pair"):
+    with pytest.raises(ValueError, match="tuple"):
         build_costmap(r, a, [np.array([0])])
+    with pytest.raises(ValueError, match="sweep"):
+        build_costmap(r, a, [(np.array([0]), 0.5, np.array([np.inf, 0.0]))])
     with pytest.raises(ValueError, match="resolution"):
         CostmapConfig(resolution=0.0)
     with pytest.raises(ValueError, match="inscribed_margin"):
@@ -173,3 +175,32 @@ def test_small_map_and_coarse_resolution():
     assert cm.grid.shape == (21, 21)
     assert cm.cost_at(np.array([0.5, 0.0])) == 254  # 0.3 m from the point
     assert cm.cost_at(np.array([0.3, 0.0])) == band_cost(0.5 - FOOT, cfg)
+
+
+def test_sweep_adds_the_capsule_of_the_centroid():
+    """A walker's sweep: the segment from their points' centroid along the sweep, dilated alike."""
+    angles = default_angles()
+    ranges, hit = synthetic_scan(angles, legs(3.0, 0.0, np.pi))
+    beams = np.flatnonzero(hit >= 0)
+    r_eff = 0.5
+    static = build_costmap(ranges, angles, [(beams, r_eff)])
+    swept = build_costmap(ranges, angles, [(beams, r_eff, np.array([-1.5, 0.4]))])
+    assert np.all(swept.clearance <= static.clearance)  # the static Minkowski sum is kept
+    pts = np.stack([LIDAR_OFFSET[0] + ranges[beams] * np.cos(angles[beams]),
+                    LIDAR_OFFSET[1] + ranges[beams] * np.sin(angles[beams])], axis=1)
+    a = np.floor(pts.mean(axis=0) / RES + 0.5) * RES
+    b = a + np.array([-1.5, 0.4])  # already whole cells
+    ax = (np.arange(201) - 100) * RES
+    cx, cy = np.meshgrid(ax, ax)
+    t = np.clip(((cx - a[0]) * (b - a)[0] + (cy - a[1]) * (b - a)[1]) / np.sum((b - a) ** 2), 0, 1)
+    capsule = np.hypot(cx - a[0] - t * (b - a)[0], cy - a[1] - t * (b - a)[1]) - (r_eff + FOOT)
+    expected = np.minimum(static.clearance, np.minimum(capsule, swept.clearance_cap))
+    np.testing.assert_allclose(swept.clearance, expected, atol=1e-5)
+    assert swept.cost_at(b + np.array([-0.7, 0.0])) == 254  # ahead of the walker's predicted place
+    assert static.cost_at(b + np.array([-0.7, 0.0])) == 0
+    # Zero sweep: the centroid's disc lies within the static dilation here (deep inside it only
+    # the depth changes: the centroid is a point of its own).
+    still = build_costmap(ranges, angles, [(beams, r_eff, np.zeros(2))])
+    np.testing.assert_array_equal(still.grid == 254, static.grid == 254)
+    outside = static.clearance > -0.1
+    np.testing.assert_allclose(still.clearance[outside], static.clearance[outside], atol=0.005)

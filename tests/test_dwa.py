@@ -151,6 +151,35 @@ def test_reaches_a_goal_past_a_static_dilated_person():
     assert clearances[0.9] > clearances[None] + 0.4
 
 
+def test_a_head_on_walker_is_avoided_earlier_with_the_predicted_sweep():
+    """A walker comes straight at the robot at 1.3 m/s; sweeping their comfort space 1.5 s ahead
+    keeps the robot farther from them than the snapshot alone, and it still reaches its goal."""
+    angles = default_angles(360)
+    goal = np.array([7.0, 0.0])
+    velocity = np.array([-1.3, 0.0])
+    closest = {}
+    for horizon in (0.0, 1.5):
+        state = {"step": 0}
+
+        def costmap_of(pose, horizon=horizon, state=state):
+            person = np.array([7.0, 0.05]) + velocity * 0.1 * state["step"]
+            state["step"] += 1
+            c, s = math.cos(pose[2]), math.sin(pose[2])
+            rot = np.array([[c, s], [-s, c]])
+            local = rot @ (person - pose[:2])
+            ranges, hit = synthetic_scan(angles, legs(local[0], local[1], math.pi - pose[2]))
+            sweep = horizon * (rot @ velocity)
+            people = [(np.flatnonzero(hit >= 0), 0.9, sweep)] if horizon else [(np.flatnonzero(hit >= 0), 0.9)]
+            return build_costmap(ranges, angles, people)
+
+        reached, steps, _, poses = drive(costmap_of, goal, steps=200)
+        assert reached
+        people = np.array([7.0, 0.05]) + velocity * 0.1 * np.arange(len(poses))[:, None]
+        closest[horizon] = np.min(np.hypot(*(poses[:, :2] - people).T))
+    assert closest[1.5] > closest[0.0] + 0.2
+    assert closest[1.5] > FOOT + 0.9  # outside the comfort space all along
+
+
 def test_goes_through_a_doorway():
     angles = default_angles(360)
     walls = np.array([[2.0, -4.0, 2.0, -0.6], [2.0, 0.6, 2.0, 4.0]])  # a 1.2 m gap at x = 2
@@ -220,6 +249,24 @@ def test_modes_dilate_the_angry_walker_as_documented():
     obs_back, *_ = angry_observation(group=2)
     ((_, r),) = make_policy("dwa-proxemo").humans(ranges, angles, obs_back["pedestrians"])
     assert r == 0.30
+
+
+def test_walking_people_get_a_predicted_sweep():
+    obs, ranges, angles, beams = angry_observation(group=0)
+    peds = obs["pedestrians"].copy()
+    peds[0, 2:4] = [-1.2, 0.3]  # vx, vy
+    ((b, r, sweep),) = make_policy("dwa-proxemo").humans(ranges, angles, peds)
+    np.testing.assert_allclose(sweep, [-1.8, 0.45], atol=1e-6)
+    ((_, _, sweep),) = make_policy("dwa-fixed", prediction_horizon=1.0).humans(ranges, angles, peds)
+    np.testing.assert_allclose(sweep, [-1.2, 0.3], atol=1e-6)
+    assert len(make_policy("dwa-proxemo", prediction_horizon=0.0).humans(ranges, angles, peds)[0]) == 2
+    peds[0, 2:4] = [0.05, 0.0]  # standing still (below min_walking_speed)
+    assert len(make_policy("dwa-proxemo").humans(ranges, angles, peds)[0]) == 2
+    peds[0, 2:4] = [-1.2, 0.0]
+    policy = make_policy("dwa-proxemo")
+    policy.predict({**obs, "pedestrians": peds})
+    ahead = np.array([3.0 - 1.8 - 0.9, 0.0])  # in front of where the walker will be in 1.5 s
+    assert policy.last_costmap.cost_at(ahead) == 254
 
 
 def test_outer_product_of_marginals_and_unclassified_people():

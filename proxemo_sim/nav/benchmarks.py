@@ -1,8 +1,9 @@
 """Bench figures of the local navigation stack, and the synthetic scans the bench and tests use.
 
 ``run(quick)`` times, on a realistic scene (720-beam scan of a 12 x 8 m room with five people, each
-two leg circles), the two per-step costs of a Dynamic Window policy: building the costmap with the
-proxemic fusion (``costmap_us``) and planning over it (``planner_us``). Medians, microseconds.
+two leg circles, four walking), the two per-step costs of a Dynamic Window policy: building the
+costmap with the proxemic fusion and the walkers' predicted sweeps (``costmap_us``), and planning
+over it (``planner_us``). Medians, microseconds.
 """
 
 from __future__ import annotations
@@ -75,14 +76,24 @@ def room_segments(x_min: float, x_max: float, y_min: float, y_max: float) -> np.
                      [x_max, y_max, x_min, y_max], [x_min, y_max, x_min, y_min]])
 
 
-def benchmark_scene() -> tuple[np.ndarray, np.ndarray, list[tuple[np.ndarray, float]]]:
-    """Ranges, angles and (beam indices, r_eff) of five people in a 12 x 8 m room."""
+def benchmark_scene(prediction_horizon: float = 1.5) -> tuple[np.ndarray, np.ndarray, list[tuple]]:
+    """Ranges, angles and the ``humans`` of five people in a 12 x 8 m room, four of them walking.
+
+    Each person gets ``(beam indices, r_eff, sweep)`` as the social DWA policies build it: the sweep
+    is their velocity times ``prediction_horizon`` (none for the one standing, or with 0).
+    """
     angles = default_angles()
-    people = [(2.5, 0.3, np.pi, 0.95), (3.5, -1.5, 2.5, 0.6), (1.5, 2.0, -1.2, 0.45),
-              (4.5, 1.2, np.pi, 0.8), (-1.0, -2.0, 0.5, 0.3)]
-    circles = np.concatenate([legs(x, y, f) for x, y, f, _ in people])
+    # x, y, facing, r_eff, velocity
+    people = [(2.5, 0.3, np.pi, 0.95, (-1.3, 0.0)), (3.5, -1.5, 2.5, 0.6, (-0.8, 0.9)),
+              (1.5, 2.0, -1.2, 0.45, (0.4, -1.2)), (4.5, 1.2, np.pi, 0.8, (-1.2, 0.2)),
+              (-1.0, -2.0, 0.5, 0.3, (0.0, 0.0))]
+    circles = np.concatenate([legs(x, y, f) for x, y, f, _, _ in people])
     ranges, hit = synthetic_scan(angles, circles, room_segments(-4.0, 8.0, -4.0, 4.0))
-    humans = [(np.flatnonzero((hit == 2 * i) | (hit == 2 * i + 1)), r) for i, (*_, r) in enumerate(people)]
+    humans: list[tuple] = []
+    for i, (*_, r_eff, velocity) in enumerate(people):
+        beams = np.flatnonzero((hit == 2 * i) | (hit == 2 * i + 1))
+        sweep = prediction_horizon * np.asarray(velocity)
+        humans.append((beams, r_eff, sweep) if np.any(sweep != 0) else (beams, r_eff))
     return ranges, angles, humans
 
 

@@ -20,6 +20,15 @@ gets ``c = 0``, hence ``r_eff = r_fixed``.
 
 A tracked person's points are the beams ``beam_start..beam_end`` (inclusive) whose lidar point lies
 within ``person_point_radius`` of the track's position: the range may hold a wall seen between the legs.
+
+Motion: the costmap is a snapshot, and a walker closes in faster than the planner's horizon sees
+(an angry walker head-on at 1.4 m/s plus the robot's 1 m/s). So the social modes (all but ``dwa``,
+which treats people as any obstacle, as the paper's baseline) sweep each walking person's dilated
+points along their tracked ground velocity for ``prediction_horizon`` seconds (default 1.5 s; 0
+gives the paper's static fusion): the lethal region is the Minkowski sum of the points, the
+segment ``[0, v T]`` and the comfort disc. On the AngryApproach scenario this raised the minimum
+clearance to the walker from about 0 to 0.3-0.5 m, because the classifier's first answer comes only
+about 3 s into the walk, roughly 1 m before contact.
 """
 
 from __future__ import annotations
@@ -48,13 +57,15 @@ class DWAPolicy:
     def __init__(self, mode: str = "dwa-proxemo", config: DWAConfig | None = None,
                  costmap: CostmapConfig | None = None, fixed_comfort: float = 1.0, max_linear_speed: float = 2.0,
                  max_angular_speed: float = 4.0, lidar_fov_deg: float = 270.0, lidar_max_range: float = 30.0,
-                 r_fixed: float = FIXED_INNER_SPACE, person_point_radius: float = 0.6):
+                 r_fixed: float = FIXED_INNER_SPACE, person_point_radius: float = 0.6,
+                 prediction_horizon: float = 1.5, min_walking_speed: float = 0.1):
         if mode not in POLICY_NAMES:
             raise ValueError(f"unknown DWA policy mode {mode!r}; expected one of {', '.join(POLICY_NAMES)}")
         for name, value in (("fixed_comfort", fixed_comfort), ("max_linear_speed", max_linear_speed),
                             ("max_angular_speed", max_angular_speed), ("lidar_fov_deg", lidar_fov_deg),
                             ("lidar_max_range", lidar_max_range), ("r_fixed", r_fixed),
-                            ("person_point_radius", person_point_radius)):
+                            ("person_point_radius", person_point_radius), ("prediction_horizon", prediction_horizon),
+                            ("min_walking_speed", min_walking_speed)):
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise ValueError(f"DWAPolicy: {name} must be a finite number >= 0, got {value!r}")
         if max_linear_speed <= 0 or max_angular_speed <= 0 or lidar_max_range <= 0 or not 0 < lidar_fov_deg <= 360:
@@ -71,6 +82,8 @@ class DWAPolicy:
         self.lidar_max_range = float(lidar_max_range)
         self.r_fixed = float(r_fixed)
         self.person_point_radius = float(person_point_radius)
+        self.prediction_horizon = float(prediction_horizon)
+        self.min_walking_speed = float(min_walking_speed)
         self.last_plan: PlanInfo | None = None
         self.last_costmap: Costmap | None = None
         self._angles: np.ndarray | None = None
@@ -122,8 +135,15 @@ class DWAPolicy:
         for row, r in zip(rows, r_eff, strict=True):
             beams = np.arange(int(row[_COL["beam_start"]]), int(row[_COL["beam_end"]]) + 1)
             near = np.hypot(xy[beams, 0] - row[_COL["x"]], xy[beams, 1] - row[_COL["y"]]) <= self.person_point_radius
-            people.append((beams[near], float(r)))
+            sweep = self.predicted_sweep(row[_COL["vx"]], row[_COL["vy"]])
+            people.append((beams[near], float(r)) if sweep is None else (beams[near], float(r), sweep))
         return people
+
+    def predicted_sweep(self, vx: float, vy: float) -> np.ndarray | None:
+        """Displacement (2,) of a walking person over ``prediction_horizon``; None if standing or disabled."""
+        if self.prediction_horizon <= 0 or math.hypot(vx, vy) < self.min_walking_speed:
+            return None
+        return self.prediction_horizon * np.array([vx, vy], dtype=np.float64)
 
     def _act(self, lidar: np.ndarray, goal: np.ndarray, velocity: np.ndarray, pedestrians: np.ndarray | None
              ) -> np.ndarray:
