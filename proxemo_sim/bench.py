@@ -21,6 +21,8 @@ EXTRA_BENCHMARKS = (
     "proxemo_sim.gait.benchmarks",
     "proxemo_sim.sim.crowd_benchmarks",
     "proxemo_sim.proxemo.benchmarks",
+    "proxemo_sim.sensors.benchmarks",
+    "proxemo_sim.nav.benchmarks",
 )
 
 

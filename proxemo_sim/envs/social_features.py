@@ -15,6 +15,7 @@ import numpy as np
 
 from proxemo_sim.gait.skeleton import EMOTIONS
 from proxemo_sim.gait.views import view_angle, view_group
+from proxemo_sim.nav.policies import PEDESTRIAN_FIELDS
 from proxemo_sim.nav.proxemics import (
     COMFORT_CONSTANTS,
     FIXED_INNER_SPACE,
@@ -28,9 +29,6 @@ from proxemo_sim.sim.world import PEDESTRIAN_RADIUS, World
 _C = np.array([COMFORT_CONSTANTS[e] for e in EMOTIONS])
 _V = np.array(VIEW_GROUP_WEIGHTS)
 
-# Columns of the ``pedestrians`` observation (robot frame), one row per tracked person, nearest first.
-PEDESTRIAN_FIELDS = ("x", "y", "vx", "vy", "p_happy", "p_sad", "p_angry", "p_neutral", "g0", "g1", "g2", "g3",
-                     "comfort", "beam_start", "beam_end", "dh_spread", "valid")
 
 
 def true_social_state(world: World) -> dict[str, np.ndarray]:
@@ -82,7 +80,9 @@ def estimate_comfort(probs: np.ndarray | None) -> float:
 
 
 def pedestrian_table(estimates: list, max_tracked: int) -> np.ndarray:
-    """The (K, 17) ``pedestrians`` observation from perception estimates, nearest first, zero-padded."""
+    """The (K, 17) ``pedestrians`` observation from perception estimates, nearest first, zero-padded.
+
+    Columns: ``PEDESTRIAN_FIELDS`` (defined with the policies that read them)."""
     table = np.zeros((max_tracked, len(PEDESTRIAN_FIELDS)), np.float32)
     table[:, 13:15] = -1.0
     order = sorted(estimates, key=lambda e: math.hypot(*e.position))[:max_tracked]
