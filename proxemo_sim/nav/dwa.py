@@ -2,8 +2,8 @@
 
 Each control period the planner samples (v, omega) pairs in the dynamic window (the velocities the
 Jackal's accelerations reach within one period, inside the cruise limits), rolls every pair out as
-a constant-velocity unicycle arc over ``horizon`` seconds, all pairs at once in closed form, and
-scores the arcs:
+a constant-velocity unicycle arc over ``horizon`` seconds (closed form, every arc in one compiled
+pass; :func:`rollout` is the same arcs in numpy), and scores the arcs:
 
 - **forbidden**: an arc that enters any cell of cost >= ``forbidden_cost`` (by default the inscribed
   and lethal cells, so the dilated comfort spaces too) at any pose is discarded;
@@ -50,10 +50,10 @@ class DWAConfig:
     time_step: float = 0.1  # s between rollout poses (0.1 m at 1 m/s, two cells)
     n_speeds: int = 11  # v samples across the window
     n_yaw_rates: int = 21  # omega samples across the window
-    heading_weight: float = 0.5
-    progress_weight: float = 2.0
-    clearance_weight: float = 1.0
-    speed_weight: float = 0.5
+    heading_weight: float = 0.5  # weight of the heading term (each term lies in about [0, 1])
+    progress_weight: float = 2.0  # weight of the progress term: the main pull toward the goal
+    clearance_weight: float = 1.0  # weight of the clearance term (only within the cost band it varies)
+    speed_weight: float = 0.5  # weight of the speed term: breaks ties toward moving
     forbidden_cost: int = 253  # arcs touching a cell this costly or more are discarded
     arrival_distance: float = 0.05  # m; closer to the goal than this, stop
     wavefront_cells: int = 4  # costmap cells per wavefront cell side (0.2 m at 0.05 m)
