@@ -18,7 +18,7 @@ from proxemo_sim.gait.skeleton import EMOTIONS
 from proxemo_sim.sensors.lidar import HitKind
 from proxemo_sim.viz.episode import record_to_file
 from proxemo_sim.viz.rerun_logger import (
-    EMOTION_COLORS,
+    CHOSEN_COLOR,
     HIT_COLORS,
     RecorderConfig,
     _costmap_colors,
@@ -75,19 +75,21 @@ def test_every_entity_is_present_with_one_row_per_step(dwa_recording):
     assert n_peds > 0
 
     for entity in ("/world", "/world/arena/walls", "/world/arena/boxes", "/world/arena/cylinders",
-                   "/world/robot/chassis", "/world/robot/lidar", "/world/robot/camera", "/world/pedestrians"):
+                   "/world/robot/chassis", "/world/robot/lidar", "/world/robot/camera", "/world/pedestrians",
+                   "/scalars/reward", "/scalars/speed"):
         assert entity in static, f"{entity} has no static data"
-    states = ["/world/robot", "/world/robot/lidar", "/scalars/speed", "/scalars/yaw_rate",
-              "/scalars/distance_to_goal", "/scalars/clearance"]
+    states = ["/world/robot", "/world/robot/lidar", "/scalars/speed", "/scalars/distance_to_goal",
+              "/scalars/clearance"]
     states += [f"/world/pedestrians/{i}" for i in range(n_peds)]
-    states += [f"/world/pedestrians/{i}/comfort" for i in range(n_peds)]
     for entity in states:  # reset (step 0) and every step after it
         assert steps_of(temporal[entity]) == list(range(n + 1)), entity
-    for entity in ("/world/plan", "/world/plan/chosen", "/world/plan/candidates", "/world/costmap"):
+    for entity in ("/world/plan", "/world/costmap"):
         # One plan per action, computed from the observation of steps 0 .. n-1.
         assert steps_of(temporal[entity]) == list(range(n)), entity
-    for term in ("progress", "goal", "collision", "time", "total"):
-        assert steps_of(temporal[f"/scalars/reward/{term}"]) == list(range(1, n + 1)), term
+    assert steps_of(temporal["/scalars/reward"]) == list(range(1, n + 1))
+    rewards = column(temporal["/scalars/reward"], "Scalars:scalars")
+    assert all(len(r) == 5 and abs(sum(r[:4]) - r[4]) < 1e-9 for r in rewards)  # four terms and their total
+    assert len(column(temporal["/scalars/speed"], "Scalars:scalars")[0]) == 2
     assert steps_of(temporal["/world/goal"]) == [0]
     assert f"/world/pedestrians/{n_peds}" not in temporal
 
@@ -116,8 +118,8 @@ def test_contents_match_the_episode(dwa_recording):
         assert first.column("Points3D:keypoint_ids")[0].as_py() == list(range(16))
         label = first.column("Points3D:labels")[0].as_py()[0]
         assert label == "not classified" or label.split()[0] in EMOTIONS
-        comfort_colors = set(column(temporal[f"/world/pedestrians/{i}/comfort"], "LineStrips3D:colors")[0])
-        assert comfort_colors == {_rgba(EMOTION_COLORS[EMOTIONS[int(emotion)]])}
+        assert first.column("LineStrips3D:class_ids")[0].as_py() == [int(emotion)]  # the comfort circle
+        assert len(first.column("LineStrips3D:strips")[0]) == 1
     # Someone gets classified within the episode, and says so on their label.
     labels = [lab for i in range(len(emotions))
               for row in column(temporal[f"/world/pedestrians/{i}"], "Points3D:labels") for lab in row]
@@ -132,10 +134,12 @@ def test_contents_match_the_episode(dwa_recording):
     assert len(colors) == len(hit) > 0
     assert colors == [_rgba(HIT_COLORS[HitKind(k)]) for k in hit]
 
-    # The plan: one chosen arc, several candidates.
-    chosen = column(temporal["/world/plan/chosen"], "LineStrips3D:strips")
-    assert all(len(strips) == 1 and len(strips[0]) > 2 for strips in chosen)
-    assert all(len(c) > 10 for c in column(temporal["/world/plan/candidates"], "LineStrips3D:strips"))
+    # The plan: the chosen arc (green, thick) first, then the candidates, starting at the robot.
+    for strips, colors, radii in zip(column(temporal["/world/plan"], "LineStrips3D:strips"),
+                                     column(temporal["/world/plan"], "LineStrips3D:colors"),
+                                     column(temporal["/world/plan"], "LineStrips3D:radii"), strict=True):
+        assert len(strips) > 10 and strips[0][0] == [0.0, 0.0, 0.0] and len(strips[0]) > 2
+        assert colors[0] == _rgba(CHOSEN_COLOR) and radii[0] > max(radii[1:])
 
 
 def test_rrd_verify_passes_and_blueprint_is_stored(dwa_recording):

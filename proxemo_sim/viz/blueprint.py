@@ -18,7 +18,7 @@ def episode_blueprint() -> rrb.Blueprint:
         rrb.Spatial2DView(name="robot camera", origin="world/robot/camera"),
         rrb.TimeSeriesView(name="reward terms", origin="scalars/reward"),
         rrb.TimeSeriesView(name="clearance (m)", origin="scalars/clearance"),
-        rrb.TimeSeriesView(name="speed (m/s, rad/s)", contents=["scalars/speed", "scalars/yaw_rate"]),
+        rrb.TimeSeriesView(name="speed (m/s, rad/s)", origin="scalars/speed"),
         row_shares=[2, 1, 1, 1],
     )
     return rrb.Blueprint(rrb.Horizontal(world, side, column_shares=[3, 1]),

@@ -16,13 +16,19 @@ Entity tree (world frame z up, metres; robot frame x forward, y left):
 | ``world/robot``                     | base_link pose (``Transform3D``); chassis box static  | every step   |
 | ``world/robot/lidar``               | scan points (lidar frame), coloured by what they hit  | every step   |
 | ``world/robot/camera``              | mast camera pinhole (static); RGB frames if asked     | every step   |
-| ``world/pedestrians/<id>``          | 16 joints and bones (annotation context); class =     | every step   |
-|                                     | true emotion; label = predicted emotion, confidence   |              |
-| ``world/pedestrians/<id>/comfort``  | the true comfort circle on the ground                 | every step   |
+| ``world/pedestrians/<id>``          | 16 joints and bones (annotation context) and the true | every step   |
+|                                     | comfort circle; class = true emotion; label =         |              |
+|                                     | predicted emotion and confidence                      |              |
 | ``world/costmap``                   | robot-centred costmap, a textured quad on the ground  | with a costmap |
-| ``world/plan``, ``/chosen``, ``/candidates`` | the planner's arcs (robot frame at plan time) | with a plan  |
-| ``scalars/reward/<term>``, ``total`` | reward terms and their sum                           | every step > 0 |
-| ``scalars/clearance``, ``speed``, ``yaw_rate``, ``distance_to_goal`` | m, m/s, rad/s, m     | every step   |
+| ``world/plan``                      | the planner's arcs at plan time: strip 0 the chosen   | with a plan  |
+|                                     | one, then candidates (grey; dark red if forbidden)    |              |
+| ``scalars/reward``                  | one series per reward term, and ``total``             | every step > 0 |
+| ``scalars/speed``                   | forward speed (m/s), yaw rate (rad/s)                 | every step   |
+| ``scalars/clearance``, ``scalars/distance_to_goal`` | m (clearance only with pedestrians)   | every step   |
+
+Every temporal entity gets one log call, so one row, per step: archetypes that belong together
+(a transform and its geometry, a skeleton and its circle, all reward terms) share the call, which
+halves the logging time (each ``log`` costs about 0.2 ms here).
 
 Timelines: ``step`` (0 at reset, then one per ``env.step``) and ``sim_time`` (simulated seconds).
 The plan and costmap logged at step k are those computed from step k's observation, i.e. the
@@ -147,6 +153,7 @@ class EpisodeRecorder:
         self.step = 0
         self._static_done = False
         self._renderer = None
+        self._reward_names: list[str] = []
 
     # -- timelines ------------------------------------------------------------------------------
     def _set_time(self, sim_time: float) -> None:
@@ -182,6 +189,9 @@ class EpisodeRecorder:
         rec.log("world/robot/chassis", rr.Boxes3D(centers=[CHASSIS_CENTER], half_sizes=[CHASSIS_HALF_SIZE],
                                                   colors=(240, 190, 30), fill_mode="solid"), static=True)
         rec.log("world/pedestrians", annotation_context(), static=True)
+        rec.log("scalars/speed", rr.SeriesLines(names=["forward speed (m/s)", "yaw rate (rad/s)"]), static=True)
+        rec.log("scalars/clearance", rr.SeriesLines(names=["closest pedestrian clearance (m)"]), static=True)
+        rec.log("scalars/distance_to_goal", rr.SeriesLines(names=["distance to goal (m)"]), static=True)
 
         # Sensor mounts are fixed on base_link: their poses relative to it are logged once.
         world, data = env.world, env.world.data
@@ -221,10 +231,12 @@ class EpisodeRecorder:
         env = env.unwrapped if isinstance(env, gym.Env) else env
         self.step += 1
         self._set_time(info["sim_time"])
-        terms = info.get("reward_terms", {})
-        for name, value in terms.items():
-            self.rec.log(f"scalars/reward/{name}", rr.Scalars(float(value)))
-        self.rec.log("scalars/reward/total", rr.Scalars(float(reward)))
+        terms = dict(info.get("reward_terms", {}))
+        terms["total"] = float(reward)
+        if self._reward_names != list(terms):
+            self._reward_names = list(terms)
+            self.rec.log("scalars/reward", rr.SeriesLines(names=self._reward_names), static=True)
+        self.rec.log("scalars/reward", rr.Scalars([float(v) for v in terms.values()]))
         if "robot_pose" in info:  # a physics fault's info carries no state
             self._log_state(env, info)
 
@@ -241,19 +253,19 @@ class EpisodeRecorder:
 
     def log_plan(self, plan: Any, pose: tuple[float, float, float]) -> None:
         """A planner's chosen arc (T, 2) and candidate arcs (K, T, 2), robot frame at ``pose`` (x, y, yaw)."""
-        rec = self.rec
-        rec.log("world/plan", rr.Transform3D(translation=(pose[0], pose[1], 0.03), rotation=_yaw_quaternion(pose[2])))
         chosen = np.asarray(plan.trajectory, dtype=np.float32)
         # The chosen arc starts at the robot (the rollout's poses start one time step ahead).
         path = np.vstack([np.zeros((1, 2), np.float32), chosen])
-        rec.log("world/plan/chosen", rr.LineStrips3D([np.column_stack([path, np.zeros(len(path), np.float32)])],
-                                                     colors=CHOSEN_COLOR, radii=0.025))
         cands = np.asarray(plan.candidates, dtype=np.float32)
         pick = np.unique(np.linspace(0, len(cands) - 1, min(len(cands), self.config.max_candidates)).astype(int))
         admissible = np.asarray(getattr(plan, "admissible", np.ones(len(cands), bool)), dtype=bool)[pick]
-        strips = [np.column_stack([c, np.zeros(len(c), np.float32)]) for c in cands[pick]]
-        colors = np.where(admissible[:, None], CANDIDATE_COLOR, FORBIDDEN_COLOR).astype(np.uint8)
-        rec.log("world/plan/candidates", rr.LineStrips3D(strips, colors=colors, radii=0.006))
+        strips = [np.column_stack([path, np.zeros(len(path), np.float32)])]
+        strips += [np.column_stack([c, np.zeros(len(c), np.float32)]) for c in cands[pick]]
+        colors = np.vstack([CHOSEN_COLOR, np.where(admissible[:, None], CANDIDATE_COLOR, FORBIDDEN_COLOR)])
+        radii = np.concatenate([[0.025], np.full(len(pick), 0.006)]).astype(np.float32)
+        # Strip 0 is the chosen arc, the others candidates; one log call keeps one row per step.
+        frame = rr.Transform3D(translation=(pose[0], pose[1], 0.03), rotation=_yaw_quaternion(pose[2]))
+        self.rec.log("world/plan", frame, rr.LineStrips3D(strips, colors=colors.astype(np.uint8), radii=radii))
 
     def log_costmap(self, grid: np.ndarray, resolution: float, pose: tuple[float, float, float]) -> None:
         """A robot-centred costmap (row = y, col = x, robot in the centre) as a textured quad on the ground."""
@@ -284,8 +296,7 @@ class EpisodeRecorder:
         rec.log("world/robot", rr.Transform3D(translation=data.xpos[body].copy(),
                                               quaternion=rr.Quaternion(xyzw=[q[1], q[2], q[3], q[0]])))
         velocity = np.asarray(info["robot_velocity"], dtype=float)
-        rec.log("scalars/speed", rr.Scalars(float(velocity[0])))
-        rec.log("scalars/yaw_rate", rr.Scalars(float(velocity[1])))
+        rec.log("scalars/speed", rr.Scalars([float(velocity[0]), float(velocity[1])]))
         rec.log("scalars/distance_to_goal", rr.Scalars(float(info["distance_to_goal"])))
         clearance = float(info.get("pedestrian_clearance", math.inf))
         if math.isfinite(clearance):
@@ -312,12 +323,13 @@ class EpisodeRecorder:
             positions = np.asarray(info.get("pedestrian_positions", joints[:, 0, :2]), dtype=float)
             for i in range(len(joints)):
                 label = (f"{EMOTIONS[predicted[i]]} {confidence[i]:.2f}" if predicted[i] >= 0 else "not classified")
-                rec.log(f"world/pedestrians/{i}", rr.Points3D(
-                    joints[i], class_ids=int(emotions[i]), keypoint_ids=np.arange(len(JOINT_NAMES)), radii=0.03,
-                    labels=[label], show_labels=True))
-                color = EMOTION_COLORS[EMOTIONS[int(emotions[i])]]
-                rec.log(f"world/pedestrians/{i}/comfort", rr.LineStrips3D(
-                    [_circle(positions[i], float(comfort[i]), 0.015, cfg.circle_segments)], colors=color, radii=0.01))
+                emotion = int(emotions[i])
+                circle = _circle(positions[i], float(comfort[i]), 0.015, cfg.circle_segments)
+                # Skeleton and comfort circle in one call (one row per step); both take the emotion's class colour.
+                rec.log(f"world/pedestrians/{i}",
+                        rr.Points3D(joints[i], class_ids=emotion, keypoint_ids=np.arange(len(JOINT_NAMES)), radii=0.03,
+                                    labels=[label], show_labels=True),
+                        rr.LineStrips3D([circle], class_ids=emotion, radii=0.01))
 
         if cfg.costmap and env.costmap is not None:
             self.log_costmap(env.costmap.grid, env.costmap.resolution, tuple(info["robot_pose"]))
