@@ -81,17 +81,17 @@ from dataclasses import dataclass, fields
 
 import numpy as np
 
+from proxemo_sim.sim import _crowd_kernels as kernels
 from proxemo_sim.sim import crowd_constraints
 from proxemo_sim.sim.crowd_constraints import Obstacles
 
 # Stand-ins for "no interaction": added to a pedestrian's distance to itself, and the floor of
-# distances that are divided by.
-_FAR = 1e9
-_TINY = 1e-12
-# Floor of 2b in the elliptical potential: 2b -> 0 on the segment between a partner and its
-# look-ahead point, where the closed-form gradient is 0/0 (its limit is finite). The floor keeps it
-# finite in a thin band about that segment (b >= 5 cm), where it slightly underestimates the force.
-_B_FLOOR = 0.1
+# distances that are divided by. The kernels also floor 2b in the elliptical potential at 0.1 m:
+# 2b -> 0 on the segment between a partner and its look-ahead point, where the closed-form gradient
+# is 0/0 (its limit is finite). The floor keeps it finite in a thin band about that segment
+# (b >= 5 cm), where it slightly underestimates the force.
+_FAR = kernels.FAR
+_TINY = kernels.TINY
 # A substep moves nobody further than this many body radii (must stay below 2; see step()).
 _MAX_MOVE_RADII = crowd_constraints.NO_CROSSING_RADII
 
@@ -141,13 +141,6 @@ class SocialForceConfig:
             raise ValueError(
                 f"SocialForceConfig.out_of_view_weight must be in [0, 1], got {self.out_of_view_weight!r}"
             )
-
-
-# The ufuncs of the step, called with positional output arrays where numpy allows it (the cheapest
-# call on small arrays; maximum and minimum need out=).
-_add, _sub, _mul, _div = np.add, np.subtract, np.multiply, np.divide
-_abs, _sqrt, _exp, _max, _min = np.abs, np.sqrt, np.exp, np.maximum, np.minimum
-_gt, _lt, _vecdot = np.greater, np.less, np.vecdot
 
 
 def _as_float_array(name: str, value: object, shape: tuple[int | None, ...]) -> np.ndarray:
@@ -265,30 +258,56 @@ class SocialForceCrowd:
         obs = self._obstacles
         c = n + 1 + obs.seg_start.size + obs.circle_center.size  # pedestrians, robot, segments, cylinders
         self._n, self._c = n, c
+        self._setup_buffers()
         self._setup_partners(pos, aware)
         self._setup_state(vel, speeds, wps, loops)
-        self._setup_buffers()
-        self._build_kernel()
         self._ready = True
-        self._update_geometry()
+        kernels.geometry(*self._kernel_args[:5])
         # Pedestrians starting within the tolerance of their first waypoint move on at once.
         self._advance_waypoints()
-        self._update_directions()
+        kernels.directions(*self._kernel_args[:3])
+
+    def _setup_buffers(self) -> None:
+        """The flat buffers of the step kernel and the views of their blocks (see ``_crowd_kernels``)."""
+        cfg, obs, n, c = self.config, self._obstacles, self._n, self._c
+        m, k = obs.seg_start.size, obs.circle_center.size
+        self._cbuf, self._fbuf, self._ibuf = kernels.make_buffers(n, c, m, k)
+        for name, index in zip(kernels.Z_BLOCKS, range(len(kernels.Z_BLOCKS)), strict=True):
+            setattr(self, f"_{name}", kernels.block(self._cbuf, self._ibuf, kernels.OFF_Z, index))
+        for name, index in zip(kernels.F_BLOCKS, range(len(kernels.F_BLOCKS)), strict=True):
+            setattr(self, f"_{name}", kernels.block(self._fbuf, self._ibuf, kernels.OFF_F, index))
+        for name, index in zip(kernels.I_BLOCKS, range(len(kernels.I_BLOCKS)), strict=True):
+            setattr(self, f"_{name}", kernels.block(self._ibuf, self._ibuf, kernels.OFF_I, index))
+        self._ibuf[kernels.I_ITERATIONS] = cfg.projection_iterations
+        # Per pair: log amplitude of the substep, its out-of-view addend, the self-distance addend
+        # and |r|; and r itself.
+        self._pair_f = np.zeros((4, n, c))
+        self._pair_r = np.zeros((n, c), dtype=np.complex128)
+        self._reached = np.zeros(n, dtype=bool)
+        self._waypoint_buf = np.zeros(1, dtype=np.complex128)
+        self._kernel_args = (self._cbuf, self._fbuf, self._ibuf, self._pair_f, self._pair_r, self._reached,
+                             self._waypoint_buf)
+        self._cached_h: float | None = None
+        self._cached_dt: float | None = None
+        self._substeps = 1
+        self._robot_radius: float | None = None
 
     def _setup_partners(self, pos: np.ndarray, aware: np.ndarray) -> None:
         """Constants of the partners (pedestrians, the robot, segments, cylinders) of every pedestrian."""
         cfg, obs, n, c = self.config, self._obstacles, self._n, self._c
         m = obs.seg_start.size
+        self._seg_start[:] = obs.seg_start
+        self._seg_unit[:] = obs.seg_unit
+        self._seg_length[:] = obs.seg_length
+        self._circle_center[:] = obs.circle_center
+        self._circle_radius[:] = obs.circle_radius
 
         # Partner geometry: anchor (position / segment start / cylinder centre), segment vector and
         # its projection factor conj(d)/|d|^2, distance offset (robot radius, cylinder radius).
-        self._anchor = np.zeros(c, dtype=np.complex128)
         self._anchor[:n] = _complex(pos)
         self._anchor[n + 1:n + 1 + m] = obs.seg_start
         self._anchor[n + 1 + m:] = obs.circle_center
-        self._segvec = np.zeros(c, dtype=np.complex128)
         self._segvec[n + 1:n + 1 + m] = obs.seg_unit * obs.seg_length
-        self._proj = np.zeros(c, dtype=np.complex128)
         self._proj[n + 1:n + 1 + m] = np.conj(obs.seg_unit) / obs.seg_length
         self._offset = np.zeros(c)
         self._offset[n + 1 + m:] = obs.circle_radius
@@ -300,122 +319,68 @@ class SocialForceCrowd:
         strength[n + 1:], rng[n + 1:] = cfg.wall_strength, cfg.wall_range
         with np.errstate(divide="ignore"):
             self._log_amp = np.log(strength / (2.0 * rng))  # -inf for a zero strength: no force
-        self._half_inv_range = 0.5 / rng
+        self._half_inv[:] = 0.5 / rng
         self._inv_range = 1.0 / rng
         # Awareness of the robot enters the amplitude (log 0 = -inf: no force); out of view, pedestrian
         # and robot forces are scaled by out_of_view_weight (walls never are).
         self._log_amp_rows = np.broadcast_to(self._log_amp, (n, c)).copy()
         self._log_amp_rows[~aware, n] = -np.inf
         # Added to the log amplitude out of view (a weight of 0 becomes a negligible e^-700).
-        self._log_out_weight_f = np.zeros((n, c))
-        self._log_out_weight_f[:, : n + 1] = math.log(max(cfg.out_of_view_weight, 1e-300))
+        self._pair_f[1, :, : n + 1] = math.log(max(cfg.out_of_view_weight, 1e-300))
         # Added to all distances: a pedestrian is infinitely far from itself (no force, no
         # constraint), and nothing is at distance 0 (a robot on top of a pedestrian gives no 0/0).
-        self._self_far = np.full((n, c), _TINY)
-        self._self_far[np.arange(n), np.arange(n)] = _FAR
-        # cos of the half field of view: b is in view when e_a . (x_b - x_a)/|.| >= cos(fov/2).
-        self._view_limit = -math.cos(math.radians(cfg.fov_deg) / 2.0)
-
-    def _setup_state(
-        self, vel: np.ndarray, speeds: np.ndarray, wps: list[np.ndarray], loops: np.ndarray
-    ) -> None:
-        """Velocities, speeds and waypoint progress of the pedestrians."""
-        cfg, n = self.config, self._n
-        self._vel = np.zeros(n + 1, dtype=np.complex128)  # pedestrians, then the robot
-        self._vel[:n] = _complex(vel)
-        self._v0 = speeds.copy()
-        self._vmax = cfg.max_speed_factor * speeds
-        self._drive_speed = speeds.copy()  # 0 once a non-looping pedestrian has arrived
-        sp = np.abs(self._vel[:n])
-        over = sp > self._vmax
-        self._vel[:n][over] *= self._vmax[over] / sp[over]
-        self._waypoints = wps
-        self._wp_index = np.zeros(n, dtype=np.int64)
-        self._wp_step = np.ones(n, dtype=np.int64)
-        self._target = np.array([w[0] for w in wps], dtype=np.complex128)
-        self._loop = np.broadcast_to(loops, (n,)).copy()
-        self._reached = np.zeros(n, dtype=bool)
-
-    def _setup_buffers(self) -> None:
-        """Preallocated arrays of the step, and the views handed out."""
-        cfg, n, c = self.config, self._n, self._c
-        # Buffers of the step. Constants are stored at full (N, C) shape, and float factors that
-        # multiply complex arrays as complex: numpy's per-call cost on these small arrays is mostly
-        # broadcasting and casting, which this avoids.
-        full = (n, c)
-        self._pos_col = self._anchor[:n, None]
-        self._proj_f = np.broadcast_to(self._proj, full).copy()
-        self._segvec_f = np.broadcast_to(self._segvec, full).copy()
-        self._half_inv_f = np.broadcast_to(self._half_inv_range, full).copy()
-        self._zero_f = np.zeros(full)
-        self._one_f = np.ones(full)
-        self._bfloor_f = np.full(full, _B_FLOOR**2)
-        self._log_amp_h_f = np.empty(full)
-        self._limit_f = np.full(full, self._view_limit)
-        self._shift = np.zeros(c, dtype=np.complex128)
-        self._shift_sq = np.zeros(c)
-        self._lookahead = np.full(n + 1, cfg.lookahead, dtype=np.complex128)
-        self._z1 = np.empty(full, dtype=np.complex128)
-        self._z2 = np.empty(full, dtype=np.complex128)
-        # r and q stacked, so one call takes both norms and both unit vectors.
-        self._rq = np.empty((2, n, c), dtype=np.complex128)
-        self._rq_norm = np.empty((2, n, c))
-        self._rq_unit = np.empty((2, n, c), dtype=np.complex128)
-        self._tiny_f = np.full(full, _TINY)
-        self._t = np.empty(full)
-        self._a = np.empty(full)
-        self._b = np.empty(full)
-        self._mag = np.empty(full)
-        self._out_of_view = np.empty(full)  # 1.0 out of view, 0.0 in view
-        self._magc = np.zeros(full, dtype=np.complex128)  # magnitudes as complex (imaginary part 0)
-        self._magc_real = self._magc.real
-        self._at_stake = np.empty(full, dtype=bool)
-        self._p0 = np.empty(n, dtype=np.complex128)
-        self._goal = np.empty(n, dtype=np.complex128)
-        self._goal_dist = np.empty(n)
-        self._tolerance = np.full(n, cfg.waypoint_tolerance)
-        self._tiny_n = np.full(n, _TINY)
-        self._arrived = np.empty(n, dtype=bool)
-        self._e = np.empty(n, dtype=np.complex128)
-        self._e_conj = np.empty(n, dtype=np.complex128)
-        self._e_conj_col = self._e_conj[:, None]
-        self._force = np.empty(n, dtype=np.complex128)
-        self._drive = np.empty(n, dtype=np.complex128)
-        self._speed = np.empty(n)
-        self._over = np.empty(n, dtype=bool)
-        self._h_n = np.zeros(n, dtype=np.complex128)
-        self._damping_n = np.ones(n, dtype=np.complex128)
-        self._cached_h: float | None = None
-        self._cached_dt: float | None = None
-        self._substeps = 1
-        self._robot_pos = complex(self._anchor[n])
-        self._robot_0d = np.array(self._robot_pos)
-        self._tiny_0d = np.array(_TINY)
-        self._robot_radius: float | None = None
+        self._pair_f[2] = _TINY
+        self._pair_f[2, np.arange(n), np.arange(n)] = _FAR
         # Exact test of the hard guarantees on the distances of the end of a substep: a pair closer
         # than the minimum centre distance, or a centre within the body radius of an obstacle.
         thr = np.empty(c)
         thr[:n] = cfg.min_center_distance
         thr[n] = -np.inf  # the robot is no hard constraint
         thr[n + 1:] = self._offset[n + 1:] + cfg.radius
-        self._thr_f = np.broadcast_to(thr + _TINY, full).copy()  # distances carry + _TINY too
-        self._clearance_fresh = False
-        self.projection_count = 0  # substeps that ran the hard-constraint projection
-        self.reverted_total = 0  # pedestrians put back to their start of substep by its fallback
+        self._thr[:] = thr + _TINY  # distances carry + _TINY too
+        params = self._params
+        # cos of the half field of view: b is in view when e_a . (x_b - x_a)/|.| >= cos(fov/2).
+        params[kernels.P_VIEW_LIMIT] = -math.cos(math.radians(cfg.fov_deg) / 2.0)
+        params[kernels.P_LOOKAHEAD] = cfg.lookahead
+        params[kernels.P_RADIUS] = cfg.radius
+        params[kernels.P_MIN_DIST] = cfg.min_center_distance
 
+    def _setup_state(
+        self, vel: np.ndarray, speeds: np.ndarray, wps: list[np.ndarray], loops: np.ndarray
+    ) -> None:
+        """Velocities, speeds and waypoint progress of the pedestrians, and the views handed out."""
+        cfg, n = self.config, self._n
+        self._vel[:n] = _complex(vel)  # pedestrians, then the robot
+        self._v0 = speeds.copy()
+        self._vmax[:] = cfg.max_speed_factor * speeds
+        self._drive_speed[:] = speeds  # 0 once a non-looping pedestrian has arrived
+        sp = np.abs(self._vel[:n])
+        over = sp > self._vmax
+        self._vel[:n][over] *= self._vmax[over] / sp[over]
+        self._waypoints = wps
+        self._set_waypoint_buffer()
+        self._wp_index[:] = 0
+        self._wp_step[:] = 1
+        self._target[:] = np.array([w[0] for w in wps], dtype=np.complex128)
+        self._loop[:] = np.broadcast_to(loops, (n,))
+        self._tolerance[:] = cfg.waypoint_tolerance
         self._pos = self._anchor[:n]
         self._v = self._vel[:n]
-        self._shift_agents = self._shift[: n + 1]
-        self._diff, self._q = self._rq[0], self._rq[1]
-        self._dr, self._dq = self._rq_norm[0], self._rq_norm[1]
-        self._r_unit, self._q_unit = self._rq_unit[0], self._rq_unit[1]
-        self._robot_diff, self._robot_dist = self._diff[:, n], self._dr[:, n]
         self._pos_view = self._anchor[:n].view(np.float64).reshape(n, 2)
         self._vel_view = self._vel[:n].view(np.float64).reshape(n, 2)
         self._reached_view = self._reached.view()
         self._e_view = self._e.view(np.float64).reshape(n, 2)
         for view in (self._pos_view, self._vel_view, self._reached_view, self._e_view):
             view.flags.writeable = False
+
+    def _set_waypoint_buffer(self) -> None:
+        """All waypoint lists in one array for the kernel (offsets and lengths in the int buffer)."""
+        lengths = np.array([w.size for w in self._waypoints], dtype=np.int64)
+        self._wp_len[:] = lengths
+        self._wp_offset[:] = np.concatenate([[0], np.cumsum(lengths)[:-1]]) if lengths.size else lengths
+        buf = np.concatenate(self._waypoints) if self._waypoints else np.zeros(0, dtype=np.complex128)
+        self._waypoint_buf = buf.astype(np.complex128)
+        self._kernel_args = (*self._kernel_args[:6], self._waypoint_buf)
 
     def invalid_starts(self, positions: np.ndarray) -> np.ndarray:
         """(N,) bool: which of these start positions break the hard guarantees (too close to another
@@ -444,6 +409,7 @@ class SocialForceCrowd:
         if w.size == 0:
             raise ValueError("waypoints is empty: a pedestrian needs at least one waypoint")
         self._waypoints[i] = w
+        self._set_waypoint_buffer()
         self._wp_index[i] = 0
         self._wp_step[i] = 1
         self._target[i] = w[0]
@@ -489,47 +455,26 @@ class SocialForceCrowd:
 
     # ------------------------------------------------------------------ stepping
 
+    @property
+    def projection_count(self) -> int:
+        """Substeps whose end needed the hard-constraint projection (since reset)."""
+        self._require_ready()
+        return int(self._ibuf[kernels.I_PROJECTIONS])
+
+    @property
+    def reverted_total(self) -> int:
+        """Pedestrians the projection's fallback put back to their start of substep (since reset)."""
+        self._require_ready()
+        return int(self._ibuf[kernels.I_REVERTED])
+
+    # ------------------------------------------------------------------ stepping
+
     def _advance_waypoints(self) -> None:
         """Distances to the current waypoints; moves arrived pedestrians on to their next waypoint."""
-        pos = self._anchor[: self._n]
-        np.subtract(self._target, pos, out=self._goal)
-        np.abs(self._goal, out=self._goal_dist)
-        np.less(self._goal_dist, self._tolerance, out=self._arrived)
-        if not np.count_nonzero(self._arrived):
-            return
-        for i in np.nonzero(self._arrived)[0]:
-            self._next_waypoint(int(i))
-        self._update_drive()
-        np.subtract(self._target, pos, out=self._goal)
-        np.abs(self._goal, out=self._goal_dist)
-
-    def _next_waypoint(self, i: int) -> None:
-        """Pedestrian ``i`` has arrived at its current waypoint: pick the next (ping-pong) or stop."""
-        wps = self._waypoints[i]
-        last = wps.size - 1
-        idx, stp = int(self._wp_index[i]), int(self._wp_step[i])
-        if idx == last and stp > 0:
-            self._reached[i] = True
-        if last == 0:  # a single waypoint: stay there
-            self._stop(i)
-            return
-        nxt = idx + stp
-        if not 0 <= nxt <= last:
-            if not self._loop[i]:
-                self._stop(i)
-                return
-            stp = -stp
-            nxt = idx + stp
-        self._wp_index[i], self._wp_step[i] = nxt, stp
-        self._target[i] = wps[nxt]
-
-    def _stop(self, i: int) -> None:
-        """Pedestrian ``i`` is done: no more driving, and no more arrival checks until new waypoints."""
-        self._drive_speed[i] = 0.0
-        self._tolerance[i] = -1.0
+        kernels.advance_waypoints(self._cbuf, self._fbuf, self._ibuf, self._reached, self._waypoint_buf)
 
     def _update_drive(self) -> None:
-        """Driving term factor h v0 / tau of the current substep, as complex for cheap products."""
+        """Driving term factor h v0 / tau of the current substep."""
         if self._cached_h is not None:
             np.multiply(self._drive_speed, self._cached_h / self.config.tau, out=self._drive)
 
@@ -549,10 +494,12 @@ class SocialForceCrowd:
 
     def _set_substep_constants(self, h: float) -> None:
         """Constants that depend on the substep length ``h``."""
-        cfg = self.config
+        cfg, params = self.config, self._params
         self._cached_h = h
-        self._h_n[:] = h  # in place: the step kernel holds these arrays
-        self._damping_n[:] = 1.0 - h / cfg.tau
+        params[kernels.P_H] = h
+        params[kernels.P_DAMPING] = 1.0 - h / cfg.tau
+        params[kernels.P_H_OVER_TAU] = h / cfg.tau
+        params[kernels.P_HAS_H] = 1.0
         self._update_log_amplitude()
         self._update_drive()
 
@@ -560,7 +507,7 @@ class SocialForceCrowd:
         """Log amplitudes of the substep: forces come out multiplied by h, so log(h) joins them, and
         the offsets (robot radius, cylinder radii) shift the potentials outward."""
         shift = math.log(self._cached_h) + self._offset * self._inv_range
-        np.add(self._log_amp_rows, shift, out=self._log_amp_h_f)
+        np.add(self._log_amp_rows, shift, out=self._pair_f[0])
 
     def step(
         self, dt: float, robot_pos: np.ndarray, robot_vel: np.ndarray, robot_radius: float
@@ -569,7 +516,8 @@ class SocialForceCrowd:
 
         The robot (position, velocity, radius) is taken as constant over the call.
         """
-        self._require_ready()
+        if not self._ready:
+            self._require_ready()
         if not (isinstance(dt, (int, float, np.floating)) and math.isfinite(dt) and dt > 0):
             raise ValueError(f"dt must be a finite number > 0, got {dt!r}")
         try:
@@ -587,164 +535,16 @@ class SocialForceCrowd:
                 f"robot state must be finite with radius >= 0, got pos {robot_pos}, vel {robot_vel}, "
                 f"radius {rr}"
             )
-        n = self._n
-        if n == 0:
+        if self._n == 0:
             return self._pos_view, self._vel_view
         if dt != self._cached_dt:
             self._set_step_length(float(dt))
-        robot = complex(rx, ry)
-        if robot != self._robot_pos:  # the robot's column of the geometry
-            self._robot_pos = robot
-            self._anchor[n] = robot
-            self._robot_0d[()] = robot  # 0-d arrays: far cheaper ufunc operands than Python scalars
-            _sub(self._pos, self._robot_0d, self._robot_diff)
-            _abs(self._robot_diff, self._robot_dist)
-            _add(self._robot_dist, self._tiny_0d, self._robot_dist)
-        self._vel[n] = complex(vx, vy)
         if rr != self._robot_radius:
             self._robot_radius = rr
-            self._offset[n] = rr
+            self._offset[self._n] = rr
             self._update_log_amplitude()
-        for _ in range(self._substeps):
-            self._substep()
+        kernels.step(*self._kernel_args, rx, ry, vx, vy, self._substeps)
         return self._pos_view, self._vel_view
-
-    def _update_directions(self) -> None:
-        """e = unit vector to the current waypoint (0 when standing on it), and its conjugate
-        (the step kernel does the same inline)."""
-        _max(self._goal_dist, self._tiny_n, out=self._goal_dist)
-        _div(self._goal, self._goal_dist, self._e)
-        np.conjugate(self._e, self._e_conj)
-
-    def _build_kernel(self) -> None:
-        """Make ``_update_geometry`` and ``_substep``: closures over the preallocated buffers (a
-        closure's variables are the cheapest lookups Python has, which counts at ~45 numpy calls on
-        small arrays per substep). Every array they hold is updated in place, never rebound."""
-        pos, v, vel, anchor, pos_col = self._pos, self._v, self._vel, self._anchor, self._pos_col
-        z1, z2, t = self._z1, self._z2, self._t
-        diff, q, dr, dq = self._diff, self._q, self._dr, self._dq
-        rq, rq_norm, rq_unit = self._rq, self._rq_norm, self._rq_unit
-        r_unit, q_unit = self._r_unit, self._q_unit
-        a, b, mag, magc, magc_real = self._a, self._b, self._mag, self._magc, self._magc_real
-        proj_f, segvec_f, self_far = self._proj_f, self._segvec_f, self._self_far
-        zero_f, one_f = self._zero_f, self._one_f
-        shift, shift_sq = self._shift, self._shift_sq
-        shift_agents, lookahead = self._shift_agents, self._lookahead
-        tiny_f, limit_f, bfloor_f, half_inv_f = self._tiny_f, self._limit_f, self._bfloor_f, self._half_inv_f
-        out_of_view, log_amp_h_f = self._out_of_view, self._log_amp_h_f
-        log_out_weight_f = self._log_out_weight_f
-        e, e_conj, e_conj_col = self._e, self._e_conj, self._e_conj_col
-        force, drive = self._force, self._drive
-        goal, goal_dist, target = self._goal, self._goal_dist, self._target
-        tolerance, tiny_n = self._tolerance, self._tiny_n
-        arrived, p0, damping_n, h_n = self._arrived, self._p0, self._damping_n, self._h_n
-        speed, vmax, over, thr_f, at_stake = self._speed, self._vmax, self._over, self._thr_f, self._at_stake
-        conj, count = np.conjugate, np.count_nonzero
-
-        def update_geometry() -> None:
-            """r (vector from every partner's nearest point to every pedestrian) and |r| at the
-            current positions. For a segment the nearest point is start + clip(t, 0, 1) d with
-            t = Re((x - start) conj(d)) / |d|^2; agents and cylinders have d = 0 (a cylinder's
-            radius enters as an offset)."""
-            _sub(pos_col, anchor, z1)
-            _mul(z1, proj_f, z2)
-            _max(z2.real, zero_f, out=t)
-            _min(t, one_f, out=t)
-            _mul(t, segvec_f, z2)
-            _sub(z1, z2, diff)
-            _abs(diff, dr)
-            _add(dr, self_far, dr)  # oneself infinitely far: no force, no constraint
-
-        def substep() -> None:
-            # Desired directions e toward the current waypoints (arrivals: rare, in Python).
-            _sub(target, pos, goal)
-            _abs(goal, goal_dist)
-            _lt(goal_dist, tolerance, arrived)
-            if count(arrived):
-                self._advance_waypoints()
-            _max(goal_dist, tiny_n, out=goal_dist)
-            _div(goal, goal_dist, e)
-            conj(e, e_conj)
-
-            # Elliptical potential: q = r - s_b with s_b = v_b * lookahead (0 for obstacles); r and
-            # |r| are the geometry left by the previous substep (or reset).
-            _mul(vel, lookahead, shift_agents)
-            _abs(shift, shift_sq)
-            _mul(shift_sq, shift_sq, shift_sq)
-            _sub(diff, shift, q)
-            _abs(q, dq)
-            _add(dq, tiny_f, dq)  # |q| > 0
-            _div(rq, rq_norm, rq_unit)
-            # Out of view (1.0) when the partner is outside the field of view around e; r points
-            # from the partner to the pedestrian.
-            _mul(r_unit, e_conj_col, z2)
-            _gt(z2.real, limit_f, out_of_view)
-
-            # a = |r| + |q|, b = 2b of the model = sqrt(a^2 - s_b^2) (floored);
-            # |f| / |r/|r| + q/|q|| = h (V0 / sigma) exp(-(b - offset) / sigma) a / (4 b), out of
-            # view times out_of_view_weight (added in log space).
-            _add(dr, dq, a)
-            _mul(a, a, b)
-            _sub(b, shift_sq, b)
-            _max(b, bfloor_f, out=b)
-            _sqrt(b, b)
-            _mul(out_of_view, log_out_weight_f, mag)
-            _add(mag, log_amp_h_f, mag)
-            _mul(b, half_inv_f, t)
-            _sub(mag, t, mag)
-            _exp(mag, mag)
-            _mul(mag, a, mag)
-            _div(mag, b, magc_real)
-            _add(r_unit, q_unit, z1)
-            _vecdot(magc, z1, force)  # h * sum of the interaction forces
-
-            # Semi-implicit Euler, v += h ((v0 e - v) / tau + f), with the speed cap, then x += h v.
-            p0[...] = pos
-            _mul(v, damping_n, v)
-            _add(v, force, v)
-            _mul(drive, e, force)
-            _add(v, force, v)
-            _abs(v, speed)
-            _gt(speed, vmax, over)
-            if count(over):
-                v[over] *= vmax[over] / speed[over]
-            _mul(v, h_n, force)
-            _add(pos, force, pos)
-
-            # Hard guarantees, checked exactly on the new geometry (which the next substep reuses).
-            # Nobody moved 2 body radii, so a step that ends clear of an obstacle did not cross it.
-            update_geometry()
-            _lt(dr, thr_f, at_stake)
-            if count(at_stake):
-                self._project()
-
-        self._update_geometry = update_geometry
-        self._substep = substep
-
-    def _project(self) -> None:
-        """The hard-constraint projection of the substep just taken (some distance is too short)."""
-        cfg = self.config
-        self.projection_count += 1
-        self._clearance_fresh = True
-        reverted = crowd_constraints.enforce(
-            self._p0, self._pos, self._v, self._obstacles, cfg.radius, cfg.min_center_distance,
-            cfg.projection_iterations, self._clearance,
-        )
-        if reverted:
-            self.reverted_total += reverted
-            self._update_geometry()
-
-    def _clearance(self) -> tuple[bool, bool]:
-        """Exact check of the current positions: (pairs far enough apart, centres clear of obstacles).
-        Leaves the geometry up to date for the next substep."""
-        if self._clearance_fresh:
-            self._clearance_fresh = False  # the substep just measured these positions
-        else:
-            self._update_geometry()
-            np.less(self._dr, self._thr_f, out=self._at_stake)
-        n = self._n
-        stake = self._at_stake
-        return not np.count_nonzero(stake[:, :n]), not np.count_nonzero(stake[:, n + 1:])
 
     @staticmethod
     def box_segments(center_xy: np.ndarray, size_xy: np.ndarray, yaw: float) -> np.ndarray:
