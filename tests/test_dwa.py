@@ -42,6 +42,19 @@ def test_candidate_arcs_match_the_closed_form():
     assert info.trajectory.shape == (20, 2)
 
 
+def test_navigation_function_is_a_path_length_around_walls():
+    planner = DWAPlanner()
+    goal = np.array([3.0, 0.0])
+    nav, cell = planner.navigation_function(EMPTY, goal)
+    assert nav.shape == (51, 51) and cell == pytest.approx(0.2)
+    centre = nav[25, 25]  # the robot's wavefront cell, centred 0.075 m off the robot in x and y
+    assert centre == pytest.approx(np.hypot(3.075, 0.075), rel=0.09)  # 8-connected: within 8 %
+    ranges, angles = wall_scan(1.5)  # a 6 m wall across the way
+    blocked, _ = planner.navigation_function(build_costmap(ranges, angles), goal)
+    assert blocked[25, 25] > centre + 1.0  # around the wall, not through it
+    assert np.all(blocked >= nav - 1e-9)
+
+
 def test_free_space_drives_straight_at_cruise_speed():
     command, info = DWAPlanner().plan(EMPTY, np.array([5.0, 0.0]), np.array([0.5, 0.0]))
     np.testing.assert_allclose(command, [1.0, 0.0])

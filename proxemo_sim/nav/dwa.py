@@ -113,6 +113,18 @@ def _samples(lo: float, hi: float, n: int) -> np.ndarray:
 
 
 @numba.njit(cache=True)
+def _seed_wavefront(m, origin, cell, goal_x, goal_y, goal_i, goal_j):
+    """(m, m) distances: inf but on the border (nothing is known beyond it, so the straight line to
+    the goal counts) and in the goal's own cell (``goal_i < 0``: the goal is off the map)."""
+    dist = np.full((m, m), np.inf)
+    for i in range(m):
+        for j in range(m):
+            if i == 0 or j == 0 or i == m - 1 or j == m - 1 or (i == goal_i and j == goal_j):
+                dist[i, j] = math.hypot(origin + j * cell - goal_x, origin + i * cell - goal_y)
+    return dist
+
+
+@numba.njit(cache=True)
 def _sweep_wavefront(factor, dist, cell, max_rounds):
     """Relax ``dist`` (seeded, inf elsewhere) to path lengths over 8-connected cells, in place.
 
@@ -269,16 +281,10 @@ class DWAPlanner:
         m = -(-n // k)
         factor = _coarse_factors(costmap.grid, self._cell_factors(self.config.forbidden_cost), k, m)
         cell = k * costmap.resolution
-        centres = (np.arange(m) * k + (k - 1) / 2 - costmap.half_cells) * costmap.resolution
-        dist = np.full((m, m), np.inf)
-        # Seeds: the border (nothing known beyond it: straight to the goal) and the goal's own cell.
-        for sl in ((0, slice(None)), (m - 1, slice(None)), (slice(None), 0), (slice(None), m - 1)):
-            cy, cx = np.broadcast_arrays(centres[sl[0]], centres[sl[1]])
-            dist[sl] = np.hypot(cx - goal_xy[0], cy - goal_xy[1])
+        origin = ((k - 1) / 2 - costmap.half_cells) * costmap.resolution  # centre of wavefront cell 0
         row, col = costmap.world_to_cell(goal_xy)
-        if costmap.inside(row, col):
-            gi, gj = int(row) // k, int(col) // k
-            dist[gi, gj] = min(dist[gi, gj], float(np.hypot(centres[gj] - goal_xy[0], centres[gi] - goal_xy[1])))
+        goal_cell = (int(row) // k, int(col) // k) if costmap.inside(row, col) else (-1, -1)
+        dist = _seed_wavefront(m, origin, cell, float(goal_xy[0]), float(goal_xy[1]), goal_cell[0], goal_cell[1])
         _sweep_wavefront(factor, dist, cell, self.config.max_sweeps)
         return dist, cell
 
