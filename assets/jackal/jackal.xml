@@ -17,8 +17,10 @@
         <geom contype="2" conaffinity="5" group="3" density="0"/>
         <default class="wheel_collision">
           <!-- mu 0.5 as in the Gazebo model; small torsional and rolling friction keep the wheels
-               from spinning in place on their contact point without resisting skid turns. -->
-          <geom type="sphere" size="0.098" friction="0.5 0.002 0.0001" condim="3"
+               from spinning in place on their contact point without resisting skid turns.
+               solref 0.06 s (default 0.02) stands for tyre compliance: it spreads the load over all
+               four wheels during skid turns (see README). -->
+          <geom type="sphere" size="0.098" friction="0.5 0.002 0.0001" condim="3" solref="0.06 1"
                 priority="1"/>
         </default>
       </default>
