@@ -130,39 +130,46 @@ class Costmap:
 
 
 @numba.njit(cache=True, fastmath=True)
-def _stamp_discs(field, xs, ys, radius, group, cap, resolution, half):
-    """field = min(field, |cell - point cell| - radius) over each point's disc of radius + cap.
+def _stamp_discs(field, xs, ys, use, radius, group, n_groups, cap, resolution, half):
+    """field = min(field, |cell - point cell| - radius) over the disc of radius + cap of each used point.
 
-    Points are rasterised to their cell; a cell already stamped by the same ``group`` (one radius per
-    group) is skipped. Rows of a disc are walked in memory order, distances come from a table.
+    Points are rasterised to their cell and taken group by group (one radius per group); a cell
+    already stamped by its group is skipped. Rows of a disc are walked in memory order, distances
+    come from a table.
     """
     n_rows, n_cols = field.shape
     k_max = 0
     for p in range(xs.size):
-        k_max = max(k_max, int(math.ceil((radius[p] + cap) / resolution)))
+        if use[p]:
+            k_max = max(k_max, int(math.ceil((radius[p] + cap) / resolution)))
     table = np.empty((k_max + 1, 2 * k_max + 1), dtype=np.float32)
     for a in range(k_max + 1):
         for b in range(2 * k_max + 1):
             table[a, b] = math.sqrt(a * a + (b - k_max) ** 2) * resolution
     seen = np.full((n_rows, n_cols), -1, dtype=np.int32)
-    for p in range(xs.size):
-        c0 = int(math.floor(xs[p] / resolution + 0.5)) + half
-        r0 = int(math.floor(ys[p] / resolution + 0.5)) + half
-        if 0 <= r0 < n_rows and 0 <= c0 < n_cols:
-            if seen[r0, c0] == group[p]:
+    for g in range(n_groups):
+        for p in range(xs.size):
+            if not use[p] or group[p] != g:
                 continue
-            seen[r0, c0] = group[p]
-        rad = radius[p]
-        reach = rad + cap
-        k = int(math.ceil(reach / resolution))
-        for i in range(max(r0 - k, 0), min(r0 + k, n_rows - 1) + 1):
-            di = abs(i - r0)
-            w = int(math.sqrt(max(reach * reach - (di * resolution) ** 2, 0.0)) / resolution) + 1
-            trow = table[di]
-            off = k_max - c0
-            frow = field[i]
-            for j in range(max(c0 - w, 0), min(c0 + w, n_cols - 1) + 1):
-                frow[j] = min(frow[j], trow[j + off] - rad)  # branch-free, so the loop vectorises
+            c0 = int(math.floor(xs[p] / resolution + 0.5)) + half
+            r0 = int(math.floor(ys[p] / resolution + 0.5)) + half
+            rad = radius[p]
+            reach = rad + cap
+            k = int(math.ceil(reach / resolution))
+            if r0 + k < 0 or r0 - k >= n_rows or c0 + k < 0 or c0 - k >= n_cols:
+                continue  # the disc misses the map
+            if 0 <= r0 < n_rows and 0 <= c0 < n_cols:
+                if seen[r0, c0] == g:
+                    continue
+                seen[r0, c0] = g
+            for i in range(max(r0 - k, 0), min(r0 + k, n_rows - 1) + 1):
+                di = abs(i - r0)
+                w = int(math.sqrt(max(reach * reach - (di * resolution) ** 2, 0.0)) / resolution) + 1
+                trow = table[di]
+                off = k_max - c0
+                frow = field[i]
+                for j in range(max(c0 - w, 0), min(c0 + w, n_cols - 1) + 1):
+                    frow[j] = min(frow[j], trow[j + off] - rad)  # branch-free, so the loop vectorises
 
 
 @numba.njit(cache=True, fastmath=True)
@@ -307,11 +314,8 @@ def build_costmap(ranges: np.ndarray, angles: np.ndarray, humans: Sequence[tuple
         c = np.array(capsules)
         _stamp_capsules(field, c[:, 0].astype(np.int64), c[:, 1].astype(np.int64), c[:, 2].astype(np.int64),
                         c[:, 3].astype(np.int64), c[:, 4].astype(np.float32), np.float32(cap), np.float32(res))
-    # Points whose disc cannot reach the map are dropped before the loop.
-    keep = has_return & np.all(np.abs(xy) <= (h + 0.5) * res + (radius + cap)[:, None], axis=1)
-    order = np.argsort(group[keep], kind="stable")  # a group's points together, for the dedupe
-    _stamp_discs(field, xy[keep, 0][order], xy[keep, 1][order], radius[keep][order].astype(np.float32),
-                 group[keep][order], np.float32(cap), np.float32(res), h)
+    _stamp_discs(field, xy[:, 0], xy[:, 1], has_return, radius.astype(np.float32), group, len(humans) + 1,
+                 np.float32(cap), np.float32(res), h)
     grid = np.empty((side, side), dtype=np.uint8)
     _costs_from_clearance(field, grid, np.float32(cfg.inscribed_margin), np.float32(cfg.inflation_radius),
                           np.float32(cfg.decay), np.uint8(cfg.lethal), np.uint8(cfg.inscribed))
