@@ -409,20 +409,26 @@ def geometry(
     with t = Re((x - start) conj(d)) / |d|^2; agents and cylinders have d = 0 (a cylinder's radius
     enters as an offset). A pedestrian is infinitely far from itself (no force, no constraint)."""
     n, c = pair_r.shape
+    m = ibuf[I_M]
     anchor, proj, segvec = _zb(cbuf, ibuf, Z_ANCHOR), _zb(cbuf, ibuf, Z_PROJ), _zb(cbuf, ibuf, Z_SEGVEC)
     thr = _fb(fbuf, ibuf, F_THR)
     self_far, dist = pair_f[2], pair_f[3]
     pairs_ok, obstacles_ok = True, True
     for a in range(n):
         xr, xi = anchor[a].real, anchor[a].imag
-        for j in range(c):
+        # Pedestrian pairs are symmetric: x_a - x_b = -(x_b - x_a) exactly, and so is |.|.
+        for j in range(a):
+            pair_r[a, j] = -pair_r[j, a]
+            dist[a, j] = dist[j, a]
+        for j in range(a, c):
             z1r, z1i = xr - anchor[j].real, xi - anchor[j].imag
-            t = cmul(z1r, z1i, proj[j].real, proj[j].imag)[0]
-            t = min(max(t, 0.0), 1.0)
-            z2r, z2i = cmul(t, 0.0, segvec[j].real, segvec[j].imag)
-            dr, di = z1r - z2r, z1i - z2i
-            pair_r[a, j] = complex(dr, di)
-            d = cabs(dr, di) + self_far[a, j]
+            if n < j <= n + m:  # a segment's nearest point (elsewhere d = 0, so r = x - anchor)
+                t = cmul(z1r, z1i, proj[j].real, proj[j].imag)[0]
+                t = min(max(t, 0.0), 1.0)
+                z2r, z2i = cmul(t, 0.0, segvec[j].real, segvec[j].imag)
+                z1r, z1i = z1r - z2r, z1i - z2i
+            pair_r[a, j] = complex(z1r, z1i)
+            d = cabs(z1r, z1i) + self_far[a, j]
             dist[a, j] = d
             if d < thr[j]:
                 if j < n:

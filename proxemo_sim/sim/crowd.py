@@ -1,4 +1,4 @@
-"""Crowd motion by the Helbing-Molnar social force model, vectorised over pedestrians and obstacles.
+"""Crowd motion by the Helbing-Molnar social force model, stepped by numba kernels (``_crowd_kernels``).
 
 Model (Helbing & Molnar 1995, "Social force model for pedestrian dynamics", Phys. Rev. E 51, 4282),
 per pedestrian a with position x_a, velocity v_a, desired speed v0_a and desired direction e_a (unit
@@ -46,15 +46,15 @@ Desired speeds come from the caller (the scenario draws them per emotion; H-M: N
 
 **Why Helbing-Molnar and not Moussaid 2009**: REFERENCE section 7 gives H-M's full parameter set
 (Moussaid's A is only "about 4.5" and its B, the interaction range, is missing), and H-M's forces are
-closed-form exponentials that vectorise into a handful of numpy calls per step; Moussaid's model needs
-per-pair interaction frames and angular terms for the same job.
+closed-form exponentials, one short loop body per pair of pedestrian and partner; Moussaid's model
+needs per-pair interaction frames and angular terms for the same job.
 
 Hard guarantees (geometric projections, not forces; see ``crowd_constraints``): at the end of every
 substep, no pedestrian centre is within ``radius`` of a wall segment or of a cylinder's surface, no
 step crossed a segment or passed through a cylinder, and no two centres are closer than
 ``min_center_distance``. How: each substep ends by measuring the distances from every pedestrian to
 every partner at the new positions (the same geometry the next substep's forces use, so the check
-costs two numpy calls). Substeps are short enough that nobody moves 1.9 body radii in one, so a
+costs one comparison per pair). Substeps are short enough that nobody moves 1.9 body radii in one, so a
 step that starts and ends clear of a wall cannot have crossed it. Only when a distance is short does
 the projection run (pairs pushed apart, centres pushed out of obstacles on the side they came from,
 the velocity component into the push cancelled); a pedestrian it cannot settle in a few rounds is
@@ -70,8 +70,17 @@ max(substeps, ceil(dt / max_substep), ceil(v_max dt / (1.9 radius))) substeps pe
 control period 0.1 s for walking speeds. One substep of 0.1 s is stable: the stiffest term, the wall
 force at contact, has U0/R^2 = 250 s^-2, so omega dt = 1.6 < 2.
 
-All 2D quantities are stored as complex numbers x + iy: one numpy call then handles both components,
-and the (N, 2) float arrays the caller sees are views of the same memory.
+Implementation: the substep (directions, forces, integration, speed cap, the exact clearance check
+and the projection) runs in numba kernels over preallocated buffers (``_crowd_kernels``); this class
+validates, sets up the buffers and hands out views of them. The kernels reproduce the original
+vectorised-numpy implementation (commit 07bff4a) bit for bit on the project's x86-64 AVX2/FMA
+machines, by repeating numpy's floating-point operations one for one (``_crowd_kernels`` says
+how); ``tests/test_crowd_kernels.py`` checks it against outputs recorded from that
+implementation. About 12 us per 0.1 s step for 10 pedestrians, was 87 us in numpy
+(``crowd_benchmarks``).
+
+All 2D quantities are stored as complex numbers x + iy, and the (N, 2) float arrays the caller sees
+are views of the same memory.
 """
 
 from __future__ import annotations
@@ -186,8 +195,8 @@ class SocialForceCrowd:
     makes new buffers, so take the views again after it. ``positions``, ``velocities`` and
     ``reached`` are the same views; ``waypoint_index`` is a copy.
 
-    Counters: ``projection_count`` (substeps whose end needed the hard-constraint projection) and
-    ``reverted_total`` (pedestrians its fallback put back to their start of substep).
+    Counters (since ``reset``): ``projection_count`` (substeps whose end needed the hard-constraint
+    projection) and ``reverted_total`` (pedestrians its fallback put back to their start of substep).
     Deterministic: no randomness inside, same inputs give bit-identical outputs.
     """
 

@@ -6,10 +6,11 @@ figures are the median and 90th percentile in microseconds. Steps where the hard
 projection runs (close contacts, about 1 step in 11 here) are the slow tail; ``python -m
 proxemo_sim.sim.crowd_benchmarks`` also prints their share.
 
-Measured on the project machine (2 shared cores): about 90 us median, 130-200 us p90. The step is
-about 50 numpy calls on (10, 21) arrays, and one call costs about 1 us there whatever it does, so
-the 20 us target is out of reach for numpy on this machine (see ``crowd.py`` for the layout that
-keeps the count low).
+Measured on the project machine (2 shared cores, same session): 86.8 us median, 206 us p90 with the
+vectorised-numpy step (about 50 numpy calls on (10, 20) arrays at about 1 us each); 12-13 us
+median, 15-16 us p90 with the numba kernels (``_crowd_kernels``), of which about 2 us is the Python
+side of ``step`` (argument checks) and 1.7 us the call into numba. The first call in a fresh
+environment compiles the kernels (cached on disk afterwards); ``run`` warms up first.
 """
 
 from __future__ import annotations
