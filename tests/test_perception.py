@@ -203,7 +203,7 @@ def test_lidar_association_agrees_with_the_lidar_hit_ids():
 def test_the_whole_pipeline_is_deterministic_for_a_seed():
     torch.set_num_threads(1)
     config = PerceptionConfig(tracker=TrackerConfig(drop_prob=0.01, id_switch_prob=0.05))
-    runs = [_crowd_run(config, seed=4, steps=35, classifier=_CountingClassifier()) for _ in range(2)]
+    runs = [_crowd_run(config, seed=4, steps=40, classifier=_CountingClassifier()) for _ in range(2)]
     n_probs = 0
     for (scan_a, est_a), (scan_b, est_b) in zip(*runs, strict=True):
         np.testing.assert_array_equal(scan_a.ranges, scan_b.ranges)

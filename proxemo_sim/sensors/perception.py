@@ -29,6 +29,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numba
 import numpy as np
@@ -38,6 +39,9 @@ from proxemo_sim.gait.views import N_VIEW_GROUPS, view_angle, view_group, world_
 from proxemo_sim.sensors.camera import CameraConfig, CameraFrame, SkeletonCamera, world_to_robot_xy
 from proxemo_sim.sensors.lidar import HitKind, LidarScan
 from proxemo_sim.sensors.tracking import Track, Tracker, TrackerConfig
+
+if TYPE_CHECKING:
+    from proxemo_sim.sim.world import World
 
 CLASSIFIER_MODES = ("fast", "full", "oracle", "none")
 ASSOCIATION_MODES = ("camera", "oracle")
@@ -87,7 +91,7 @@ class PerceptionConfig:
 class PedestrianEstimate:
     track_id: int
     true_index: int  # the person the track follows now (evaluation and oracle only)
-    position: np.ndarray  # (2,) robot frame, m (at the last detection)
+    position: np.ndarray  # (2,) robot frame, m (the last detection, moved on by the velocity while coasting)
     velocity: np.ndarray  # (2,) ground velocity in the robot frame's axes, m/s
     emotion_probs: np.ndarray | None  # (4, G) rows EMOTIONS, columns view groups; None if not classified
     beams: np.ndarray  # (k,) sorted lidar beam indices of this person (may be empty)
@@ -100,7 +104,7 @@ class PedestrianEstimate:
 class Perception:
     """Camera, tracker, classifier and lidar association for one :class:`~proxemo_sim.sim.world.World`."""
 
-    def __init__(self, world, config: PerceptionConfig | None = None, classifier=None):
+    def __init__(self, world: World, config: PerceptionConfig | None = None, classifier=None):
         """``classifier``: an object with ``predict_proba`` to use instead of loading ``config.classifier``
         (tests, or a model already in memory)."""
         self.world = world
@@ -164,26 +168,29 @@ class Perception:
         """
         del rng
         cfg = self.config
+        if self._next_run is None:
+            self._next_run = sim_time
+        run_classifier = sim_time >= self._next_run - 1e-9
+        if run_classifier:
+            while self._next_run <= sim_time + 1e-9:
+                self._next_run += cfg.period
         base_pose = self.world.robot.pose2d(self.world.data)
         tracks = self.tracker.tracks
         if not tracks:
+            self.last_batch_size = 0
             return []
-        world_xy = np.array([t.world_position for t in tracks])
-        rel = world_to_robot_xy(world_xy, base_pose)
+        centres = self._centres_now(tracks, sim_time)
+        rel = world_to_robot_xy(centres, base_pose)
         order = sorted(range(len(tracks)), key=lambda i: (float(rel[i] @ rel[i]), tracks[i].track_id))
         order = order[:cfg.max_tracks]
         chosen = [tracks[i] for i in order]
-
-        if self._next_run is None:
-            self._next_run = sim_time
-        if sim_time >= self._next_run - 1e-9:
+        if run_classifier:
             self._classify(chosen, sim_time, true_view)
-            while self._next_run <= sim_time + 1e-9:
-                self._next_run += cfg.period
 
         c, sn = math.cos(base_pose[2]), math.sin(base_pose[2])
         estimates = []
-        for track, row, beams in zip(chosen, order, self._associate(chosen, scan, sim_time), strict=True):
+        beams_of = self._associate(chosen, centres[order], scan)
+        for track, row, beams in zip(chosen, order, beams_of, strict=True):
             vx, vy = track.world_velocity
             estimates.append(PedestrianEstimate(
                 track_id=track.track_id, true_index=track.true_index, position=rel[row],
@@ -243,18 +250,23 @@ class Perception:
         cam_xy = self.world.data.cam_xpos[self.camera.camera, :2]
         return np.asarray(view_group(view_angle(walk, joints[:, 0, :2], cam_xy)), dtype=np.int64).reshape(-1)
 
-    def _associate(self, tracks: list[Track], scan: LidarScan, sim_time: float) -> list[np.ndarray]:
-        """Each track's lidar beams (sorted indices), all tracks at once so that no beam goes to two."""
+    @staticmethod
+    def _centres_now(tracks: list[Track], sim_time: float) -> np.ndarray:
+        """(K, 2) world position of each person now: the last detection, moved on by the velocity
+        while the track coasts."""
+        ages = np.array([max(sim_time - t.last_time, 0.0) for t in tracks])
+        velocities = np.array([t.world_velocity for t in tracks])
+        return np.array([t.world_position for t in tracks]) + velocities * ages[:, None]
+
+    def _associate(self, tracks: list[Track], centres: np.ndarray, scan: LidarScan) -> list[np.ndarray]:
+        """Each track's lidar beams (sorted indices), all tracks at once so that no beam goes to two;
+        ``centres`` (K, 2) are the people's world positions now."""
         cfg = self.config
         if cfg.association == "oracle":
             ped = scan.hit_kind == HitKind.PEDESTRIAN
             return [np.flatnonzero(ped & (scan.hit_id == t.true_index)) for t in tracks]
         if not tracks:
             return []
-        # Where each person is now: the last detection, moved on by its velocity while it coasts.
-        ages = np.array([max(sim_time - t.last_time, 0.0) for t in tracks])
-        velocities = np.array([t.world_velocity for t in tracks])
-        centres = np.array([t.world_position for t in tracks]) + velocities * ages[:, None]
         # Into the scan frame, in its plane: R^T (p - origin) with p at the scan's height.
         rot = scan.rotation
         rel = centres - scan.origin[:2]
