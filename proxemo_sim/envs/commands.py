@@ -69,8 +69,13 @@ def _demo(args: argparse.Namespace) -> int:
     else:
         rec.connect_grpc(args.connect or None, default_blueprint=episode_blueprint())
     result = run_episode(rec, args.env, args.policy, args.seed, config, max_steps=args.max_steps)
-    rec.flush()
     print(format_metrics(result))
+    try:
+        rec.flush()
+    except RuntimeError as exc:  # rerun reports an unreachable viewer when flushing
+        rec.disconnect()
+        raise ValueError(f"could not send the recording to a rerun viewer ({exc}); start one with "
+                         "`rerun`, or write a file with --out") from None
     if args.serve:
         try:
             while True:
