@@ -213,3 +213,14 @@ def test_observe_rejects_bad_joints():
         camera.observe(world.data, np.zeros((5, 16, 3)), None)
     with pytest.raises(ValueError, match="no camera"):
         SkeletonCamera(world.model, "nope")
+
+
+def test_the_benchmark_scene_has_ten_pedestrians_in_view_and_run_reports_every_figure():
+    from proxemo_sim.sensors import benchmarks
+
+    world, joints = benchmarks._crowd_in_view()
+    frame = _camera(world).observe(world.data, joints, None)
+    assert len(frame.index) == 10 and frame.visible.sum() < 160  # all detected, some joints hidden
+    figures = benchmarks.run(quick=True)
+    assert set(figures) == {"camera_us", "camera_visibility_us", "tracker_us", "perception_update_us"}
+    assert all(np.isfinite(v) and v > 0 for v in figures.values())
