@@ -24,8 +24,9 @@ survive. Measured joints carry noise that grows with depth (see :class:`CameraCo
 noise on the keypoint in the image (lateral error proportional to depth) and the D435's stereo
 depth error (proportional to depth squared).
 
-The robot's own body is not an occluder: the camera sits 0.94 m up, above the chassis, and a ray
-to a foot clears the chassis top unless the foot is closer than about 0.4 m, inside ``min_range``.
+The robot's own body is not an occluder: the camera sits on the mast 1.0 m above the ground, and
+a ray to an ankle clears the 0.25 m chassis top unless the ankle is closer than about 0.35 m,
+inside ``min_range``.
 
 RGB frames (off by default) are rendered by ``mujoco.Renderer`` from the model's camera
 "robot_camera" (EGL; :mod:`proxemo_sim` sets ``MUJOCO_GL=egl``). MuJoCo cameras have square
