@@ -53,8 +53,8 @@ NO_CROSSING_RADII = 1.9
 P_H, P_DAMPING, P_H_OVER_TAU, P_VIEW_LIMIT, P_LOOKAHEAD, P_RADIUS, P_MIN_DIST, P_HAS_H = range(8)
 N_PARAMS = 8
 # Slots of the int header of the step kernel (the head of its int buffer).
-I_N, I_M, I_K, I_ITERATIONS, I_PROJECTIONS, I_REVERTED = range(6)
-N_HEADER = 6
+I_N, I_C, I_M, I_K, I_ITERATIONS, I_PROJECTIONS, I_REVERTED = range(7)
+N_HEADER = 7
 
 
 @intrinsic
@@ -335,17 +335,19 @@ def wall_push(
 # ---------------------------------------------------------------- buffer layout of the step kernel
 
 # The crowd's state lives in a few flat buffers (one complex, one float, one int), so that a step
-# crosses the Python-numba boundary with seven arrays (each costs about 0.13 us to pass). The
-# crowd's attributes are views of their blocks.
+# crosses the Python-numba boundary with five arrays (each costs about 0.1 us to pass). The crowd's
+# attributes are views of their blocks; "pair_r" is r of every (pedestrian, partner) pair, (N, C),
+# and "pair_f" four (N, C) planes of per-pair floats: the log amplitude of the substep, its
+# out-of-view addend, the self-distance addend, and |r|.
 Z_BLOCKS = ("anchor", "vel", "shift", "proj", "segvec", "target", "e", "goal", "p0", "force",
-            "correction", "push", "seg_start", "seg_unit", "circle_center")
+            "correction", "push", "seg_start", "seg_unit", "circle_center", "pair_r")
 F_BLOCKS = ("vmax", "drive_speed", "drive", "tolerance", "goal_dist", "half_inv", "thr", "shift_sq",
-            "seg_length", "circle_radius", "params")
+            "seg_length", "circle_radius", "params", "pair_f")
 I_BLOCKS = ("wp_index", "wp_step", "wp_offset", "wp_len", "loop")
 (Z_ANCHOR, Z_VEL, Z_SHIFT, Z_PROJ, Z_SEGVEC, Z_TARGET, Z_E, Z_GOAL, Z_P0, Z_FORCE, Z_CORRECTION,
- Z_PUSH, Z_SEG_START, Z_SEG_UNIT, Z_CIRCLE_CENTER) = range(len(Z_BLOCKS))
+ Z_PUSH, Z_SEG_START, Z_SEG_UNIT, Z_CIRCLE_CENTER, Z_PAIR_R) = range(len(Z_BLOCKS))
 (F_VMAX, F_DRIVE_SPEED, F_DRIVE, F_TOLERANCE, F_GOAL_DIST, F_HALF_INV, F_THR, F_SHIFT_SQ, F_SEG_LENGTH,
- F_CIRCLE_RADIUS, F_PARAMS) = range(len(F_BLOCKS))
+ F_CIRCLE_RADIUS, F_PARAMS, F_PAIR_F) = range(len(F_BLOCKS))
 I_WP_INDEX, I_WP_STEP, I_WP_OFFSET, I_WP_LEN, I_LOOP = range(len(I_BLOCKS))
 # Where the block offsets sit in the int buffer (after the header).
 OFF_Z = N_HEADER
@@ -357,8 +359,8 @@ I_DATA = OFF_I + len(I_BLOCKS) + 1
 def block_sizes(n: int, c: int, m: int, k: int) -> tuple[list[int], list[int], list[int]]:
     """Lengths of the blocks of the complex, float and int buffers for n pedestrians, c partners,
     m segments and k cylinders."""
-    z = [c, n + 1, c, c, c, n, n, n, n, n, n, n, m, m, k]
-    f = [n, n, n, n, n, c, c, c, m, k, N_PARAMS]
+    z = [c, n + 1, c, c, c, n, n, n, n, n, n, n, m, m, k, n * c]
+    f = [n, n, n, n, n, c, c, c, m, k, N_PARAMS, 4 * n * c]
     i = [n, n, n, n, n]
     return z, f, i
 
@@ -369,7 +371,7 @@ def make_buffers(n: int, c: int, m: int, k: int) -> tuple[np.ndarray, np.ndarray
     z_off, f_off = np.concatenate([[0], np.cumsum(z)]), np.concatenate([[0], np.cumsum(f)])
     i_off = I_DATA + np.concatenate([[0], np.cumsum(i)])
     ints = np.zeros(int(i_off[-1]), dtype=np.int64)
-    ints[I_N], ints[I_M], ints[I_K] = n, m, k
+    ints[I_N], ints[I_C], ints[I_M], ints[I_K] = n, c, m, k
     ints[OFF_Z:OFF_F] = z_off
     ints[OFF_F:OFF_I] = f_off
     ints[OFF_I:I_DATA] = i_off
@@ -564,6 +566,36 @@ def project(
 
 
 @njit(cache=True, inline="always")
+def _pair_force(
+    r: complex, dr: float, shift: complex, shift_sq: float, er: float, ei: float, limit: float,
+    log_out_weight: float, log_amp: float, half_inv: float,
+) -> tuple[float, float, float]:
+    """Magnitude factor and direction r/|r| + q/|q| of one partner's force on one pedestrian;
+    (er, ei) is conj(e) of the pedestrian."""
+    dxr, dxi = r.real, r.imag
+    qr, qi = dxr - shift.real, dxi - shift.imag
+    dq = cabs(qr, qi) + TINY
+    inv_r, inv_q = 1.0 / dr, 1.0 / dq
+    rur, rui, qur, qui = dxr * inv_r, dxi * inv_r, qr * inv_q, qi * inv_q
+    # Out of view when the partner is outside the field of view around e (r points from the
+    # partner to the pedestrian); out of view counts out_of_view_weight (in log space).
+    out_of_view = 1.0 if cmul(rur, rui, er, ei)[0] > limit else 0.0
+    # a = |r| + |q|, b = 2b of the model = sqrt(a^2 - s_b^2) (floored);
+    # |f| / |r/|r| + q/|q|| = h (V0 / sigma) exp(-(b - offset) / sigma) a / (4 b).
+    s = dr + dq
+    b = s * s
+    b = b - shift_sq
+    b = math.sqrt(max(b, B_FLOOR_SQ))
+    mag = out_of_view * log_out_weight
+    mag = mag + log_amp
+    mag = mag - b * half_inv
+    mag = math.exp(mag)
+    mag = mag * s
+    mag = mag / b
+    return mag, rur + qur, rui + qui
+
+
+@njit(cache=True, inline="always")
 def _lanes(acc: np.ndarray) -> float:
     """The sum of OpenBLAS' 8 FMA lanes, in its order."""
     return ((acc[0] + acc[2]) + (acc[4] + acc[6])) + ((acc[1] + acc[3]) + (acc[5] + acc[7]))
@@ -597,41 +629,24 @@ def _substep(cbuf: np.ndarray, fbuf: np.ndarray, ibuf: np.ndarray, pair_f: np.nd
     acc_r, acc_i = np.zeros(8), np.zeros(8)
     for a in range(n):
         er, ei = e[a].real, -e[a].imag  # conj(e)
-        acc_r[:] = 0.0
-        acc_i[:] = 0.0
+        # h * sum of the interaction forces, in OpenBLAS' zdotc order: 8 FMA lanes over the first
+        # multiple of 8 partners, the lanes summed, then a plain tail.
+        for j in range(n8):
+            mag, zr, zi = _pair_force(pair_r[a, j], dist[a, j], shift[j], shift_sq[j], er, ei, limit,
+                                      log_out_weight[a, j], log_amp[a, j], half_inv[j])
+            lane = j & 7
+            acc_r[lane] = _fma(mag, zr, acc_r[lane])
+            acc_i[lane] = _fma(mag, zi, acc_i[lane])
         fr, fi = 0.0, 0.0
-        for j in range(c):
-            dxr, dxi, dr = pair_r[a, j].real, pair_r[a, j].imag, dist[a, j]
-            qr, qi = dxr - shift[j].real, dxi - shift[j].imag
-            dq = cabs(qr, qi) + TINY
-            inv_r, inv_q = 1.0 / dr, 1.0 / dq
-            rur, rui, qur, qui = dxr * inv_r, dxi * inv_r, qr * inv_q, qi * inv_q
-            # Out of view when the partner is outside the field of view around e (r points from
-            # the partner to the pedestrian); out of view counts out_of_view_weight (log space).
-            out_of_view = 1.0 if cmul(rur, rui, er, ei)[0] > limit else 0.0
-            # a = |r| + |q|, b = 2b of the model = sqrt(a^2 - s_b^2) (floored);
-            # |f| / |r/|r| + q/|q|| = h (V0 / sigma) exp(-(b - offset) / sigma) a / (4 b).
-            s = dr + dq
-            b = s * s
-            b = b - shift_sq[j]
-            b = math.sqrt(max(b, B_FLOOR_SQ))
-            mag = out_of_view * log_out_weight[a, j]
-            mag = mag + log_amp[a, j]
-            mag = mag - b * half_inv[j]
-            mag = math.exp(mag)
-            mag = mag * s
-            mag = mag / b
-            zr, zi = rur + qur, rui + qui
-            # h * sum of the interaction forces, in OpenBLAS' zdotc order (8 FMA lanes, then a tail).
-            if j < n8:
-                lane = j & 7
-                acc_r[lane] = _fma(mag, zr, acc_r[lane])
-                acc_i[lane] = _fma(mag, zi, acc_i[lane])
-                if j == n8 - 1:
-                    fr, fi = _lanes(acc_r), _lanes(acc_i)
-            else:
-                fr = fr + mag * zr
-                fi = fi + mag * zi
+        if n8:
+            fr, fi = _lanes(acc_r), _lanes(acc_i)
+            acc_r[:] = 0.0
+            acc_i[:] = 0.0
+        for j in range(n8, c):
+            mag, zr, zi = _pair_force(pair_r[a, j], dist[a, j], shift[j], shift_sq[j], er, ei, limit,
+                                      log_out_weight[a, j], log_amp[a, j], half_inv[j])
+            fr = fr + mag * zr
+            fi = fi + mag * zi
         force[a] = complex(fr, fi)
     # Semi-implicit Euler, v += h ((v0 e - v) / tau + f), with the speed cap, then x += h v.
     for a in range(n):
@@ -656,12 +671,13 @@ def _substep(cbuf: np.ndarray, fbuf: np.ndarray, ibuf: np.ndarray, pair_f: np.nd
 
 @njit(cache=True)
 def step(
-    cbuf: np.ndarray, fbuf: np.ndarray, ibuf: np.ndarray, pair_f: np.ndarray, pair_r: np.ndarray,
-    reached: np.ndarray, wps: np.ndarray,
+    cbuf: np.ndarray, fbuf: np.ndarray, ibuf: np.ndarray, reached: np.ndarray, wps: np.ndarray,
     robot_x: float, robot_y: float, robot_vx: float, robot_vy: float, substeps: int,
 ) -> None:
     """One ``SocialForceCrowd.step``: the robot's state, then ``substeps`` substeps."""
-    n = ibuf[I_N]
+    n, c = ibuf[I_N], ibuf[I_C]
+    pair_r = _zb(cbuf, ibuf, Z_PAIR_R).reshape((n, c))
+    pair_f = _fb(fbuf, ibuf, F_PAIR_F).reshape((4, n, c))
     anchor, vel, dist = _zb(cbuf, ibuf, Z_ANCHOR), _zb(cbuf, ibuf, Z_VEL), pair_f[3]
     if anchor[n].real != robot_x or anchor[n].imag != robot_y:  # the robot's column of the geometry
         anchor[n] = complex(robot_x, robot_y)

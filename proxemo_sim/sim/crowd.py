@@ -101,6 +101,7 @@ from proxemo_sim.sim.crowd_constraints import Obstacles
 # (b >= 5 cm), where it slightly underestimates the force.
 _FAR = kernels.FAR
 _TINY = kernels.TINY
+_INF = math.inf
 # A substep moves nobody further than this many body radii (must stay below 2; see step()).
 _MAX_MOVE_RADII = crowd_constraints.NO_CROSSING_RADII
 
@@ -271,7 +272,7 @@ class SocialForceCrowd:
         self._setup_partners(pos, aware)
         self._setup_state(vel, speeds, wps, loops)
         self._ready = True
-        kernels.geometry(*self._kernel_args[:5])
+        kernels.geometry(*self._geometry_args)
         # Pedestrians starting within the tolerance of their first waypoint move on at once.
         self._advance_waypoints()
         kernels.directions(*self._kernel_args[:3])
@@ -290,12 +291,12 @@ class SocialForceCrowd:
         self._ibuf[kernels.I_ITERATIONS] = cfg.projection_iterations
         # Per pair: log amplitude of the substep, its out-of-view addend, the self-distance addend
         # and |r|; and r itself.
-        self._pair_f = np.zeros((4, n, c))
-        self._pair_r = np.zeros((n, c), dtype=np.complex128)
+        self._pair_f = self._pair_f.reshape(4, n, c)
+        self._pair_r = self._pair_r.reshape(n, c)
         self._reached = np.zeros(n, dtype=bool)
         self._waypoint_buf = np.zeros(1, dtype=np.complex128)
-        self._kernel_args = (self._cbuf, self._fbuf, self._ibuf, self._pair_f, self._pair_r, self._reached,
-                             self._waypoint_buf)
+        self._kernel_args = (self._cbuf, self._fbuf, self._ibuf, self._reached, self._waypoint_buf)
+        self._geometry_args = (self._cbuf, self._fbuf, self._ibuf, self._pair_f, self._pair_r)
         self._cached_h: float | None = None
         self._cached_dt: float | None = None
         self._substeps = 1
@@ -389,7 +390,7 @@ class SocialForceCrowd:
         self._wp_offset[:] = np.concatenate([[0], np.cumsum(lengths)[:-1]]) if lengths.size else lengths
         buf = np.concatenate(self._waypoints) if self._waypoints else np.zeros(0, dtype=np.complex128)
         self._waypoint_buf = buf.astype(np.complex128)
-        self._kernel_args = (*self._kernel_args[:6], self._waypoint_buf)
+        self._kernel_args = (*self._kernel_args[:4], self._waypoint_buf)
 
     def invalid_starts(self, positions: np.ndarray) -> np.ndarray:
         """(N,) bool: which of these start positions break the hard guarantees (too close to another
@@ -527,13 +528,19 @@ class SocialForceCrowd:
         """
         if not self._ready:
             self._require_ready()
-        if not (isinstance(dt, (int, float, np.floating)) and math.isfinite(dt) and dt > 0):
-            raise ValueError(f"dt must be a finite number > 0, got {dt!r}")
+        if type(dt) is not float or not 0.0 < dt < _INF:  # the usual case skips the general test
+            if not (isinstance(dt, (int, float, np.floating)) and math.isfinite(dt) and dt > 0):
+                raise ValueError(f"dt must be a finite number > 0, got {dt!r}")
         try:
-            if len(robot_pos) != 2 or len(robot_vel) != 2:
-                raise ValueError("wrong length")
-            rx, ry = float(robot_pos[0]), float(robot_pos[1])
-            vx, vy = float(robot_vel[0]), float(robot_vel[1])
+            try:  # the usual case, (2,) arrays, fast; anything else as the general path below says
+                rx, ry = robot_pos.tolist()
+                vx, vy = robot_vel.tolist()
+                rx, ry, vx, vy = float(rx), float(ry), float(vx), float(vy)
+            except (AttributeError, TypeError, ValueError):
+                if len(robot_pos) != 2 or len(robot_vel) != 2:
+                    raise ValueError("wrong length") from None
+                rx, ry = float(robot_pos[0]), float(robot_pos[1])
+                vx, vy = float(robot_vel[0]), float(robot_vel[1])
             rr = float(robot_radius)
         except (TypeError, IndexError, ValueError) as exc:
             raise ValueError(
