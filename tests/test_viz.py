@@ -257,3 +257,14 @@ def test_frames_put_the_scan_on_the_walls_and_people_and_the_camera_forward(dwa_
         forward = r_robot @ r_cam @ np.array([0.0, 0.0, -1.0])
         heading = r_robot @ np.array([1.0, 0.0, 0.0])
         assert forward @ heading > 0.99
+
+
+def test_recording_does_not_change_the_episode(tmp_path):
+    """The logger only reads: the recorded episode has the same figures as an unrecorded one, camera frames on."""
+    from proxemo_sim.eval.runner import run_episode
+
+    recorded = record_to_file(tmp_path / "e.rrd", ENV, "dwa-proxemo", 4, RecorderConfig(camera_frames=True),
+                              max_steps=8)
+    plain = run_episode("dwa-proxemo", ENV, 4, env_kwargs={"max_episode_steps": 8})
+    for key, value in plain.items():
+        assert recorded[key] == value or (np.isnan(value) and np.isnan(recorded[key])), key
