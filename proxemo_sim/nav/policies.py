@@ -23,12 +23,14 @@ within ``person_point_radius`` of the track's position: the range may hold a wal
 
 Motion: the costmap is a snapshot, and a walker closes in faster than the planner's horizon sees
 (an angry walker head-on at 1.4 m/s plus the robot's 1 m/s). So the social modes (all but ``dwa``,
-which treats people as any obstacle, as the paper's baseline) sweep each walking person's dilated
-points along their tracked ground velocity for ``prediction_horizon`` seconds (default 1.5 s; 0
-gives the paper's static fusion): the lethal region is the Minkowski sum of the points, the
-segment ``[0, v T]`` and the comfort disc. On the AngryApproach scenario this raised the minimum
-clearance to the walker from about 0 to 0.3-0.5 m, because the classifier's first answer comes only
-about 3 s into the walk, roughly 1 m before contact.
+which treats people as any obstacle, as the paper's baseline) also sweep each walking person's
+comfort space along their tracked ground velocity for ``prediction_horizon`` seconds (default 1.5 s;
+0 gives the paper's static fusion): to the Minkowski sum of their points and the disc ``r_eff`` the
+costmap adds the segment ``[centroid, centroid + v T]`` dilated alike (``build_costmap``'s sweep).
+Measured on AngryApproach (the walker crosses first, then comes at the robot), seeds 0-9, minimum
+clearance to the walker (m): ``dwa`` 0.34-0.84 (mean 0.51); ``dwa-proxemo`` static 0.30-0.85
+(mean 0.54, larger than ``dwa`` in 8 of 10); with the sweep 0.38-0.86 (mean 0.62, larger in 10 of
+10); no collision, every episode reached its goal.
 """
 
 from __future__ import annotations
