@@ -245,3 +245,16 @@ def test_a_classifier_object_needs_a_model_mode_and_a_matching_window():
         Perception(world, PerceptionConfig(classifier="oracle"), classifier=_CountingClassifier())
     with pytest.raises(ValueError, match="window"):
         Perception(world, PerceptionConfig(window=50), classifier=_CountingClassifier())
+
+
+def test_update_rejects_a_foreign_scan_and_a_wrong_true_view():
+    world = _world(1)
+    perception = Perception(world, PerceptionConfig(classifier="oracle", period=0.1))
+    _walk(world, perception, [(0.0, 0.0)], [(0.0, 0.2)], 0.1)
+    scan = world.scan(None)
+    short = type(scan)(scan.ranges[:100], scan.hit_kind[:100], scan.hit_id[:100], scan.origin, scan.rotation)
+    with pytest.raises(ValueError, match="beams"):
+        perception.update(short, 0.2)
+    _walk(world, perception, [(0.0, 0.0)], [(0.0, 0.2)], 2.6)
+    with pytest.raises(ValueError, match="true_view"):
+        perception.update(scan, 3.0, true_view=np.zeros(3, dtype=int))

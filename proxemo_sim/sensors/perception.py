@@ -208,6 +208,9 @@ class Perception:
         if self.mode == "oracle":
             views = self.true_view_groups() if true_view is None else np.asarray(true_view)
             emotions = self.world.pedestrians.emotions
+            if views.shape != emotions.shape:
+                raise ValueError(f"true_view must hold one view group per pedestrian, shape {emotions.shape}, "
+                                 f"got {views.shape}")
             for track in ready:
                 probs = np.zeros((len(EMOTIONS), N_VIEW_GROUPS))
                 probs[int(emotions[track.true_index]), int(views[track.true_index])] = 1.0
@@ -267,6 +270,9 @@ class Perception:
             return [np.flatnonzero(ped & (scan.hit_id == t.true_index)) for t in tracks]
         if not tracks:
             return []
+        if len(scan.ranges) != len(self._lidar_cos):
+            raise ValueError(f"the scan has {len(scan.ranges)} beams but the world's lidar has "
+                             f"{len(self._lidar_cos)}; pass scans of world.lidar")
         # Into the scan frame, in its plane: R^T (p - origin) with p at the scan's height.
         rot = scan.rotation
         rel = centres - scan.origin[:2]
