@@ -344,6 +344,9 @@ def test_config_validation():
         DWAConfig(max_speed=0.0)
     with pytest.raises(ValueError, match="n_speeds"):
         DWAConfig(n_speeds=0)
+    with pytest.raises(ValueError, match="Jackal"):
+        DWAConfig(max_speed=2.5)
+    assert DWAConfig(max_speed=2.0, max_yaw_rate=4.0).max_speed == 2.0  # the hardware limits are allowed
     with pytest.raises(ValueError, match="horizon"):
         DWAConfig(time_step=3.0)
     with pytest.raises(ValueError, match="heading_weight"):

@@ -40,9 +40,11 @@ from proxemo_sim.nav.costmap import Costmap
 class DWAConfig:
     """Limits, sampling and weights of the planner. Defaults: the Jackal with the nav stack's cruise limits."""
 
-    max_speed: float = 1.0  # m/s, cruise limit for social navigation (hardware: 2.0)
+    max_speed: float = 1.0  # m/s, cruise limit for social navigation (nav stack 0.5-1.0)
     min_speed: float = 0.0  # m/s; no reversing: the scan covers only 270 degrees ahead
-    max_yaw_rate: float = 1.57  # rad/s, cruise limit (hardware: 4.0)
+    max_yaw_rate: float = 1.57  # rad/s, cruise limit (the Jackal nav stack's)
+    hardware_max_speed: float = 2.0  # m/s, the Jackal controller's limit: max_speed may not exceed it
+    hardware_max_yaw_rate: float = 4.0  # rad/s, likewise for max_yaw_rate
     max_accel: float = 20.0  # m/s^2, the Jackal controller's limit
     max_yaw_accel: float = 25.0  # rad/s^2, the Jackal controller's limit
     control_period: float = 0.1  # s; the window is what the accelerations reach in one period
@@ -67,10 +69,13 @@ class DWAConfig:
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
                 raise ValueError(f"DWAConfig.{f.name} must be a finite number, got {value!r}")
         positive = ("max_speed", "max_yaw_rate", "max_accel", "max_yaw_accel", "control_period", "horizon",
-                    "time_step")
+                    "time_step", "hardware_max_speed", "hardware_max_yaw_rate")
         for name in positive:
             if getattr(self, name) <= 0:
                 raise ValueError(f"DWAConfig.{name} must be > 0, got {getattr(self, name)!r}")
+        if self.max_speed > self.hardware_max_speed or self.max_yaw_rate > self.hardware_max_yaw_rate:
+            raise ValueError(f"DWAConfig: cruise limits ({self.max_speed} m/s, {self.max_yaw_rate} rad/s) exceed the "
+                             f"Jackal's ({self.hardware_max_speed} m/s, {self.hardware_max_yaw_rate} rad/s)")
         if not (-self.max_speed <= self.min_speed <= self.max_speed):
             raise ValueError(f"DWAConfig.min_speed must lie in [-max_speed, max_speed], got {self.min_speed!r}")
         for name in ("n_speeds", "n_yaw_rates", "wavefront_cells", "max_sweeps"):
