@@ -7,10 +7,13 @@ from pathlib import Path
 
 
 def register(sub: argparse._SubParsersAction) -> None:
+    from proxemo_sim.envs.commands import DEMO_POLICY
+
     rec = sub.add_parser("record", help="record episodes of a policy to .rrd files (one per episode)")
     rec.add_argument("--env", default="proxemo_sim/SocialNav-v0", help="environment id")
-    rec.add_argument("--policy", default="greedy",
-                     help="greedy, dwa, dwa-fixed, dwa-proxemo, dwa-oracle or a saved agent folder")
+    rec.add_argument("--policy", default=DEMO_POLICY,
+                     help=f"greedy, dwa, dwa-fixed, dwa-proxemo, dwa-oracle or a saved agent folder "
+                          f"(default {DEMO_POLICY})")
     rec.add_argument("--episodes", type=int, default=1, help="number of episodes; episode i uses seed --seed + i")
     rec.add_argument("--seed", type=int, default=0, help="seed of the first episode")
     rec.add_argument("--out-dir", type=Path, default=Path("runs/record"),
