@@ -8,7 +8,9 @@ obstacle point, or a pedestrian inside their comfort space. So
   radius ``footprint_radius``;
 - a person's lidar points are dilated by a disc of radius ``r_eff + footprint_radius``: the
   Minkowski sum of the person's points with their comfort disc ``r_eff``
-  (:mod:`proxemo_sim.nav.proxemics`), grown by the footprint like every obstacle.
+  (:mod:`proxemo_sim.nav.proxemics`), grown by the footprint like every obstacle;
+- optionally, for a walking person, the segment their comfort space sweeps along a predicted walk
+  (a capsule of the same radius from the centroid of their points; see ``build_costmap``).
 
 Cost levels (uint8), from the signed clearance ``E`` of a cell centre (metres to the nearest
 lethal boundary, negative inside):
@@ -21,7 +23,8 @@ lethal boundary, negative inside):
 | 0        | beyond, and everything off the map      | free (nothing seen there)                        |
 
 Geometry: x forward = +col, y left = +row; the grid has ``2 h + 1`` cells a side with
-``h = round(size / (2 resolution))`` so the robot sits exactly on the centre cell ``(h, h)``.
+``h = round(size / (2 resolution))`` so the robot sits exactly on the centre cell ``(h, h)``
+(201 cells, 10.05 m, by default).
 Lidar points are rasterised to cell centres, and a cell's distance to a point is measured between
 cell centres (as a Euclidean distance transform of the point cells would).
 
