@@ -187,7 +187,7 @@ def test_record_writes_one_file_per_episode(tmp_path, capsys):
 def test_bad_input_is_one_clear_line_and_leaves_no_file(tmp_path, capsys):
     assert main(["demo", "--out", str(tmp_path / "x.txt"), "--policy", "greedy"]) == 2
     assert "must end in .rrd" in capsys.readouterr().err
-    assert main(["demo", "--out", str(tmp_path / "x.rrd"), "--policy", "nobody"]) == 2
+    assert main(["demo", "--out", str(tmp_path / "new" / "x.rrd"), "--policy", "nobody"]) == 2
     assert "unknown policy 'nobody'" in capsys.readouterr().err
     assert main(["record", "--env", "proxemo_sim/Nowhere-v9", "--out-dir", str(tmp_path)]) == 2
     assert "unknown environment" in capsys.readouterr().err

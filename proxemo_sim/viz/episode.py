@@ -46,18 +46,23 @@ def new_recording(env_id: str, policy: str, seed: int) -> rr.RecordingStream:
     return rr.RecordingStream(APPLICATION_ID, recording_id=f"{env_id.split('/')[-1]}-{policy}-seed{seed}")
 
 
+def _check_max_steps(max_steps: int | None) -> None:
+    if max_steps is not None and (isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1):
+        raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
+
+
 def run_episode(rec: rr.RecordingStream, env_id: str, policy_name: str, seed: int,
                 config: RecorderConfig | None = None, env_kwargs: dict | None = None,
-                max_steps: int | None = None) -> dict[str, Any]:
+                max_steps: int | None = None, loaded: tuple[Any, dict] | None = None) -> dict[str, Any]:
     """Run one episode into ``rec``; returns the episode's metrics (:class:`EpisodeLog`) plus
-    ``outcome``, ``steps``, ``return`` and ``sim_time``."""
+    ``outcome``, ``steps``, ``return`` and ``sim_time``. ``loaded``: the (policy, env kwargs) of
+    ``load_policy(policy_name)`` if already made."""
     from proxemo_sim.eval.metrics import EpisodeLog
     from proxemo_sim.eval.runner import load_policy
 
     check_env_id(env_id)
-    if max_steps is not None and (isinstance(max_steps, bool) or not isinstance(max_steps, int) or max_steps < 1):
-        raise ValueError(f"max_steps must be a positive integer, got {max_steps!r}")
-    policy, needed = load_policy(policy_name)
+    _check_max_steps(max_steps)
+    policy, needed = load_policy(policy_name) if loaded is None else loaded
     kwargs = {**needed, **(env_kwargs or {})}
     if max_steps is not None:
         kwargs["max_episode_steps"] = max_steps
@@ -95,16 +100,20 @@ def record_to_file(path: str | Path, env_id: str, policy_name: str, seed: int,
                    config: RecorderConfig | None = None, env_kwargs: dict | None = None,
                    max_steps: int | None = None) -> dict[str, Any]:
     """Record one episode into ``path`` (.rrd, folders created); returns the metrics of :func:`run_episode`."""
+    from proxemo_sim.eval.runner import load_policy
+
     path = Path(path)
     if path.suffix != ".rrd":
         raise ValueError(f"recording path must end in .rrd, got {str(path)!r}")
     check_env_id(env_id)
+    _check_max_steps(max_steps)
+    loaded = load_policy(policy_name)  # a bad name fails before anything is written
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     rec = new_recording(env_id, policy_name, seed)
     rec.save(tmp, default_blueprint=episode_blueprint())
     try:
-        result = run_episode(rec, env_id, policy_name, seed, config, env_kwargs, max_steps)
+        result = run_episode(rec, env_id, policy_name, seed, config, env_kwargs, max_steps, loaded)
         rec.flush()
         rec.disconnect()
         os.replace(tmp, path)
