@@ -568,15 +568,21 @@ def project(
 @njit(cache=True, inline="always")
 def _pair_force(
     r: complex, dr: float, shift: complex, shift_sq: float, er: float, ei: float, limit: float,
-    log_out_weight: float, log_amp: float, half_inv: float,
+    log_out_weight: float, log_amp: float, half_inv: float, still: bool,
 ) -> tuple[float, float, float]:
     """Magnitude factor and direction r/|r| + q/|q| of one partner's force on one pedestrian;
-    (er, ei) is conj(e) of the pedestrian."""
+    (er, ei) is conj(e) of the pedestrian; ``still``: the partner has no look-ahead shift (an
+    obstacle, or a pedestrian standing still) and is not the pedestrian itself."""
     dxr, dxi = r.real, r.imag
-    qr, qi = dxr - shift.real, dxi - shift.imag
-    dq = cabs(qr, qi) + TINY
-    inv_r, inv_q = 1.0 / dr, 1.0 / dq
-    rur, rui, qur, qui = dxr * inv_r, dxi * inv_r, qr * inv_q, qi * inv_q
+    inv_r = 1.0 / dr
+    rur, rui = dxr * inv_r, dxi * inv_r
+    if still:  # q = r - 0 = r, and |q| + TINY = |r| + TINY = dr: the same numbers, not recomputed
+        dq, qur, qui = dr, rur, rui
+    else:
+        qr, qi = dxr - shift.real, dxi - shift.imag
+        dq = cabs(qr, qi) + TINY
+        inv_q = 1.0 / dq
+        qur, qui = qr * inv_q, qi * inv_q
     # Out of view when the partner is outside the field of view around e (r points from the
     # partner to the pedestrian); out of view counts out_of_view_weight (in log space).
     out_of_view = 1.0 if cmul(rur, rui, er, ei)[0] > limit else 0.0
@@ -632,8 +638,11 @@ def _substep(cbuf: np.ndarray, fbuf: np.ndarray, ibuf: np.ndarray, pair_f: np.nd
         # h * sum of the interaction forces, in OpenBLAS' zdotc order: 8 FMA lanes over the first
         # multiple of 8 partners, the lanes summed, then a plain tail.
         for j in range(n8):
+            if j == a or log_amp[a, j] == -np.inf:
+                continue  # no force (oneself, or a robot one is unaware of): adding 0 * z changes nothing
+            still = j > n or shift[j] == 0
             mag, zr, zi = _pair_force(pair_r[a, j], dist[a, j], shift[j], shift_sq[j], er, ei, limit,
-                                      log_out_weight[a, j], log_amp[a, j], half_inv[j])
+                                      log_out_weight[a, j], log_amp[a, j], half_inv[j], still)
             lane = j & 7
             acc_r[lane] = _fma(mag, zr, acc_r[lane])
             acc_i[lane] = _fma(mag, zi, acc_i[lane])
@@ -643,8 +652,11 @@ def _substep(cbuf: np.ndarray, fbuf: np.ndarray, ibuf: np.ndarray, pair_f: np.nd
             acc_r[:] = 0.0
             acc_i[:] = 0.0
         for j in range(n8, c):
+            if j == a or log_amp[a, j] == -np.inf:
+                continue  # no force (oneself, or a robot one is unaware of): adding 0 * z changes nothing
+            still = j > n or shift[j] == 0
             mag, zr, zi = _pair_force(pair_r[a, j], dist[a, j], shift[j], shift_sq[j], er, ei, limit,
-                                      log_out_weight[a, j], log_amp[a, j], half_inv[j])
+                                      log_out_weight[a, j], log_amp[a, j], half_inv[j], still)
             fr = fr + mag * zr
             fi = fi + mag * zi
         force[a] = complex(fr, fi)
