@@ -72,7 +72,25 @@ def test_touching_a_pedestrian_is_a_contact():
     world = World(with_pedestrian_count(load_scenario("social_nav"), 1))
     world.reset(np.random.default_rng(1))
     x, y = world.pedestrian_positions()[0]
-    world.robot.set_pose2d(world.model, world.data, x - 0.12, y, 0.0)
+    world.robot.set_pose2d(world.model, world.data, x, y, 0.0)  # the chassis among the legs
     mujoco.mj_forward(world.model, world.data)
     touching, kind, who = world.robot_contacts()
     assert touching and kind == "pedestrian" and who == 0
+
+
+def test_limb_geoms_follow_their_bones():
+    world = World(with_pedestrian_count(load_scenario("social_nav"), 3))
+    world.reset(np.random.default_rng(2))
+    for _ in range(5):
+        world.step(np.zeros(2), 0.1)
+    mujoco.mj_forward(world.model, world.data)
+    from proxemo_sim.gait.skeleton import BONES
+
+    joints = world.pedestrians.joints
+    for p in range(3):
+        for b, (parent, child) in enumerate(BONES):
+            g = world.pedestrian_bodies.geoms[p, b]
+            axis = world.data.geom_xmat[g].reshape(3, 3)[:, 2]
+            bone = joints[p, child] - joints[p, parent]
+            assert np.allclose(axis, bone / np.linalg.norm(bone), atol=1e-6)
+            assert np.allclose(world.data.geom_xpos[g], (joints[p, child] + joints[p, parent]) / 2, atol=1e-6)

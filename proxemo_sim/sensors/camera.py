@@ -490,7 +490,7 @@ class SkeletonCamera:
         return cam, visible
 
     def _head_offset(self, n: int) -> np.ndarray:
-        offset = getattr(self.bodies, "_head_offset", None)  # set per person by PedestrianBodies.set_bodies
+        offset = getattr(self.bodies, "head_offset", None)  # set per person by PedestrianBodies.set_bodies
         return np.zeros(n) if offset is None else offset[:n]
 
     def _arena_pose(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:

@@ -58,6 +58,10 @@ def build_spec(scenario: Scenario, options: SceneOptions | None = None) -> mujoc
     spec.modelname = f"proxemo_sim {scenario.name}"
     spec.option.timestep = options.timestep
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
+    # Pedestrian limbs are posed by rewriting their geoms' local poses; the midphase's per-body
+    # bounding-volume trees are built at compile time and would then prune real contacts (measured:
+    # a chassis among a person's legs reported no contact). Broadphase bounds are computed at run time.
+    spec.option.disableflags |= int(mujoco.mjtDisableBit.mjDSBL_MIDPHASE)
     # Every pedestrian bone is a mocap body with one geom, so the default arena sizes suffice,
     # but contacts must not overflow when the robot drives into a crowd.
     spec.visual.global_.offwidth = options.render_width

@@ -47,9 +47,12 @@ class PedestrianBodies:
         self.geoms = np.array(geoms, dtype=np.int64).reshape(p, N_BONES + 1)  # (P, 16)
         self.active = 0
         self._geom_pos, self._geom_quat = model.geom_pos, model.geom_quat
+        # A geom compiled with its body's frame is flagged "same frame" and MuJoCo then ignores its
+        # local pose; these are posed through it every step.
+        model.geom_sameframe[self.geoms.ravel()] = 0
         self._data = None
         self._mocap_arrays = ()
-        self._head_offset = np.zeros(p)  # m beyond the head joint (skull base) along neck -> head
+        self.head_offset = np.zeros(p)  # m beyond the head joint (skull base) along neck -> head
 
     def geom_owner(self) -> dict[int, int]:
         """Map geom id -> pedestrian index, for contact and sensor classification."""
@@ -72,7 +75,7 @@ class PedestrianBodies:
             head = self.geoms[i, N_BONES]
             m.geom_size[head, 0] = body.head_radius
             m.geom_rbound[head] = body.head_radius
-            self._head_offset[i] = body.head_center_offset
+            self.head_offset[i] = body.head_center_offset
         self.active = len(bodies)
 
     def pose(self, data: mujoco.MjData, joints: np.ndarray) -> None:
@@ -86,7 +89,7 @@ class PedestrianBodies:
             # The bindings build a new array object on every attribute access: keep the views.
             self._data = data
             self._mocap_arrays = (data.mocap_pos, data.mocap_quat)
-        if not _pose_kernel(joints, self._head_offset, self.geoms, self.mocap, n, self._geom_pos, self._geom_quat,
+        if not _pose_kernel(joints, self.head_offset, self.geoms, self.mocap, n, self._geom_pos, self._geom_quat,
                             *self._mocap_arrays, PARK_DEPTH):
             raise ValueError("pedestrian joints contain NaN or inf")
 
