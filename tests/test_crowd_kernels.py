@@ -4,7 +4,10 @@
 every second step, and the waypoint indices, ``reached`` flags and counters after every step, of
 three crowds, recorded with the numpy implementation before the port (``python
 tests/test_crowd_kernels.py --record``, run at commit 07bff4a); re-recording it with the current
-code would make this test compare the code with itself.
+code would make this test compare the code with itself. On the project machine (x86-64 with
+AVX2/FMA) the kernels reproduce it bit for bit, since they repeat numpy's floating-point
+operations one for one (``proxemo_sim/sim/_crowd_kernels.py``); the 1e-9 m tolerance is the
+requirement, not the expectation.
 
 - ``room10``: 10 pedestrians crossing a walled room with a box and a cylinder, a robot driving a
   circle that 7 of them are aware of; 300 steps.

@@ -327,8 +327,9 @@ class SocialForceCrowd:
         rng = np.full(c, cfg.ped_range)
         strength[n], rng[n] = cfg.robot_strength, cfg.robot_range
         strength[n + 1:], rng[n + 1:] = cfg.wall_strength, cfg.wall_range
-        with np.errstate(divide="ignore"):
-            self._log_amp = np.log(strength / (2.0 * rng))  # -inf for a zero strength: no force
+        # -inf for a zero strength: no force. math.log, not np.log: numpy's AVX-512 log may round
+        # differently from libm, and the crowd should step the same on every x86-64 machine.
+        self._log_amp = np.array([math.log(x) if x > 0 else -math.inf for x in (strength / (2.0 * rng)).tolist()])
         self._half_inv[:] = 0.5 / rng
         self._inv_range = 1.0 / rng
         # Awareness of the robot enters the amplitude (log 0 = -inf: no force); out of view, pedestrian
