@@ -9,6 +9,7 @@ separation (1.5 x the track, the controller's multiplier for skid steering).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import mujoco
@@ -160,17 +161,20 @@ class JackalHandles:
 
     def pose2d(self, data: mujoco.MjData) -> np.ndarray:
         """(x, y, yaw) of base_link in the world."""
-        q = data.qpos[self.qpos_adr + 3:self.qpos_adr + 7]
-        yaw = np.arctan2(2.0 * (q[0] * q[3] + q[1] * q[2]), 1.0 - 2.0 * (q[2] ** 2 + q[3] ** 2))
-        return np.array([data.qpos[self.qpos_adr], data.qpos[self.qpos_adr + 1], yaw])
+        # Plain floats: this runs several times per step, where numpy's per-call cost dominates.
+        a = self.qpos_adr
+        x, y, _, w, qx, qy, qz = data.qpos[a:a + 7].tolist()
+        yaw = math.atan2(2.0 * (w * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+        return np.array([x, y, yaw])
 
     def body_velocity(self, data: mujoco.MjData) -> np.ndarray:
         """(v forward, v lateral, omega yaw) in the robot frame."""
-        x, y, yaw = self.pose2d(data)
-        vx, vy = data.qvel[self.qvel_adr], data.qvel[self.qvel_adr + 1]
-        c, s = np.cos(yaw), np.sin(yaw)
+        yaw = float(self.pose2d(data)[2])
+        b = self.qvel_adr
+        vx, vy, _, _, _, wz = data.qvel[b:b + 6].tolist()
+        c, s = math.cos(yaw), math.sin(yaw)
         # The free joint's angular velocity is in the body frame; its z is the yaw rate on flat ground.
-        return np.array([c * vx + s * vy, -s * vx + c * vy, data.qvel[self.qvel_adr + 5]])
+        return np.array([c * vx + s * vy, -s * vx + c * vy, wz])
 
     def set_pose2d(self, model: mujoco.MjModel, data: mujoco.MjData, x: float, y: float, yaw: float) -> None:
         a = self.qpos_adr
