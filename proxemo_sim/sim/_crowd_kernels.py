@@ -26,9 +26,10 @@ All 2D points are complex numbers (x + iy), as in ``crowd.py``.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 
 import numpy as np
-from numba import njit, types
+from numba import njit, typeof, types
 from numba.extending import intrinsic
 
 # Shared with crowd.py: a pedestrian is this far from itself; floor of distances divided by.
@@ -376,6 +377,13 @@ def make_buffers(n: int, c: int, m: int, k: int) -> tuple[np.ndarray, np.ndarray
     ints[OFF_F:OFF_I] = f_off
     ints[OFF_I:I_DATA] = i_off
     return np.zeros(int(z_off[-1]), dtype=np.complex128), np.zeros(int(f_off[-1])), ints
+
+
+def entry_point(dispatcher: Callable, *example_args: object) -> Callable:
+    """The compiled function of numba ``dispatcher`` for arguments of these types: calling it skips
+    numba's per-call type dispatch (about 0.5 us here). Later calls must pass the same types (the
+    crowd passes its own buffers, Python floats and an int)."""
+    return dispatcher.compile(tuple(typeof(arg) for arg in example_args))
 
 
 def block(buf: np.ndarray, ints: np.ndarray, offsets_at: int, index: int) -> np.ndarray:

@@ -392,6 +392,7 @@ class SocialForceCrowd:
         buf = np.concatenate(self._waypoints) if self._waypoints else np.zeros(0, dtype=np.complex128)
         self._waypoint_buf = buf.astype(np.complex128)
         self._kernel_args = (*self._kernel_args[:4], self._waypoint_buf)
+        self._step_kernel = kernels.entry_point(kernels.step, *self._kernel_args, 0.0, 0.0, 0.0, 0.0, 1)
 
     def invalid_starts(self, positions: np.ndarray) -> np.ndarray:
         """(N,) bool: which of these start positions break the hard guarantees (too close to another
@@ -560,7 +561,7 @@ class SocialForceCrowd:
             self._robot_radius = rr
             self._offset[self._n] = rr
             self._update_log_amplitude()
-        kernels.step(*self._kernel_args, rx, ry, vx, vy, self._substeps)
+        self._step_kernel(*self._kernel_args, rx, ry, vx, vy, self._substeps)
         return self._pos_view, self._vel_view
 
     @staticmethod
