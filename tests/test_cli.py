@@ -5,9 +5,10 @@ import json
 from proxemo_sim.cli import main
 
 
-def test_demo_prints_the_outcome(capsys):
-    assert main(["demo", "--seed", "0"]) == 0
+def test_demo_prints_the_outcome(capsys, tmp_path):
+    assert main(["demo", "--seed", "0", "--max-steps", "20", "--out", str(tmp_path / "d.rrd")]) == 0
     out = capsys.readouterr().out
+    assert (tmp_path / "d.rrd").stat().st_size > 0
     assert "proxemo_sim/SocialNav-v0 seed 0" in out
     assert any(word in out for word in ("success", "collision", "timeout"))
 
