@@ -16,9 +16,19 @@ metres within 30 s, so the kernels repeat numpy's floating-point operations one 
 - the sum of the pair forces is OpenBLAS' Haswell ``zdotc`` order (8 FMA lanes, pairwise
   combined, then a plain tail); the projection's sums over obstacles are numpy's pairwise sum.
 
+- ``exp`` is libm's, as numpy's (its SIMD float64 exp is AVX-512 only); sqrt and division are
+  correctly rounded everywhere.
+
 LLVM does not contract ``a * b + c`` into an FMA without fastmath, so everything else rounds as
-numpy does. On another CPU (AVX-512, or no FMA) numpy itself rounds differently; the kernels then
-still make a deterministic crowd with the same model, a few ulp away from that numpy.
+numpy does. The kernels' own numbers depend only on correct FMA (an instruction, or libm's ``fma``
+on CPUs without it) and libm's ``exp`` and ``hypot``, not on numpy: on an AVX-512 machine, where
+numpy itself would round some operations differently, the crowd still steps as recorded here.
+A pair whose force is exactly 0 (oneself, a robot one is unaware of) is skipped: adding 0 * z to
+the sum changes nothing but the sign of an exact zero, which nothing downstream can see.
+
+Kernels: ``step`` (one ``SocialForceCrowd.step``: the robot's state, then the substeps), and in it
+``advance_waypoints``, ``directions``, ``geometry`` (r, |r| and the exact clearance check) and
+``project`` (the projection: ``pair_push``, ``wall_push`` and the fallback on ``violations``).
 
 All 2D points are complex numbers (x + iy), as in ``crowd.py``.
 """

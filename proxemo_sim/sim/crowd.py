@@ -282,14 +282,13 @@ class SocialForceCrowd:
         cfg, obs, n, c = self.config, self._obstacles, self._n, self._c
         m, k = obs.seg_start.size, obs.circle_center.size
         self._cbuf, self._fbuf, self._ibuf = kernels.make_buffers(n, c, m, k)
-        for name, index in zip(kernels.Z_BLOCKS, range(len(kernels.Z_BLOCKS)), strict=True):
-            setattr(self, f"_{name}", kernels.block(self._cbuf, self._ibuf, kernels.OFF_Z, index))
-        for name, index in zip(kernels.F_BLOCKS, range(len(kernels.F_BLOCKS)), strict=True):
-            setattr(self, f"_{name}", kernels.block(self._fbuf, self._ibuf, kernels.OFF_F, index))
-        for name, index in zip(kernels.I_BLOCKS, range(len(kernels.I_BLOCKS)), strict=True):
-            setattr(self, f"_{name}", kernels.block(self._ibuf, self._ibuf, kernels.OFF_I, index))
+        for buf, names, offsets_at in ((self._cbuf, kernels.Z_BLOCKS, kernels.OFF_Z),
+                                       (self._fbuf, kernels.F_BLOCKS, kernels.OFF_F),
+                                       (self._ibuf, kernels.I_BLOCKS, kernels.OFF_I)):
+            for index, name in enumerate(names):  # self._anchor, self._vel, ...: views of the blocks
+                setattr(self, f"_{name}", kernels.block(buf, self._ibuf, offsets_at, index))
         self._ibuf[kernels.I_ITERATIONS] = cfg.projection_iterations
-        # Per pair: log amplitude of the substep, its out-of-view addend, the self-distance addend
+        # Per pair: the log amplitude of the substep, its out-of-view addend, the self-distance addend
         # and |r|; and r itself.
         self._pair_f = self._pair_f.reshape(4, n, c)
         self._pair_r = self._pair_r.reshape(n, c)
@@ -375,8 +374,6 @@ class SocialForceCrowd:
         self._target[:] = np.array([w[0] for w in wps], dtype=np.complex128)
         self._loop[:] = np.broadcast_to(loops, (n,))
         self._tolerance[:] = cfg.waypoint_tolerance
-        self._pos = self._anchor[:n]
-        self._v = self._vel[:n]
         self._pos_view = self._anchor[:n].view(np.float64).reshape(n, 2)
         self._vel_view = self._vel[:n].view(np.float64).reshape(n, 2)
         self._reached_view = self._reached.view()

@@ -13,10 +13,12 @@ clearance on the side they came from, the velocity component into the push is ca
 pedestrian whose step still breaks a guarantee after a few rounds is put back where it started the
 step, at rest. The start of a step is valid by induction (``reset`` checks the initial positions), so
 the result is always valid. The projection only runs when the exact distances at the end of a
-substep show a violation (see ``SocialForceCrowd``). The pushes and the check are numba kernels
-(``_crowd_kernels``); the crowd runs the loop of ``enforce`` there too, with its exact clearance
-check inlined, and this module keeps it for callers with their own check. In a jam with the soft forces switched off,
+substep show a violation (see ``SocialForceCrowd``). In a jam with the soft forces switched off,
 the fallback can hold several pedestrians in place for a while; with the forces on it is rare.
+
+The pushes and the full check (``violations``) are numba kernels (``_crowd_kernels``). The crowd
+runs the loop of ``enforce`` there too (``_crowd_kernels.project``, its exact clearance check
+inlined); ``enforce`` here is the same loop for callers with their own clearance check.
 
 All 2D points are complex numbers (x + iy), as in ``crowd.py``.
 """
