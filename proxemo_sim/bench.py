@@ -12,9 +12,11 @@ import json
 import os
 import platform
 import time
-from pathlib import Path
 
 import numpy as np
+
+from proxemo_sim.files import atomic_write_text
+from proxemo_sim.timing import median_us
 
 # Sub-benchmarks contributed by other stages: module -> callable run(quick) -> dict.
 EXTRA_BENCHMARKS = (
@@ -24,15 +26,6 @@ EXTRA_BENCHMARKS = (
     "proxemo_sim.sensors.benchmarks",
     "proxemo_sim.nav.benchmarks",
 )
-
-
-def _median_us(fn, repeats: int) -> float:
-    times = np.empty(repeats)
-    for i in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times[i] = time.perf_counter() - t0
-    return float(np.median(times) * 1e6)
 
 
 def run_bench(scenario: str = "social_nav", steps: int = 1000, pedestrians: int = 10, json_path: str | None = None,
@@ -75,14 +68,14 @@ def run_bench(scenario: str = "social_nav", steps: int = 1000, pedestrians: int 
         for _ in range(n_sub):
             mujoco.mj_step(m, scratch)
 
-    physics_us = _median_us(physics, reps)
-    lidar_us = _median_us(lambda: world.lidar.scan(d), reps * 3)
-    multiray_us = _median_us(lambda: world.lidar.scan_multiray(d), max(10, reps // 3))
+    physics_us = median_us(physics, reps)
+    lidar_us = median_us(lambda: world.lidar.scan(d), reps * 3)
+    multiray_us = median_us(lambda: world.lidar.scan_multiray(d), max(10, reps // 3))
 
     def pedestrians_stage():
         world.advance_pedestrians(env.control_period)
 
-    pedestrians_us = _median_us(pedestrians_stage, reps)
+    pedestrians_us = median_us(pedestrians_stage, reps)
     raw_us = physics_us + lidar_us
     result = {
         "scenario": env.scenario.name,
@@ -120,9 +113,6 @@ def run_bench(scenario: str = "social_nav", steps: int = 1000, pedestrians: int 
         elif not isinstance(value, dict):
             print(f"{key:<{width}}  {value!s:>12}")
     if json_path:
-        path = Path(json_path)
-        tmp = path.with_name(path.name + ".tmp")
-        tmp.write_text(json.dumps(result, indent=2) + "\n")
-        os.replace(tmp, path)
-        print(f"wrote {path}")
+        atomic_write_text(json_path, json.dumps(result, indent=2) + "\n")
+        print(f"wrote {json_path}")
     return result

@@ -16,15 +16,14 @@ actual bone, so viewers that ignore non-root translations still show the right p
 
 from __future__ import annotations
 
-import os
 import re
-import tempfile
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 from scipy.spatial.transform import Rotation
 
+from proxemo_sim.files import atomic_write_text
 from proxemo_sim.gait.skeleton import JOINT_INDEX, JOINT_NAMES, N_JOINTS, PARENTS
 from proxemo_sim.gait.views import yup_to_zup, zup_to_yup
 
@@ -629,16 +628,5 @@ def save_bvh(path, joints: np.ndarray, fps: float) -> None:
     frames = channels[:, order].reshape(t, -1)
     lines += ["MOTION", f"Frames: {t}", f"Frame Time: {1.0 / fps:.10f}"]
     body = "\n".join(" ".join(f"{v:.6f}" for v in row) for row in frames)
-    _atomic_write(Path(path), "\n".join(lines) + "\n" + body + "\n")
+    atomic_write_text(Path(path), "\n".join(lines) + "\n" + body + "\n")
 
-
-def _atomic_write(path: Path, text: str) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise

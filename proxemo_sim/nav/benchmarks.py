@@ -8,12 +8,11 @@ over it (``planner_us``). Medians, microseconds.
 
 from __future__ import annotations
 
-import time
-
 import numpy as np
 
 from proxemo_sim.nav.costmap import LIDAR_OFFSET, CostmapConfig, build_costmap
 from proxemo_sim.nav.dwa import DWAConfig, DWAPlanner
+from proxemo_sim.timing import median_us
 
 LEG_RADIUS = 0.07  # m
 LEG_SEPARATION = 0.22  # m between the two leg centres
@@ -97,15 +96,6 @@ def benchmark_scene(prediction_horizon: float = 1.5) -> tuple[np.ndarray, np.nda
     return ranges, angles, humans
 
 
-def _median_us(fn, repeats: int) -> float:
-    times = []
-    for _ in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times.append(time.perf_counter() - t0)
-    return float(np.median(times) * 1e6)
-
-
 def run(quick: bool = False) -> dict[str, float]:
     """``costmap_us`` and ``planner_us``: median microseconds per call on the benchmark scene."""
     ranges, angles, humans = benchmark_scene()
@@ -116,6 +106,6 @@ def run(quick: bool = False) -> dict[str, float]:
     costmap = build_costmap(ranges, angles, humans, config, 30.0)  # compiles the numba kernels
     planner.plan(costmap, goal, velocity)
     repeats = 20 if quick else 200
-    costmap_us = _median_us(lambda: build_costmap(ranges, angles, humans, config, 30.0), repeats)
-    planner_us = _median_us(lambda: planner.plan(costmap, goal, velocity), repeats)
+    costmap_us = median_us(lambda: build_costmap(ranges, angles, humans, config, 30.0), repeats)
+    planner_us = median_us(lambda: planner.plan(costmap, goal, velocity), repeats)
     return {"costmap_us": costmap_us, "planner_us": planner_us}

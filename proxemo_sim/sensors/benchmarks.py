@@ -14,19 +14,11 @@ by others).
 from __future__ import annotations
 
 import math
-import time
 
 import mujoco
 import numpy as np
 
-
-def _median_us(fn, repeats: int) -> float:
-    times = np.empty(repeats)
-    for i in range(repeats):
-        t0 = time.perf_counter()
-        fn()
-        times[i] = time.perf_counter() - t0
-    return float(np.median(times) * 1e6)
+from proxemo_sim.timing import median_us
 
 
 def _crowd_in_view(n: int = 10):
@@ -65,8 +57,8 @@ def run(quick: bool = False) -> dict[str, float]:
     frame = camera.observe(data, joints, rng)  # compiles the numba kernels
     camera.visibility(data, joints)
     results = {
-        "camera_us": _median_us(lambda: camera.observe(data, joints, rng), repeats),
-        "camera_visibility_us": _median_us(lambda: camera.visibility(data, joints), repeats),
+        "camera_us": median_us(lambda: camera.observe(data, joints, rng), repeats),
+        "camera_visibility_us": median_us(lambda: camera.visibility(data, joints), repeats),
     }
     for k in range(80):  # tracks with full windows, as in an episode
         frame.time = k / 30.0
@@ -76,8 +68,8 @@ def run(quick: bool = False) -> dict[str, float]:
         frame.time += 1 / 30.0
         tracker.update(frame, rng)
 
-    results["tracker_us"] = _median_us(track, repeats)
+    results["tracker_us"] = median_us(track, repeats)
     scan = world.scan(rng)
     perception.update(scan, frame.time)
-    results["perception_update_us"] = _median_us(lambda: perception.update(scan, frame.time), repeats)
+    results["perception_update_us"] = median_us(lambda: perception.update(scan, frame.time), repeats)
     return results
