@@ -22,3 +22,18 @@ def test_bad_names_are_refused():
         evaluate("greedy", "proxemo_sim/Nowhere-v0", episodes=1)
     with pytest.raises(ValueError, match="episodes must be a positive integer"):
         evaluate("greedy", "proxemo_sim/Plaza-v0", episodes=0)
+
+
+def test_eval_command_writes_the_json_keys(tmp_path, capsys):
+    import json
+
+    from proxemo_sim.cli import main
+
+    out = tmp_path / "eval.json"
+    assert main(["eval", "--policy", "greedy", "--env", "proxemo_sim/Crossing-v0", "--episodes", "2",
+                 "--json", str(out), "--no-progress"]) == 0
+    data = json.loads(out.read_text())
+    for key in ("success_rate", "collision_rate", "timeout_rate", "nav_time", "path_length", "min_clearance",
+                "danger_rate", "personal_space_compliance", "comfort_intrusion_rate", "episodes"):
+        assert key in data
+    assert "success_rate" in capsys.readouterr().out

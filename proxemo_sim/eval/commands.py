@@ -1,0 +1,36 @@
+"""``proxemo-sim eval``: score a policy on an environment over seeded episodes."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    ev = sub.add_parser("eval", help="evaluate a policy: social-navigation metrics with 95%% intervals")
+    ev.add_argument("--policy", required=True,
+                    help="scripted policy: greedy, dwa, dwa-fixed, dwa-proxemo or dwa-oracle")
+    ev.add_argument("--env", default="proxemo_sim/SocialNav-v0", help="environment id")
+    ev.add_argument("--episodes", type=int, default=20, help="episodes (seeds SEED .. SEED+N-1)")
+    ev.add_argument("--seed", type=int, default=0, help="seed of the first episode")
+    ev.add_argument("--json", metavar="OUT", help="write the figures and the per-episode results here")
+    ev.add_argument("--engine", default="local", choices=["local"], help="where the episodes run")
+    ev.add_argument("--no-progress", action="store_true", help="no progress bar")
+    ev.set_defaults(func=_eval)
+
+
+def _eval(args: argparse.Namespace) -> int:
+    import json
+
+    from proxemo_sim.eval.runner import evaluate
+    from proxemo_sim.files import atomic_write_text
+
+    result = evaluate(args.policy, args.env, args.episodes, seed=args.seed, engine=args.engine,
+                      progress=not args.no_progress)
+    for key, value in result.items():
+        if isinstance(value, dict) and "mean" in value:
+            low, high = value["ci95"]
+            print(f"{key:<38} {value['mean']:9.3f}   95% CI [{low:.3f}, {high:.3f}]   n={value['n']}")
+    if args.json:
+        atomic_write_text(args.json, json.dumps(result, indent=2, allow_nan=True) + "\n")
+        print(f"wrote {args.json}")
+    return 0
