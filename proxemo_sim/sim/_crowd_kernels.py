@@ -21,10 +21,14 @@ metres within 30 s, so the kernels repeat numpy's floating-point operations one 
 
 LLVM does not contract ``a * b + c`` into an FMA without fastmath, so everything else rounds as
 numpy does. The kernels' own numbers depend only on correct FMA (an instruction, or libm's ``fma``
-on CPUs without it) and libm's ``exp`` and ``hypot``, not on numpy: on an AVX-512 machine, where
-numpy itself would round some operations differently, the crowd still steps as recorded here.
+on CPUs without it) and libm's ``exp`` and ``hypot``, not on numpy's SIMD loops: on an AVX-512
+machine, where numpy itself may round some operations differently, the crowd should still step as
+recorded here (not verified: no such machine at hand).
 A pair whose force is exactly 0 (oneself, a robot one is unaware of) is skipped: adding 0 * z to
 the sum changes nothing but the sign of an exact zero, which nothing downstream can see.
+
+The kernels use numba's numpy error model: no zero-division checks (every division here has a
+divisor bounded away from 0), which saves a test and branch per division.
 
 Kernels: ``step`` (one ``SocialForceCrowd.step``: the robot's state, then the substeps), and in it
 ``advance_waypoints``, ``directions``, ``geometry`` (r, |r| and the exact clearance check) and
@@ -79,13 +83,13 @@ def _fma(typingctx, a, b, c):  # noqa: ARG001  (numba's intrinsic protocol)
     return sig, codegen
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def cmul(ar: float, ai: float, br: float, bi: float) -> tuple[float, float]:
     """numpy's complex product (a * b) on AVX2/FMA."""
     return _fma(ar, br, -(ai * bi)), _fma(ar, bi, ai * br)
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def cabs(re: float, im: float) -> float:
     """numpy's complex abs on AVX2 (finite inputs; inf stays inf)."""
     re, im = abs(re), abs(im)
@@ -98,7 +102,7 @@ def cabs(re: float, im: float) -> float:
     return math.sqrt(_fma(ratio, ratio, 1.0)) * larger
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _pairwise_block(re: np.ndarray, im: np.ndarray, start: int, count: int) -> tuple[float, float]:
     """numpy's pairwise sum of at most 64 complex numbers re + i im [start, start + count)."""
     if count < 4:
@@ -129,7 +133,7 @@ def _pairwise_block(re: np.ndarray, im: np.ndarray, start: int, count: int) -> t
     return rr, ri
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _pairwise(re: np.ndarray, im: np.ndarray, start: int, count: int) -> tuple[float, float]:
     """numpy's pairwise sum of the complex numbers re + i im [start, start + count): blocks of up
     to 64, halves (a multiple of 4 numbers on the left) added up the tree. Walked with explicit
@@ -163,7 +167,7 @@ def _pairwise(re: np.ndarray, im: np.ndarray, start: int, count: int) -> tuple[f
 # ---------------------------------------------------------------- hard constraints
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _crossed(t0: float, h0: float, t1: float, h1: float, length: float) -> bool:
     """Whether the motion from (t0, h0) to (t1, h1) crosses the segment [0, length] x {0} strictly."""
     if not h0 * h1 < 0:
@@ -172,12 +176,12 @@ def _crossed(t0: float, h0: float, t1: float, h1: float, length: float) -> bool:
     return t_cross >= 0 and t_cross <= length
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _sign(x: float) -> float:
     return 1.0 if x > 0 else (-1.0 if x < 0 else 0.0)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def violations(
     p0: np.ndarray, p1: np.ndarray, seg_start: np.ndarray, seg_unit: np.ndarray, seg_length: np.ndarray,
     circle_center: np.ndarray, circle_radius: np.ndarray, radius: float, min_dist: float, bad: np.ndarray,
@@ -219,7 +223,7 @@ def violations(
         bad[a] = hit
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def pair_push(p1: np.ndarray, min_dist: float, pinned: np.ndarray, push: np.ndarray) -> None:
     """Moves overlapping pairs of ``p1`` apart to the minimum distance (in place); push = p1 - before.
 
@@ -267,7 +271,7 @@ def pair_push(p1: np.ndarray, min_dist: float, pinned: np.ndarray, push: np.ndar
         push[i] = complex(p1[i].real - push[i].real, p1[i].imag - push[i].imag)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def wall_push(
     p0: np.ndarray, p1: np.ndarray, seg_start: np.ndarray, seg_unit: np.ndarray, seg_length: np.ndarray,
     circle_center: np.ndarray, circle_radius: np.ndarray, radius: float, push: np.ndarray,
@@ -401,17 +405,17 @@ def block(buf: np.ndarray, ints: np.ndarray, offsets_at: int, index: int) -> np.
     return buf[ints[offsets_at + index]:ints[offsets_at + index + 1]]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _zb(cbuf: np.ndarray, ibuf: np.ndarray, index: int) -> np.ndarray:
     return cbuf[ibuf[OFF_Z + index]:ibuf[OFF_Z + index + 1]]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _fb(fbuf: np.ndarray, ibuf: np.ndarray, index: int) -> np.ndarray:
     return fbuf[ibuf[OFF_F + index]:ibuf[OFF_F + index + 1]]
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _ib(ibuf: np.ndarray, index: int) -> np.ndarray:
     return ibuf[ibuf[OFF_I + index]:ibuf[OFF_I + index + 1]]
 
@@ -419,7 +423,7 @@ def _ib(ibuf: np.ndarray, index: int) -> np.ndarray:
 # ---------------------------------------------------------------- the crowd step
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def geometry(
     cbuf: np.ndarray, fbuf: np.ndarray, ibuf: np.ndarray, pair_f: np.ndarray, pair_r: np.ndarray
 ) -> tuple[bool, bool]:
@@ -458,7 +462,7 @@ def geometry(
     return pairs_ok, obstacles_ok
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def advance_waypoints(
     cbuf: np.ndarray, fbuf: np.ndarray, ibuf: np.ndarray, reached: np.ndarray, wps: np.ndarray
 ) -> None:
@@ -494,7 +498,7 @@ def advance_waypoints(
         goal_dist[a] = d
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def directions(cbuf: np.ndarray, fbuf: np.ndarray, ibuf: np.ndarray) -> None:
     """e = unit vector to the current waypoint (0 when standing on it), from the goals of
     ``advance_waypoints``."""
@@ -506,7 +510,7 @@ def directions(cbuf: np.ndarray, fbuf: np.ndarray, ibuf: np.ndarray) -> None:
         e[a] = complex(goal[a].real * inv, goal[a].imag * inv)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def project(
     cbuf: np.ndarray, fbuf: np.ndarray, ibuf: np.ndarray, pair_f: np.ndarray, pair_r: np.ndarray,
     pairs_ok: bool, obstacles_ok: bool,
@@ -583,7 +587,7 @@ def project(
     return count
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _pair_force(
     r: complex, dr: float, shift: complex, shift_sq: float, er: float, ei: float, limit: float,
     log_out_weight: float, log_amp: float, half_inv: float, still: bool,
@@ -619,13 +623,13 @@ def _pair_force(
     return mag, rur + qur, rui + qui
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True, inline="always", error_model="numpy")
 def _lanes(acc: np.ndarray) -> float:
     """The sum of OpenBLAS' 8 FMA lanes, in its order."""
     return ((acc[0] + acc[2]) + (acc[4] + acc[6])) + ((acc[1] + acc[3]) + (acc[5] + acc[7]))
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def _substep(cbuf: np.ndarray, fbuf: np.ndarray, ibuf: np.ndarray, pair_f: np.ndarray, pair_r: np.ndarray,
              reached: np.ndarray, wps: np.ndarray) -> None:
     """One substep: directions, forces, integration with the speed cap, the exact clearance check
@@ -699,7 +703,7 @@ def _substep(cbuf: np.ndarray, fbuf: np.ndarray, ibuf: np.ndarray, pair_f: np.nd
         ibuf[I_REVERTED] += project(cbuf, fbuf, ibuf, pair_f, pair_r, pairs_ok, obstacles_ok)
 
 
-@njit(cache=True)
+@njit(cache=True, error_model="numpy")
 def step(
     cbuf: np.ndarray, fbuf: np.ndarray, ibuf: np.ndarray, reached: np.ndarray, wps: np.ndarray,
     robot_x: float, robot_y: float, robot_vx: float, robot_vy: float, substeps: int,
