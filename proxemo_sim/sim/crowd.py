@@ -76,7 +76,7 @@ validates, sets up the buffers and hands out views of them. The kernels reproduc
 vectorised-numpy implementation (commit 07bff4a) bit for bit on the project's x86-64 AVX2/FMA
 machines, by repeating numpy's floating-point operations one for one (``_crowd_kernels`` says
 how); ``tests/test_crowd_kernels.py`` checks it against outputs recorded from that
-implementation. About 12 us per 0.1 s step for 10 pedestrians, was 87 us in numpy
+implementation. 10-12 us per 0.1 s step for 10 pedestrians, was 84-93 us in numpy
 (``crowd_benchmarks``).
 
 All 2D quantities are stored as complex numbers x + iy, and the (N, 2) float arrays the caller sees

@@ -6,11 +6,13 @@ figures are the median and 90th percentile in microseconds. Steps where the hard
 projection runs (close contacts, about 1 step in 11 here) are the slow tail; ``python -m
 proxemo_sim.sim.crowd_benchmarks`` also prints their share.
 
-Measured on the project machine (2 shared cores, same session): 86.8 us median, 206 us p90 with the
-vectorised-numpy step (about 50 numpy calls on (10, 20) arrays at about 1 us each); 12-13 us
-median, 15-16 us p90 with the numba kernels (``_crowd_kernels``), of which about 2 us is the Python
-side of ``step`` (argument checks) and 1.7 us the call into numba. The first call in a fresh
-environment compiles the kernels (cached on disk afterwards); ``run`` warms up first.
+Measured on the project machine (2 shared cores, both implementations in the same process,
+alternating rounds): 84-93 us median, 140-200 us p90 with the vectorised-numpy step of commit
+07bff4a (about 50 numpy calls on (10, 20) arrays at about 1-1.6 us each); 10-12 us median, 12.5-15
+us p90 with the numba kernels (``_crowd_kernels``), of which about 1.5 us is the Python side of
+``step`` (argument checks) and about 1.1 us the call into numba. The spread is the machine's load.
+The first call in a fresh environment compiles the kernels (cached on disk afterwards); ``run``
+warms up first.
 """
 
 from __future__ import annotations
