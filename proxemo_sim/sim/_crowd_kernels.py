@@ -353,16 +353,17 @@ def wall_push(
 # crosses the Python-numba boundary with five arrays (each costs about 0.1 us to pass). The crowd's
 # attributes are views of their blocks; "pair_r" is r of every (pedestrian, partner) pair, (N, C),
 # and "pair_f" four (N, C) planes of per-pair floats: the log amplitude of the substep, its
-# out-of-view addend, the self-distance addend, and |r|.
+# out-of-view addend, the self-distance addend, and |r|; "lanes" the 2 x 8 FMA accumulators of the
+# force sum.
 Z_BLOCKS = ("anchor", "vel", "shift", "proj", "segvec", "target", "e", "goal", "p0", "force",
             "correction", "push", "seg_start", "seg_unit", "circle_center", "pair_r")
 F_BLOCKS = ("vmax", "drive_speed", "drive", "tolerance", "goal_dist", "half_inv", "thr", "shift_sq",
-            "seg_length", "circle_radius", "params", "pair_f")
+            "seg_length", "circle_radius", "params", "pair_f", "lanes")
 I_BLOCKS = ("wp_index", "wp_step", "wp_offset", "wp_len", "loop")
 (Z_ANCHOR, Z_VEL, Z_SHIFT, Z_PROJ, Z_SEGVEC, Z_TARGET, Z_E, Z_GOAL, Z_P0, Z_FORCE, Z_CORRECTION,
  Z_PUSH, Z_SEG_START, Z_SEG_UNIT, Z_CIRCLE_CENTER, Z_PAIR_R) = range(len(Z_BLOCKS))
 (F_VMAX, F_DRIVE_SPEED, F_DRIVE, F_TOLERANCE, F_GOAL_DIST, F_HALF_INV, F_THR, F_SHIFT_SQ, F_SEG_LENGTH,
- F_CIRCLE_RADIUS, F_PARAMS, F_PAIR_F) = range(len(F_BLOCKS))
+ F_CIRCLE_RADIUS, F_PARAMS, F_PAIR_F, F_LANES) = range(len(F_BLOCKS))
 I_WP_INDEX, I_WP_STEP, I_WP_OFFSET, I_WP_LEN, I_LOOP = range(len(I_BLOCKS))
 # Where the block offsets sit in the int buffer (after the header).
 OFF_Z = N_HEADER
@@ -375,7 +376,7 @@ def block_sizes(n: int, c: int, m: int, k: int) -> tuple[list[int], list[int], l
     """Lengths of the blocks of the complex, float and int buffers for n pedestrians, c partners,
     m segments and k cylinders."""
     z = [c, n + 1, c, c, c, n, n, n, n, n, n, n, m, m, k, n * c]
-    f = [n, n, n, n, n, c, c, c, m, k, N_PARAMS, 4 * n * c]
+    f = [n, n, n, n, n, c, c, c, m, k, N_PARAMS, 4 * n * c, 16]
     i = [n, n, n, n, n]
     return z, f, i
 
@@ -654,7 +655,10 @@ def _substep(cbuf: np.ndarray, fbuf: np.ndarray, ibuf: np.ndarray, pair_f: np.nd
         s = cabs(sr, si)
         shift_sq[j] = s * s
     n8 = c & -8
-    acc_r, acc_i = np.zeros(8), np.zeros(8)
+    lanes = _fb(fbuf, ibuf, F_LANES)
+    acc_r, acc_i = lanes[:8], lanes[8:]
+    acc_r[:] = 0.0
+    acc_i[:] = 0.0
     for a in range(n):
         er, ei = e[a].real, -e[a].imag  # conj(e)
         # h * sum of the interaction forces, in OpenBLAS' zdotc order: 8 FMA lanes over the first
