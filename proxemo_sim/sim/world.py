@@ -122,6 +122,8 @@ class World:
             raise ValueError(f"gait_rate must be a positive number of frames per second, got {gait_rate!r}")
         self.gait_rate = float(gait_rate)
         self.camera_frames = False  # set by whoever needs skeleton frames at gait_rate (the camera)
+        self._frame_key: tuple[float, int] | None = None
+        self._frame_offsets = np.zeros(0)
         # Skeleton frames of the last step, at the gait rate (what a 30 Hz camera sees): (F, N, 16, 3)
         # and their simulation times.
         self.joint_frames = np.zeros((0, 0, 16, 3))
@@ -225,11 +227,11 @@ class World:
         if self.gait is None:
             return
         d = self.data
-        pose = self.robot.pose2d(d)
+        robot_xy = d.qpos[self.robot.qpos_adr:self.robot.qpos_adr + 2]
         vel = d.qvel[self.robot.qvel_adr:self.robot.qvel_adr + 2]
-        start = self.crowd.positions.copy()
-        pos, velocity = self.crowd.step(duration, pose[:2], vel, jackal.FOOTPRINT_RADIUS)
         n_frames = max(1, int(round(duration * self.gait_rate))) if self.camera_frames else 1
+        start = self.crowd.positions.copy() if n_frames > 1 else None
+        pos, velocity = self.crowd.step(duration, robot_xy, vel, jackal.FOOTPRINT_RADIUS)
         if n_frames == 1:
             frames = self.gait.step(duration, pos, velocity)[None]
         else:
@@ -238,7 +240,10 @@ class World:
                 f = k / n_frames
                 frames[k - 1] = self.gait.step(duration / n_frames, start + f * (pos - start), velocity)
         self.joint_frames = frames
-        self.frame_times = d.time + duration * np.arange(1, n_frames + 1) / n_frames
+        key = (duration, n_frames)
+        if key != self._frame_key:  # frame offsets within the step, computed once per (duration, rate)
+            self._frame_key, self._frame_offsets = key, duration * np.arange(1, n_frames + 1) / n_frames
+        self.frame_times = self._frame_offsets + d.time
         self.pedestrians.joints = frames[-1]
         self.pedestrian_bodies.pose(d, self.pedestrians.joints)
 
