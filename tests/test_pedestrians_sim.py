@@ -94,3 +94,21 @@ def test_limb_geoms_follow_their_bones():
             bone = joints[p, child] - joints[p, parent]
             assert np.allclose(axis, bone / np.linalg.norm(bone), atol=1e-6)
             assert np.allclose(world.data.geom_xpos[g], (joints[p, child] + joints[p, parent]) / 2, atol=1e-6)
+
+
+def test_pedestrians_near_the_robot_are_posed_every_physics_step(monkeypatch):
+    world = World(with_pedestrian_count(load_scenario("social_nav"), 2))
+    world.reset(np.random.default_rng(3))
+    calls = []
+    real_pose = world.pedestrian_bodies.pose
+    monkeypatch.setattr(world.pedestrian_bodies, "pose", lambda d, j: (calls.append(j.copy()), real_pose(d, j)))
+    world.step(np.zeros(2), 0.1)  # everyone far away: posed once
+    assert len(calls) == 1
+    x, y = world.pedestrian_positions()[0]
+    world.robot.set_pose2d(world.model, world.data, x - 1.0, y, 0.0)
+    calls.clear()
+    world.step(np.zeros(2), 0.1)
+    assert len(calls) == 1 + world.n_substeps
+    steps = np.linalg.norm(np.diff(np.array(calls[1:]), axis=0), axis=-1)
+    assert steps.max() < 0.02  # limbs move in small increments between physics steps
+    assert np.allclose(calls[-1], world.pedestrians.joints)

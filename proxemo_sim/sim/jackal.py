@@ -10,6 +10,7 @@ separation (1.5 x the track, the controller's multiplier for skid steering).
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 
 import mujoco
@@ -184,8 +185,10 @@ class JackalHandles:
 
 
 def drive_substeps(model: mujoco.MjModel, data: mujoco.MjData, robot: JackalHandles, drive: SkidSteerDrive,
-                   target: np.ndarray, n_substeps: int) -> None:
+                   target: np.ndarray, n_substeps: int, before_step: Callable[[int], None] | None = None) -> None:
     """Step the physics ``n_substeps`` times, driving the wheels toward the (v, omega) ``target``.
+
+    ``before_step(k)``, if given, runs before substep k (1-based), e.g. to move other bodies.
 
     The same arithmetic as :meth:`SkidSteerDrive.advance` and ``yaw_corrected``, inlined on local
     floats: at 20 substeps per control step the method calls cost more than the physics.
@@ -202,7 +205,9 @@ def drive_substeps(model: mujoco.MjModel, data: mujoco.MjData, robot: JackalHand
     bound = cap / ki if ki > 0 else 0.0
     v, w, integral = drive.v, drive.omega, drive._yaw_integral
     ctrl, qvel = data.ctrl, data.qvel
-    for _ in range(n_substeps):
+    for k in range(1, n_substeps + 1):
+        if before_step is not None:
+            before_step(k)
         v += min(max(tv - v, -dv), dv)
         w += min(max(tw - w, -dw), dw)
         error = w - qvel[yaw_rate]

@@ -122,6 +122,9 @@ class World:
             raise ValueError(f"gait_rate must be a positive number of frames per second, got {gait_rate!r}")
         self.gait_rate = float(gait_rate)
         self.camera_frames = False  # set by whoever needs skeleton frames at gait_rate (the camera)
+        # Robot-to-pedestrian distance (m) within which limbs are posed every physics substep:
+        # the robot's circumscribed radius, a limb's reach, and two control steps of closing speed.
+        self.contact_range = 2.0
         self._frame_key: tuple[float, int] | None = None
         self._frame_offsets = np.zeros(0)
         # Skeleton frames of the last step, at the gait rate (what a 30 Hz camera sees): (F, N, 16, 3)
@@ -209,13 +212,32 @@ class World:
     # ------------------------------------------------------------------------------------------
     def step(self, command: np.ndarray, duration: float) -> None:
         """Drive with the (v, omega) target for ``duration`` s: the pedestrians advance (see
-        :meth:`advance_pedestrians`), then the physics runs in substeps of the model's timestep."""
+        :meth:`advance_pedestrians`), then the physics runs in substeps of the model's timestep.
+
+        Pedestrians near the robot (within ``contact_range``) are posed at every physics substep,
+        their joints interpolated between the two control steps, so that contacts see limbs move
+        continuously; the others are posed once per control step, where only the sensors see them.
+        """
         m, d = self.model, self.data
         target = self.drive.clip_target(float(command[0]), float(command[1]))
         n_sub = max(1, int(round(duration / m.opt.timestep)))
+        previous = self.pedestrians.joints
         self.advance_pedestrians(duration)
-        jackal.drive_substeps(m, d, self.robot, self.drive, target, n_sub)
+        before_step = None
+        if self.gait is not None and len(previous) and self._near_robot(previous):
+            final = self.pedestrians.joints
+
+            def before_step(k: int) -> None:
+                self.pedestrian_bodies.pose(d, previous + (k / n_sub) * (final - previous))
+
+        jackal.drive_substeps(m, d, self.robot, self.drive, target, n_sub, before_step)
         self.n_substeps = n_sub
+
+    def _near_robot(self, joints: np.ndarray) -> bool:
+        a = self.robot.qpos_adr
+        dx = joints[:, 0, 0] - self.data.qpos[a]
+        dy = joints[:, 0, 1] - self.data.qpos[a + 1]
+        return bool(np.min(dx * dx + dy * dy) < self.contact_range**2)
 
     def advance_pedestrians(self, duration: float) -> None:
         """The crowd moves once over ``duration``; the gaits follow; the bodies are posed.
