@@ -110,5 +110,5 @@ def test_pedestrians_near_the_robot_are_posed_every_physics_step(monkeypatch):
     world.step(np.zeros(2), 0.1)
     assert len(calls) == 1 + world.n_substeps
     steps = np.linalg.norm(np.diff(np.array(calls[1:]), axis=0), axis=-1)
-    assert steps.max() < 0.02  # limbs move in small increments between physics steps
+    assert steps.max() < 0.05  # a swinging foot (up to ~4 m/s) moves at most a few cm per physics step
     assert np.allclose(calls[-1], world.pedestrians.joints)
