@@ -42,8 +42,11 @@ def normalise_gaits(joints: np.ndarray | torch.Tensor) -> torch.Tensor:
     x = as_joint_tensor(joints)
     b, t = x.shape[:2]
     # One gather puts the channels first in image order; reducing along the last axis is fast.
-    ch = x.reshape(b, t * N_JOINTS, 3).transpose(1, 2)[:, list(CHANNEL_AXES)]  # (B, 3, T * 16)
-    lo, hi = torch.aminmax(ch, dim=2, keepdim=True)
+    ch = x.reshape(b, t * N_JOINTS, 3).transpose(1, 2)[:, list(CHANNEL_AXES)]  # (B, 3, T * 16), contiguous
+    flat = ch.view(b * 3, t * N_JOINTS)
+    # Separate amin / amax on a contiguous 2-D view are several times faster than aminmax here.
+    lo = flat.amin(dim=1).view(b, 3, 1)
+    hi = flat.amax(dim=1).view(b, 3, 1)
     return ((hi - ch) / (hi - lo).clamp_min(_EPS)).view(b, 3, t, N_JOINTS)
 
 
