@@ -50,7 +50,7 @@ def test_more_view_groups(groups, expected):
     assert count_parameters(net) == expected
     with torch.no_grad():
         assert net(torch.rand(1, 3, 244, 244)).shape == (1, 4, groups)
-    assert FastProxEmoNet(groups)(torch.rand(2, 3, 32, 16)).shape == (2, 4, groups)
+    assert FastProxEmoNet(groups)(torch.rand(2, 3, 25, 16)).shape == (2, 4, groups)
     assert GaitLSTM(groups)(torch.rand(2, 75, 48)).shape == (2, 4, groups)
 
 
@@ -79,7 +79,7 @@ def test_embedding_channels_and_range():
     full = embed_gaits(joints)
     assert full.shape == (3, 3, 244, 244)
     assert float(full.min()) >= 0.0 and float(full.max()) <= 1.0
-    assert embed_small(joints).shape == (3, 3, 32, 16)
+    assert embed_small(joints).shape == (3, 3, 25, 16)
     assert embed_sequence(joints).shape == (3, 75, 48)
 
 
@@ -132,9 +132,11 @@ def test_metrics_reject_bad_labels():
         score(np.full((2, 4, 4), 1 / 16), np.array([0, 4]), np.array([0, 0]))
 
 
-def test_small_embedding_equals_bilinear_resize():
-    import torch.nn.functional as F
-
+def test_small_embedding_is_every_third_frame_normalised():
     joints = _walk(np.random.default_rng(3), b=2)
-    expected = F.interpolate(normalise_gaits(joints), size=(32, 16), mode="bilinear", align_corners=False)
-    torch.testing.assert_close(embed_small(joints), expected, atol=1e-6, rtol=0)
+    expected = normalise_gaits(joints[:, ::3])
+    torch.testing.assert_close(embed_small(joints), expected)
+    # Its own min-max: the subsampled image spans [0, 1] in every channel.
+    image = embed_small(joints)
+    assert torch.allclose(image.amin(dim=(2, 3)), torch.zeros(2, 3))
+    assert torch.allclose(image.amax(dim=(2, 3)), torch.ones(2, 3))

@@ -9,15 +9,13 @@ images, which read back as tensors in [0, 1].
 
 from __future__ import annotations
 
-from functools import lru_cache
-
 import numpy as np
 import torch
 import torch.nn.functional as F
 
 from proxemo_sim.gait.skeleton import N_JOINTS
 
-from .network import FAST_TIME, FULL_INPUT_SIZE
+from .network import FAST_STEP, FULL_INPUT_SIZE
 
 # Camera-frame axis index for each image channel: R = z, G = y, B = x.
 CHANNEL_AXES = (2, 1, 0)
@@ -56,25 +54,15 @@ def embed_gaits(joints: np.ndarray | torch.Tensor, size: int = FULL_INPUT_SIZE) 
     return F.interpolate(image, size=(size, size), mode="bilinear", align_corners=False)
 
 
-@lru_cache(maxsize=8)
-def time_resample_matrix(n_in: int, n_out: int) -> torch.Tensor:
-    """(n_out, n_in) matrix of linear resampling along time, the same as torch's bilinear
-    interpolation with align_corners=False (as a matrix product it is several times faster)."""
-    src = np.clip((np.arange(n_out) + 0.5) * (n_in / n_out) - 0.5, 0.0, None)
-    lo = np.minimum(np.floor(src).astype(int), n_in - 1)
-    hi = np.minimum(lo + 1, n_in - 1)
-    w = src - lo
-    m = np.zeros((n_out, n_in), dtype=np.float32)
-    np.add.at(m, (np.arange(n_out), lo), 1.0 - w)
-    np.add.at(m, (np.arange(n_out), hi), w)
-    return torch.from_numpy(m)
+def embed_small(joints: np.ndarray | torch.Tensor, step: int = FAST_STEP) -> torch.Tensor:
+    """The real-time variant's input: every ``step``-th frame, joints kept: (B, 3, ceil(T / step), 16).
 
-
-def embed_small(joints: np.ndarray | torch.Tensor, frames: int = FAST_TIME) -> torch.Tensor:
-    """The real-time variant's input: time resampled to ``frames`` rows, joints kept (B, 3, frames, 16)."""
-    image = normalise_gaits(joints)
-    b, _, t, j = image.shape
-    return torch.matmul(time_resample_matrix(t, frames), image.reshape(b * 3, t, j)).view(b, 3, frames, j)
+    Subsampling before the min-max normalisation is what makes it cheap (a third of the values).
+    """
+    x = torch.as_tensor(joints, dtype=torch.float32)
+    if x.ndim != 4:
+        raise ValueError(f"expected joints of shape (B, T, {N_JOINTS}, 3), got {tuple(x.shape)}")
+    return normalise_gaits(x[:, ::step])
 
 
 def embed_sequence(joints: np.ndarray | torch.Tensor) -> torch.Tensor:

@@ -14,7 +14,8 @@ from proxemo_sim.gait.skeleton import EMOTIONS, N_JOINTS
 
 N_EMOTIONS = len(EMOTIONS)
 FULL_INPUT_SIZE = 244
-FAST_TIME = 32  # frames of the real-time variant's embedding
+FAST_STEP = 3   # the real-time variant keeps every third frame (10 of the camera's 30 fps)
+FAST_TIME = 25  # rows of its embedding: frames 0, 3, ..., 72 of a 75-frame window
 
 
 def _conv(c_in: int, c_out: int, groups: int = 1, stride: int | tuple[int, int] = 1,
@@ -79,10 +80,10 @@ class ProxEmoNet(nn.Module):
 
 
 class FastProxEmoNet(nn.Module):
-    """Real-time variant: the same group-convolution idea on a small (3, 32, 16) embedding.
+    """Real-time variant: the same group-convolution idea on a small (3, 25, 16) embedding.
 
-    The image is time (32 rows) by joint (16 columns) with channels (z, y, x), as for the full
-    network but not upsampled. Strided convolutions replace the max pools (pooling dominated the
+    The image is time (every third frame, 25 rows) by joint (16 columns) with channels (z, y, x),
+    as for the full network but not upsampled. Strided convolutions replace the max pools (pooling dominated the
     run time at these sizes); the group convolutions keep one channel group per view group, and
     the last conv reads one channel as a 4 x n_groups map, like ProxEmoNet.
     """
@@ -95,13 +96,13 @@ class FastProxEmoNet(nn.Module):
         w = per_group * g  # 16 channels for 4 groups
         self.n_groups = g
         self.features = nn.Sequential(
-            _conv(3, w, stride=2, padding=1), nn.ReLU(inplace=True),  # 16 x 8
-            _conv(w, 2 * w, groups=g, stride=2, padding=1), nn.ReLU(inplace=True),  # 8 x 4
+            _conv(3, w, stride=2, padding=1), nn.ReLU(inplace=True),  # 13 x 8
+            _conv(w, 2 * w, groups=g, stride=2, padding=1), nn.ReLU(inplace=True),  # 7 x 4
             nn.BatchNorm2d(2 * w),
             _conv(2 * w, 4 * w, groups=g, padding=1), nn.ReLU(inplace=True),
             nn.BatchNorm2d(4 * w),
             nn.Dropout(dropout),
-            # 8 x 4 -> 4 rows (emotions) x n_groups columns: width 4 + 2 (g/2 - 1) - 3 + 1 = g.
+            # 7 x 4 -> 4 rows (emotions) x n_groups columns: width 4 + 2 (g/2 - 1) - 3 + 1 = g.
             _conv(4 * w, 1, stride=(2, 1), padding=(1, g // 2 - 1)),
         )
         init_released(self)
