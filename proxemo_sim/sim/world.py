@@ -125,12 +125,10 @@ class World:
         # Robot-to-pedestrian distance (m) within which limbs are posed every physics substep:
         # the robot's circumscribed radius, a limb's reach, and two control steps of closing speed.
         self.contact_range = 2.0
-        self._frame_key: tuple[float, int] | None = None
-        self._frame_offsets = np.zeros(0)
+        self._frames_start, self._frames_step = 0.0, 0.0
         # Skeleton frames of the last step, at the gait rate (what a 30 Hz camera sees): (F, N, 16, 3)
         # and their simulation times.
         self.joint_frames = np.zeros((0, 0, 16, 3))
-        self.frame_times = np.zeros(0)
 
     # ------------------------------------------------------------------------------------------
     def _sample_free(self, region, rng: np.random.Generator, clearance: float,
@@ -206,7 +204,7 @@ class World:
         self.pedestrians = state
         self.pedestrian_bodies.pose(d, state.joints)
         self.joint_frames = state.joints[None].copy()
-        self.frame_times = np.zeros(1)
+        self._frames_start, self._frames_step = float(d.time), 0.0
         mujoco.mj_forward(m, d)
 
     # ------------------------------------------------------------------------------------------
@@ -262,12 +260,14 @@ class World:
                 f = k / n_frames
                 frames[k - 1] = self.gait.step(duration / n_frames, start + f * (pos - start), velocity)
         self.joint_frames = frames
-        key = (duration, n_frames)
-        if key != self._frame_key:  # frame offsets within the step, computed once per (duration, rate)
-            self._frame_key, self._frame_offsets = key, duration * np.arange(1, n_frames + 1) / n_frames
-        self.frame_times = self._frame_offsets + d.time
+        self._frames_start, self._frames_step = float(d.time), duration / n_frames
         self.pedestrians.joints = frames[-1]
         self.pedestrian_bodies.pose(d, self.pedestrians.joints)
+
+    @property
+    def frame_times(self) -> np.ndarray:
+        """Simulation times of ``joint_frames`` (the end of each gait frame of the last step)."""
+        return self._frames_start + self._frames_step * np.arange(1, len(self.joint_frames) + 1)
 
     def scan(self, rng: np.random.Generator | None) -> LidarScan:
         return self.lidar.scan(self.data, rng)
