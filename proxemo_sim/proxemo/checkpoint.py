@@ -16,24 +16,13 @@ import torch
 from safetensors.torch import load_file, save_file
 from torch import nn
 
+from proxemo_sim.files import atomic_write_text
 from proxemo_sim.gait.skeleton import EMOTIONS
 
 from .network import MODEL_KINDS, build_model
 
 WEIGHTS_FILE = "model.safetensors"
 CONFIG_FILE = "config.json"
-
-
-def atomic_write_text(path: Path, text: str) -> None:
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as f:
-            f.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
 
 
 def write_json(path: Path, data: dict) -> None:

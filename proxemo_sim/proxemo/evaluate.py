@@ -13,9 +13,10 @@ from pathlib import Path
 import numpy as np
 import torch
 
+from proxemo_sim.files import atomic_write_text
 from proxemo_sim.gait.skeleton import EMOTIONS
 
-from .checkpoint import atomic_write_text, load_model
+from .checkpoint import load_model
 from .embedding import embed_for
 from .metrics import score, score_by
 
