@@ -3,15 +3,30 @@
 ``load_classifier("fast")`` gives the shipped real-time model; ``EmotionClassifier.predict_proba``
 maps (B, 75, 16, 3) camera-frame joints to (B, 4, 4) probabilities over (emotion, view group).
 See docs/proxemo.md.
+
+The names below are imported on first use, so that ``proxemo-sim --help`` (which imports this
+package's ``commands``) does not pay for importing torch.
 """
 
 from __future__ import annotations
 
-from .classifier import EmotionClassifier, fill_missing, load_classifier
-from .embedding import embed_gaits, embed_sequence, embed_small, normalise_gaits
-from .network import FastProxEmoNet, GaitLSTM, ProxEmoNet, build_model, count_parameters
+import importlib
 
-__all__ = [
-    "EmotionClassifier", "FastProxEmoNet", "GaitLSTM", "ProxEmoNet", "build_model", "count_parameters",
-    "embed_gaits", "embed_sequence", "embed_small", "fill_missing", "load_classifier", "normalise_gaits",
-]
+_EXPORTS = {
+    "EmotionClassifier": "classifier", "fill_missing": "classifier", "load_classifier": "classifier",
+    "embed_gaits": "embedding", "embed_sequence": "embedding", "embed_small": "embedding",
+    "normalise_gaits": "embedding",
+    "FastProxEmoNet": "network", "GaitLSTM": "network", "ProxEmoNet": "network", "build_model": "network",
+    "count_parameters": "network",
+}
+__all__ = sorted(_EXPORTS)
+
+
+def __getattr__(name: str):
+    if name in _EXPORTS:
+        return getattr(importlib.import_module(f".{_EXPORTS[name]}", __name__), name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
+
+
+def __dir__() -> list[str]:
+    return sorted(list(globals()) + __all__)

@@ -18,7 +18,7 @@ def _floats(text: str) -> list[float]:
 
 
 def register(subparsers) -> None:
-    from proxemo_sim.proxemo.train import TrainConfig
+    from proxemo_sim.proxemo.config import TrainConfig  # torch-free: --help stays fast
 
     d = TrainConfig()
     tr = subparsers.add_parser("train-proxemo", help="train a gait emotion classifier (full, fast or lstm)",
