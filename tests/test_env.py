@@ -128,3 +128,19 @@ def test_rgb_array_rendering(camera):
     assert frame.shape == (120, 160, 3) and frame.dtype == np.uint8
     assert frame.std() > 5  # not a blank image
     env.close()
+
+
+def test_a_blown_up_simulation_ends_the_episode_with_a_flag_and_reset_is_clean():
+    env = SocialNavEnv()
+    first, _ = env.reset(seed=5)
+    d = env.world.data
+    d.qvel[:] = 1e20  # an impossible state: MuJoCo flags bad accelerations
+    d.qpos[2] = np.nan
+    obs, reward, terminated, truncated, info = env.step(np.zeros(2))
+    assert terminated and info["physics_fault"] and not info["is_success"]
+    assert env.observation_space.contains(obs) and np.isfinite(reward)
+    again, _ = env.reset(seed=5)
+    for key in first:
+        assert np.array_equal(first[key], again[key]), key
+    obs, *_ , info = env.step(np.zeros(2))
+    assert not info["physics_fault"]

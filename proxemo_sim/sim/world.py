@@ -27,6 +27,8 @@ from proxemo_sim.sim.scenario import Scenario
 # Pedestrians' body radius as an agent for the robot's clearance (shoulder half-width).
 PEDESTRIAN_RADIUS = 0.25
 _MAX_TRIES = 200
+_BAD_STATE_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
+                       mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADCTRL)
 
 
 class PlacementError(RuntimeError):
@@ -118,6 +120,7 @@ class World:
         self._wall_geom = np.array([(mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_GEOM, g) or "")
                                     .startswith(WALL_PREFIX) for g in range(self.model.ngeom)])
         self.n_substeps = 0
+        self._bad_counts = [0] * len(_BAD_STATE_WARNINGS)
         if not (math.isfinite(gait_rate) and gait_rate > 0):
             raise ValueError(f"gait_rate must be a positive number of frames per second, got {gait_rate!r}")
         self.gait_rate = float(gait_rate)
@@ -151,6 +154,7 @@ class World:
         a goal, and the crowd with emotions, bodies and gaits drawn from ``rng``."""
         m, d = self.model, self.data
         mujoco.mj_resetDataKeyframe(m, d, mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "home"))
+        self._bad_counts = [d.warning[int(w)].number for w in _BAD_STATE_WARNINGS]
         task = self.scenario.robot
         start = self._sample_free(task.start, rng, jackal.FOOTPRINT_RADIUS + 0.05, [], 0.0, "the robot")
         for _ in range(_MAX_TRIES):
@@ -301,7 +305,10 @@ class World:
         return np.array(self.crowd.velocities)
 
     def unstable(self) -> bool:
-        """MuJoCo flagged a bad state, or the state holds NaN or inf."""
+        """Whether the last step went bad: MuJoCo flagged a NaN/huge position, velocity, acceleration
+        or control (it then resets the state itself, so the robot has jumped), or the state holds NaN."""
         d = self.data
-        bad = d.warning[mujoco.mjtWarning.mjWARN_BADQACC].number > 0
+        counts = [d.warning[int(w)].number for w in _BAD_STATE_WARNINGS]
+        bad = counts != self._bad_counts
+        self._bad_counts = counts
         return bool(bad or not np.all(np.isfinite(d.qpos)) or not np.all(np.isfinite(d.qvel)))
