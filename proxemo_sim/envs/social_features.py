@@ -11,10 +11,10 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 
 from proxemo_sim.gait.skeleton import EMOTIONS
-from proxemo_sim.gait.views import view_angle, view_group
 from proxemo_sim.nav.policies import PEDESTRIAN_FIELDS
 from proxemo_sim.nav.proxemics import (
     COMFORT_CONSTANTS,
@@ -34,35 +34,49 @@ _V = np.array(VIEW_GROUP_WEIGHTS)
 def true_social_state(world: World) -> dict[str, np.ndarray]:
     """Per pedestrian (true index): view group from the robot's camera, comfort radius, clearance.
 
-    Clearance is the gap between the robot's footprint rectangle (the manual's outer size) and the
-    person's body circle (radius ``PEDESTRIAN_RADIUS``, the crowd model's 0.25 m); it is 0 or less
-    only in, or very near, contact.
+    The view group is :func:`proxemo_sim.gait.views.view_group` of
+    :func:`~proxemo_sim.gait.views.view_angle` between the walking direction (the heading when
+    nearly still) and the direction to the camera (``tests/test_social_features.py`` checks the two
+    agree). Clearance is the gap between the robot's footprint rectangle (the manual's outer size)
+    and the person's body circle (radius ``PEDESTRIAN_RADIUS``, the crowd model's 0.25 m); it is 0 or
+    less only in, or very near, contact. The robot intrudes when its footprint reaches within the
+    comfort radius of the person's centre. This runs every step, hence the compiled kernel.
     """
     pos = world.pedestrian_positions()
     n = len(pos)
-    if n == 0:
-        empty = np.zeros(0)
-        return {"view_groups": np.zeros(0, np.int64), "comfort": empty, "clearance": empty,
-                "intrusion": np.zeros(0, bool)}
-    vel = world.pedestrian_velocities()
-    cam = world.data.site_xpos[world.robot.camera_site][:2]
-    x, y, yaw = world.robot.pose2d(world.data)
-    speed = np.hypot(vel[:, 0], vel[:, 1])
-    # A standing person "walks" the way they face: use the gait's heading when nearly still.
-    heading = world.gait.heading if world.gait is not None else np.zeros(n)
-    direction = np.where(speed[:, None] > 0.05, vel, np.stack([np.cos(heading), np.sin(heading)], axis=1))
-    groups = np.asarray(view_group(view_angle(direction, pos, np.broadcast_to(cam, pos.shape))), dtype=np.int64)
-    comfort = np.maximum(_V[groups] * _C[world.pedestrians.emotions], FIXED_INNER_SPACE)
-    # Distance from each person's centre to the robot's footprint rectangle (robot frame).
-    c, s = math.cos(yaw), math.sin(yaw)
-    dx, dy = pos[:, 0] - x, pos[:, 1] - y
-    fx, fy = np.abs(c * dx + s * dy), np.abs(-s * dx + c * dy)
-    to_footprint = np.hypot(np.maximum(fx - jackal.FOOTPRINT_HALF_LENGTH, 0.0),
-                            np.maximum(fy - jackal.FOOTPRINT_HALF_WIDTH, 0.0))
-    clearance = to_footprint - PEDESTRIAN_RADIUS
-    # Inside the comfort space: the robot's footprint reaches within c of the person's centre.
-    intrusion = to_footprint < comfort
+    groups = np.zeros(n, np.int64)
+    comfort, clearance = np.zeros(n), np.zeros(n)
+    intrusion = np.zeros(n, bool)
+    if n:
+        x, y, yaw = world.robot.pose2d(world.data)
+        cam = world.data.site_xpos[world.robot.camera_site]
+        _social_kernel(pos, world.pedestrian_velocities(), np.ascontiguousarray(world.gait.heading, dtype=np.float64),
+                       world.pedestrians.emotions, float(cam[0]), float(cam[1]), x, y, yaw, _C, _V,
+                       FIXED_INNER_SPACE, jackal.FOOTPRINT_HALF_LENGTH, jackal.FOOTPRINT_HALF_WIDTH,
+                       PEDESTRIAN_RADIUS, groups, comfort, clearance, intrusion)
     return {"view_groups": groups, "comfort": comfort, "clearance": clearance, "intrusion": intrusion}
+
+
+@numba.njit(cache=True)
+def _social_kernel(pos, vel, heading, emotions, cam_x, cam_y, x, y, yaw, comfort_constants, view_weights,
+                   r_fixed, half_length, half_width, body_radius, groups, comfort, clearance, intrusion):
+    c, s = math.cos(yaw), math.sin(yaw)
+    for i in range(pos.shape[0]):
+        wx, wy = vel[i, 0], vel[i, 1]
+        if math.sqrt(wx * wx + wy * wy) <= 0.05:
+            wx, wy = math.cos(heading[i]), math.sin(heading[i])
+        tx, ty = cam_x - pos[i, 0], cam_y - pos[i, 1]
+        angle = math.degrees(math.atan2(tx * wy - ty * wx, tx * wx + ty * wy)) % 360.0
+        if angle >= 360.0:
+            angle = 0.0
+        g = int(math.floor(((angle + 45.0) % 360.0) / 90.0)) % 4
+        groups[i] = g
+        comfort[i] = max(view_weights[g] * comfort_constants[emotions[i]], r_fixed)
+        dx, dy = pos[i, 0] - x, pos[i, 1] - y
+        fx, fy = abs(c * dx + s * dy), abs(-s * dx + c * dy)
+        gap = math.hypot(max(fx - half_length, 0.0), max(fy - half_width, 0.0))
+        clearance[i] = gap - body_radius
+        intrusion[i] = gap < comfort[i]
 
 
 def marginals(probs: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:

@@ -27,8 +27,8 @@ from proxemo_sim.sim.scenario import Scenario
 # Pedestrians' body radius as an agent for the robot's clearance (shoulder half-width).
 PEDESTRIAN_RADIUS = 0.25
 _MAX_TRIES = 200
-_BAD_STATE_WARNINGS = (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
-                       mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADCTRL)
+_BAD_STATE_WARNINGS = [int(w) for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
+                                         mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADCTRL)]
 
 
 class PlacementError(RuntimeError):
@@ -154,7 +154,7 @@ class World:
         a goal, and the crowd with emotions, bodies and gaits drawn from ``rng``."""
         m, d = self.model, self.data
         mujoco.mj_resetDataKeyframe(m, d, mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "home"))
-        self._bad_counts = [d.warning[int(w)].number for w in _BAD_STATE_WARNINGS]
+        self._bad_counts = d.warning.number[_BAD_STATE_WARNINGS].tolist()
         task = self.scenario.robot
         start = self._sample_free(task.start, rng, jackal.FOOTPRINT_RADIUS + 0.05, [], 0.0, "the robot")
         for _ in range(_MAX_TRIES):
@@ -308,7 +308,7 @@ class World:
         """Whether the last step went bad: MuJoCo flagged a NaN/huge position, velocity, acceleration
         or control (it then resets the state itself, so the robot has jumped), or the state holds NaN."""
         d = self.data
-        counts = [d.warning[int(w)].number for w in _BAD_STATE_WARNINGS]
+        counts = d.warning.number[_BAD_STATE_WARNINGS].tolist()
         bad = counts != self._bad_counts
         self._bad_counts = counts
         return bool(bad or not np.all(np.isfinite(d.qpos)) or not np.all(np.isfinite(d.qvel)))

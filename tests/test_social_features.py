@@ -1,0 +1,37 @@
+"""The environment's ground truth per pedestrian agrees with the shared definitions it compiles."""
+
+import math
+
+import numpy as np
+
+from proxemo_sim.envs.social_features import true_social_state
+from proxemo_sim.gait.skeleton import EMOTIONS
+from proxemo_sim.gait.views import view_angle, view_group
+from proxemo_sim.nav.proxemics import COMFORT_CONSTANTS, FIXED_INNER_SPACE, VIEW_GROUP_WEIGHTS
+from proxemo_sim.sim import jackal
+from proxemo_sim.sim.scenario import load_scenario, with_pedestrian_count
+from proxemo_sim.sim.world import PEDESTRIAN_RADIUS, World
+
+
+def test_truth_matches_view_angle_view_group_and_the_footprint():
+    world = World(with_pedestrian_count(load_scenario("social_nav"), 10))
+    rng = np.random.default_rng(4)
+    world.reset(rng)
+    for _ in range(30):
+        world.step(np.array([0.5, 0.3]), 0.1)
+        truth = true_social_state(world)
+        pos, vel = world.pedestrian_positions(), world.pedestrian_velocities()
+        cam = world.data.site_xpos[world.robot.camera_site][:2]
+        x, y, yaw = world.robot.pose2d(world.data)
+        for i in range(len(pos)):
+            walk = vel[i] if np.hypot(*vel[i]) > 0.05 else np.array([math.cos(world.gait.heading[i]),
+                                                                       math.sin(world.gait.heading[i])])
+            g = view_group(view_angle(walk, pos[i], cam))
+            assert truth["view_groups"][i] == g
+            c = max(VIEW_GROUP_WEIGHTS[g] * COMFORT_CONSTANTS[EMOTIONS[world.pedestrians.emotions[i]]],
+                    FIXED_INNER_SPACE)
+            assert math.isclose(truth["comfort"][i], c)
+            local = np.array([[math.cos(yaw), math.sin(yaw)], [-math.sin(yaw), math.cos(yaw)]]) @ (pos[i] - (x, y))
+            gap = np.hypot(*np.maximum(np.abs(local) - (jackal.FOOTPRINT_HALF_LENGTH, jackal.FOOTPRINT_HALF_WIDTH), 0))
+            assert math.isclose(truth["clearance"][i], gap - PEDESTRIAN_RADIUS, abs_tol=1e-12)
+            assert truth["intrusion"][i] == (gap < c)
