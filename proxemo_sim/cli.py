@@ -18,6 +18,7 @@ COMMAND_MODULES = (
     "proxemo_sim.eval.commands",
     "proxemo_sim.gait.commands",
     "proxemo_sim.proxemo.commands",
+    "proxemo_sim.rl.commands",
     "proxemo_sim.viz.commands",
 )
 

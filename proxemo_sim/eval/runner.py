@@ -3,12 +3,13 @@
 Episodes are independent and seeded (episode ``i`` of a run with seed ``s`` resets with seed
 ``s + i``), so they can run in any order and give the same figures. A policy is named by a string
 that can be rebuilt in any process: a scripted policy's name (``greedy``, ``dwa``, ``dwa-fixed``,
-``dwa-proxemo``, ``dwa-oracle``). Learned agents and other engines come with the RL issue.
+``dwa-proxemo``, ``dwa-oracle``) or the folder of an agent saved by ``proxemo-sim train-rl``.
 """
 
 from __future__ import annotations
 
 import math
+from pathlib import Path
 from typing import Any
 
 import gymnasium as gym
@@ -30,9 +31,16 @@ def load_policy(spec: str) -> tuple[Any, dict]:
         from proxemo_sim.nav.policies import POLICY_NAMES, env_kwargs_for, make_policy
 
         if spec not in POLICY_NAMES:
-            raise ValueError(f"unknown policy {spec!r}; expected one of {', '.join(SCRIPTED)}")
+            raise ValueError(f"unknown policy {spec!r}; expected one of {', '.join(SCRIPTED)} or a saved agent "
+                             "folder")
         return make_policy(spec), env_kwargs_for(spec)
-    raise ValueError(f"unknown policy {spec!r}; expected one of {', '.join(SCRIPTED)}")
+    if Path(spec).is_dir():
+        from proxemo_sim.rl.agents import load_agent
+
+        agent = load_agent(spec)
+        return agent, agent.env_kwargs
+    raise ValueError(f"unknown policy {spec!r}; expected one of {', '.join(SCRIPTED)} or a saved agent folder "
+                     "(made by proxemo-sim train-rl)")
 
 
 def run_episode(policy_spec: str, env_id: str, seed: int, env_kwargs: dict | None = None,

@@ -1,0 +1,108 @@
+"""Saved agents: a policy's weights as safetensors beside ``agent.json`` (what they are).
+
+stable-baselines3's own ``.zip`` pickles parts of the model, and a file handed to us must never be
+unpickled. So an agent folder holds ``policy.safetensors`` (the policy network's state dict) and
+``agent.json`` (algorithm, environment id and arguments, policy arguments); loading rebuilds the
+policy from the environment's spaces and copies the weights in.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any
+
+from proxemo_sim.files import atomic_write_text
+
+AGENT_FILE = "agent.json"
+WEIGHTS_FILE = "policy.safetensors"
+ALGORITHMS = ("ppo", "sac")
+
+
+def algorithm_class(name: str):
+    from stable_baselines3 import PPO, SAC
+
+    classes = {"ppo": PPO, "sac": SAC}
+    if name not in classes:
+        raise ValueError(f"unknown algorithm {name!r}; expected one of {', '.join(ALGORITHMS)}")
+    return classes[name]
+
+
+def save_agent(model, out: Path, algo: str, env_id: str, env_kwargs: dict, policy_kwargs: dict,
+               extra: dict | None = None) -> None:
+    """Write ``model``'s policy weights and description into the folder ``out``."""
+    import os
+
+    from safetensors.torch import save_file
+
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    weights = {k: v.detach().cpu().contiguous() for k, v in model.policy.state_dict().items()}
+    tmp = out / f".{WEIGHTS_FILE}.{os.getpid()}.tmp"
+    save_file(weights, str(tmp))
+    os.replace(tmp, out / WEIGHTS_FILE)
+    description = {"algo": algo, "env_id": env_id, "env_kwargs": env_kwargs, "policy_kwargs": policy_kwargs,
+                   **(extra or {})}
+    atomic_write_text(out / AGENT_FILE, json.dumps(description, indent=2, sort_keys=True) + "\n")
+
+
+class SavedAgent:
+    """A trained agent with stable-baselines3's ``predict``; ``env_kwargs`` are what it was trained on."""
+
+    def __init__(self, path: str | Path):
+        import gymnasium as gym
+        from safetensors import SafetensorError
+        from safetensors.torch import load_file
+
+        import proxemo_sim  # noqa: F401  (registers the environments)
+
+        self.path = Path(path)
+        description = _read_description(self.path)
+        self.algo: str = description["algo"]
+        self.env_id: str = description["env_id"]
+        self.env_kwargs: dict[str, Any] = description["env_kwargs"]
+        if "observations" in self.env_kwargs:
+            self.env_kwargs["observations"] = tuple(self.env_kwargs["observations"])
+        env = gym.make(self.env_id, **self.env_kwargs)
+        try:
+            self.model = algorithm_class(self.algo)("MultiInputPolicy", env, policy_kwargs=description["policy_kwargs"],
+                                                     device="cpu", verbose=0)
+        finally:
+            env.close()
+        weights_path = self.path / WEIGHTS_FILE
+        try:
+            weights = load_file(str(weights_path))
+        except (OSError, SafetensorError) as exc:
+            raise ValueError(f"{weights_path}: not a readable safetensors file ({exc})") from None
+        try:
+            self.model.policy.load_state_dict(weights, strict=True)
+        except RuntimeError as exc:
+            raise ValueError(f"{weights_path}: weights do not fit the policy described in {AGENT_FILE}: "
+                             f"{str(exc).splitlines()[0]}") from None
+
+    def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        return self.model.predict(observation, state=state, episode_start=episode_start, deterministic=deterministic)
+
+
+def _read_description(path: Path) -> dict:
+    file = path / AGENT_FILE
+    if not path.is_dir():
+        raise FileNotFoundError(f"agent folder {path} does not exist")
+    try:
+        data = json.loads(file.read_text())
+    except FileNotFoundError:
+        raise FileNotFoundError(f"{file} not found; an agent folder holds {AGENT_FILE} and {WEIGHTS_FILE}") from None
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{file}: not valid JSON ({exc})") from None
+    expected = {"algo": str, "env_id": str, "env_kwargs": dict, "policy_kwargs": dict}
+    for key, kind in expected.items():
+        if not isinstance(data, dict) or not isinstance(data.get(key), kind):
+            raise ValueError(f"{file}: field {key!r} missing or not a {kind.__name__}; expected "
+                             f"{', '.join(expected)}")
+    if data["algo"] not in ALGORITHMS:
+        raise ValueError(f"{file}: algo {data['algo']!r} unknown; expected one of {', '.join(ALGORITHMS)}")
+    return data
+
+
+def load_agent(path: str | Path) -> SavedAgent:
+    return SavedAgent(path)

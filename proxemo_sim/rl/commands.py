@@ -1,0 +1,48 @@
+"""``proxemo-sim train-rl``."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    from proxemo_sim.rl.train import FEATURES, RLTrainConfig
+
+    d = RLTrainConfig()
+    tr = sub.add_parser("train-rl", help="train a stable-baselines3 agent (PPO or SAC) on an environment",
+                        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    tr.add_argument("--algo", choices=("ppo", "sac"), default=d.algo)
+    tr.add_argument("--env", default=d.env, help="environment id")
+    tr.add_argument("--timesteps", type=int, default=d.timesteps, help="environment steps in total")
+    tr.add_argument("--out", required=True, help="run folder (agent, config, evaluations)")
+    tr.add_argument("--n-envs", type=int, default=d.n_envs)
+    tr.add_argument("--seed", type=int, default=d.seed)
+    tr.add_argument("--features", choices=tuple(FEATURES), default=d.features,
+                    help="observation: lidar only, plus the pedestrians table, or plus ProxEmo's emotions")
+    tr.add_argument("--learning-rate", type=float, default=d.learning_rate)
+    tr.add_argument("--gamma", type=float, default=d.gamma)
+    tr.add_argument("--n-steps", type=int, default=d.n_steps, help="PPO: steps per env per update")
+    tr.add_argument("--batch-size", type=int, default=d.batch_size)
+    tr.add_argument("--net-arch", type=int, nargs="+", default=d.net_arch, help="hidden layer sizes")
+    tr.add_argument("--eval-every", type=int, default=d.eval_every, help="steps between evaluations (0: none)")
+    tr.add_argument("--eval-episodes", type=int, default=d.eval_episodes)
+    tr.add_argument("--tensorboard", action="store_true", help="write TensorBoard logs into the run folder")
+    tr.add_argument("--no-progress", action="store_true")
+    tr.set_defaults(func=_train)
+
+
+def _train(args: argparse.Namespace) -> int:
+    from proxemo_sim.rl.train import RLTrainConfig, train
+
+    cfg = RLTrainConfig(algo=args.algo, env=args.env, timesteps=args.timesteps, out=args.out, n_envs=args.n_envs,
+                        seed=args.seed, features=args.features, learning_rate=args.learning_rate, gamma=args.gamma,
+                        n_steps=args.n_steps, batch_size=args.batch_size, net_arch=list(args.net_arch),
+                        eval_every=args.eval_every, eval_episodes=args.eval_episodes, tensorboard=args.tensorboard,
+                        progress=not args.no_progress)
+    record = train(cfg)
+    last = record["evaluations"][-1] if record["evaluations"] else None
+    print(f"{cfg.algo} on {cfg.env}: {cfg.timesteps} steps in {record['train_seconds']:.0f} s "
+          f"({record['steps_per_second']:.0f} steps/s)"
+          + (f"; last evaluation: success {last['success_rate']}, return {last['mean_return']:.2f}" if last else "")
+          + f"; agent in {cfg.out}")
+    return 0

@@ -1,0 +1,146 @@
+"""``proxemo-sim train-rl``: train a stable-baselines3 agent on a proxemo_sim environment.
+
+The run folder gets the agent (``policy.safetensors`` + ``agent.json``), ``config.json`` (the
+resolved arguments, seeds, package versions, git revision, machine, wall time and the periodic
+evaluations), ``evaluations.npz`` from SB3's ``EvalCallback`` (which reads ``info["is_success"]``),
+and TensorBoard logs when asked.
+
+``features`` picks the observation: ``lidar`` (lidar, goal, velocity), ``pedestrians`` (plus the
+tracked-pedestrian table without emotions: the classifier is off) or ``emotions`` (the same table
+with the fast ProxEmo classifier's probabilities), so the worth of the emotion features can be
+measured with everything else equal.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+FEATURES = {
+    "lidar": {},
+    "pedestrians": {"observations": ("lidar", "goal", "velocity", "pedestrians"), "classifier": "none"},
+    "emotions": {"observations": ("lidar", "goal", "velocity", "pedestrians"), "classifier": "fast"},
+}
+
+
+@dataclass
+class RLTrainConfig:
+    """Arguments of a training run; every field is a ``train-rl`` option."""
+
+    algo: str = "ppo"  # ppo | sac
+    env: str = "proxemo_sim/SocialNav-v0"  # environment id
+    timesteps: int = 100_000  # environment steps in total, over all envs
+    out: str = "runs/rl"  # run folder
+    n_envs: int = 1  # parallel environments (DummyVecEnv: on 2 cores it beats subprocesses)
+    seed: int = 0  # seeds the env resets, the policy's initial weights and SB3's sampling
+    features: str = "lidar"  # lidar | pedestrians | emotions
+    learning_rate: float = 3e-4
+    gamma: float = 0.99
+    n_steps: int = 2048  # PPO: steps per env per update
+    batch_size: int = 256
+    net_arch: list[int] = field(default_factory=lambda: [256, 256])
+    eval_every: int = 20_000  # environment steps between evaluations (0: none)
+    eval_episodes: int = 10
+    tensorboard: bool = False
+    progress: bool = True
+
+    def validate(self) -> None:
+        from proxemo_sim.rl.agents import ALGORITHMS
+
+        if self.algo not in ALGORITHMS:
+            raise ValueError(f"--algo must be one of {', '.join(ALGORITHMS)}, got {self.algo!r}")
+        if self.features not in FEATURES:
+            raise ValueError(f"--features must be one of {', '.join(FEATURES)}, got {self.features!r}")
+        for name in ("timesteps", "n_envs", "n_steps", "batch_size", "eval_episodes"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(self, name)!r}")
+        if self.eval_every < 0:
+            raise ValueError(f"--eval-every must be >= 0, got {self.eval_every!r}")
+        if not (0 < self.learning_rate < 1 and 0 < self.gamma <= 1):
+            raise ValueError("--learning-rate must be in (0, 1) and --gamma in (0, 1]")
+
+
+def _progress(total: int, enabled: bool):
+    from stable_baselines3.common.callbacks import BaseCallback
+    from tqdm import tqdm
+
+    class Progress(BaseCallback):
+        def _on_training_start(self) -> None:
+            self.bar = tqdm(total=total, desc="train-rl", unit="step", disable=not enabled)
+
+        def _on_step(self) -> bool:
+            self.bar.update(self.training_env.num_envs)
+            return True
+
+        def _on_training_end(self) -> None:
+            self.bar.close()
+
+    return Progress()
+
+
+def train(cfg: RLTrainConfig) -> dict:
+    import gymnasium as gym
+    import torch
+    from stable_baselines3.common.callbacks import CallbackList, EvalCallback
+    from stable_baselines3.common.env_util import make_vec_env
+    from stable_baselines3.common.monitor import Monitor
+
+    import proxemo_sim  # noqa: F401  (registers the environments)
+    from proxemo_sim.files import atomic_write_text
+    from proxemo_sim.proxemo.train import git_revision, machine_description, package_versions
+    from proxemo_sim.rl.agents import algorithm_class, save_agent
+
+    cfg.validate()
+    if cfg.env not in gym.registry:
+        known = ", ".join(k for k in gym.registry if k.startswith("proxemo_sim/"))
+        raise ValueError(f"unknown environment {cfg.env!r}; expected one of {known}")
+    tensorboard_dir = None
+    if cfg.tensorboard:
+        try:
+            import tensorboard  # noqa: F401
+        except ImportError:
+            raise ValueError("--tensorboard needs the tensorboard package: pip install tensorboard") from None
+        tensorboard_dir = str(Path(cfg.out) / "tensorboard")
+    out = Path(cfg.out)
+    out.mkdir(parents=True, exist_ok=True)
+    env_kwargs = dict(FEATURES[cfg.features])
+    venv = make_vec_env(cfg.env, n_envs=cfg.n_envs, seed=cfg.seed, env_kwargs=env_kwargs)
+    policy_kwargs = {"net_arch": list(cfg.net_arch)}
+    algo = algorithm_class(cfg.algo)
+    common = dict(learning_rate=cfg.learning_rate, gamma=cfg.gamma, batch_size=cfg.batch_size, seed=cfg.seed,
+                  policy_kwargs=policy_kwargs, device="cpu", verbose=0, tensorboard_log=tensorboard_dir)
+    if cfg.algo == "ppo":
+        model = algo("MultiInputPolicy", venv, n_steps=cfg.n_steps, **common)
+    else:
+        model = algo("MultiInputPolicy", venv, **common)
+    callbacks = [_progress(cfg.timesteps, cfg.progress)]
+    eval_env = None
+    if cfg.eval_every:
+        eval_env = Monitor(gym.make(cfg.env, **env_kwargs))
+        eval_env.reset(seed=cfg.seed + 10_000)
+        callbacks.append(EvalCallback(eval_env, n_eval_episodes=cfg.eval_episodes, deterministic=True,
+                                      eval_freq=max(cfg.eval_every // cfg.n_envs, 1), log_path=str(out),
+                                      best_model_save_path=None, verbose=0))
+    start = time.perf_counter()
+    model.learn(total_timesteps=cfg.timesteps, callback=CallbackList(callbacks))
+    seconds = time.perf_counter() - start
+    evaluations = []
+    if eval_env is not None:
+        cb = callbacks[-1]
+        for step, results, successes in zip(cb.evaluations_timesteps, cb.evaluations_results,
+                                            cb.evaluations_successes or [[]] * len(cb.evaluations_timesteps),
+                                            strict=True):
+            evaluations.append({"timesteps": int(step), "mean_return": float(sum(results) / len(results)),
+                                "success_rate": float(sum(successes) / len(successes)) if successes else None})
+        eval_env.close()
+    venv.close()
+    save_agent(model, out, cfg.algo, cfg.env, env_kwargs, policy_kwargs,
+               extra={"timesteps": cfg.timesteps, "features": cfg.features, "seed": cfg.seed})
+    record = {"config": asdict(cfg), "env_kwargs": env_kwargs, "train_seconds": seconds,
+              "steps_per_second": cfg.timesteps / seconds, "evaluations": evaluations,
+              "git_revision": git_revision(), "packages": package_versions(), "machine": machine_description(),
+              "torch_threads": torch.get_num_threads()}
+    atomic_write_text(out / "config.json", json.dumps(record, indent=2, default=list) + "\n")
+    return record

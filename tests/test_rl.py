@@ -1,0 +1,63 @@
+"""train-rl: a short run writes a safe agent folder that loads, predicts and evaluates; same seed, same weights."""
+
+import json
+
+import gymnasium as gym
+import numpy as np
+import pytest
+from safetensors.numpy import load_file
+
+from proxemo_sim.cli import main
+from proxemo_sim.eval.runner import run_episode
+from proxemo_sim.rl.agents import load_agent
+
+SHORT = ["--timesteps", "256", "--n-steps", "128", "--batch-size", "64", "--eval-every", "128",
+         "--eval-episodes", "1", "--no-progress"]
+
+
+@pytest.fixture(scope="module")
+def ppo_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("ppo")
+    assert main(["train-rl", "--algo", "ppo", "--out", str(out), *SHORT]) == 0
+    return out
+
+
+def test_the_run_folder_is_complete_and_safe(ppo_run):
+    assert {p.name for p in ppo_run.iterdir()} >= {"agent.json", "policy.safetensors", "config.json",
+                                                   "evaluations.npz"}
+    record = json.loads((ppo_run / "config.json").read_text())
+    assert record["config"]["timesteps"] == 256 and record["git_revision"] and record["packages"]["torch"]
+    assert record["evaluations"] and record["evaluations"][0]["success_rate"] is not None
+    assert not list(ppo_run.glob("*.zip"))  # nothing pickled
+
+
+def test_the_agent_loads_predicts_and_evaluates(ppo_run):
+    agent = load_agent(ppo_run)
+    env = gym.make("proxemo_sim/SocialNav-v0", **agent.env_kwargs)
+    obs, _ = env.reset(seed=0)
+    action, _ = agent.predict(obs)
+    assert action.shape == (2,) and np.all(np.abs(action) <= 1.0 + 1e-6)
+    result = run_episode(str(ppo_run), "proxemo_sim/Plaza-v0", seed=1)
+    assert result["seed"] == 1 and result["path_length"] >= 0
+
+
+def test_same_seed_same_weights(ppo_run, tmp_path):
+    again = tmp_path / "again"
+    assert main(["train-rl", "--algo", "ppo", "--out", str(again), *SHORT]) == 0
+    a, b = load_file(str(ppo_run / "policy.safetensors")), load_file(str(again / "policy.safetensors"))
+    assert a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a)
+
+
+def test_sac_trains_too(tmp_path):
+    assert main(["train-rl", "--algo", "sac", "--out", str(tmp_path / "sac"), "--timesteps", "200",
+                 "--batch-size", "32", "--eval-every", "0", "--no-progress"]) == 0
+    load_agent(tmp_path / "sac")
+
+
+def test_broken_agent_folders_are_named(tmp_path, capsys):
+    (tmp_path / "agent.json").write_text("{not json")
+    assert main(["eval", "--policy", str(tmp_path), "--episodes", "1", "--no-progress"]) == 2
+    assert "agent.json: not valid JSON" in capsys.readouterr().err
+    with pytest.raises(SystemExit):  # argparse: invalid choice
+        main(["train-rl", "--out", str(tmp_path / "x"), "--features", "smell"])
+    assert "invalid choice: 'smell'" in capsys.readouterr().err
