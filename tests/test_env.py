@@ -130,7 +130,8 @@ def test_rgb_array_rendering(camera):
     env.close()
 
 
-def test_a_blown_up_simulation_ends_the_episode_with_a_flag_and_reset_is_clean():
+def test_a_blown_up_simulation_ends_the_episode_with_a_flag_and_reset_is_clean(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)  # MuJoCo writes its warning to MUJOCO_LOG.TXT in the working directory
     env = SocialNavEnv()
     first, _ = env.reset(seed=5)
     d = env.world.data
