@@ -52,25 +52,6 @@ class Args:
     """a few seconds' run for CI: 256 steps, rollouts of 128, one short evaluation episode"""
 
 
-def _progress_bar(total: int, enabled: bool):
-    """A tqdm bar over environment steps (SB3's own progress bar needs ``rich``, not installed here)."""
-    from stable_baselines3.common.callbacks import BaseCallback
-    from tqdm import tqdm
-
-    class TqdmSteps(BaseCallback):
-        def _on_training_start(self) -> None:
-            self.bar = tqdm(total=total, desc="PPO", unit="step", disable=not enabled)
-
-        def _on_step(self) -> bool:
-            self.bar.update(self.training_env.num_envs)
-            return True
-
-        def _on_training_end(self) -> None:
-            self.bar.close()
-
-    return TqdmSteps()
-
-
 def main(args: Args) -> dict:
     import gymnasium as gym
     import numpy as np
@@ -89,8 +70,10 @@ def main(args: Args) -> dict:
     model = PPO("MultiInputPolicy", env, n_steps=args.n_steps, batch_size=args.batch_size, n_epochs=args.n_epochs,
                 learning_rate=args.learning_rate, gamma=args.gamma, seed=args.seed, device="cpu", verbose=0)
     start = time.perf_counter()
-    model.learn(total_timesteps=args.total_timesteps, callback=_progress_bar(
-        -(-args.total_timesteps // args.n_steps) * args.n_steps, not args.smoke))  # SB3 completes the last rollout
+    from proxemo_sim.rl.train import progress_callback
+
+    model.learn(total_timesteps=args.total_timesteps, callback=progress_callback(
+        -(-args.total_timesteps // args.n_steps) * args.n_steps, not args.smoke, desc="PPO"))  # full rollouts
     train_seconds = time.perf_counter() - start
 
     # Deterministic evaluation on fresh seeds: return, success and the episode length.

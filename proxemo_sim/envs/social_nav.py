@@ -377,7 +377,7 @@ class SocialNavEnv(gym.Env):
             obs = self._observation()
             collided, kind, _ = self.world.robot_contacts()
         distance = self._goal_polar()[0] if not fault else self._prev_distance
-        reached = (not fault) and self._goal_polar()[0] <= self.goal_tolerance
+        reached = (not fault) and distance <= self.goal_tolerance
         w = self.reward_weights
         terms = {
             "progress": w["progress"] * (self._prev_distance - distance),

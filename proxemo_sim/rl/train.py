@@ -62,13 +62,14 @@ class RLTrainConfig:
             raise ValueError("--learning-rate must be in (0, 1) and --gamma in (0, 1]")
 
 
-def _progress(total: int, enabled: bool):
+def progress_callback(total: int, enabled: bool = True, desc: str = "train-rl"):
+    """An SB3 callback showing a tqdm bar over environment steps (SB3's own bar needs ``rich``)."""
     from stable_baselines3.common.callbacks import BaseCallback
     from tqdm import tqdm
 
     class Progress(BaseCallback):
         def _on_training_start(self) -> None:
-            self.bar = tqdm(total=total, desc="train-rl", unit="step", disable=not enabled)
+            self.bar = tqdm(total=total, desc=desc, unit="step", disable=not enabled)
 
         def _on_step(self) -> bool:
             self.bar.update(self.training_env.num_envs)
@@ -115,7 +116,7 @@ def train(cfg: RLTrainConfig) -> dict:
         model = algo("MultiInputPolicy", venv, n_steps=cfg.n_steps, **common)
     else:
         model = algo("MultiInputPolicy", venv, **common)
-    callbacks = [_progress(cfg.timesteps, cfg.progress)]
+    callbacks = [progress_callback(cfg.timesteps, cfg.progress)]
     eval_env = None
     if cfg.eval_every:
         eval_env = Monitor(gym.make(cfg.env, **env_kwargs))
