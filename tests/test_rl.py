@@ -29,6 +29,10 @@ def test_the_run_folder_is_complete_and_safe(ppo_run):
     assert record["config"]["timesteps"] == 256 and record["git_revision"] and record["packages"]["torch"]
     assert record["evaluations"] and record["evaluations"][0]["success_rate"] is not None
     assert not list(ppo_run.glob("*.zip"))  # nothing pickled
+    # each evaluation leaves the latest and the best policy behind, loadable on their own
+    for snapshot in ("latest", "best"):
+        assert json.loads((ppo_run / snapshot / "agent.json").read_text())["snapshot_timesteps"] >= 128
+        load_agent(ppo_run / snapshot)
 
 
 def test_the_agent_loads_predicts_and_evaluates(ppo_run):
@@ -61,3 +65,25 @@ def test_broken_agent_folders_are_named(tmp_path, capsys):
     with pytest.raises(SystemExit):  # argparse: invalid choice
         main(["train-rl", "--out", str(tmp_path / "x"), "--features", "smell"])
     assert "invalid choice: 'smell'" in capsys.readouterr().err
+
+
+def test_social_features_scale_and_min_pool():
+    import torch
+
+    from proxemo_sim.rl.features import SocialNavFeatures
+
+    env = gym.make("proxemo_sim/SocialNav-v0", observations=("lidar", "goal", "velocity", "pedestrians"),
+                   classifier="none")
+    extractor = SocialNavFeatures(env.observation_space, lidar_pool=8, lidar_clip=5.0)
+    assert extractor.features_dim == 90 + 3 + 2 + 8 * 17
+    obs, _ = env.reset(seed=0)
+    batch = {k: torch.as_tensor(v[None]) for k, v in obs.items()}
+    features = extractor(batch)[0].numpy()
+    scan = np.minimum(obs["lidar"], 5.0) / 5.0
+    np.testing.assert_allclose(features[:90], scan.reshape(90, 8).min(axis=1), rtol=1e-6)
+    distance, bearing = obs["goal"]
+    np.testing.assert_allclose(features[90:93], [distance / 10, np.cos(bearing), np.sin(bearing)], rtol=1e-5)
+    assert np.all(np.abs(features) <= 2.0 + 1e-6)
+    with pytest.raises(ValueError, match="must divide"):
+        SocialNavFeatures(env.observation_space, lidar_pool=7)
+    env.close()

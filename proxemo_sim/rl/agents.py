@@ -55,6 +55,7 @@ class SavedAgent:
         from safetensors.torch import load_file
 
         import proxemo_sim  # noqa: F401  (registers the environments)
+        from proxemo_sim.rl.features import policy_kwargs_from_json
 
         self.path = Path(path)
         description = _read_description(self.path)
@@ -65,7 +66,8 @@ class SavedAgent:
             self.env_kwargs["observations"] = tuple(self.env_kwargs["observations"])
         env = gym.make(self.env_id, **self.env_kwargs)
         try:
-            self.model = algorithm_class(self.algo)("MultiInputPolicy", env, policy_kwargs=description["policy_kwargs"],
+            policy_kwargs = policy_kwargs_from_json(description["policy_kwargs"])
+            self.model = algorithm_class(self.algo)("MultiInputPolicy", env, policy_kwargs=policy_kwargs,
                                                      device="cpu", verbose=0)
         finally:
             env.close()

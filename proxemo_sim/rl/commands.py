@@ -24,6 +24,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     tr.add_argument("--n-steps", type=int, default=d.n_steps, help="PPO: steps per env per update")
     tr.add_argument("--batch-size", type=int, default=d.batch_size)
     tr.add_argument("--net-arch", type=int, nargs="+", default=d.net_arch, help="hidden layer sizes")
+    tr.add_argument("--n-epochs", type=int, default=d.n_epochs, help="PPO: passes over each rollout")
+    tr.add_argument("--ent-coef", type=float, default=d.ent_coef, help="PPO: entropy bonus")
+    tr.add_argument("--extractor", choices=("social", "flat"), default=d.extractor,
+                    help="social: fixed scaling and a min-pooled scan; flat: raw observations")
+    tr.add_argument("--lidar-pool", type=int, default=d.lidar_pool, help="social extractor: beams per group")
+    tr.add_argument("--lidar-clip", type=float, default=d.lidar_clip, help="social extractor: range clip (m)")
     tr.add_argument("--eval-every", type=int, default=d.eval_every, help="steps between evaluations (0: none)")
     tr.add_argument("--eval-episodes", type=int, default=d.eval_episodes)
     tr.add_argument("--tensorboard", action="store_true", help="write TensorBoard logs into the run folder")
@@ -37,6 +43,8 @@ def _train(args: argparse.Namespace) -> int:
     cfg = RLTrainConfig(algo=args.algo, env=args.env, timesteps=args.timesteps, out=args.out, n_envs=args.n_envs,
                         seed=args.seed, features=args.features, learning_rate=args.learning_rate, gamma=args.gamma,
                         n_steps=args.n_steps, batch_size=args.batch_size, net_arch=list(args.net_arch),
+                        n_epochs=args.n_epochs, ent_coef=args.ent_coef, extractor=args.extractor,
+                        lidar_pool=args.lidar_pool, lidar_clip=args.lidar_clip,
                         eval_every=args.eval_every, eval_episodes=args.eval_episodes, tensorboard=args.tensorboard,
                         progress=not args.no_progress)
     record = train(cfg)

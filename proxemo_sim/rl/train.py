@@ -41,6 +41,11 @@ class RLTrainConfig:
     n_steps: int = 2048  # PPO: steps per env per update
     batch_size: int = 256
     net_arch: list[int] = field(default_factory=lambda: [256, 256])
+    n_epochs: int = 10  # PPO: passes over each rollout
+    ent_coef: float = 0.0  # PPO: entropy bonus
+    extractor: str = "social"  # social (fixed scaling, min-pooled scan: rl/features.py) | flat (raw values)
+    lidar_pool: int = 8  # social extractor: beams per min-pooled group
+    lidar_clip: float = 5.0  # social extractor: ranges clipped here (m) before scaling to [0, 1]
     eval_every: int = 20_000  # environment steps between evaluations (0: none)
     eval_episodes: int = 10
     tensorboard: bool = False
@@ -53,7 +58,13 @@ class RLTrainConfig:
             raise ValueError(f"--algo must be one of {', '.join(ALGORITHMS)}, got {self.algo!r}")
         if self.features not in FEATURES:
             raise ValueError(f"--features must be one of {', '.join(FEATURES)}, got {self.features!r}")
-        for name in ("timesteps", "n_envs", "n_steps", "batch_size", "eval_episodes"):
+        from proxemo_sim.rl.features import EXTRACTORS
+
+        if self.extractor not in EXTRACTORS:
+            raise ValueError(f"--extractor must be one of {', '.join(EXTRACTORS)}, got {self.extractor!r}")
+        if not self.lidar_clip > 0 or self.ent_coef < 0:
+            raise ValueError("--lidar-clip must be > 0 and --ent-coef >= 0")
+        for name in ("timesteps", "n_envs", "n_steps", "batch_size", "eval_episodes", "n_epochs", "lidar_pool"):
             if getattr(self, name) < 1:
                 raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(self, name)!r}")
         if self.eval_every < 0:
@@ -81,6 +92,35 @@ def progress_callback(total: int, enabled: bool = True, desc: str = "train-rl"):
     return Progress()
 
 
+def snapshot_callback(out: Path, save):
+    """After each evaluation, save the agent into ``out/latest`` and, on a new best success rate
+    (ties go to the later one), into ``out/best``: long runs keep their best policy if stopped."""
+    from stable_baselines3.common.callbacks import BaseCallback
+
+    class Snapshot(BaseCallback):
+        best = -1.0
+
+        def _on_step(self) -> bool:
+            successes = self.parent.evaluations_successes[-1] if self.parent.evaluations_successes else []
+            rate = float(sum(successes) / len(successes)) if successes else 0.0
+            extra = {"snapshot_timesteps": int(self.num_timesteps), "snapshot_success_rate": rate}
+            save(self.model, out / "latest", extra)
+            if rate >= self.best:
+                self.best = rate
+                save(self.model, out / "best", extra)
+            return True
+
+    return Snapshot()
+
+
+def policy_kwargs_for(cfg: RLTrainConfig) -> dict:
+    """The policy's arguments as JSON (the extractor by name; see ``rl.features.policy_kwargs_from_json``)."""
+    kwargs: dict = {"net_arch": list(cfg.net_arch), "features_extractor": cfg.extractor}
+    if cfg.extractor == "social":
+        kwargs["features_extractor_kwargs"] = {"lidar_pool": cfg.lidar_pool, "lidar_clip": cfg.lidar_clip}
+    return kwargs
+
+
 def train(cfg: RLTrainConfig) -> dict:
     import gymnasium as gym
     import torch
@@ -92,6 +132,7 @@ def train(cfg: RLTrainConfig) -> dict:
     from proxemo_sim.files import atomic_write_text
     from proxemo_sim.proxemo.train import git_revision, machine_description, package_versions
     from proxemo_sim.rl.agents import algorithm_class, save_agent
+    from proxemo_sim.rl.features import policy_kwargs_from_json
 
     cfg.validate()
     if cfg.env not in gym.registry:
@@ -108,12 +149,14 @@ def train(cfg: RLTrainConfig) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     env_kwargs = dict(FEATURES[cfg.features])
     venv = make_vec_env(cfg.env, n_envs=cfg.n_envs, seed=cfg.seed, env_kwargs=env_kwargs)
-    policy_kwargs = {"net_arch": list(cfg.net_arch)}
+    policy_kwargs = policy_kwargs_for(cfg)
     algo = algorithm_class(cfg.algo)
     common = dict(learning_rate=cfg.learning_rate, gamma=cfg.gamma, batch_size=cfg.batch_size, seed=cfg.seed,
-                  policy_kwargs=policy_kwargs, device="cpu", verbose=0, tensorboard_log=tensorboard_dir)
+                  policy_kwargs=policy_kwargs_from_json(policy_kwargs), device="cpu", verbose=0,
+                  tensorboard_log=tensorboard_dir)
     if cfg.algo == "ppo":
-        model = algo("MultiInputPolicy", venv, n_steps=cfg.n_steps, **common)
+        model = algo("MultiInputPolicy", venv, n_steps=cfg.n_steps, n_epochs=cfg.n_epochs, ent_coef=cfg.ent_coef,
+                     **common)
     else:
         model = algo("MultiInputPolicy", venv, **common)
     callbacks = [progress_callback(cfg.timesteps, cfg.progress)]
@@ -121,9 +164,14 @@ def train(cfg: RLTrainConfig) -> dict:
     if cfg.eval_every:
         eval_env = Monitor(gym.make(cfg.env, **env_kwargs))
         eval_env.reset(seed=cfg.seed + 10_000)
+        def save(model, folder, extra):
+            save_agent(model, folder, cfg.algo, cfg.env, env_kwargs, policy_kwargs,
+                       extra={"features": cfg.features, "seed": cfg.seed, **extra})
+
         callbacks.append(EvalCallback(eval_env, n_eval_episodes=cfg.eval_episodes, deterministic=True,
                                       eval_freq=max(cfg.eval_every // cfg.n_envs, 1), log_path=str(out),
-                                      best_model_save_path=None, verbose=0))
+                                      best_model_save_path=None, verbose=0,
+                                      callback_after_eval=snapshot_callback(out, save)))
     start = time.perf_counter()
     model.learn(total_timesteps=cfg.timesteps, callback=CallbackList(callbacks))
     seconds = time.perf_counter() - start

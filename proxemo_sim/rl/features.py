@@ -1,0 +1,94 @@
+"""Observation preprocessing for RL agents, as part of the policy network.
+
+Raw SocialNav observations span very different scales (ranges up to 30 m over 720 beams, a goal
+distance of ~10 m, yaw rates of a few rad/s). Untuned PPO on them learnt nothing in 400k steps
+(docs/NOTES.md). ``SocialNavFeatures`` scales every key to about [-1, 1] with fixed constants and
+min-pools the scan, so the preprocessing lives in the saved weights' module (nothing to pickle,
+unlike VecNormalize's running statistics) and is the same at training and evaluation time.
+
+| key           | features                                                               |
+|---------------|------------------------------------------------------------------------|
+| lidar         | min over groups of ``lidar_pool`` beams of min(range, ``lidar_clip``) / ``lidar_clip`` |
+| goal          | distance / ``goal_scale`` clipped to 2, cos(bearing), sin(bearing)     |
+| velocity      | forward speed / 2 m/s, yaw rate / 4 rad/s                              |
+| pedestrians   | per row: x, y / 5 m; vx, vy / 2 m/s; marginals as given; comfort / 1 m; |
+|               | beam_start, beam_end / n_beams; dh_spread / 1 m; valid                 |
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import torch
+from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
+from torch import nn
+
+SUPPORTED_KEYS = ("lidar", "goal", "velocity", "pedestrians")
+
+
+class SocialNavFeatures(BaseFeaturesExtractor):
+    """Fixed scaling of a SocialNav Dict observation into one flat vector (no trainable weights)."""
+
+    def __init__(self, observation_space: gym.spaces.Dict, lidar_pool: int = 8, lidar_clip: float = 5.0,
+                 goal_scale: float = 10.0):
+        keys = tuple(observation_space.spaces)
+        unsupported = [k for k in keys if k not in SUPPORTED_KEYS]
+        if unsupported:
+            raise ValueError(f"SocialNavFeatures handles {', '.join(SUPPORTED_KEYS)}; got {', '.join(unsupported)} "
+                             "(use the flat extractor for image observations)")
+        if lidar_pool < 1 or lidar_clip <= 0 or goal_scale <= 0:
+            raise ValueError("lidar_pool must be >= 1, lidar_clip and goal_scale > 0")
+        dim = 0
+        n_beams = 0
+        if "lidar" in keys:
+            n_beams = observation_space["lidar"].shape[0]
+            if n_beams % lidar_pool:
+                raise ValueError(f"lidar_pool ({lidar_pool}) must divide the number of beams ({n_beams})")
+            dim += n_beams // lidar_pool
+        dim += 3 * ("goal" in keys) + 2 * ("velocity" in keys)
+        ped_scale = None
+        if "pedestrians" in keys:
+            rows, cols = observation_space["pedestrians"].shape
+            if cols != 17:
+                raise ValueError(f"pedestrians observation must have 17 columns, got {cols}")
+            dim += rows * cols
+            beams = max(n_beams, 1)
+            ped_scale = torch.tensor([1 / 5, 1 / 5, 1 / 2, 1 / 2] + [1.0] * 8 + [1.0, 1 / beams, 1 / beams, 1.0, 1.0])
+        super().__init__(observation_space, features_dim=dim)
+        self.keys = keys
+        self.lidar_pool = int(lidar_pool)
+        self.lidar_clip = float(lidar_clip)
+        self.goal_scale = float(goal_scale)
+        self.register_buffer("velocity_scale", torch.tensor([1 / 2, 1 / 4]), persistent=False)
+        if ped_scale is not None:
+            self.register_buffer("pedestrian_scale", ped_scale, persistent=False)
+        self.pool = nn.MaxPool1d(self.lidar_pool) if "lidar" in keys else None
+
+    def forward(self, observations: dict[str, torch.Tensor]) -> torch.Tensor:
+        parts = []
+        if "lidar" in self.keys:
+            scan = observations["lidar"].clamp(0.0, self.lidar_clip) / self.lidar_clip
+            # min-pooling keeps the nearest return of each group: -maxpool(-x)
+            parts.append(-self.pool(-scan.unsqueeze(1)).squeeze(1))
+        if "goal" in self.keys:
+            goal = observations["goal"]
+            parts += [(goal[:, :1] / self.goal_scale).clamp(max=2.0), torch.cos(goal[:, 1:2]), torch.sin(goal[:, 1:2])]
+        if "velocity" in self.keys:
+            parts.append(observations["velocity"] * self.velocity_scale)
+        if "pedestrians" in self.keys:
+            parts.append((observations["pedestrians"] * self.pedestrian_scale).flatten(1))
+        return torch.cat(parts, dim=1)
+
+
+EXTRACTORS = {"social": SocialNavFeatures, "flat": None}
+
+
+def policy_kwargs_from_json(description: dict) -> dict:
+    """Policy kwargs as stored in ``agent.json`` (extractor by name) -> kwargs for SB3."""
+    kwargs = dict(description)
+    name = kwargs.pop("features_extractor", "flat")
+    if name not in EXTRACTORS:
+        raise ValueError(f"unknown features extractor {name!r}; expected one of {', '.join(EXTRACTORS)}")
+    if EXTRACTORS[name] is not None:
+        kwargs["features_extractor_class"] = EXTRACTORS[name]
+        kwargs["features_extractor_kwargs"] = dict(kwargs.get("features_extractor_kwargs", {}))
+    return kwargs
