@@ -112,3 +112,30 @@ def test_pedestrians_near_the_robot_are_posed_every_physics_step(monkeypatch):
     steps = np.linalg.norm(np.diff(np.array(calls[1:]), axis=0), axis=-1)
     assert steps.max() < 0.05  # a swinging foot (up to ~4 m/s) moves at most a few cm per physics step
     assert np.allclose(calls[-1], world.pedestrians.joints)
+
+
+def _episode(seed: int, cull: bool) -> tuple[np.ndarray, str | None]:
+    import gymnasium as gym
+
+    env = gym.make("proxemo_sim/SocialNav-v0", num_pedestrians=10)
+    env.unwrapped.world.cull_far_pedestrians = cull
+    obs, _ = env.reset(seed=seed)
+    rng = np.random.default_rng(seed)
+    rows, kind = [], None
+    for _ in range(200):
+        obs, reward, terminated, truncated, info = env.step(np.array([0.6, rng.uniform(-0.5, 0.5)], np.float32))
+        rows.append(np.concatenate([obs["lidar"], obs["goal"], obs["velocity"], [reward]]))
+        if terminated or truncated:
+            kind = info["collided_with"]
+            break
+    env.close()
+    return np.array(rows), kind
+
+
+@pytest.mark.parametrize("seed", [0, 10])
+def test_collision_culling_of_far_pedestrians_changes_nothing(seed):
+    # Seeds 0 and 10 drive into a pedestrian: the contact must be found with culling too.
+    culled, kind = _episode(seed, True)
+    full, kind_full = _episode(seed, False)
+    assert kind == kind_full == "pedestrian"
+    assert np.array_equal(culled, full)

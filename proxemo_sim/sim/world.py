@@ -128,6 +128,15 @@ class World:
         # Robot-to-pedestrian distance (m) within which limbs are posed every physics substep:
         # the robot's circumscribed radius, a limb's reach, and two control steps of closing speed.
         self.contact_range = 2.0
+        # Collision culling: a pedestrian beyond contact_range cannot touch the robot within one
+        # control step, so during the step's substeps its body leaves MuJoCo's broadphase
+        # (body_contype/conaffinity 0); the model is whole again between steps, for anyone who
+        # moves things and calls mj_forward. Contacts are the same either way (a test compares whole episodes); the
+        # broadphase costs about 5 us less per physics step at 10 pedestrians.
+        self.cull_far_pedestrians = True
+        self._ped_body_ids = self.pedestrian_bodies.body_ids
+        self._ped_contype = self.model.body_contype[self._ped_body_ids].copy()
+        self._ped_conaffinity = self.model.body_conaffinity[self._ped_body_ids].copy()
         self._frames_start, self._frames_step = 0.0, 0.0
         # Skeleton frames of the last step, at the gait rate (what a 30 Hz camera sees): (F, N, 16, 3)
         # and their simulation times.
@@ -224,22 +233,48 @@ class World:
         target = self.drive.clip_target(float(command[0]), float(command[1]))
         n_sub = max(1, int(round(duration / m.opt.timestep)))
         previous = self.pedestrians.joints
+        near = self._cull_collisions(previous)
         self.advance_pedestrians(duration)
         before_step = None
-        if self.gait is not None and len(previous) and self._near_robot(previous):
+        if near:
             final = self.pedestrians.joints
 
             def before_step(k: int) -> None:
                 self.pedestrian_bodies.pose(d, previous + (k / n_sub) * (final - previous))
 
-        jackal.drive_substeps(m, d, self.robot, self.drive, target, n_sub, before_step)
+        try:
+            jackal.drive_substeps(m, d, self.robot, self.drive, target, n_sub, before_step)
+        finally:
+            self._restore_collisions()
         self.n_substeps = n_sub
 
-    def _near_robot(self, joints: np.ndarray) -> bool:
+    def _near_robot(self, joints: np.ndarray) -> np.ndarray:
+        """Per pedestrian: is the root within ``contact_range`` of the robot's centre?"""
         a = self.robot.qpos_adr
         dx = joints[:, 0, 0] - self.data.qpos[a]
         dy = joints[:, 0, 1] - self.data.qpos[a + 1]
-        return bool(np.min(dx * dx + dy * dy) < self.contact_range**2)
+        return dx * dx + dy * dy < self.contact_range**2
+
+    def _cull_collisions(self, joints: np.ndarray) -> bool:
+        """Take pedestrians beyond ``contact_range`` out of collision detection, put near ones back;
+        returns whether anyone is near."""
+        n = len(joints) if self.gait is not None else 0
+        ids = self._ped_body_ids
+        m = self.model
+        if n == 0:
+            m.body_contype[ids] = 0
+            m.body_conaffinity[ids] = 0
+            return False
+        near = self._near_robot(joints)
+        keep = np.zeros(len(ids), bool)
+        keep[:n] = near if self.cull_far_pedestrians else True
+        m.body_contype[ids] = np.where(keep, self._ped_contype, 0)
+        m.body_conaffinity[ids] = np.where(keep, self._ped_conaffinity, 0)
+        return bool(near.any())
+
+    def _restore_collisions(self) -> None:
+        self.model.body_contype[self._ped_body_ids] = self._ped_contype
+        self.model.body_conaffinity[self._ped_body_ids] = self._ped_conaffinity
 
     def advance_pedestrians(self, duration: float) -> None:
         """The crowd moves once over ``duration``; the gaits follow; the bodies are posed.
