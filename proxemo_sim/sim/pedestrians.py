@@ -98,10 +98,6 @@ class PedestrianBodies:
 def _pose_kernel(joints, head_offset, geoms, mocap, n, geom_pos, geom_quat, mocap_pos, mocap_quat, park_depth):
     """Write bodies and limb geoms for ``n`` active pedestrians; park the other slots.
 
-    Each capsule sits at its bone's midpoint with its z-axis along the bone: the shortest rotation
-    taking +z to the bone direction u, q = (1 + u_z, -u_y, u_x, 0) normalised (a half turn about x
-    when u = -z). The head sphere sits beyond the head joint (the skull base) along the neck.
-    Geom poses are local to the person's body, which stands on the floor under the root.
     Returns False, writing nothing, if a joint is not finite.
     """
     for p in range(n):
@@ -109,42 +105,8 @@ def _pose_kernel(joints, head_offset, geoms, mocap, n, geom_pos, geom_quat, moca
             for k in range(3):
                 if not np.isfinite(joints[p, j, k]):
                     return False
-    n_bones = _CHILD.size
     for p in range(n):
-        ox, oy = joints[p, 0, 0], joints[p, 0, 1]
-        neck_u = np.zeros(3)
-        for b in range(n_bones):
-            pa, ch = _PARENT[b], _CHILD[b]
-            ux = joints[p, ch, 0] - joints[p, pa, 0]
-            uy = joints[p, ch, 1] - joints[p, pa, 1]
-            uz = joints[p, ch, 2] - joints[p, pa, 2]
-            length = max(np.sqrt(ux * ux + uy * uy + uz * uz), 1e-9)
-            ux, uy, uz = ux / length, uy / length, uz / length
-            g = geoms[p, b]
-            geom_pos[g, 0] = 0.5 * (joints[p, pa, 0] + joints[p, ch, 0]) - ox
-            geom_pos[g, 1] = 0.5 * (joints[p, pa, 1] + joints[p, ch, 1]) - oy
-            geom_pos[g, 2] = 0.5 * (joints[p, pa, 2] + joints[p, ch, 2])
-            w = 1.0 + uz
-            if w < 1e-9:
-                qw, qx, qy = 0.0, 1.0, 0.0
-            else:
-                qw, qx, qy = w, -uy, ux
-            norm = np.sqrt(qw * qw + qx * qx + qy * qy)
-            geom_quat[g, 0] = qw / norm
-            geom_quat[g, 1] = qx / norm
-            geom_quat[g, 2] = qy / norm
-            geom_quat[g, 3] = 0.0
-            if b == _NECK_BONE:
-                neck_u[0], neck_u[1], neck_u[2] = ux, uy, uz
-        head = geoms[p, n_bones]
-        geom_pos[head, 0] = joints[p, _HEAD, 0] + head_offset[p] * neck_u[0] - ox
-        geom_pos[head, 1] = joints[p, _HEAD, 1] + head_offset[p] * neck_u[1] - oy
-        geom_pos[head, 2] = joints[p, _HEAD, 2] + head_offset[p] * neck_u[2]
-        mocap_pos[mocap[p], 0] = ox
-        mocap_pos[mocap[p], 1] = oy
-        mocap_pos[mocap[p], 2] = 0.0
-        mocap_quat[mocap[p], 0] = 1.0
-        mocap_quat[mocap[p], 1:] = 0.0
+        pose_person(p, joints[p], head_offset, geoms, mocap, geom_pos, geom_quat, mocap_pos, mocap_quat)
     for p in range(n, mocap.size):
         mocap_pos[mocap[p], 0] = 0.0
         mocap_pos[mocap[p], 1] = 0.0
@@ -152,3 +114,49 @@ def _pose_kernel(joints, head_offset, geoms, mocap, n, geom_pos, geom_quat, moca
         mocap_quat[mocap[p], 0] = 1.0
         mocap_quat[mocap[p], 1:] = 0.0
     return True
+
+
+@numba.njit(cache=True)
+def pose_person(p, joints, head_offset, geoms, mocap, geom_pos, geom_quat, mocap_pos, mocap_quat):
+    """Write person ``p``'s body and limb geoms from their joints (16, 3).
+
+    Each capsule sits at its bone's midpoint with its z-axis along the bone: the shortest rotation
+    taking +z to the bone direction u, q = (1 + u_z, -u_y, u_x, 0) normalised (a half turn about x
+    when u = -z). The head sphere sits beyond the head joint (the skull base) along the neck.
+    Geom poses are local to the person's body, which stands on the floor under the root.
+    """
+    n_bones = _CHILD.size
+    ox, oy = joints[0, 0], joints[0, 1]
+    nux, nuy, nuz = 0.0, 0.0, 0.0
+    for b in range(n_bones):
+        pa, ch = _PARENT[b], _CHILD[b]
+        ux = joints[ch, 0] - joints[pa, 0]
+        uy = joints[ch, 1] - joints[pa, 1]
+        uz = joints[ch, 2] - joints[pa, 2]
+        length = max(np.sqrt(ux * ux + uy * uy + uz * uz), 1e-9)
+        ux, uy, uz = ux / length, uy / length, uz / length
+        g = geoms[p, b]
+        geom_pos[g, 0] = 0.5 * (joints[pa, 0] + joints[ch, 0]) - ox
+        geom_pos[g, 1] = 0.5 * (joints[pa, 1] + joints[ch, 1]) - oy
+        geom_pos[g, 2] = 0.5 * (joints[pa, 2] + joints[ch, 2])
+        w = 1.0 + uz
+        if w < 1e-9:
+            qw, qx, qy = 0.0, 1.0, 0.0
+        else:
+            qw, qx, qy = w, -uy, ux
+        norm = np.sqrt(qw * qw + qx * qx + qy * qy)
+        geom_quat[g, 0] = qw / norm
+        geom_quat[g, 1] = qx / norm
+        geom_quat[g, 2] = qy / norm
+        geom_quat[g, 3] = 0.0
+        if b == _NECK_BONE:
+            nux, nuy, nuz = ux, uy, uz
+    head = geoms[p, n_bones]
+    geom_pos[head, 0] = joints[_HEAD, 0] + head_offset[p] * nux - ox
+    geom_pos[head, 1] = joints[_HEAD, 1] + head_offset[p] * nuy - oy
+    geom_pos[head, 2] = joints[_HEAD, 2] + head_offset[p] * nuz
+    mocap_pos[mocap[p], 0] = ox
+    mocap_pos[mocap[p], 1] = oy
+    mocap_pos[mocap[p], 2] = 0.0
+    mocap_quat[mocap[p], 0] = 1.0
+    mocap_quat[mocap[p], 1:] = 0.0

@@ -18,7 +18,7 @@ import numpy as np
 from proxemo_sim.gait.generator import CrowdGait, sample_gait_params
 from proxemo_sim.gait.skeleton import EMOTIONS, sample_body
 from proxemo_sim.sensors.lidar import Lidar, LidarConfig, LidarScan
-from proxemo_sim.sim import jackal
+from proxemo_sim.sim import jackal, native_step
 from proxemo_sim.sim.arena import WALL_PREFIX, SceneOptions, build_model
 from proxemo_sim.sim.crowd import SocialForceConfig, SocialForceCrowd
 from proxemo_sim.sim.pedestrians import PedestrianBodies
@@ -134,6 +134,9 @@ class World:
         # moves things and calls mj_forward. Contacts are the same either way (a test compares whole episodes); the
         # broadphase costs about 5 us less per physics step at 10 pedestrians.
         self.cull_far_pedestrians = True
+        # The substeps run in one compiled loop where MuJoCo's library allows (sim/native_step.py);
+        # False: the Python loop (the reference the compiled one is tested against).
+        self.native_step = native_step.available()
         self._ped_body_ids = self.pedestrian_bodies.body_ids
         self._ped_contype = self.model.body_contype[self._ped_body_ids].copy()
         self._ped_conaffinity = self.model.body_conaffinity[self._ped_body_ids].copy()
@@ -235,15 +238,18 @@ class World:
         previous = self.pedestrians.joints
         near = self._cull_collisions(previous)
         self.advance_pedestrians(duration)
-        before_step = None
-        if near:
-            final = self.pedestrians.joints
-
-            def before_step(k: int) -> None:
-                self.pedestrian_bodies.pose(d, previous + (k / n_sub) * (final - previous))
-
+        final = self.pedestrians.joints
         try:
-            jackal.drive_substeps(m, d, self.robot, self.drive, target, n_sub, before_step)
+            if self.native_step:
+                native_step.run_substeps(m, d, self.robot, self.drive, target, n_sub, self.pedestrian_bodies,
+                                         np.flatnonzero(near), previous, final)
+            else:
+                before_step = None
+                if near.any():
+                    def before_step(k: int) -> None:
+                        self.pedestrian_bodies.pose(d, previous + (k / n_sub) * (final - previous))
+
+                jackal.drive_substeps(m, d, self.robot, self.drive, target, n_sub, before_step)
         finally:
             self._restore_collisions()
         self.n_substeps = n_sub
@@ -255,22 +261,22 @@ class World:
         dy = joints[:, 0, 1] - self.data.qpos[a + 1]
         return dx * dx + dy * dy < self.contact_range**2
 
-    def _cull_collisions(self, joints: np.ndarray) -> bool:
+    def _cull_collisions(self, joints: np.ndarray) -> np.ndarray:
         """Take pedestrians beyond ``contact_range`` out of collision detection, put near ones back;
-        returns whether anyone is near."""
+        returns who is near (bool per pedestrian)."""
         n = len(joints) if self.gait is not None else 0
         ids = self._ped_body_ids
         m = self.model
         if n == 0:
             m.body_contype[ids] = 0
             m.body_conaffinity[ids] = 0
-            return False
+            return np.zeros(0, bool)
         near = self._near_robot(joints)
         keep = np.zeros(len(ids), bool)
         keep[:n] = near if self.cull_far_pedestrians else True
         m.body_contype[ids] = np.where(keep, self._ped_contype, 0)
         m.body_conaffinity[ids] = np.where(keep, self._ped_conaffinity, 0)
-        return bool(near.any())
+        return near
 
     def _restore_collisions(self) -> None:
         self.model.body_contype[self._ped_body_ids] = self._ped_contype
