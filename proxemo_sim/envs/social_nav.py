@@ -8,6 +8,7 @@ from typing import Any
 import gymnasium as gym
 import numpy as np
 from gymnasium import spaces
+from gymnasium.utils import EzPickle
 
 from proxemo_sim.sensors.lidar import LidarConfig
 from proxemo_sim.sim import jackal
@@ -19,7 +20,7 @@ OBSERVATION_KEYS = ("lidar", "goal", "velocity", "costmap", "pedestrians")
 CLASSIFIERS = ("fast", "full", "lstm", "oracle", "none")
 
 
-class SocialNavEnv(gym.Env):
+class SocialNavEnv(gym.Env, EzPickle):
     """Socially aware navigation: a skid-steer Jackal crosses a room of walking people.
 
     The robot drives by its four wheels in MuJoCo; pedestrians walk by the social force model with
@@ -128,6 +129,11 @@ class SocialNavEnv(gym.Env):
     | max_tracked         | 8              | rows K of the ``pedestrians`` observation                 |
     | costmap_size / costmap_resolution | 10.0 / 0.05 | m                                          |
 
+    ## Pickling
+
+    An environment pickles by its constructor arguments: unpickling builds a fresh one, which must be
+    reset before it steps; the same seed then gives the same episode as in the original.
+
     ## Version history
 
     - v0: first release: lidar, goal and velocity observations; crowd of emotional walkers;
@@ -168,7 +174,11 @@ class SocialNavEnv(gym.Env):
         costmap_resolution: float = 0.05,
         **unknown: Any,
     ):
-        super().__init__()
+        # Pickling keeps the constructor's arguments and builds a fresh environment from them (MuJoCo
+        # state and numba kernels do not pickle); reset it after unpickling. Workers get theirs this way.
+        arguments = dict(locals())
+        super().__init__()  # (this reaches EzPickle.__init__ too, with no arguments: record them after it)
+        EzPickle.__init__(self, **{k: v for k, v in arguments.items() if k not in ("self", "unknown", "__class__")})
         if unknown:
             import inspect
 
@@ -273,6 +283,13 @@ class SocialNavEnv(gym.Env):
         self.costmap = None
         self._prev_distance = 0.0
         self._steps = 0
+
+    def __getstate__(self) -> dict[str, Any]:
+        return {**EzPickle.__getstate__(self), "spec": self.spec}
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        EzPickle.__setstate__(self, state)
+        self.spec = state["spec"]  # what gym.make recorded (id, max_episode_steps, kwargs)
 
     # ------------------------------------------------------------------------------------------
     def _goal_polar(self) -> tuple[float, float]:
