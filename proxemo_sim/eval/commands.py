@@ -13,7 +13,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     ev.add_argument("--episodes", type=int, default=20, help="episodes (seeds SEED .. SEED+N-1)")
     ev.add_argument("--seed", type=int, default=0, help="seed of the first episode")
     ev.add_argument("--json", metavar="OUT", help="write the figures and the per-episode results here")
-    ev.add_argument("--engine", default="local", choices=["local"], help="where the episodes run")
+    ev.add_argument("--engine", default="local", choices=["local", "ray"],
+                    help="where the episodes run: in this process, or as Ray tasks (a local Ray, or the cluster "
+                    "named by RAY_ADDRESS; needs the extra proxemo-sim[ray])")
+    ev.add_argument("--workers", type=int, metavar="N",
+                    help="CPUs of a local Ray (default: all cores); unused with RAY_ADDRESS or --engine local")
     ev.add_argument("--no-progress", action="store_true", help="no progress bar")
     ev.set_defaults(func=_eval)
 
@@ -21,11 +25,15 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _eval(args: argparse.Namespace) -> int:
     import json
 
-    from proxemo_sim.eval.runner import evaluate
+    from proxemo_sim.cli import CliError
+    from proxemo_sim.eval.runner import MissingExtraError, evaluate
     from proxemo_sim.files import atomic_write_text
 
-    result = evaluate(args.policy, args.env, args.episodes, seed=args.seed, engine=args.engine,
-                      progress=not args.no_progress)
+    try:
+        result = evaluate(args.policy, args.env, args.episodes, seed=args.seed, engine=args.engine,
+                          progress=not args.no_progress, workers=args.workers)
+    except (MissingExtraError, ConnectionError) as exc:
+        raise CliError(str(exc)) from exc
     for key, value in result.items():
         if isinstance(value, dict) and "mean" in value:
             low, high = value["ci95"]

@@ -4,11 +4,15 @@ Episodes are independent and seeded (episode ``i`` of a run with seed ``s`` rese
 ``s + i``), so they can run in any order and give the same figures. A policy is named by a string
 that can be rebuilt in any process: a scripted policy's name (``greedy``, ``dwa``, ``dwa-fixed``,
 ``dwa-proxemo``, ``dwa-oracle``) or the folder of an agent saved by ``proxemo-sim train-rl``.
+
+Two engines run the episodes: ``local`` (one after another in this process) and ``ray`` (one Ray
+task an episode; Ray is the optional extra ``proxemo-sim[ray]`` and is imported only when asked for).
 """
 
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
 from typing import Any
 
@@ -17,6 +21,12 @@ import gymnasium as gym
 from proxemo_sim.eval.metrics import EpisodeLog, aggregate
 
 SCRIPTED = ("greedy", "dwa", "dwa-fixed", "dwa-proxemo", "dwa-oracle")
+ENGINES = ("local", "ray")
+RAY_MISSING = "--engine ray needs the optional extra: pip install 'proxemo-sim[ray]'"
+
+
+class MissingExtraError(ImportError):
+    """An optional extra (``proxemo-sim[ray]``) is needed but not installed."""
 
 
 def load_policy(spec: str) -> tuple[Any, dict]:
@@ -75,10 +85,18 @@ def run_episode(policy_spec: str, env_id: str, seed: int, env_kwargs: dict | Non
 
 
 def evaluate(policy_spec: str, env_id: str, episodes: int, seed: int = 0, engine: str = "local",
-             env_kwargs: dict | None = None, progress: bool = True) -> dict:
-    """Run ``episodes`` seeded episodes and aggregate them; ``engine`` is ``local`` or ``ray``."""
+             env_kwargs: dict | None = None, progress: bool = True, workers: int | None = None) -> dict:
+    """Run ``episodes`` seeded episodes and aggregate them; ``engine`` is ``local`` or ``ray``.
+
+    ``workers`` caps the CPUs of a Ray started here (default: all cores); it is not used by the
+    local engine nor when joining the cluster named by ``RAY_ADDRESS``.
+    """
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"episodes must be a positive integer, got {episodes!r}")
+    if workers is not None and (isinstance(workers, bool) or not isinstance(workers, int) or workers < 1):
+        raise ValueError(f"workers must be a positive integer, got {workers!r}")
+    if engine not in ENGINES:
+        raise ValueError(f"unknown engine {engine!r}; expected one of {', '.join(ENGINES)}")
     if env_id not in gym.registry:
         import proxemo_sim  # noqa: F401
 
@@ -86,18 +104,76 @@ def evaluate(policy_spec: str, env_id: str, episodes: int, seed: int = 0, engine
             known = ", ".join(k for k in gym.registry if k.startswith("proxemo_sim/"))
             raise ValueError(f"unknown environment {env_id!r}; expected one of {known}")
     seeds = [seed + i for i in range(episodes)]
+    desc = f"{policy_spec} on {env_id}"
     if engine == "local":
         from tqdm import tqdm
 
         policy, needed = load_policy(policy_spec)
         results = []
-        for s in tqdm(seeds, desc=f"{policy_spec} on {env_id}", unit="ep", disable=not progress):
+        for s in tqdm(seeds, desc=desc, unit="ep", disable=not progress):
             results.append(run_episode(policy_spec, env_id, s, {**needed, **(env_kwargs or {})}, policy=policy))
     else:
-        raise ValueError(f"unknown engine {engine!r}; expected 'local'")
+        results = _run_on_ray(policy_spec, env_id, seeds, env_kwargs, progress, workers, desc)
     results.sort(key=lambda r: r["seed"])
     summary = aggregate([{k: v for k, v in r.items() if k != "seed"} for r in results])
     summary.update(policy=policy_spec, env=env_id, seed=seed, engine=engine,
                    per_episode=[{k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in r.items()}
                                 for r in results])
     return summary
+
+
+def _check_policy_spec(spec: str) -> None:
+    """Refuse an unknown policy before any Ray starts (a worker's error would arrive wrapped and late)."""
+    if spec not in SCRIPTED and not Path(spec).is_dir():
+        raise ValueError(f"unknown policy {spec!r}; expected one of {', '.join(SCRIPTED)} or a saved agent folder "
+                         "(made by proxemo-sim train-rl)")
+
+
+def _run_on_ray(policy_spec: str, env_id: str, seeds: list[int], env_kwargs: dict | None, progress: bool,
+                workers: int | None, desc: str) -> list[dict]:
+    """One Ray task an episode, each rebuilding its policy and env from the strings.
+
+    A Ray already initialised in this process is used as it is. Otherwise ``RAY_ADDRESS`` names a
+    cluster to join; without it a local Ray is started with ``workers`` CPUs. Only a Ray started
+    here is shut down (for a joined cluster that only disconnects this process).
+    """
+    _check_policy_spec(policy_spec)
+    try:
+        import ray
+    except ImportError as exc:
+        raise MissingExtraError(RAY_MISSING) from exc
+    from tqdm import tqdm
+
+    started_here = False
+    if not ray.is_initialized():
+        quiet = {"log_to_driver": False, "logging_level": "warning"}
+        if os.environ.get("RAY_ADDRESS"):
+            # "auto" resolves to RAY_ADDRESS and fails rather than starting a local Ray instead.
+            try:
+                ray.init(address="auto", **quiet)
+            except ConnectionError as exc:
+                raise ConnectionError(f"RAY_ADDRESS={os.environ['RAY_ADDRESS']!r}: no Ray cluster answered "
+                                      f"({exc}); unset RAY_ADDRESS to start a local Ray") from exc
+        else:
+            # "local" starts a fresh instance even if `ray start` left one running on this machine.
+            num_cpus = min(workers or os.cpu_count() or 1, len(seeds))
+            ray.init(address="local", num_cpus=num_cpus, include_dashboard=False, **quiet)
+        started_here = True
+    try:
+        remote_episode = ray.remote(num_cpus=1)(run_episode)
+        pending = [remote_episode.remote(policy_spec, env_id, s, env_kwargs) for s in seeds]
+        results = []
+        with tqdm(total=len(seeds), desc=desc, unit="ep", disable=not progress) as bar:
+            try:
+                while pending:
+                    done, pending = ray.wait(pending, num_returns=1)
+                    results.extend(ray.get(done))
+                    bar.update(len(done))
+            except BaseException:
+                for ref in pending:
+                    ray.cancel(ref)
+                raise
+        return results  # in finishing order; evaluate sorts them by seed
+    finally:
+        if started_here:
+            ray.shutdown()
