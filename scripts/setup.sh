@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Create .venv (if missing) and install proxemo-sim with its test tools. Idempotent.
+# Create .venv (if missing) and install proxemo-sim with its test tools and the Ray extra. Idempotent.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 PY=${PYTHON:-python3}
@@ -13,5 +13,6 @@ pip_install() {
 }
 # torch first: the CPU wheel. Asking for it later, through stable-baselines3, pulls a CUDA build.
 pip_install "torch==2.13.0"
-pip_install -e ".[dev]"
+# ray: the optional engine of `proxemo-sim eval --engine ray`, installed here so its tests run (~1 min, ~350 MB).
+pip_install -e ".[dev,ray]"
 .venv/bin/python -c "import proxemo_sim, mujoco, torch; print('proxemo_sim', proxemo_sim.__version__, '| mujoco', mujoco.__version__, '| torch', torch.__version__)"
