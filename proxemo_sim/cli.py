@@ -15,6 +15,7 @@ import sys
 # Modules that contribute sub-commands, in the order they appear in --help.
 COMMAND_MODULES = (
     "proxemo_sim.envs.commands",
+    "proxemo_sim.envs.soak",
     "proxemo_sim.eval.commands",
     "proxemo_sim.gait.commands",
     "proxemo_sim.proxemo.commands",
