@@ -277,7 +277,9 @@ class SocialNavEnv(gym.Env, EzPickle):
             cells = 2 * self.costmap_config.half_cells + 1
             all_spaces["costmap"] = spaces.Box(0, 255, shape=(1, cells, cells), dtype=np.uint8)
         self.observation_space = spaces.Dict({k: all_spaces[k] for k in observations})
-        self._all_spaces_goal, self._all_spaces_velocity = all_spaces["goal"], all_spaces["velocity"]
+        # Bounds of the goal and velocity boxes, as floats for clamping (the bearing is already in [-pi, pi]).
+        self._goal_high = float(all_spaces["goal"].high[0])
+        self._speed_high, self._yaw_rate_high = (float(v) for v in all_spaces["velocity"].high)
         self.lidar = self.world.lidar
         self.estimates: list = []
         self.costmap = None
@@ -293,10 +295,15 @@ class SocialNavEnv(gym.Env, EzPickle):
 
     # ------------------------------------------------------------------------------------------
     def _goal_polar(self) -> tuple[float, float]:
-        x, y, yaw = self.world.robot.pose2d(self.world.data)
+        x, y, yaw = self._pose
         dx, dy = self.world.goal[0] - x, self.world.goal[1] - y
         bearing = math.atan2(dy, dx) - yaw
         return math.hypot(dx, dy), math.atan2(math.sin(bearing), math.cos(bearing))
+
+    def _read_pose(self) -> None:
+        """The robot's pose after the physics moved, read once for the observation, reward and info."""
+        self._pose = self.world.robot.pose2d(self.world.data).tolist()
+        self._distance, self._bearing = self._goal_polar()
 
     def _observation(self) -> dict[str, np.ndarray]:
         world = self.world
@@ -307,13 +314,12 @@ class SocialNavEnv(gym.Env, EzPickle):
             for frame_time, joints in zip(world.frame_times, world.joint_frames, strict=True):
                 self.perception.camera_frame(world.data, joints, self.np_random, float(frame_time))
             self.estimates = self.perception.update(scan, float(world.data.time), self.np_random)
-        dist, bearing = self._goal_polar()
         vel = world.robot.body_velocity(world.data)
-        goal_box, vel_box = self._all_spaces_goal, self._all_spaces_velocity
         obs = {
             "lidar": scan.ranges.astype(np.float32),
-            "goal": np.clip(np.array([dist, bearing], np.float32), goal_box.low, goal_box.high),
-            "velocity": np.clip(np.array([vel[0], vel[2]], np.float32), vel_box.low, vel_box.high),
+            "goal": np.array([min(self._distance, self._goal_high), self._bearing], np.float32),
+            "velocity": np.array([min(max(vel[0], -self._speed_high), self._speed_high),
+                                  min(max(vel[2], -self._yaw_rate_high), self._yaw_rate_high)], np.float32),
         }
         if "pedestrians" in self.observation_keys:
             from proxemo_sim.envs.social_features import pedestrian_table
@@ -333,7 +339,7 @@ class SocialNavEnv(gym.Env, EzPickle):
         from proxemo_sim.envs.social_features import true_social_state
 
         world = self.world
-        x, y, yaw = world.robot.pose2d(world.data)
+        x, y, yaw = self._pose
         truth = true_social_state(world)
         n = len(truth["clearance"])
         predicted = np.full(n, -1, np.int64)
@@ -347,7 +353,7 @@ class SocialNavEnv(gym.Env, EzPickle):
             "robot_pose": np.array([x, y, yaw]),
             "robot_velocity": world.robot.body_velocity(world.data)[[0, 2]],
             "goal_position": np.array(world.goal, dtype=float),
-            "distance_to_goal": self._goal_polar()[0],
+            "distance_to_goal": self._distance,
             "sim_time": float(world.data.time),
             "pedestrian_positions": world.pedestrian_positions(),
             "pedestrian_clearance": float(truth["clearance"].min()) if n else math.inf,
@@ -367,8 +373,9 @@ class SocialNavEnv(gym.Env, EzPickle):
         if self.perception is not None:
             self.perception.reset()
         self._steps = 0
+        self._read_pose()
         obs = self._observation()
-        self._prev_distance = self._goal_polar()[0]
+        self._prev_distance = self._distance
         info = self._info()
         info.update(is_success=False, collision=False, collided_with=None, physics_fault=False)
         return obs, info
@@ -385,6 +392,7 @@ class SocialNavEnv(gym.Env, EzPickle):
         self._steps += 1
 
         fault = self.world.unstable()
+        self._read_pose()
         if fault:
             # Keep the observation inside its space; the episode ends and reset() starts clean.
             obs = {k: np.clip(np.zeros(s.shape, s.dtype), s.low, s.high).astype(s.dtype)
@@ -393,7 +401,7 @@ class SocialNavEnv(gym.Env, EzPickle):
         else:
             obs = self._observation()
             collided, kind, _ = self.world.robot_contacts()
-        distance = self._goal_polar()[0] if not fault else self._prev_distance
+        distance = self._distance if not fault else self._prev_distance
         reached = (not fault) and distance <= self.goal_tolerance
         w = self.reward_weights
         terms = {

@@ -18,7 +18,7 @@ import numpy as np
 from proxemo_sim.gait.generator import CrowdGait, sample_gait_params
 from proxemo_sim.gait.skeleton import EMOTIONS, sample_body
 from proxemo_sim.sensors.lidar import Lidar, LidarConfig, LidarScan
-from proxemo_sim.sim import jackal, native_step
+from proxemo_sim.sim import _world_kernels, jackal, native_step
 from proxemo_sim.sim.arena import WALL_PREFIX, SceneOptions, build_model
 from proxemo_sim.sim.crowd import SocialForceConfig, SocialForceCrowd
 from proxemo_sim.sim.pedestrians import PedestrianBodies
@@ -29,6 +29,9 @@ PEDESTRIAN_RADIUS = 0.25
 _MAX_TRIES = 200
 _BAD_STATE_WARNINGS = [int(w) for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
                                          mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADCTRL)]
+
+
+_CONTACT_KINDS = {1: "pedestrian", 2: "wall", 3: "obstacle"}
 
 
 class PlacementError(RuntimeError):
@@ -254,28 +257,16 @@ class World:
             self._restore_collisions()
         self.n_substeps = n_sub
 
-    def _near_robot(self, joints: np.ndarray) -> np.ndarray:
-        """Per pedestrian: is the root within ``contact_range`` of the robot's centre?"""
-        a = self.robot.qpos_adr
-        dx = joints[:, 0, 0] - self.data.qpos[a]
-        dy = joints[:, 0, 1] - self.data.qpos[a + 1]
-        return dx * dx + dy * dy < self.contact_range**2
-
     def _cull_collisions(self, joints: np.ndarray) -> np.ndarray:
         """Take pedestrians beyond ``contact_range`` out of collision detection, put near ones back;
         returns who is near (bool per pedestrian)."""
         n = len(joints) if self.gait is not None else 0
-        ids = self._ped_body_ids
-        m = self.model
-        if n == 0:
-            m.body_contype[ids] = 0
-            m.body_conaffinity[ids] = 0
-            return np.zeros(0, bool)
-        near = self._near_robot(joints)
-        keep = np.zeros(len(ids), bool)
-        keep[:n] = near if self.cull_far_pedestrians else True
-        m.body_contype[ids] = np.where(keep, self._ped_contype, 0)
-        m.body_conaffinity[ids] = np.where(keep, self._ped_conaffinity, 0)
+        near = np.zeros(n, bool)
+        a = self.robot.qpos_adr
+        qpos = self.data.qpos
+        _world_kernels.cull(joints, n, float(qpos[a]), float(qpos[a + 1]), self.contact_range**2,
+                            self.cull_far_pedestrians, self._ped_contype, self._ped_conaffinity, self._ped_body_ids,
+                            self.model.body_contype, self.model.body_conaffinity, near)
         return near
 
     def _restore_collisions(self) -> None:
@@ -323,17 +314,11 @@ class World:
         d = self.data
         if d.ncon == 0:
             return False, None, -1
-        geom = d.contact.geom[:d.ncon]
-        robot = self._robot_geom[geom]
-        one_robot = robot[:, 0] ^ robot[:, 1]
-        other = np.where(robot[:, 0], geom[:, 1], geom[:, 0])[one_robot]
-        other = other[other != self.floor_geom]
-        if other.size == 0:
+        code, who = _world_kernels.robot_touch(d.contact.geom, d.ncon, self._robot_geom, self.floor_geom,
+                                               self._geom_owner, self._wall_geom)
+        if code == 0:
             return False, None, -1
-        owner = self._geom_owner[other]
-        if np.any(owner >= 0):
-            return True, "pedestrian", int(owner[owner >= 0][0])
-        return True, ("wall" if self._wall_geom[other].any() else "obstacle"), -1
+        return True, _CONTACT_KINDS[code], int(who)
 
     def pedestrian_positions(self) -> np.ndarray:
         if self.gait is None:
@@ -349,7 +334,8 @@ class World:
         """Whether the last step went bad: MuJoCo flagged a NaN/huge position, velocity, acceleration
         or control (it then resets the state itself, so the robot has jumped), or the state holds NaN."""
         d = self.data
-        counts = d.warning.number[_BAD_STATE_WARNINGS].tolist()
+        number = d.warning.number
+        counts = [int(number[w]) for w in _BAD_STATE_WARNINGS]
         bad = counts != self._bad_counts
         self._bad_counts = counts
-        return bool(bad or not np.all(np.isfinite(d.qpos)) or not np.all(np.isfinite(d.qvel)))
+        return bool(bad or not _world_kernels.all_finite(d.qpos, d.qvel))
