@@ -87,3 +87,18 @@ def test_social_features_scale_and_min_pool():
     with pytest.raises(ValueError, match="must divide"):
         SocialNavFeatures(env.observation_space, lidar_pool=7)
     env.close()
+
+
+def test_forward_action_map_never_reverses():
+    from proxemo_sim.rl.actions import MappedActions, map_action
+
+    mapped = map_action("forward", np.array([-1.0, -0.5], np.float32))
+    assert mapped.tolist() == [0.0, -0.5]
+    assert map_action("forward", np.array([1.0, 0.25], np.float32)).tolist() == [1.0, 0.25]
+    env = MappedActions(gym.make("proxemo_sim/SocialNav-v0", num_pedestrians=0), "forward")
+    env.reset(seed=0)
+    for _ in range(10):
+        env.step(np.array([-1.0, 0.0], np.float32))  # full reverse asked: the robot stays put
+    assert abs(env.unwrapped.world.robot.body_velocity(env.unwrapped.world.data)[0]) < 1e-3
+    with pytest.raises(ValueError, match="unknown action map"):
+        map_action("backward", np.zeros(2))

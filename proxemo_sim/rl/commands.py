@@ -30,6 +30,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                     help="social: fixed scaling and a min-pooled scan; flat: raw observations")
     tr.add_argument("--lidar-pool", type=int, default=d.lidar_pool, help="social extractor: beams per group")
     tr.add_argument("--lidar-clip", type=float, default=d.lidar_clip, help="social extractor: range clip (m)")
+    tr.add_argument("--action-map", choices=("forward", "identity"), default=d.action_map,
+                    help="forward: the agent cannot reverse (the lidar looks ahead); identity: raw actions")
     tr.add_argument("--eval-every", type=int, default=d.eval_every, help="steps between evaluations (0: none)")
     tr.add_argument("--eval-episodes", type=int, default=d.eval_episodes)
     tr.add_argument("--tensorboard", action="store_true", help="write TensorBoard logs into the run folder")
@@ -44,7 +46,7 @@ def _train(args: argparse.Namespace) -> int:
                         seed=args.seed, features=args.features, learning_rate=args.learning_rate, gamma=args.gamma,
                         n_steps=args.n_steps, batch_size=args.batch_size, net_arch=list(args.net_arch),
                         n_epochs=args.n_epochs, ent_coef=args.ent_coef, extractor=args.extractor,
-                        lidar_pool=args.lidar_pool, lidar_clip=args.lidar_clip,
+                        lidar_pool=args.lidar_pool, lidar_clip=args.lidar_clip, action_map=args.action_map,
                         eval_every=args.eval_every, eval_episodes=args.eval_episodes, tensorboard=args.tensorboard,
                         progress=not args.no_progress)
     record = train(cfg)

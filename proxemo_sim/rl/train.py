@@ -46,6 +46,7 @@ class RLTrainConfig:
     extractor: str = "social"  # social (fixed scaling, min-pooled scan: rl/features.py) | flat (raw values)
     lidar_pool: int = 8  # social extractor: beams per min-pooled group
     lidar_clip: float = 5.0  # social extractor: ranges clipped here (m) before scaling to [0, 1]
+    action_map: str = "forward"  # forward (never reverse: the scan looks ahead) | identity (rl/actions.py)
     eval_every: int = 20_000  # environment steps between evaluations (0: none)
     eval_episodes: int = 10
     tensorboard: bool = False
@@ -58,8 +59,11 @@ class RLTrainConfig:
             raise ValueError(f"--algo must be one of {', '.join(ALGORITHMS)}, got {self.algo!r}")
         if self.features not in FEATURES:
             raise ValueError(f"--features must be one of {', '.join(FEATURES)}, got {self.features!r}")
+        from proxemo_sim.rl.actions import ACTION_MAPS
         from proxemo_sim.rl.features import EXTRACTORS
 
+        if self.action_map not in ACTION_MAPS:
+            raise ValueError(f"--action-map must be one of {', '.join(ACTION_MAPS)}, got {self.action_map!r}")
         if self.extractor not in EXTRACTORS:
             raise ValueError(f"--extractor must be one of {', '.join(EXTRACTORS)}, got {self.extractor!r}")
         if not self.lidar_clip > 0 or self.ent_coef < 0:
@@ -148,7 +152,12 @@ def train(cfg: RLTrainConfig) -> dict:
     out = Path(cfg.out)
     out.mkdir(parents=True, exist_ok=True)
     env_kwargs = dict(FEATURES[cfg.features])
-    venv = make_vec_env(cfg.env, n_envs=cfg.n_envs, seed=cfg.seed, env_kwargs=env_kwargs)
+    from functools import partial
+
+    from proxemo_sim.rl.actions import MappedActions
+
+    wrap = partial(MappedActions, name=cfg.action_map)
+    venv = make_vec_env(cfg.env, n_envs=cfg.n_envs, seed=cfg.seed, env_kwargs=env_kwargs, wrapper_class=wrap)
     policy_kwargs = policy_kwargs_for(cfg)
     algo = algorithm_class(cfg.algo)
     common = dict(learning_rate=cfg.learning_rate, gamma=cfg.gamma, batch_size=cfg.batch_size, seed=cfg.seed,
@@ -162,11 +171,11 @@ def train(cfg: RLTrainConfig) -> dict:
     callbacks = [progress_callback(cfg.timesteps, cfg.progress)]
     eval_env = None
     if cfg.eval_every:
-        eval_env = Monitor(gym.make(cfg.env, **env_kwargs))
+        eval_env = Monitor(wrap(gym.make(cfg.env, **env_kwargs)))
         eval_env.reset(seed=cfg.seed + 10_000)
         def save(model, folder, extra):
             save_agent(model, folder, cfg.algo, cfg.env, env_kwargs, policy_kwargs,
-                       extra={"features": cfg.features, "seed": cfg.seed, **extra})
+                       extra={"features": cfg.features, "seed": cfg.seed, "action_map": cfg.action_map, **extra})
 
         callbacks.append(EvalCallback(eval_env, n_eval_episodes=cfg.eval_episodes, deterministic=True,
                                       eval_freq=max(cfg.eval_every // cfg.n_envs, 1), log_path=str(out),
@@ -186,7 +195,8 @@ def train(cfg: RLTrainConfig) -> dict:
         eval_env.close()
     venv.close()
     save_agent(model, out, cfg.algo, cfg.env, env_kwargs, policy_kwargs,
-               extra={"timesteps": cfg.timesteps, "features": cfg.features, "seed": cfg.seed})
+               extra={"timesteps": cfg.timesteps, "features": cfg.features, "seed": cfg.seed,
+                      "action_map": cfg.action_map})
     record = {"config": asdict(cfg), "env_kwargs": env_kwargs, "train_seconds": seconds,
               "steps_per_second": cfg.timesteps / seconds, "evaluations": evaluations,
               "git_revision": git_revision(), "packages": package_versions(), "machine": machine_description(),
