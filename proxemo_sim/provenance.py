@@ -78,6 +78,25 @@ def provenance_record(command: str, config: dict[str, Any], seeds: Any, argv: li
     }
 
 
+def command_argv(command: str, options: dict[str, Any]) -> list[str]:
+    """``proxemo-sim`` arguments that give ``options`` (a parsed namespace's fields) again: ``--name value``
+    per option, a bare ``--name`` for True (store_true flags); None and False are left out, so a flag
+    whose default is on (``--no-name``) needs its own argv."""
+    argv = [command]
+    for name, value in options.items():
+        flag = "--" + name.replace("_", "-")
+        if value is None or value is False:
+            continue
+        argv += [flag] if value is True else [flag, str(value)]
+    return argv
+
+
+def write_command_provenance(output: str | Path, args: Any, seeds: Any) -> Path:
+    """``write_provenance`` for a command's parsed arguments (an ``argparse.Namespace`` from the CLI)."""
+    options = {k: v for k, v in vars(args).items() if k not in ("func", "command")}
+    return write_provenance(output, args.command, options, seeds, command_argv(args.command, options))
+
+
 def write_provenance(output: str | Path, command: str, config: dict[str, Any], seeds: Any,
                      argv: list[str] | None = None) -> Path:
     """Write the record of ``output`` beside it (atomically); returns its path."""

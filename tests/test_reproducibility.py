@@ -21,3 +21,20 @@ def test_eval_twice_gives_identical_figures(tmp_path):
         return [{k: v for k, v in episode.items() if k != "seed"} for episode in report["per_episode"]]
 
     assert metrics(json.loads(other.read_text())) != metrics(first)
+
+
+def test_an_eval_record_holds_the_arguments_that_run_it_again(tmp_path):
+    from proxemo_sim.cli import build_parser
+    from proxemo_sim.provenance import provenance_path, write_command_provenance
+
+    parser = build_parser()
+    args = parser.parse_args(["eval", "--policy", "greedy", "--episodes", "3", "--seed", "4", "--no-progress",
+                              "--json", str(tmp_path / "eval.json")])
+    path = write_command_provenance(args.json, args, seeds=[4, 5, 6])
+    assert path == provenance_path(tmp_path / "eval.json")
+    record = json.loads(path.read_text())
+    assert record["command"] == "eval" and record["seeds"] == [4, 5, 6]
+    assert record["config"]["episodes"] == 3 and record["config"]["env"] == "proxemo_sim/SocialNav-v0"
+    assert record["git_revision"] and record["packages"]["gymnasium"]
+    again = parser.parse_args(record["argv"])
+    assert {k: v for k, v in vars(again).items() if k != "func"} == {k: v for k, v in vars(args).items() if k != "func"}
