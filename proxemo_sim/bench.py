@@ -1,8 +1,9 @@
 """``proxemo-sim bench``: wall time of the simulation's stages, as medians.
 
-Every figure is the median of many repetitions on one core; the machine is noisy, so compare
-figures from one run (ratios), not across runs. Stage timings are taken in isolation on the
-state the timed episode left behind, so they add up only roughly to ``env_step_us``.
+Every figure is the median of many repetitions on one core (torch on one thread); the machine is
+noisy, so compare figures from one run (ratios), not across runs. The pipeline's figures and how
+its stages are split: :mod:`proxemo_sim.envs.pipeline_bench`. The stages' own benchmarks
+(``EXTRA_BENCHMARKS``) time pieces in isolation.
 """
 
 from __future__ import annotations
@@ -11,9 +12,6 @@ import importlib
 import json
 import os
 import platform
-import time
-
-import numpy as np
 
 from proxemo_sim.files import atomic_write_text
 from proxemo_sim.timing import median_us
@@ -28,76 +26,69 @@ EXTRA_BENCHMARKS = (
 )
 
 
-def run_bench(scenario: str = "social_nav", steps: int = 1000, pedestrians: int = 10, json_path: str | None = None,
-              quick: bool = False) -> dict:
+def run_bench(scenario: str = "social_nav", steps: int = 1000, pedestrians: int | list[int] = (5, 10),
+              json_path: str | None = None, quick: bool = False, vector: bool = True,
+              full: bool = True) -> dict:
+    """Time the pipeline (see :mod:`proxemo_sim.envs.pipeline_bench`) at each crowd size, then the
+    stages' own benchmarks. Top-level figures are the default configuration at the last crowd size;
+    ``crowd_<n>`` holds every figure per size (``lidar``: the registered default observation,
+    ``full``: camera, ProxEmo, tracking, costmap on)."""
     import mujoco
+    import torch
 
+    from proxemo_sim.envs import pipeline_bench
     from proxemo_sim.envs.social_nav import SocialNavEnv
-    from proxemo_sim.nav.greedy import GreedyGoalPolicy
 
+    sizes = [pedestrians] if isinstance(pedestrians, int) else list(pedestrians)
     if steps < 1:
         raise ValueError(f"--steps must be >= 1, got {steps}")
+    if not sizes or any(isinstance(n, bool) or not isinstance(n, int) or n < 0 for n in sizes):
+        raise ValueError(f"--pedestrians must be crowd sizes >= 0, got {pedestrians!r}")
     if quick:
         steps = min(steps, 50)
-    env = SocialNavEnv(scenario=scenario, num_pedestrians=pedestrians)
-    policy = GreedyGoalPolicy()
-    obs, _ = env.reset(seed=0)
-    warmup = 5 if quick else 50
-    step_times, resets, seed = [], 0, 0
-    for i in range(warmup + steps):
-        action, _ = policy.predict(obs)
-        t0 = time.perf_counter()
-        obs, _, terminated, truncated, _ = env.step(action)
-        dt = time.perf_counter() - t0
-        if i >= warmup:
-            step_times.append(dt)
-        if terminated or truncated or env._steps >= 600:
-            seed += 1
-            resets += 1
-            obs, _ = env.reset(seed=seed)
-    env_step_us = float(np.median(step_times) * 1e6)
-
+    warmup = 5 if quick else 50  # 50 steps = 5 s: the first 75-frame windows are classified inside it
+    repeats = 30 if quick else 300
+    torch.set_num_threads(1)  # one core, as the targets are stated
+    result: dict = {}
+    per_size = {}
+    for n in sizes:
+        figures = {"lidar": pipeline_bench.bench_config(scenario, n, "lidar", steps, warmup, repeats)}
+        if full:
+            figures["full"] = pipeline_bench.bench_config(scenario, n, "full", steps, warmup, repeats)
+        per_size[n] = figures
+    top = per_size[sizes[-1]]["lidar"]
+    env = SocialNavEnv(scenario=scenario, num_pedestrians=sizes[-1])
+    env.reset(seed=0)
     world = env.world
-    m, d = world.model, world.data
-    scratch = mujoco.MjData(m)
-    mujoco.mj_copyData(scratch, m, d)
-    n_sub = world.n_substeps
-    reps = 30 if quick else 300
-
-    def physics():
-        for _ in range(n_sub):
-            mujoco.mj_step(m, scratch)
-
-    physics_us = median_us(physics, reps)
-    lidar_us = median_us(lambda: world.lidar.scan(d), reps * 3)
-    multiray_us = median_us(lambda: world.lidar.scan_multiray(d), max(10, reps // 3))
-
-    def pedestrians_stage():
-        world.advance_pedestrians(env.control_period)
-
-    pedestrians_us = median_us(pedestrians_stage, reps)
-    raw_us = physics_us + lidar_us
-    result = {
+    result.update({
         "scenario": env.scenario.name,
         "scenario_file": str(env.scenario.path),
         "pedestrians": env.scenario.n_pedestrians,
         "lidar_beams": env.lidar_config.n_beams,
         "lidar_geoms": int(world.lidar.geoms.size),
-        "timed_steps": len(step_times),
-        "resets_during_timing": resets,
-        "env_step_us": env_step_us,
-        "steps_per_s": 1e6 / env_step_us,
-        "realtime_factor": env.control_period * 1e6 / env_step_us,
-        "physics_us": physics_us,
-        "physics_substeps": n_sub,
-        "lidar_us": lidar_us,
-        "lidar_mj_multiray_us": multiray_us,
-        "pedestrians_us": pedestrians_us,
-        "raw_us": raw_us,
-        "overhead_ratio": env_step_us / raw_us,
+        "timed_steps": top["timed_steps"],
+        "env_step_us": top["env_step_us"],
+        "steps_per_s": top["steps_per_s"],
+        "realtime_factor": top["realtime_factor"],
+        "physics_us": top["physics_us"],
+        "physics_substeps": top["physics_substeps"],
+        "pedestrians_us": top["pedestrians_us"],
+        "lidar_us": top["lidar_us"],
+        "lidar_mj_multiray_us": median_us(lambda: world.lidar.scan_multiray(world.data), max(10, repeats // 3)),
+        "raw_us": top["raw_us"],
+        "overhead_ratio": top["overhead_ratio"],
         "machine": {"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
-                    "cpus": os.cpu_count(), "python": platform.python_version(), "mujoco": mujoco.__version__},
-    }
+                    "cpus": os.cpu_count(), "python": platform.python_version(), "mujoco": mujoco.__version__,
+                    "torch_threads": torch.get_num_threads()},
+    })
+    if full:
+        result["full_env_step_us"] = per_size[sizes[-1]]["full"]["env_step_us"]
+        result["full_steps_per_s"] = per_size[sizes[-1]]["full"]["steps_per_s"]
+    for n, figures in per_size.items():
+        result[f"crowd_{n}"] = figures
+    if vector:
+        result.update(pipeline_bench.bench_vector("proxemo_sim/SocialNav-v0", sizes[-1], 20 if quick else 300,
+                                                  3 if quick else 30))
     env.close()
     for name in EXTRA_BENCHMARKS:
         try:
@@ -106,13 +97,29 @@ def run_bench(scenario: str = "social_nav", steps: int = 1000, pedestrians: int 
             continue
         result.update(module.run(quick=quick))
 
-    width = max(len(k) for k in result)
-    for key, value in result.items():
-        if isinstance(value, float):
-            print(f"{key:<{width}}  {value:12.1f}")
-        elif not isinstance(value, dict):
-            print(f"{key:<{width}}  {value!s:>12}")
+    _print_table(result)
     if json_path:
         atomic_write_text(json_path, json.dumps(result, indent=2) + "\n")
         print(f"wrote {json_path}")
     return result
+
+
+def _print_table(result: dict, prefix: str = "") -> None:
+    flat = {}
+
+    def walk(d: dict, pre: str) -> None:
+        for key, value in d.items():
+            if isinstance(value, dict):
+                if key != "machine":
+                    walk(value, f"{pre}{key}.")
+            else:
+                flat[pre + key] = value
+
+    walk(result, prefix)
+    width = max(len(k) for k in flat)
+    for key, value in flat.items():
+        if isinstance(value, float):
+            print(f"{key:<{width}}  {value:12.3f}" if key.split(".")[-1].startswith(("share_", "overhead"))
+                  else f"{key:<{width}}  {value:12.1f}")
+        else:
+            print(f"{key:<{width}}  {value!s:>12}")

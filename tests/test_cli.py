@@ -2,6 +2,8 @@
 
 import json
 
+import pytest
+
 from proxemo_sim.cli import main
 
 
@@ -20,10 +22,21 @@ def test_demo_rejects_unknown_env(capsys):
 
 def test_bench_writes_json(tmp_path):
     out = tmp_path / "bench.json"
-    assert main(["bench", "--quick", "--steps", "20", "--json", str(out)]) == 0
+    assert main(["bench", "--quick", "--steps", "20", "--pedestrians", "5", "10", "--no-vector", "--json",
+                 str(out)]) == 0
     data = json.loads(out.read_text())
-    for key in ("env_step_us", "physics_us", "lidar_us", "steps_per_s", "scenario", "pedestrians_us",
-                "overhead_ratio"):
+    for key in ("env_step_us", "physics_us", "lidar_us", "steps_per_s", "realtime_factor", "scenario",
+                "pedestrians_us", "raw_us", "overhead_ratio", "full_steps_per_s"):
         assert key in data
     assert data["pedestrians"] == 10 and data["lidar_beams"] == 720
+    for n in (5, 10):
+        lidar, full = data[f"crowd_{n}"]["lidar"], data[f"crowd_{n}"]["full"]
+        assert lidar["overhead_ratio"] == pytest.approx(lidar["env_step_us"] / lidar["raw_us"])
+        assert lidar["physics_substeps"] == 20 and lidar["timed_steps"] == 20
+        # the stages and "other" make up the instrumented step
+        for figures, stages in ((lidar, ("physics", "pedestrians", "lidar", "info", "other")),
+                                (full, ("physics", "pedestrians", "lidar", "camera", "proxemo", "tracking",
+                                        "costmap", "info", "other"))):
+            assert sum(figures[f"share_{s}"] for s in stages) == pytest.approx(1.0)
+            assert all(figures[f"{s}_us"] >= 0 for s in stages if s != "other")
     assert not list(tmp_path.glob("*.tmp"))

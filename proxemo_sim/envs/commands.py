@@ -31,7 +31,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     bench = sub.add_parser("bench", help="time the simulation's stages; prints a table, writes JSON")
     bench.add_argument("--json", metavar="FILE", help="write the figures to this JSON file")
     bench.add_argument("--steps", type=int, default=1000, help="env steps to time (after warm-up)")
-    bench.add_argument("--pedestrians", type=int, default=10, help="crowd size for the timed scene")
+    bench.add_argument("--pedestrians", type=int, nargs="+", default=[5, 10],
+                       help="crowd sizes for the timed scene (the last one gives the top-level figures)")
+    bench.add_argument("--no-vector", action="store_true", help="skip the vector-env throughput runs")
+    bench.add_argument("--no-full", action="store_true",
+                       help="skip the full-perception configuration (camera, ProxEmo, costmap)")
     bench.add_argument("--scenario", default="social_nav", help="scenario name or TOML path")
     bench.add_argument("--quick", action="store_true", help="fewer repetitions (for smoke tests)")
     bench.set_defaults(func=_bench)
@@ -90,5 +94,5 @@ def _bench(args: argparse.Namespace) -> int:
     from proxemo_sim.bench import run_bench
 
     run_bench(scenario=args.scenario, steps=args.steps, pedestrians=args.pedestrians, json_path=args.json,
-              quick=args.quick)
+              quick=args.quick, vector=not args.no_vector, full=not args.no_full)
     return 0

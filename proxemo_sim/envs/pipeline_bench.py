@@ -1,0 +1,219 @@
+"""The whole ``SocialNav`` pipeline under the clock, for ``proxemo-sim bench``.
+
+Two configurations of the environment, each at several crowd sizes:
+
+* ``lidar``: the registered default (lidar, goal and velocity observations; no camera). This is
+  the configuration RL agents train on; ``steps_per_s``, ``realtime_factor`` and
+  ``overhead_ratio`` are its figures.
+* ``full``: every stage on: the skeleton camera at 30 Hz, tracking, the fast ProxEmo classifier
+  every 0.5 s, lidar association, the pedestrians table and the proxemic costmap.
+
+For each, ``env_step_us`` is the median over the timed steps of an uninstrumented run; a second,
+instrumented run of the same episodes splits the step into stages (time spent inside each
+stage's function, per env step, averaged over the steps since the classifier runs only every
+fifth step) and reports each stage's share of the instrumented step.
+
+``raw_us`` is what the same scene costs in MuJoCo alone: ``mj_step`` for one control step's
+substeps (one call, no Python in between) plus one lidar scan, on the model as compiled (every
+pedestrian in collision detection). ``overhead_ratio = env_step_us / raw_us``.
+"""
+
+from __future__ import annotations
+
+import time
+from collections import defaultdict
+
+import numpy as np
+
+from proxemo_sim.timing import median_us
+
+FULL_OBSERVATIONS = ("lidar", "goal", "velocity", "pedestrians", "costmap")
+
+
+class StageClock:
+    """Accumulates the wall time spent in wrapped functions, per stage."""
+
+    def __init__(self):
+        self.totals: dict[str, float] = defaultdict(float)
+
+    def wrap(self, owner, attribute: str, stage: str) -> None:
+        original = getattr(owner, attribute)
+        totals = self.totals
+
+        def timed(*args, **kwargs):
+            t0 = time.perf_counter()
+            try:
+                return original(*args, **kwargs)
+            finally:
+                totals[stage] += time.perf_counter() - t0
+
+        setattr(owner, attribute, timed)
+
+
+def _make_env(scenario: str, pedestrians: int, config: str):
+    from proxemo_sim.envs.social_nav import SocialNavEnv
+
+    if config == "lidar":
+        return SocialNavEnv(scenario=scenario, num_pedestrians=pedestrians)
+    return SocialNavEnv(scenario=scenario, num_pedestrians=pedestrians, observations=FULL_OBSERVATIONS,
+                        classifier="fast")
+
+
+def _drive(env, steps: int, warmup: int, clock: StageClock | None = None) -> tuple[list[float], int]:
+    """Steps of a greedy goal-seeker (reset on episode end, seeds 0, 1, ...); wall time of each
+    ``env.step`` after the warm-up. A ``clock`` counts only the timed steps (not warm-up, not resets)."""
+    from proxemo_sim.nav.greedy import GreedyGoalPolicy
+
+    policy = GreedyGoalPolicy()
+    seed = 0
+    obs, _ = env.reset(seed=seed)
+    times, resets = [], 0
+    for i in range(warmup + steps):
+        action, _ = policy.predict(obs)
+        if i == warmup and clock is not None:
+            clock.totals.clear()
+        t0 = time.perf_counter()
+        obs, _, terminated, truncated, _ = env.step(action)
+        dt = time.perf_counter() - t0
+        if i >= warmup:
+            times.append(dt)
+        if terminated or truncated or env._steps >= 600:
+            seed += 1
+            resets += 1
+            kept = dict(clock.totals) if clock is not None else None
+            obs, _ = env.reset(seed=seed)
+            if clock is not None:
+                clock.totals.clear()
+                clock.totals.update(kept)
+    return times, resets
+
+
+def _instrument(env) -> StageClock:
+    import proxemo_sim.nav.costmap as costmap_module
+
+    clock = StageClock()
+    world = env.world
+    clock.wrap(world, "step", "world_step")  # physics + pedestrians
+    clock.wrap(world, "advance_pedestrians", "pedestrians")
+    clock.wrap(world, "scan", "lidar")
+    clock.wrap(env, "_info", "info")
+    if env.perception is not None:
+        clock.wrap(env.perception, "camera_frame", "camera")
+        clock.wrap(env.perception, "update", "perception_update")
+        if env.perception.classifier is not None:
+            clock.wrap(env.perception.classifier, "predict_proba", "proxemo")
+    if env.costmap_config is not None:
+        clock.wrap(costmap_module, "build_costmap", "costmap")
+    return clock
+
+
+def _stage_table(clock: StageClock, steps: int, step_total: float) -> dict[str, float]:
+    t = {k: v / steps * 1e6 for k, v in clock.totals.items()}
+    stages = {
+        "physics": t.get("world_step", 0.0) - t.get("pedestrians", 0.0),
+        "pedestrians": t.get("pedestrians", 0.0),
+        "lidar": t.get("lidar", 0.0),
+    }
+    if "camera" in t:
+        stages["camera"] = t["camera"]
+        stages["proxemo"] = t.get("proxemo", 0.0)
+        stages["tracking"] = t.get("perception_update", 0.0) - t.get("proxemo", 0.0)  # tracks + association
+    if "costmap" in t:
+        stages["costmap"] = t["costmap"]
+    stages["info"] = t.get("info", 0.0)
+    step_us = step_total / steps * 1e6
+    stages["other"] = step_us - sum(stages.values())
+    out = {"instrumented_step_mean_us": step_us}
+    for name, us in stages.items():
+        out[f"{name}_us"] = us
+        out[f"share_{name}"] = us / step_us
+    return out
+
+
+def raw_cost_us(env, repeats: int) -> dict[str, float]:
+    """MuJoCo alone on the env's scene: one control step of substeps in one call, and one scan."""
+    import mujoco
+
+    world = env.world
+    m, d = world.model, world.data
+    scratch = mujoco.MjData(m)
+    n_sub = max(1, int(round(env.control_period / m.opt.timestep)))
+
+    def physics():
+        mujoco.mj_copyData(scratch, m, d)  # every repetition from the same state
+        mujoco.mj_step(m, scratch, nstep=n_sub)
+
+    copy_us = median_us(lambda: mujoco.mj_copyData(scratch, m, d), repeats)
+    physics_us = max(median_us(physics, repeats) - copy_us, 0.0)
+    lidar_us = median_us(lambda: world.lidar.scan(d), repeats)
+    return {"raw_physics_us": physics_us, "raw_lidar_us": lidar_us, "raw_us": physics_us + lidar_us,
+            "physics_substeps": n_sub}
+
+
+def bench_config(scenario: str, pedestrians: int, config: str, steps: int, warmup: int, repeats: int) -> dict:
+    env = _make_env(scenario, pedestrians, config)
+    times, resets = _drive(env, steps, warmup)
+    step_us = float(np.median(times) * 1e6)
+    result = {"env_step_us": step_us, "steps_per_s": 1e6 / step_us,
+              "realtime_factor": env.control_period * 1e6 / step_us, "timed_steps": len(times),
+              "resets_during_timing": resets}
+    env.close()
+
+    # The same episodes again, instrumented (resets between episodes are not timed in either).
+    env = _make_env(scenario, pedestrians, config)
+    clock = _instrument(env)
+    times, _ = _drive(env, steps, warmup, clock)
+    result.update(_stage_table(clock, len(times), float(np.sum(times))))
+    if config == "lidar":
+        result.update(raw_cost_us(env, repeats))
+        result["overhead_ratio"] = step_us / result["raw_us"]
+    env.close()
+    return result
+
+
+def _env_factory(env_id: str, pedestrians: int):
+    import gymnasium as gym
+
+    def make():
+        import proxemo_sim  # noqa: F401  (registers the ids in a fresh worker)
+
+        return gym.make(env_id, num_pedestrians=pedestrians)
+
+    return make
+
+
+def bench_vector(env_id: str, pedestrians: int, steps: int, warmup: int, sizes=(1, 2)) -> dict[str, float]:
+    """Environment steps per second (summed over the envs) through Gymnasium's and SB3's vector
+    envs, in-process and in worker processes. Random forward-biased actions; autoreset included."""
+    from gymnasium.vector import AsyncVectorEnv, SyncVectorEnv
+    from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
+
+    kinds = {
+        "gym_sync": lambda fns: SyncVectorEnv(fns),
+        "gym_async": lambda fns: AsyncVectorEnv(fns, context="forkserver"),
+        "sb3_dummy": lambda fns: DummyVecEnv(fns),
+        "sb3_subproc": lambda fns: SubprocVecEnv(fns, start_method="forkserver"),
+    }
+    results = {}
+    rng = np.random.default_rng(0)
+    for kind, build in kinds.items():
+        for n in sizes:
+            venv = build([_env_factory(env_id, pedestrians) for _ in range(n)])
+            try:
+                if kind.startswith("gym"):
+                    venv.reset(seed=list(range(n)))
+                else:
+                    venv.seed(0)
+                    venv.reset()
+                actions = np.stack([rng.uniform([0.0, -0.5], [1.0, 0.5], size=(n, 2))
+                                    for _ in range(warmup + steps)]).astype(np.float32)
+                for i in range(warmup):
+                    venv.step(actions[i])
+                t0 = time.perf_counter()
+                for i in range(warmup, warmup + steps):
+                    venv.step(actions[i])
+                wall = time.perf_counter() - t0
+            finally:
+                venv.close()
+            results[f"vector_{kind}_{n}_steps_per_s"] = n * steps / wall
+    return results
