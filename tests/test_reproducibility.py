@@ -38,3 +38,18 @@ def test_an_eval_record_holds_the_arguments_that_run_it_again(tmp_path):
     assert record["git_revision"] and record["packages"]["gymnasium"]
     again = parser.parse_args(record["argv"])
     assert {k: v for k, v in vars(again).items() if k != "func"} == {k: v for k, v in vars(args).items() if k != "func"}
+
+
+def test_eval_writes_a_record_whose_arguments_give_the_same_figures(tmp_path):
+    from proxemo_sim.provenance import provenance_path
+
+    out = tmp_path / "eval.json"
+    assert main(["eval", "--policy", "greedy", "--episodes", "2", "--seed", "3", "--json", str(out),
+                 "--no-progress"]) == 0
+    record = json.loads(provenance_path(out).read_text())
+    assert record["seeds"] == [3, 4] and record["git_revision"] and record["packages"]["mujoco"]
+    argv = list(record["argv"])
+    again = tmp_path / "again.json"
+    argv[argv.index("--json") + 1] = str(again)
+    assert main(argv) == 0
+    assert json.loads(again.read_text()) == json.loads(out.read_text())

@@ -39,6 +39,9 @@ def _eval(args: argparse.Namespace) -> int:
             low, high = value["ci95"]
             print(f"{key:<38} {value['mean']:9.3f}   95% CI [{low:.3f}, {high:.3f}]   n={value['n']}")
     if args.json:
+        from proxemo_sim.provenance import write_command_provenance
+
         atomic_write_text(args.json, json.dumps(result, indent=2, allow_nan=True) + "\n")
-        print(f"wrote {args.json}")
+        record = write_command_provenance(args.json, args, seeds=[args.seed + i for i in range(args.episodes)])
+        print(f"wrote {args.json} and {record}")
     return 0
