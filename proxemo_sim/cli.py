@@ -17,6 +17,7 @@ COMMAND_MODULES = (
     "proxemo_sim.envs.commands",
     "proxemo_sim.envs.soak",
     "proxemo_sim.eval.commands",
+    "proxemo_sim.eval.report",
     "proxemo_sim.gait.commands",
     "proxemo_sim.proxemo.commands",
     "proxemo_sim.rl.commands",

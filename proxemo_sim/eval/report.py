@@ -1,0 +1,197 @@
+"""``proxemo-sim report``: every policy on every scenario, as a Markdown table and plots.
+
+Each (policy, scenario) pair is one ``evaluate`` run over the same seeds (episode i resets with
+seed ``seed + i``), so the policies meet the same starts, goals and crowds. Finished pairs are
+kept in ``<out>/runs/`` as they complete; ``--resume`` skips those whose seeds and episode count
+match, so a long report survives an interruption. The report itself (``README.md``, the PNGs,
+``results.json`` and its provenance record) is written at the end.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import time
+from pathlib import Path
+
+DEFAULT_POLICIES = ("dwa", "dwa-fixed", "dwa-proxemo", "dwa-oracle", "policies/ppo_socialnav",
+                    "policies/ppo_socialnav_emotions")
+# (key, column title, format): the table's columns, from the metrics of eval.metrics.
+COLUMNS = (
+    ("success_rate", "success", "{:.2f}"),
+    ("collision_rate", "collision", "{:.2f}"),
+    ("timeout_rate", "timeout", "{:.2f}"),
+    ("nav_time", "nav time (s)", "{:.1f}"),
+    ("path_length", "path (m)", "{:.1f}"),
+    ("min_clearance", "min clearance (m)", "{:.2f}"),
+    ("danger_rate", "danger", "{:.3f}"),
+    ("personal_space_compliance", "personal space", "{:.2f}"),
+    ("comfort_intrusion_rate", "comfort intrusion", "{:.3f}"),
+    ("jerk", "jerk (m/s^3)", "{:.1f}"),
+)
+PLOTS = (("success_rate", "success rate"), ("min_clearance", "minimum clearance (m)"),
+         ("comfort_intrusion_rate", "comfort-space intrusion rate"))
+
+
+def policy_label(spec: str) -> str:
+    """A short name for a policy: the scripted name, or the agent folder's name."""
+    return Path(spec).name if "/" in spec or Path(spec).is_dir() else spec
+
+
+def _pair_file(out: Path, env_id: str, label: str) -> Path:
+    return out / "runs" / f"{env_id.split('/')[-1]}__{label}.json"
+
+
+def run_report(policies: list[str], envs: list[str], episodes: int, seed: int, out: Path, engine: str = "local",
+               workers: int | None = None, resume: bool = False, progress: bool = True) -> dict:
+    import gymnasium as gym
+
+    import proxemo_sim  # noqa: F401  (registers the environments)
+    from proxemo_sim.eval.runner import SCRIPTED, evaluate
+    from proxemo_sim.files import atomic_write_text
+
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+        raise ValueError(f"--episodes must be a positive integer, got {episodes!r}")
+    for spec in policies:
+        if spec not in SCRIPTED and not Path(spec).is_dir():
+            raise ValueError(f"policy {spec!r} is neither a scripted policy ({', '.join(SCRIPTED)}) nor an agent "
+                             "folder; train one with proxemo-sim train-rl or leave it out with --policies")
+    for env_id in envs:
+        if env_id not in gym.registry:
+            known = ", ".join(k for k in gym.registry if k.startswith("proxemo_sim/"))
+            raise ValueError(f"unknown environment {env_id!r}; expected one of {known}")
+    labels = [policy_label(p) for p in policies]
+    if len(set(labels)) != len(labels):
+        raise ValueError(f"two policies share the name {labels!r}; rename an agent folder")
+    out = Path(out)
+    (out / "runs").mkdir(parents=True, exist_ok=True)
+    results: dict[str, dict[str, dict]] = {}
+    start = time.perf_counter()
+    for env_id in envs:
+        results[env_id] = {}
+        for spec, label in zip(policies, labels, strict=True):
+            file = _pair_file(out, env_id, label)
+            summary = None
+            if resume and file.is_file():
+                try:
+                    kept = json.loads(file.read_text())
+                    if kept.get("episodes") == episodes and kept.get("seed") == seed and kept.get("policy") == spec:
+                        summary = kept
+                except (OSError, json.JSONDecodeError):
+                    summary = None
+            if summary is None:
+                summary = evaluate(spec, env_id, episodes, seed=seed, engine=engine, progress=progress,
+                                   workers=workers)
+                atomic_write_text(file, json.dumps(summary, indent=1, allow_nan=True) + "\n")
+            results[env_id][label] = summary
+    wall = time.perf_counter() - start
+    return write_report(results, policies, labels, envs, episodes, seed, engine, out, wall)
+
+
+def _cell(summary: dict, key: str, fmt: str) -> str:
+    value = summary.get(key)
+    if not isinstance(value, dict) or value.get("n", 0) == 0 or not math.isfinite(value["mean"]):
+        return "-"
+    low, high = value["ci95"]
+    text = fmt.format(value["mean"])
+    if math.isfinite(low) and math.isfinite(high):
+        text += f" [{fmt.format(low)}, {fmt.format(high)}]"
+    return text
+
+
+def write_report(results, policies, labels, envs, episodes, seed, engine, out: Path, wall: float) -> dict:
+    from proxemo_sim.files import atomic_write_text
+    from proxemo_sim.provenance import git_revision, write_provenance
+
+    lines = [
+        "# Policies compared on every scenario",
+        "",
+        f"Made by `proxemo-sim report` on {time.strftime('%Y-%m-%d', time.gmtime())} at revision "
+        f"`{git_revision()[:12]}`: {episodes} episodes per policy and scenario, seeds {seed}..{seed + episodes - 1} "
+        f"(the same starts, goals and crowds for every policy), engine `{engine}`, {wall / 60:.0f} min of wall time.",
+        "Each cell is the mean with its 95% interval (Wilson for rates, Student t for the others). Definitions: "
+        "`proxemo_sim/eval/metrics.py` (REFERENCE section 9); nav time over successful episodes only; "
+        "clearance from the robot's footprint to a 0.25 m body circle; comfort intrusion against each "
+        "walker's true comfort space.",
+        "",
+        "Policies: " + ", ".join(f"`{label}` ({spec})" for label, spec in zip(labels, policies, strict=True)) + ".",
+        "",
+    ]
+    for env_id in envs:
+        lines += [f"## {env_id}", "", "| policy | " + " | ".join(c[1] for c in COLUMNS) + " |",
+                  "|---|" + "---|" * len(COLUMNS)]
+        for label in labels:
+            summary = results[env_id][label]
+            lines.append(f"| {label} | " + " | ".join(_cell(summary, k, f) for k, _, f in COLUMNS) + " |")
+        lines.append("")
+    lines += ["## Plots", ""] + [f"![{title}]({key}.png)" for key, title in PLOTS] + [""]
+    atomic_write_text(out / "README.md", "\n".join(lines))
+    compact = {env_id: {label: {k: v for k, v in s.items() if k != "per_episode"} for label, s in per.items()}
+               for env_id, per in results.items()}
+    atomic_write_text(out / "results.json", json.dumps(compact, indent=1, allow_nan=True) + "\n")
+    for key, title in PLOTS:
+        _plot(results, labels, envs, key, title, out / f"{key}.png")
+    write_provenance(out / "README.md", "report",
+                     {"policies": policies, "envs": envs, "episodes": episodes, "seed": seed, "engine": engine},
+                     [seed + i for i in range(episodes)])
+    return compact
+
+
+def _plot(results, labels, envs, key: str, title: str, path: Path) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import numpy as np
+
+    width = 0.8 / len(labels)
+    x = np.arange(len(envs))
+    fig, ax = plt.subplots(figsize=(max(8, 1.6 * len(envs)), 4.2))
+    for i, label in enumerate(labels):
+        means, errs = [], [[], []]
+        for env_id in envs:
+            value = results[env_id][label].get(key)
+            ok = isinstance(value, dict) and value.get("n", 0) > 0 and math.isfinite(value["mean"])
+            mean = value["mean"] if ok else np.nan
+            low, high = value["ci95"] if ok else (np.nan, np.nan)
+            means.append(mean)
+            errs[0].append(mean - low if math.isfinite(low) else 0.0)
+            errs[1].append(high - mean if math.isfinite(high) else 0.0)
+        ax.bar(x + (i - (len(labels) - 1) / 2) * width, means, width, yerr=errs, capsize=2, label=label)
+    ax.set_xticks(x, [e.split("/")[-1].removesuffix("-v0") for e in envs])
+    ax.set_ylabel(title)
+    ax.set_title(f"{title} (mean, 95% interval)")
+    ax.legend(fontsize=8, ncol=min(len(labels), 3))
+    ax.grid(axis="y", alpha=0.3)
+    fig.tight_layout()
+    tmp = path.with_name(f".{path.name}.tmp.png")
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    tmp.replace(path)
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    rp = sub.add_parser("report", help="evaluate every policy on every scenario; Markdown table and plots",
+                        formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    rp.add_argument("--policies", nargs="+", default=list(DEFAULT_POLICIES),
+                    help="scripted policy names and agent folders")
+    rp.add_argument("--envs", nargs="+", default=None, help="environment ids (default: every proxemo_sim id)")
+    rp.add_argument("--episodes", type=int, default=50, help="episodes per policy and scenario")
+    rp.add_argument("--seed", type=int, default=1000, help="seed of the first episode")
+    rp.add_argument("--out", default="docs/results", help="folder for README.md, PNGs, results.json")
+    rp.add_argument("--engine", default="local", choices=["local", "ray"], help="as for eval")
+    rp.add_argument("--workers", type=int, help="CPUs of a local Ray")
+    rp.add_argument("--resume", action="store_true", help="keep finished pairs found in OUT/runs")
+    rp.add_argument("--no-progress", action="store_true")
+    rp.set_defaults(func=_report)
+
+
+def _report(args: argparse.Namespace) -> int:
+    from proxemo_sim.envs.registration import ENVIRONMENTS
+
+    envs = args.envs or list(ENVIRONMENTS)
+    run_report(list(args.policies), envs, args.episodes, args.seed, Path(args.out), engine=args.engine,
+               workers=args.workers, resume=args.resume, progress=not args.no_progress)
+    print(f"wrote {Path(args.out) / 'README.md'}")
+    return 0

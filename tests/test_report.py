@@ -1,0 +1,37 @@
+"""proxemo-sim report: every policy on every scenario, a table, plots, a record; resumable."""
+
+import json
+
+import pytest
+
+from proxemo_sim.cli import main
+
+
+def test_report_writes_table_plots_and_record_and_resumes(tmp_path, monkeypatch):
+    out = tmp_path / "results"
+    argv = ["report", "--policies", "greedy", "dwa", "--envs", "proxemo_sim/AngryApproach-v0",
+            "proxemo_sim/Plaza-v0", "--episodes", "2", "--seed", "3", "--out", str(out), "--no-progress"]
+    assert main(argv) == 0
+    text = (out / "README.md").read_text()
+    assert "## proxemo_sim/AngryApproach-v0" in text and "## proxemo_sim/Plaza-v0" in text
+    assert text.count("| greedy |") == 2 and text.count("| dwa |") == 2
+    for name in ("success_rate.png", "min_clearance.png", "comfort_intrusion_rate.png"):
+        assert (out / name).read_bytes()[:4] == b"\x89PNG"
+    results = json.loads((out / "results.json").read_text())
+    assert results["proxemo_sim/Plaza-v0"]["dwa"]["episodes"] == 2
+    record = json.loads((out / "README.md.provenance.json").read_text())
+    assert record["command"] == "report" and record["seeds"] == [3, 4]
+    assert len(list((out / "runs").glob("*.json"))) == 4
+
+    # --resume reuses every finished pair: no episode runs again
+    import proxemo_sim.eval.runner as runner
+
+    monkeypatch.setattr(runner, "evaluate", lambda *a, **k: pytest.fail("evaluated again"))
+    assert main([*argv, "--resume"]) == 0
+    assert json.loads((out / "results.json").read_text()) == results
+
+
+def test_report_refuses_a_missing_agent_folder(tmp_path, capsys):
+    assert main(["report", "--policies", "dwa", str(tmp_path / "no_agent"), "--episodes", "1",
+                 "--out", str(tmp_path / "r")]) == 2
+    assert "neither a scripted policy" in capsys.readouterr().err
