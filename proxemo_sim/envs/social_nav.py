@@ -315,6 +315,7 @@ class SocialNavEnv(gym.Env, EzPickle):
                 self.perception.camera_frame(world.data, joints, self.np_random, float(frame_time))
             self.estimates = self.perception.update(scan, float(world.data.time), self.np_random)
         vel = world.robot.body_velocity(world.data)
+        self._velocity = vel
         obs = {
             "lidar": scan.ranges.astype(np.float32),
             "goal": np.array([min(self._distance, self._goal_high), self._bearing], np.float32),
@@ -351,7 +352,7 @@ class SocialNavEnv(gym.Env, EzPickle):
                 confidence[est.true_index] = float(emo.max())
         return {
             "robot_pose": np.array([x, y, yaw]),
-            "robot_velocity": world.robot.body_velocity(world.data)[[0, 2]],
+            "robot_velocity": self._velocity[[0, 2]],
             "goal_position": np.array(world.goal, dtype=float),
             "distance_to_goal": self._distance,
             "sim_time": float(world.data.time),
@@ -384,10 +385,10 @@ class SocialNavEnv(gym.Env, EzPickle):
         a = np.asarray(action, dtype=np.float64)
         if a.shape != (2,):
             raise ValueError(f"action must have shape (2,) (v, omega in [-1, 1]), got shape {a.shape}")
-        if not np.all(np.isfinite(a)):
+        v, w = a.tolist()
+        if not (math.isfinite(v) and math.isfinite(w)):
             raise ValueError(f"action must be finite (v, omega in [-1, 1]), got {action!r}")
-        a = np.clip(a, -1.0, 1.0)
-        command = np.array([a[0] * self.max_linear_speed, a[1] * self.max_angular_speed])
+        command = (min(max(v, -1.0), 1.0) * self.max_linear_speed, min(max(w, -1.0), 1.0) * self.max_angular_speed)
         self.world.step(command, self.control_period)
         self._steps += 1
 
