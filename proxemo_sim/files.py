@@ -1,10 +1,13 @@
-"""Writing files so that a reader never sees half of one: write a temporary file, then rename."""
+"""Writing files so that a reader never sees half of one (write a temporary file, then rename), and
+reading JSON and safetensors files so that any malformed one gives one ValueError naming it."""
 
 from __future__ import annotations
 
+import json
 import os
 import tempfile
 from pathlib import Path
+from typing import Any
 
 
 def atomic_write_text(path: str | Path, text: str) -> None:
@@ -19,3 +22,54 @@ def atomic_write_text(path: str | Path, text: str) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def first_line(exc: BaseException) -> str:
+    """The first line of an exception's message (or its type name), for one-line error messages."""
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
+
+
+def _no_constants(name: str) -> float:
+    raise ValueError(f"{name} is not a JSON number")
+
+
+def read_json(path: str | Path) -> Any:
+    """The parsed contents of a JSON file (strict JSON: no NaN or Infinity).
+
+    A missing file raises FileNotFoundError; any other problem (unreadable, not UTF-8, not JSON, nested
+    too deeply for the parser) a ValueError whose one-line message starts with the path.
+    """
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} not found")
+    try:
+        text = path.read_bytes().decode("utf-8")
+        return json.loads(text, parse_constant=_no_constants)
+    except UnicodeDecodeError as exc:
+        raise ValueError(f"{path}: not UTF-8 text (byte {exc.start}); expected a JSON file") from None
+    except json.JSONDecodeError as exc:
+        raise ValueError(f"{path}: not valid JSON ({exc})") from None
+    except ValueError as exc:  # NaN / Infinity, or an integer too long to convert
+        raise ValueError(f"{path}: not valid JSON ({exc})") from None
+    except RecursionError:
+        raise ValueError(f"{path}: JSON nested too deeply") from None
+    except OSError as exc:
+        raise ValueError(f"{path}: cannot be read ({exc.strerror or exc})") from None
+
+
+def read_safetensors(path: str | Path) -> dict:
+    """The tensors of a safetensors file (torch tensors on the CPU); never unpickles anything.
+
+    A missing file raises FileNotFoundError; a file that is not valid safetensors a ValueError naming it.
+    """
+    from safetensors import SafetensorError
+    from safetensors.torch import load_file
+
+    path = Path(path)
+    if not path.is_file():
+        raise FileNotFoundError(f"{path} not found")
+    try:
+        return load_file(str(path))
+    except (SafetensorError, OSError, ValueError, TypeError, RuntimeError) as exc:
+        raise ValueError(f"{path}: not a readable safetensors file ({first_line(exc)})") from None

@@ -36,6 +36,15 @@ TYPICAL_LEG_M = 0.85
 LEAD_IN_FACTOR = 1.5
 """A leading frame step faster than this many times the clip's median step is not part of the motion."""
 
+MAX_DEPTH = 256
+"""Deepest joint nesting read (real skeletons are under 40 deep); deeper files are refused, not recursed."""
+
+FRAME_TIME_RANGE = (1e-4, 60.0)
+"""Accepted Frame Time in seconds: 10 kHz down to one frame a minute."""
+
+MAX_COORDINATE_M = 1e4
+"""Joints farther than this from the origin (in metres, after the unit is applied) are not a recording."""
+
 POSITION_CHANNELS = ("xposition", "yposition", "zposition")
 ROTATION_CHANNELS = ("xrotation", "yrotation", "zrotation")
 
@@ -168,10 +177,15 @@ class _Parser:
         frame_time = self.number("the frame time")
         if frame_time <= 0:
             raise self.error(f"Frame Time: must be positive seconds, got {frame_time}")
+        low, high = FRAME_TIME_RANGE
+        if not low <= frame_time <= high:
+            raise self.error(f"Frame Time: {frame_time} s is outside {low}..{high} s")
         motion = self.motion(self.line, int(n_frames), frames_line)
         return _Bvh(self.nodes, frame_time, motion)
 
-    def joint(self, rest: list[str], parent: int) -> None:
+    def joint(self, rest: list[str], parent: int, depth: int = 0) -> None:
+        if depth > MAX_DEPTH:
+            raise self.error(f"joints nested more than {MAX_DEPTH} levels deep")
         name_tokens = rest[: rest.index("{")] if "{" in rest else rest
         if not name_tokens:
             raise self.error("a joint without a name")
@@ -206,7 +220,7 @@ class _Parser:
                     self.nodes.append(_Node(name, parent, offset, channels, self.n_channels, False, line))
                     self.n_channels += len(channels)
                 if word == "JOINT":
-                    self.joint(rest, parent=index)
+                    self.joint(rest, parent=index, depth=depth + 1)
                 elif word == "END":
                     self.expect("Site")
                     self.end_site(index)
@@ -268,7 +282,8 @@ class _Parser:
                 bad = next((p for p in parts if not _is_number(p)), None)
                 if bad is not None:
                     raise self.error(f"frame value {bad!r} is not a number", number) from None
-            raise
+            # Python's float() accepts a few spellings numpy does not (e.g. "1_0").
+            raise self.error("frame values are not all plain decimal numbers", numbers[0]) from None
         finite = np.isfinite(motion).all(axis=1)
         if not finite.all():
             raise self.error("frame contains NaN or infinite values", numbers[int(np.argmin(finite))])
@@ -388,10 +403,14 @@ def _resolve_mapping(bvh: _Bvh, mapping: dict | None, source: str) -> dict[str, 
     joint_names = [n.name for n in bvh.nodes if not n.is_end]
     all_names = [n.name for n in bvh.nodes]
     resolved: dict[str, str | tuple[str, ...]] = dict(auto_mapping(joint_names))
+    if mapping is not None and not _is_mapping(mapping):
+        raise ValueError(f"{source}: mapping must be a dict of our joint name -> BVH joint name or list of "
+                         f"names, got {mapping!r:.200}")
     if mapping:
         bad_keys = sorted(set(mapping) - set(JOINT_NAMES))
         if bad_keys:
-            raise ValueError(f"mapping keys {bad_keys} are not joint names; expected keys from {JOINT_NAMES}")
+            raise ValueError(f"{source}: mapping keys {bad_keys} are not joint names; expected keys from "
+                             f"{JOINT_NAMES}")
         explicit = {k: v if isinstance(v, str) else tuple(v) for k, v in mapping.items()}
         listed = [n for v in explicit.values() for n in ((v,) if isinstance(v, str) else v)]
         bad_values = sorted({n for n in listed if n not in all_names})
@@ -411,7 +430,14 @@ def _resolve_mapping(bvh: _Bvh, mapping: dict | None, source: str) -> dict[str, 
     return {j: resolved[j] for j in JOINT_NAMES}
 
 
-def _detect_units(joints16: np.ndarray) -> str:
+def _is_mapping(mapping) -> bool:
+    return isinstance(mapping, dict) and all(
+        isinstance(k, str) and (isinstance(v, str) or (isinstance(v, (list, tuple)) and
+                                                       all(isinstance(n, str) for n in v)))
+        for k, v in mapping.items())
+
+
+def _detect_units(joints16: np.ndarray, source: str) -> str:
     """The unit whose scale makes the median hip-to-ankle length closest (in ratio) to an adult's."""
     legs = []
     for side in "lr":
@@ -419,7 +445,7 @@ def _detect_units(joints16: np.ndarray) -> str:
         legs.append(np.linalg.norm(knee - hip, axis=-1) + np.linalg.norm(foot - knee, axis=-1))
     leg = float(np.median(np.concatenate(legs)))
     if not leg > 0:
-        raise ValueError("cannot detect units: the legs have zero length; pass units explicitly")
+        raise ValueError(f"{source}: cannot detect units: the legs have zero length; pass units explicitly")
     return min(UNIT_SCALES, key=lambda u: abs(np.log(leg * UNIT_SCALES[u] / TYPICAL_LEG_M)))
 
 
@@ -486,18 +512,24 @@ def load_bvh(
     index = {n.name: i for i, n in enumerate(bvh.nodes)}
     sources = [[index[n] for n in ((v,) if isinstance(v, str) else v)]
                for v in (names[j] for j in JOINT_NAMES)]
-    fk = _forward_kinematics(bvh, wanted=[i for group in sources for i in group])
-    # A joint mapped to several BVH nodes sits at their mean (e.g. the head centre between the Head joint
-    # and its End Site).
-    joints = np.stack([fk[:, group].mean(axis=1) for group in sources], axis=1)
+    with np.errstate(over="ignore", invalid="ignore"):  # overflow is reported just below
+        fk = _forward_kinematics(bvh, wanted=[i for group in sources for i in group])
+        # A joint mapped to several BVH nodes sits at their mean (e.g. the head centre between the Head
+        # joint and its End Site).
+        joints = np.stack([fk[:, group].mean(axis=1) for group in sources], axis=1)
+    if not np.isfinite(joints).all():
+        raise BvhError(f"{path}: joint positions overflow (offsets or position channels too large)")
     start = detect_lead_in(joints) if start_frame == "auto" else int(start_frame)
     if not 0 <= start < len(joints):
-        raise ValueError(f"start_frame {start_frame} is outside the file's {len(joints)} frames")
+        raise ValueError(f"{path}: start_frame {start_frame} is outside the file's {len(joints)} frames")
     joints = joints[start:]
     if units == "auto":
-        units = _detect_units(joints)
+        units = _detect_units(joints, str(path))
     scale = UNIT_SCALES[units]
     joints = joints * scale
+    if not np.all(np.abs(joints) <= MAX_COORDINATE_M):  # also catches overflow to inf / nan
+        raise BvhError(f"{path}: joint positions reach beyond {MAX_COORDINATE_M:g} m (offsets or position "
+                       f"channels too large for units {units!r})")
     if up == "y":
         joints = yup_to_zup(joints)
     src_fps = _snap_fps(bvh.frame_time)

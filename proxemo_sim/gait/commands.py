@@ -66,8 +66,7 @@ def _make(args: argparse.Namespace) -> int:
 
 
 def _from_bvh(args: argparse.Namespace) -> int:
-    import json
-
+    from proxemo_sim.files import read_json
     from proxemo_sim.gait.bvh import load_bvh
     from proxemo_sim.gait.dataset import FEATURES_FILE, gaits_from_walk, write_emotion_gait
     from proxemo_sim.gait.skeleton import EMOTIONS
@@ -81,7 +80,9 @@ def _from_bvh(args: argparse.Namespace) -> int:
     if args.mapping is not None:
         if not args.mapping.is_file():
             raise FileNotFoundError(f"mapping file {args.mapping} not found")
-        mapping = json.loads(args.mapping.read_text())
+        mapping = read_json(args.mapping)
+        if not isinstance(mapping, dict):
+            raise ValueError(f"{args.mapping}: expected a JSON object of our joint name -> BVH joint name(s)")
     gaits, params = [], {}
     for path in args.files:
         motion = load_bvh(path, mapping=mapping, fps=args.fps, start_frame=start)
@@ -105,19 +106,21 @@ def _int_arg(text: str, what: str) -> int:
 
 
 def _to_bvh(args: argparse.Namespace) -> int:
-    import h5py
     import numpy as np
 
     from proxemo_sim.gait.bvh import save_bvh
-    from proxemo_sim.gait.skeleton import N_JOINTS
+    from proxemo_sim.gait.dataset import open_h5, read_gait_array
     from proxemo_sim.gait.views import yup_to_zup
 
     if not args.features.is_file():
         raise FileNotFoundError(f"features file {args.features} not found")
-    with h5py.File(args.features, "r") as f:
-        if args.key not in f:
-            raise ValueError(f"no gait {args.key!r} in {args.features} (first keys: {list(f.keys())[:5]})")
-        joints = np.asarray(f[args.key][()], dtype=float).reshape(-1, N_JOINTS, 3)
+    with open_h5(args.features) as f:
+        keys = list(f.keys())
+        if args.key not in keys:
+            raise ValueError(f"no gait {args.key!r} in {args.features} (first keys: {keys[:5]})")
+        joints = read_gait_array(f, args.key, args.features)
+    if not np.isfinite(joints).all():
+        raise ValueError(f"{args.features}: gait {args.key!r} contains NaN or infinite values")
     save_bvh(args.out, yup_to_zup(joints), args.fps)
     print(f"wrote {args.out}")
     return 0

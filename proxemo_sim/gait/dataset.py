@@ -25,6 +25,7 @@ import numpy as np
 import torch
 from torch.utils.data import Dataset
 
+from proxemo_sim.files import first_line, read_json
 from proxemo_sim.gait.skeleton import EMOTIONS, JOINT_INDEX, N_JOINTS
 from proxemo_sim.gait.views import YUP_TO_WORLD, view_group, world_to_camera_matrix, zup_to_yup
 
@@ -91,12 +92,75 @@ def write_emotion_gait(out_dir, gaits: Sequence[Gait], params: dict[str, dict] |
         shutil.rmtree(tmp, ignore_errors=True)
 
 
+MAX_GAIT_FRAMES = 100_000
+"""Longest gait read from a file (about 55 minutes at 30 fps); longer datasets are refused before reading."""
+
+
+def open_h5(path: Path) -> h5py.File:
+    """Open an HDF5 file for reading; a file that is not HDF5 raises ValueError naming it."""
+    try:
+        return h5py.File(path, "r")
+    except OSError as exc:
+        raise ValueError(f"{path}: not a readable HDF5 file ({first_line(exc)})") from None
+
+
+def _dataset(h5: h5py.File, key: str, path: Path, what: str) -> h5py.Dataset:
+    """The dataset stored under ``key``. Groups and links (soft, or to other files) are refused."""
+    try:
+        link = h5.get(key, getlink=True)
+        if not isinstance(link, h5py.HardLink):
+            raise ValueError(f"{path}: {what} {key!r} is a {type(link).__name__}; expected a dataset stored in "
+                             f"the file")
+        item = h5[key]
+    except (KeyError, OSError, RuntimeError) as exc:
+        raise ValueError(f"{path}: {what} {key!r} cannot be opened ({first_line(exc)})") from None
+    if not isinstance(item, h5py.Dataset):
+        raise ValueError(f"{path}: {what} {key!r} is a group; expected one dataset per gait")
+    return item
+
+
+def _read(item: h5py.Dataset, key: str, path: Path, what: str) -> np.ndarray:
+    try:
+        return np.asarray(item[()])
+    except (OSError, RuntimeError, ValueError, TypeError) as exc:  # corrupt or unsupported storage
+        raise ValueError(f"{path}: {what} {key!r} cannot be read ({first_line(exc)})") from None
+
+
+def read_gait_array(h5: h5py.File, key: str, path: Path) -> np.ndarray:
+    """Gait ``key`` of an open Emotion-Gait features file as (T, 16, 3) float64, y up.
+
+    Dtype and shape are checked before anything is read: a (T, 48) or (T, 16, 3) array of numbers with
+    1 <= T <= MAX_GAIT_FRAMES. Values are not checked (NaN stays NaN).
+    """
+    item = _dataset(h5, key, path, "gait")
+    shape = item.shape  # None for an empty (null) dataset
+    if item.dtype.kind not in "fiu":
+        raise ValueError(f"{path}: gait {key!r} holds {item.dtype} values; expected numbers")
+    if shape is None or not ((len(shape) == 2 and shape[1] == 3 * N_JOINTS) or
+                             (len(shape) == 3 and shape[1:] == (N_JOINTS, 3))) or shape[0] == 0:
+        raise ValueError(f"{path}: gait {key!r} has shape {shape}; expected (T, 48) or (T, 16, 3), T >= 1")
+    if shape[0] > MAX_GAIT_FRAMES:
+        raise ValueError(f"{path}: gait {key!r} has {shape[0]} frames; at most {MAX_GAIT_FRAMES} are read")
+    joints = _read(item, key, path, "gait").astype(np.float64)
+    return joints.reshape(len(joints), N_JOINTS, 3)
+
+
+def _read_label(h5: h5py.File, key: str, path: Path) -> float:
+    item = _dataset(h5, key, path, "label of")
+    if item.dtype.kind not in "fiu" or item.shape is None or int(np.prod(item.shape)) != 1:
+        raise ValueError(f"{path}: label of {key!r} is a {item.dtype} array of shape {item.shape}; expected "
+                         f"one integer")
+    return _read(item, key, path, "label of").reshape(-1)[0]
+
+
 def load_emotion_gait(features_path, labels_path=None, label_order: Sequence[str] = EMOTIONS) -> list[Gait]:
     """Read an Emotion-Gait features file and its labels into a list of gaits (in key order).
 
     labels_path defaults to the features file's name with "features" replaced by "labels" (so
     ``features_ELMD.h5`` pairs with ``labels_ELMD.h5``). label_order names the emotion of each integer label
     in the file (e.g. :data:`STEP_LABEL_ORDER`); labels are converted to the canonical EMOTIONS order.
+    A file that is not HDF5, holds no gaits, or holds anything but (T, 48) numeric arrays and one
+    integer label per gait raises ValueError naming the file.
     """
     features_path = Path(features_path)
     if not features_path.is_file():
@@ -111,40 +175,42 @@ def load_emotion_gait(features_path, labels_path=None, label_order: Sequence[str
     to_canonical = _label_map(label_order)
 
     gaits = []
-    with h5py.File(features_path, "r") as feats, h5py.File(labels_path, "r") as labs:
-        missing = sorted(set(feats.keys()) - set(labs.keys()))
+    with open_h5(features_path) as feats, open_h5(labels_path) as labs:
+        try:
+            keys, label_keys = list(feats.keys()), set(labs.keys())
+        except (OSError, RuntimeError) as exc:
+            raise ValueError(f"{features_path} or {labels_path}: cannot list the gaits ({first_line(exc)})") from None
+        if not keys:
+            raise ValueError(f"{features_path}: no gaits in the file")
+        missing = sorted(set(keys) - label_keys)
         if missing:
             raise ValueError(f"{labels_path}: no label for gaits {missing[:5]} of {features_path}")
-        for key in feats.keys():
-            item = feats[key]
-            if not isinstance(item, h5py.Dataset):
-                raise ValueError(f"{features_path}: {key!r} is a group; expected one dataset per gait")
-            joints = np.asarray(item[()], dtype=np.float32)
-            if joints.ndim == 2 and joints.shape[1] == N_JOINTS * 3:
-                joints = joints.reshape(len(joints), N_JOINTS, 3)
-            if joints.ndim != 3 or joints.shape[1:] != (N_JOINTS, 3) or len(joints) == 0:
-                raise ValueError(f"{features_path}: gait {key!r} has shape {item.shape}; expected (T, 48)")
+        for key in keys:
+            joints = read_gait_array(feats, key, features_path)
             if not np.all(np.isfinite(joints)):
                 raise ValueError(f"{features_path}: gait {key!r} contains NaN or infinite values")
-            raw = np.asarray(labs[key][()]).reshape(-1)
-            if raw.size != 1 or not np.isfinite(raw[0]) or raw[0] != int(raw[0]):
-                raise ValueError(f"{labels_path}: label of {key!r} is {raw.tolist()}; expected one integer")
-            file_label = int(raw[0])
+            if np.abs(joints).max() > np.finfo(np.float32).max:
+                raise ValueError(f"{features_path}: gait {key!r} has values beyond float32's range")
+            raw = _read_label(labs, key, labels_path)
+            if not np.isfinite(raw) or raw != int(raw):
+                raise ValueError(f"{labels_path}: label of {key!r} is {raw!r}; expected one integer")
+            file_label = int(raw)
             if not 0 <= file_label < len(to_canonical):
                 raise ValueError(
                     f"{labels_path}: label {file_label} of {key!r} is outside label_order "
                     f"{tuple(label_order)}"
                 )
-            gaits.append(Gait(key=key, joints=joints, label=to_canonical[file_label]))
+            gaits.append(Gait(key=key, joints=joints.astype(np.float32), label=to_canonical[file_label]))
     return gaits
 
 
 def load_params(out_dir) -> dict[str, dict]:
-    """Read params.json of a dataset folder written by write_emotion_gait."""
+    """Read params.json of a dataset folder written by write_emotion_gait (gait key -> parameters)."""
     path = Path(out_dir) / PARAMS_FILE
-    if not path.is_file():
-        raise FileNotFoundError(f"{path} not found")
-    return json.loads(path.read_text())
+    params = read_json(path)
+    if not isinstance(params, dict) or not all(isinstance(v, dict) for v in params.values()):
+        raise ValueError(f"{path}: expected a JSON object of gait key -> parameter object")
+    return params
 
 
 def synthesize_gaits(

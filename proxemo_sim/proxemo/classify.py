@@ -11,9 +11,11 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
+from tokenize import TokenError
 
 import numpy as np
 
+from proxemo_sim.files import first_line
 from proxemo_sim.gait.skeleton import EMOTIONS, JOINT_INDEX, N_JOINTS
 from proxemo_sim.gait.views import to_camera_frame, yup_to_zup
 
@@ -21,6 +23,8 @@ from .classifier import EmotionClassifier
 
 CLASSIFIER_FPS = 30.0
 MIN_TRAVEL_M = 0.2
+MAX_WALK_FRAMES = 100_000  # frames read from a .npy file (about 55 minutes at 30 fps)
+MAX_COORDINATE_M = 1e4  # joints farther from the origin than this are not a walk in metres
 
 
 @dataclass
@@ -34,8 +38,13 @@ def _check_skeleton(joints: np.ndarray, source: str, up_hint: str) -> None:
     if joints.ndim != 3 or joints.shape[1:] != (N_JOINTS, 3):
         raise ValueError(f"{source}: expected a gait of shape (T, {N_JOINTS}, 3) (16 joints x xyz), "
                          f"got {joints.shape}")
+    if len(joints) == 0:
+        raise ValueError(f"{source}: the gait has no frames")
     if not np.isfinite(joints).all():
         raise ValueError(f"{source}: the gait contains NaN or infinite coordinates")
+    if np.abs(joints).max() > MAX_COORDINATE_M:
+        raise ValueError(f"{source}: coordinates reach {np.abs(joints).max():.3g}; expected metres (at most "
+                         f"{MAX_COORDINATE_M:g})")
     head = joints[:, JOINT_INDEX["head"]]
     feet = (joints[:, JOINT_INDEX["l_foot"]] + joints[:, JOINT_INDEX["r_foot"]]) / 2
     height = float(np.median(head[:, 2] - feet[:, 2]))
@@ -44,6 +53,35 @@ def _check_skeleton(joints: np.ndarray, source: str, up_hint: str) -> None:
         raise ValueError(f"{source}: no recognisable upright 16-joint skeleton (the head is not above "
                          f"the feet along the up axis); the joints must follow the Emotion-Gait order "
                          f"(root, spine, neck, head, ...){up_hint}")
+
+
+def read_npy_gait(path: Path) -> np.ndarray:
+    """A (T, 16, 3) or (T, 48) numeric array from a .npy file, as (T, 16, 3) float64.
+
+    Never unpickles: object arrays are refused, and the header's dtype and shape are checked against
+    the file's size (through a read-only memory map) before the data is copied.
+    """
+    with open(path, "rb") as f:
+        magic = f.read(6)
+    if magic != b"\x93NUMPY":
+        raise ValueError(f"{path}: not a .npy array file (it does not start with the NUMPY magic bytes)")
+    try:
+        mapped = np.load(path, mmap_mode="r", allow_pickle=False)
+    except (ValueError, OSError, EOFError, OverflowError, SyntaxError, TokenError, RecursionError) as exc:
+        # numpy parses the header with ast/tokenize, hence the syntax errors of a mangled one.
+        raise ValueError(f"{path}: not a readable .npy array ({first_line(exc)})") from None
+    try:
+        if mapped.dtype.kind not in "fiu" or mapped.dtype.fields is not None:
+            raise ValueError(f"{path}: holds {mapped.dtype} values; expected a numeric (T, 16, 3) array")
+        shape = mapped.shape
+        if not ((len(shape) == 2 and shape[1] == 3 * N_JOINTS) or (len(shape) == 3 and shape[1:] == (N_JOINTS, 3))):
+            raise ValueError(f"{path}: expected a gait of shape (T, {N_JOINTS}, 3) or (T, 48), got {shape}")
+        if shape[0] > MAX_WALK_FRAMES:
+            raise ValueError(f"{path}: {shape[0]} frames; at most {MAX_WALK_FRAMES} are read")
+        joints = np.array(mapped, dtype=np.float64)
+    finally:
+        del mapped  # closes the memory map
+    return joints.reshape(len(joints), N_JOINTS, 3)
 
 
 def trim_start_transient(joints: np.ndarray, max_frames: int = 15, factor: float = 4.0) -> np.ndarray:
@@ -76,8 +114,8 @@ def load_walk(path: Path, key: str | None = None, up: str = "y", fps: float = CL
         raise FileNotFoundError(f"walk file {path} not found")
     if up not in ("y", "z"):
         raise ValueError(f"--up must be 'y' or 'z', got {up!r}")
-    if not (np.isfinite(fps) and fps > 0):
-        raise ValueError(f"--fps must be a positive number, got {fps}")
+    if not (np.isfinite(fps) and 1.0 <= fps <= 10_000.0):
+        raise ValueError(f"--fps must be a frame rate from 1 to 10000, got {fps}")
     if start_frame < 0:
         raise ValueError(f"--start-frame must be >= 0, got {start_frame}")
     suffix = path.suffix.lower()
@@ -90,42 +128,27 @@ def load_walk(path: Path, key: str | None = None, up: str = "y", fps: float = CL
         _check_skeleton(joints, str(path), "")
         return Walk(trim_start_transient(joints) if trim_start else joints, CLASSIFIER_FPS, str(path))
     if suffix in (".h5", ".hdf5"):
-        import h5py
+        from proxemo_sim.gait.dataset import open_h5, read_gait_array
 
-        try:
-            f = h5py.File(path, "r")
-        except OSError as exc:
-            raise ValueError(f"{path} is not a readable HDF5 file: {exc}") from exc
-        with f:
+        with open_h5(path) as f:
             keys = list(f.keys())
             if not keys:
                 raise ValueError(f"{path}: no gaits in the file")
             if key is None:
                 key = keys[0]
-            elif key not in f:
+            elif key not in keys:
                 raise ValueError(f"{path}: no gait {key!r} (first keys: {keys[:5]})")
-            item = f[key]
-            if not isinstance(item, h5py.Dataset):
-                raise ValueError(f"{path}: {key!r} is a group; expected one (T, 48) dataset per gait")
-            raw = np.asarray(item[()], dtype=np.float64)
+            raw = read_gait_array(f, key, path)
         source = f"{path}[{key}]"
     elif suffix == ".npy":
-        try:
-            raw = np.load(path, allow_pickle=False)
-        except (ValueError, OSError) as exc:
-            raise ValueError(f"{path} is not a readable .npy array: {exc}") from exc
-        raw = np.asarray(raw, dtype=np.float64) if np.issubdtype(np.asarray(raw).dtype, np.number) else raw
+        raw = read_npy_gait(path)
         source = str(path)
     else:
         raise ValueError(f"{path}: unknown file type {suffix!r}; expected .bvh, .h5 (Emotion-Gait features) "
                          f"or .npy (T, 16, 3)")
-    if not isinstance(raw, np.ndarray) or raw.dtype.kind not in "fiu":
-        raise ValueError(f"{source}: expected a numeric (T, 16, 3) array")
-    if raw.ndim == 2 and raw.shape[1] == 3 * N_JOINTS:  # the Emotion-Gait (T, 48) layout
-        raw = raw.reshape(len(raw), N_JOINTS, 3)
-    if raw.ndim != 3 or raw.shape[1:] != (N_JOINTS, 3):
-        raise ValueError(f"{source}: expected a gait of shape (T, {N_JOINTS}, 3) or (T, 48), got {raw.shape}")
-    raw = raw[start_frame:]
+    raw = raw[start_frame:]  # (T, 16, 3) float64, checked by the readers
+    if len(raw) == 0:
+        raise ValueError(f"{source}: no frames left after dropping {start_frame} (--start-frame)")
     joints = yup_to_zup(raw) if up == "y" and np.isfinite(raw).all() else raw
     _check_skeleton(joints, source, hint)
     if fps != CLASSIFIER_FPS:

@@ -145,7 +145,8 @@ class _Reader:
         unknown = sorted(set(data) - allowed)
         if unknown:
             raise self.fail(where or "top level",
-                            f"unknown field(s) {', '.join(unknown)}; expected only {', '.join(sorted(allowed))}")
+                            f"unknown field(s) {', '.join(map(repr, unknown))}; expected only "
+                            f"{', '.join(sorted(allowed))}")
 
     def number(self, data: dict, key: str, where: str, default: float | None = None, *,
                low: float | None = None, high: float | None = None, positive: bool = False) -> float:
@@ -345,6 +346,8 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
         raise ScenarioError(f"{path}: not valid TOML: {exc}") from None
     except UnicodeDecodeError as exc:
         raise ScenarioError(f"{path}: not valid UTF-8 text: {exc}") from None
+    except RecursionError:  # tomllib parses nested arrays and inline tables recursively
+        raise ScenarioError(f"{path}: arrays or tables nested too deeply for a scenario file") from None
     except OSError as exc:
         raise ScenarioError(f"{path}: cannot be read: {exc}") from None
     return parse_scenario(data, path)
