@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import torch
 
-from proxemo_sim.files import atomic_write_text
+from proxemo_sim.files import atomic_write_text, read_json
 from proxemo_sim.gait.skeleton import EMOTIONS
 
 from .checkpoint import load_model
@@ -102,7 +102,10 @@ def evaluate(model_dir: Path, data: Path, split: str = "test", max_samples: int 
         split_path = model_dir / "split.json"
         if not split_path.is_file():
             raise FileNotFoundError(f"{split_path} not found; use --split all for a model without a split")
-        keys = json.loads(split_path.read_text())[split]
+        parts = read_json(split_path)
+        keys = parts.get(split) if isinstance(parts, dict) else None
+        if not isinstance(keys, list) or not all(isinstance(k, str) for k in keys):
+            raise ValueError(f"{split_path}: expected a list of gait keys under {split!r}")
         by_key = {g.key: g for g in gaits}
         missing = [k for k in keys if k not in by_key]
         if missing:

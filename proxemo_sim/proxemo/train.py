@@ -24,10 +24,11 @@ from pathlib import Path
 import numpy as np
 import torch
 import torch.nn.functional as F
-from safetensors.torch import load_file
+
+from proxemo_sim.files import read_json, read_safetensors
 
 from .augment import augment
-from .checkpoint import CONFIG_FILE, save_model, save_tensors, write_json
+from .checkpoint import CONFIG_FILE, check_tensors, save_model, save_tensors, write_json
 from .config import AugmentConfig, TrainConfig
 from .embedding import embed_for
 from .evaluate import predict_dataset, view_groups_of
@@ -103,15 +104,55 @@ def _optimizer_tensors(opt: torch.optim.Optimizer) -> dict[str, torch.Tensor]:
     return out
 
 
-def _load_optimizer(opt: torch.optim.Optimizer, tensors: dict[str, torch.Tensor]) -> None:
-    state_dict = opt.state_dict()
+_ADAM_STATE = ("step", "exp_avg", "exp_avg_sq")
+
+
+def _load_optimizer(opt: torch.optim.Optimizer, tensors: dict[str, torch.Tensor], path: Path) -> None:
+    """Put the ``optim.<param index>.<name>`` tensors of a checkpoint into the Adam optimizer, after checking
+    that each parameter has its complete state with the parameter's shape (``path`` names the file)."""
+    params = [p for group in opt.param_groups for p in group["params"]]
     state: dict[int, dict] = {}
     for key, value in tensors.items():
-        if key.startswith("optim."):
-            _, i, name = key.split(".", 2)
-            state.setdefault(int(i), {})[name] = value
+        if not key.startswith("optim."):
+            continue
+        parts = key.split(".", 2)
+        if len(parts) != 3 or not parts[1].isdecimal() or int(parts[1]) >= len(params) or parts[2] not in _ADAM_STATE:
+            raise ValueError(f"{path}: {key} is not Adam state of one of the model's {len(params)} parameters")
+        i, name = int(parts[1]), parts[2]
+        shape = torch.Size([]) if name == "step" else params[i].shape
+        if value.shape != shape or value.dtype != torch.float32 or not torch.isfinite(value).all():
+            raise ValueError(f"{path}: {key} is {value.dtype} {tuple(value.shape)}; expected finite float32 "
+                             f"{tuple(shape)}")
+        state.setdefault(i, {})[name] = value
+    incomplete = sorted(i for i, st in state.items() if len(st) != len(_ADAM_STATE))
+    if incomplete:
+        raise ValueError(f"{path}: incomplete Adam state for parameters {incomplete[:5]}")
+    state_dict = opt.state_dict()
     state_dict["state"] = state
     opt.load_state_dict(state_dict)
+
+
+def _read_state(path: Path, steps_per_epoch: int) -> dict:
+    """checkpoint.json of an interrupted run, checked field by field (``train`` then continues from it)."""
+    state = read_json(path)
+    if not isinstance(state, dict) or not isinstance(state.get("config"), dict):
+        raise ValueError(f"{path}: expected an object with the run's config")
+    for key in ("epoch", "step_in_epoch", "global_step", "samples_seen"):
+        value = state.get(key)
+        if isinstance(value, bool) or not isinstance(value, int) or value < 0:
+            raise ValueError(f"{path}: {key} must be an integer >= 0, got {value!r:.80}")
+    if state["step_in_epoch"] > steps_per_epoch:
+        raise ValueError(f"{path}: step_in_epoch {state['step_in_epoch']} is beyond the {steps_per_epoch} "
+                         f"steps of an epoch")
+    seconds = state.get("train_seconds")
+    if isinstance(seconds, bool) or not isinstance(seconds, (int, float)) or not 0 <= seconds < 1e12:
+        raise ValueError(f"{path}: train_seconds must be a number >= 0, got {seconds!r:.80}")
+    history = state.get("history")
+    if not isinstance(history, list) or not all(
+            isinstance(h, dict) and all(v is None or isinstance(v, (int, float, str)) for v in h.values())
+            for h in history):
+        raise ValueError(f"{path}: history must be a list of flat objects (one per epoch)")
+    return state
 
 
 def _resolved(cfg: TrainConfig) -> dict:
@@ -154,15 +195,18 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
     state = {"epoch": 0, "step_in_epoch": 0, "global_step": 0, "samples_seen": 0, "train_seconds": 0.0,
              "history": []}
     if resume:
-        state = json.loads(state_path.read_text())
+        state = _read_state(state_path, steps_per_epoch)
         old = state["config"]
         changed = [k for k in resolved if k not in _RESUMABLE_CHANGES and old.get(k) != resolved[k]]
         if changed:
             raise ValueError(f"--resume: settings {changed} differ from the run in {out}; only "
                              f"{_RESUMABLE_CHANGES} may change")
-        tensors = load_file(str(out / CHECKPOINT_FILE))
-        model.load_state_dict({k[len("model."):]: v for k, v in tensors.items() if k.startswith("model.")})
-        _load_optimizer(opt, tensors)
+        checkpoint = out / CHECKPOINT_FILE
+        tensors = read_safetensors(checkpoint)
+        weights = {k[len("model."):]: v for k, v in tensors.items() if k.startswith("model.")}
+        check_tensors(checkpoint, weights, model.state_dict(), f"the {cfg.model} model of {state_path}")
+        model.load_state_dict(weights)
+        _load_optimizer(opt, tensors, checkpoint)
     split_text = {"seed": cfg.seed, "fractions": list(cfg.split), **data.keys}
     write_json(out / SPLIT_FILE, split_text)
 

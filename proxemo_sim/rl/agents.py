@@ -12,7 +12,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from proxemo_sim.files import atomic_write_text
+from proxemo_sim.files import atomic_write_text, first_line, read_json
 
 AGENT_FILE = "agent.json"
 WEIGHTS_FILE = "policy.safetensors"
@@ -51,51 +51,59 @@ class SavedAgent:
 
     def __init__(self, path: str | Path):
         import gymnasium as gym
-        from safetensors import SafetensorError
-        from safetensors.torch import load_file
 
         import proxemo_sim  # noqa: F401  (registers the environments)
+        from proxemo_sim.files import read_safetensors
+        from proxemo_sim.proxemo.checkpoint import check_tensors
         from proxemo_sim.rl.features import policy_kwargs_from_json
 
         self.path = Path(path)
+        file = self.path / AGENT_FILE
         description = _read_description(self.path)
         self.algo: str = description["algo"]
         self.env_id: str = description["env_id"]
         self.env_kwargs: dict[str, Any] = description["env_kwargs"]
         if "observations" in self.env_kwargs:
             self.env_kwargs["observations"] = tuple(self.env_kwargs["observations"])
-        env = gym.make(self.env_id, **self.env_kwargs)
+        try:
+            env = gym.make(self.env_id, **self.env_kwargs)
+        except (TypeError, ValueError) as exc:  # unknown or invalid environment arguments
+            raise ValueError(f"{file}: env_kwargs do not make a {self.env_id} environment "
+                             f"({first_line(exc)})") from None
         try:
             policy_kwargs = policy_kwargs_from_json(description["policy_kwargs"])
             self.model = algorithm_class(self.algo)("MultiInputPolicy", env, policy_kwargs=policy_kwargs,
                                                      device="cpu", verbose=0)
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"{file}: policy_kwargs do not build a {self.algo} policy ({first_line(exc)})") from None
         finally:
             env.close()
         weights_path = self.path / WEIGHTS_FILE
-        try:
-            weights = load_file(str(weights_path))
-        except (OSError, SafetensorError) as exc:
-            raise ValueError(f"{weights_path}: not a readable safetensors file ({exc})") from None
-        try:
-            self.model.policy.load_state_dict(weights, strict=True)
-        except RuntimeError as exc:
-            raise ValueError(f"{weights_path}: weights do not fit the policy described in {AGENT_FILE}: "
-                             f"{str(exc).splitlines()[0]}") from None
+        weights = read_safetensors(weights_path)
+        check_tensors(weights_path, weights, self.model.policy.state_dict(), f"the policy described in {AGENT_FILE}")
+        self.model.policy.load_state_dict(weights, strict=True)
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
         return self.model.predict(observation, state=state, episode_start=episode_start, deterministic=deterministic)
 
 
+def _is_json_argument(value) -> bool:
+    """Plain JSON values only: numbers, strings, booleans, null and lists of them (no nested objects)."""
+    if value is None or isinstance(value, (bool, int, float, str)):
+        return True
+    return isinstance(value, list) and len(value) <= 64 and all(
+        v is None or isinstance(v, (bool, int, float, str)) for v in value)
+
+
 def _read_description(path: Path) -> dict:
+    import gymnasium as gym
+
     file = path / AGENT_FILE
     if not path.is_dir():
         raise FileNotFoundError(f"agent folder {path} does not exist")
-    try:
-        data = json.loads(file.read_text())
-    except FileNotFoundError:
-        raise FileNotFoundError(f"{file} not found; an agent folder holds {AGENT_FILE} and {WEIGHTS_FILE}") from None
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ValueError(f"{file}: not valid JSON ({exc})") from None
+    if not file.is_file():
+        raise FileNotFoundError(f"{file} not found; an agent folder holds {AGENT_FILE} and {WEIGHTS_FILE}")
+    data = read_json(file)
     expected = {"algo": str, "env_id": str, "env_kwargs": dict, "policy_kwargs": dict}
     for key, kind in expected.items():
         if not isinstance(data, dict) or not isinstance(data.get(key), kind):
@@ -103,6 +111,16 @@ def _read_description(path: Path) -> dict:
                              f"{', '.join(expected)}")
     if data["algo"] not in ALGORITHMS:
         raise ValueError(f"{file}: algo {data['algo']!r} unknown; expected one of {', '.join(ALGORITHMS)}")
+    # Only registered ids: gymnasium imports the module of an id written "module:Env-v0".
+    if data["env_id"] not in gym.registry:
+        known = ", ".join(k for k in gym.registry if k.startswith("proxemo_sim/"))
+        raise ValueError(f"{file}: env_id {data['env_id']!r:.80} is not a registered environment; expected one of "
+                         f"{known}")
+    bad = sorted(k for k, v in data["env_kwargs"].items() if not _is_json_argument(v))
+    if bad:
+        raise ValueError(f"{file}: env_kwargs {bad} must be numbers, strings, booleans or lists of them")
+    if not isinstance(data["env_kwargs"].get("observations", []), list):
+        raise ValueError(f"{file}: env_kwargs.observations must be a list of observation names")
     return data
 
 

@@ -82,13 +82,54 @@ class SocialNavFeatures(BaseFeaturesExtractor):
 EXTRACTORS = {"social": SocialNavFeatures, "flat": None}
 
 
+POLICY_KWARGS = ("net_arch", "features_extractor", "features_extractor_kwargs")
+MAX_LAYERS, MAX_UNITS = 8, 4096
+
+
+def _check_layers(layers, where: str) -> None:
+    if (not isinstance(layers, list) or len(layers) > MAX_LAYERS
+            or not all(isinstance(n, int) and not isinstance(n, bool) and 1 <= n <= MAX_UNITS for n in layers)):
+        raise ValueError(f"{where} must be a list of at most {MAX_LAYERS} layer sizes from 1 to {MAX_UNITS}, "
+                         f"got {layers!r:.80}")
+
+
+def _check_extractor_kwargs(kwargs) -> None:
+    allowed = ("lidar_pool", "lidar_clip", "goal_scale")
+    numbers = isinstance(kwargs, dict) and all(
+        isinstance(v, (int, float)) and not isinstance(v, bool) for v in kwargs.values())
+    if not numbers or set(kwargs) - set(allowed) or not isinstance(kwargs.get("lidar_pool", 1), int):
+        raise ValueError(f"features_extractor_kwargs must map some of {', '.join(allowed)} to numbers "
+                         f"(lidar_pool an integer), got {kwargs!r:.80}")
+
+
 def policy_kwargs_from_json(description: dict) -> dict:
-    """Policy kwargs as stored in ``agent.json`` (extractor by name) -> kwargs for SB3."""
+    """Policy kwargs as stored in ``agent.json`` (extractor by name) -> kwargs for SB3.
+
+    Only the arguments ``train-rl`` writes are accepted, with bounded layer sizes, so a hostile file can
+    neither reach other SB3 arguments nor ask for a network that does not fit in memory.
+    """
+    if not isinstance(description, dict):
+        raise ValueError(f"policy_kwargs must be an object, got {description!r:.80}")
+    unknown = sorted(set(description) - set(POLICY_KWARGS))
+    if unknown:
+        raise ValueError(f"policy_kwargs {unknown} are not supported; expected some of {', '.join(POLICY_KWARGS)}")
     kwargs = dict(description)
+    net_arch = kwargs.get("net_arch", [64, 64])
+    if isinstance(net_arch, dict):
+        if not net_arch or set(net_arch) - {"pi", "vf", "qf"}:
+            raise ValueError(f"net_arch as an object takes pi, vf and qf layer lists, got {net_arch!r:.80}")
+        for key, layers in net_arch.items():
+            _check_layers(layers, f"net_arch.{key}")
+    else:
+        _check_layers(net_arch, "net_arch")
     name = kwargs.pop("features_extractor", "flat")
-    if name not in EXTRACTORS:
-        raise ValueError(f"unknown features extractor {name!r}; expected one of {', '.join(EXTRACTORS)}")
+    if not isinstance(name, str) or name not in EXTRACTORS:
+        raise ValueError(f"unknown features extractor {name!r:.80}; expected one of {', '.join(EXTRACTORS)}")
+    extractor_kwargs = kwargs.pop("features_extractor_kwargs", {})
     if EXTRACTORS[name] is not None:
+        _check_extractor_kwargs(extractor_kwargs)
         kwargs["features_extractor_class"] = EXTRACTORS[name]
-        kwargs["features_extractor_kwargs"] = dict(kwargs.get("features_extractor_kwargs", {}))
+        kwargs["features_extractor_kwargs"] = dict(extractor_kwargs)
+    elif extractor_kwargs:
+        raise ValueError("features_extractor_kwargs need the social extractor")
     return kwargs
