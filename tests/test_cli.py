@@ -40,3 +40,15 @@ def test_bench_writes_json(tmp_path):
             assert sum(figures[f"share_{s}"] for s in stages) == pytest.approx(1.0)
             assert all(figures[f"{s}_us"] >= 0 for s in stages if s != "other")
     assert not list(tmp_path.glob("*.tmp"))
+
+
+def test_written_files_get_the_usual_permissions(tmp_path):
+    import os
+    import stat
+
+    from proxemo_sim.files import atomic_write_text
+
+    atomic_write_text(tmp_path / "out.json", "{}\n")
+    umask = os.umask(0)
+    os.umask(umask)
+    assert stat.S_IMODE((tmp_path / "out.json").stat().st_mode) == 0o666 & ~umask

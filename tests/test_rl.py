@@ -102,3 +102,22 @@ def test_forward_action_map_never_reverses():
     assert abs(env.unwrapped.world.robot.body_velocity(env.unwrapped.world.data)[0]) < 1e-3
     with pytest.raises(ValueError, match="unknown action map"):
         map_action("backward", np.zeros(2))
+
+
+def test_a_saved_agent_applies_its_action_map(ppo_run, tmp_path):
+    import shutil
+
+    folder = tmp_path / "agent"
+    shutil.copytree(ppo_run, folder)
+    agent = load_agent(folder)
+    assert agent.action_map == "forward"  # train-rl's default
+    env = gym.make("proxemo_sim/SocialNav-v0")
+    obs, _ = env.reset(seed=0)
+    raw, _ = agent.model.predict(obs, deterministic=True)
+    mapped, _ = agent.predict(obs)
+    assert mapped[0] == pytest.approx((np.clip(raw[0], -1, 1) + 1) / 2) and mapped[1] == pytest.approx(raw[1])
+    description = json.loads((folder / "agent.json").read_text())
+    description["action_map"] = "sideways"
+    (folder / "agent.json").write_text(json.dumps(description))
+    with pytest.raises(ValueError, match="action_map 'sideways' unknown"):
+        load_agent(folder)

@@ -63,6 +63,8 @@ class SavedAgent:
         self.algo: str = description["algo"]
         self.env_id: str = description["env_id"]
         self.env_kwargs: dict[str, Any] = description["env_kwargs"]
+        # How the policy's outputs map to the env's actions (rl/actions.py); older agents: identity.
+        self.action_map: str = description.get("action_map", "identity")
         if "observations" in self.env_kwargs:
             self.env_kwargs["observations"] = tuple(self.env_kwargs["observations"])
         try:
@@ -84,7 +86,11 @@ class SavedAgent:
         self.model.policy.load_state_dict(weights, strict=True)
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
-        return self.model.predict(observation, state=state, episode_start=episode_start, deterministic=deterministic)
+        from proxemo_sim.rl.actions import map_action
+
+        action, state = self.model.predict(observation, state=state, episode_start=episode_start,
+                                           deterministic=deterministic)
+        return map_action(self.action_map, action), state
 
 
 def _is_json_argument(value) -> bool:
@@ -121,6 +127,11 @@ def _read_description(path: Path) -> dict:
         raise ValueError(f"{file}: env_kwargs {bad} must be numbers, strings, booleans or lists of them")
     if not isinstance(data["env_kwargs"].get("observations", []), list):
         raise ValueError(f"{file}: env_kwargs.observations must be a list of observation names")
+    from proxemo_sim.rl.actions import ACTION_MAPS
+
+    if data.get("action_map", "identity") not in ACTION_MAPS:
+        raise ValueError(f"{file}: action_map {data['action_map']!r:.40} unknown; expected one of "
+                         f"{', '.join(ACTION_MAPS)}")
     return data
 
 
