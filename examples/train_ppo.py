@@ -66,9 +66,16 @@ def main(args: Args) -> dict:
         args.eval_episodes, args.max_episode_steps = 1, 20
     torch.set_num_threads(args.threads)
     make_kwargs = {} if args.max_episode_steps is None else {"max_episode_steps": args.max_episode_steps}
-    env = gym.make(args.env_id, **make_kwargs)
+    from proxemo_sim.rl.actions import MappedActions
+    from proxemo_sim.rl.features import SocialNavFeatures
+
+    # Two choices that make PPO learn here (docs/NOTES.md): observations scaled inside the policy
+    # (ranges clipped at 5 m, the scan min-pooled to 90 beams), and forward-only driving, since
+    # the lidar looks ahead and an agent that may reverse learns to drive backwards, blind.
+    env = MappedActions(gym.make(args.env_id, **make_kwargs), "forward")
     model = PPO("MultiInputPolicy", env, n_steps=args.n_steps, batch_size=args.batch_size, n_epochs=args.n_epochs,
-                learning_rate=args.learning_rate, gamma=args.gamma, seed=args.seed, device="cpu", verbose=0)
+                learning_rate=args.learning_rate, gamma=args.gamma, seed=args.seed, device="cpu", verbose=0,
+                policy_kwargs={"features_extractor_class": SocialNavFeatures})
     start = time.perf_counter()
     from proxemo_sim.rl.train import progress_callback
 
@@ -78,7 +85,7 @@ def main(args: Args) -> dict:
 
     # Deterministic evaluation on fresh seeds: return, success and the episode length.
     returns, successes, lengths = [], [], []
-    eval_env = gym.make(args.env_id, **make_kwargs)
+    eval_env = MappedActions(gym.make(args.env_id, **make_kwargs), "forward")
     for episode in range(args.eval_episodes):
         obs, info = eval_env.reset(seed=args.seed + 1000 + episode)
         total, steps, done = 0.0, 0, False
