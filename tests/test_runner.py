@@ -37,3 +37,15 @@ def test_eval_command_writes_the_json_keys(tmp_path, capsys):
                 "danger_rate", "personal_space_compliance", "comfort_intrusion_rate", "episodes"):
         assert key in data
     assert "success_rate" in capsys.readouterr().out
+
+
+def test_a_shipped_agent_is_found_by_name_and_navigates():
+    from proxemo_sim.eval.runner import agent_folder, load_policy
+
+    folder = agent_folder("ppo_socialnav")
+    assert folder is not None and (folder / "policy.safetensors").is_file()
+    assert agent_folder("../ppo_socialnav") is None and agent_folder("no_such_agent") is None
+    policy, env_kwargs = load_policy("ppo_socialnav")
+    assert policy.action_map == "forward" and env_kwargs == {}
+    result = run_episode("ppo_socialnav", "proxemo_sim/SocialNav-v0", seed=0)
+    assert result["success"] == 1.0  # seed 0 is one of its 96 successes out of 100

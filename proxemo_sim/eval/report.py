@@ -15,8 +15,7 @@ import math
 import time
 from pathlib import Path
 
-DEFAULT_POLICIES = ("dwa", "dwa-fixed", "dwa-proxemo", "dwa-oracle", "policies/ppo_socialnav",
-                    "policies/ppo_socialnav_emotions")
+DEFAULT_POLICIES = ("dwa", "dwa-fixed", "dwa-proxemo", "dwa-oracle", "ppo_socialnav", "ppo_socialnav_emotions")
 # (key, column title, format): the table's columns, from the metrics of eval.metrics.
 COLUMNS = (
     ("success_rate", "success", "{:.2f}"),
@@ -36,7 +35,7 @@ PLOTS = (("success_rate", "success rate"), ("min_clearance", "minimum clearance 
 
 def policy_label(spec: str) -> str:
     """A short name for a policy: the scripted name, or the agent folder's name."""
-    return Path(spec).name if "/" in spec or Path(spec).is_dir() else spec
+    return Path(spec).name
 
 
 def _pair_file(out: Path, env_id: str, label: str) -> Path:
@@ -48,13 +47,13 @@ def run_report(policies: list[str], envs: list[str], episodes: int, seed: int, o
     import gymnasium as gym
 
     import proxemo_sim  # noqa: F401  (registers the environments)
-    from proxemo_sim.eval.runner import SCRIPTED, evaluate
+    from proxemo_sim.eval.runner import SCRIPTED, agent_folder, evaluate
     from proxemo_sim.files import atomic_write_text
 
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"--episodes must be a positive integer, got {episodes!r}")
     for spec in policies:
-        if spec not in SCRIPTED and not Path(spec).is_dir():
+        if spec not in SCRIPTED and agent_folder(spec) is None:
             raise ValueError(f"policy {spec!r} is neither a scripted policy ({', '.join(SCRIPTED)}) nor an agent "
                              "folder; train one with proxemo-sim train-rl or leave it out with --policies")
     for env_id in envs:
@@ -175,7 +174,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     rp = sub.add_parser("report", help="evaluate every policy on every scenario; Markdown table and plots",
                         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     rp.add_argument("--policies", nargs="+", default=list(DEFAULT_POLICIES),
-                    help="scripted policy names and agent folders")
+                    help="scripted policy names, shipped agent names and agent folders")
     rp.add_argument("--envs", nargs="+", default=None, help="environment ids (default: every proxemo_sim id)")
     rp.add_argument("--episodes", type=int, default=50, help="episodes per policy and scenario")
     rp.add_argument("--seed", type=int, default=1000, help="seed of the first episode")

@@ -29,6 +29,20 @@ class MissingExtraError(ImportError):
     """An optional extra (``proxemo-sim[ray]``) is needed but not installed."""
 
 
+def agent_folder(spec: str) -> Path | None:
+    """The agent folder a policy string names: a path, or a shipped agent's name (``ppo_socialnav``,
+    found in ``policies/`` of the checkout or the installed package); None if neither."""
+    if Path(spec).is_dir():
+        return Path(spec)
+    from proxemo_sim.paths import policy_dir
+
+    if spec and "/" not in spec and "\\" not in spec and spec not in (".", ".."):
+        shipped = policy_dir() / spec
+        if (shipped / "agent.json").is_file():
+            return shipped
+    return None
+
+
 def load_policy(spec: str) -> tuple[Any, dict]:
     """(policy with SB3's ``predict``, the env kwargs the policy needs) for a name or a saved agent."""
     import proxemo_sim  # noqa: F401  (registers the environments)
@@ -44,10 +58,11 @@ def load_policy(spec: str) -> tuple[Any, dict]:
             raise ValueError(f"unknown policy {spec!r}; expected one of {', '.join(SCRIPTED)} or a saved agent "
                              "folder")
         return make_policy(spec), env_kwargs_for(spec)
-    if Path(spec).is_dir():
+    folder = agent_folder(spec)
+    if folder is not None:
         from proxemo_sim.rl.agents import load_agent
 
-        agent = load_agent(spec)
+        agent = load_agent(folder)
         return agent, agent.env_kwargs
     raise ValueError(f"unknown policy {spec!r}; expected one of {', '.join(SCRIPTED)} or a saved agent folder "
                      "(made by proxemo-sim train-rl)")
@@ -124,7 +139,7 @@ def evaluate(policy_spec: str, env_id: str, episodes: int, seed: int = 0, engine
 
 def _check_policy_spec(spec: str) -> None:
     """Refuse an unknown policy before any Ray starts (a worker's error would arrive wrapped and late)."""
-    if spec not in SCRIPTED and not Path(spec).is_dir():
+    if spec not in SCRIPTED and agent_folder(spec) is None:
         raise ValueError(f"unknown policy {spec!r}; expected one of {', '.join(SCRIPTED)} or a saved agent folder "
                          "(made by proxemo-sim train-rl)")
 
