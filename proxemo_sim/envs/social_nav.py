@@ -200,8 +200,8 @@ class SocialNavEnv(gym.Env, EzPickle):
             if not (isinstance(value, (int, float)) and math.isfinite(value)):
                 raise ValueError(f"{name} must be a finite number, got {value!r}")
         for name, value in (("render_width", render_width), ("render_height", render_height)):
-            if isinstance(value, bool) or not isinstance(value, int) or value < 16:
-                raise ValueError(f"{name} must be an integer >= 16 pixels, got {value!r}")
+            if isinstance(value, bool) or not isinstance(value, int) or not 16 <= value <= 8192:
+                raise ValueError(f"{name} must be an integer from 16 to 8192 pixels, got {value!r}")
 
         self.scenario = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
         if num_pedestrians is not None:
@@ -229,8 +229,8 @@ class SocialNavEnv(gym.Env, EzPickle):
             raise ValueError(f"observations must be distinct names from {OBSERVATION_KEYS}, got {observations!r}")
         if classifier not in CLASSIFIERS:
             raise ValueError(f"classifier must be one of {CLASSIFIERS}, got {classifier!r}")
-        if isinstance(max_tracked, bool) or not isinstance(max_tracked, int) or max_tracked < 1:
-            raise ValueError(f"max_tracked must be an integer >= 1, got {max_tracked!r}")
+        if isinstance(max_tracked, bool) or not isinstance(max_tracked, int) or not 1 <= max_tracked <= 256:
+            raise ValueError(f"max_tracked must be an integer in [1, 256], got {max_tracked!r}")
         self.observation_keys = observations
         self.classifier_name = classifier
         self.max_tracked = max_tracked

@@ -66,9 +66,9 @@ class CostmapConfig:
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise ValueError(f"CostmapConfig.{name} must be a finite number >= 0, got {value!r}")
-        if self.resolution <= 0 or self.size < self.resolution:
-            raise ValueError("CostmapConfig needs resolution > 0 and size >= resolution, got "
-                             f"size={self.size!r}, resolution={self.resolution!r}")
+        if self.resolution <= 0 or self.size < self.resolution or self.size / self.resolution > 4096:
+            raise ValueError("CostmapConfig needs resolution > 0 and 1 <= size / resolution <= 4096 cells a side, "
+                             f"got size={self.size!r}, resolution={self.resolution!r}")
         if self.inscribed_margin > self.inflation_radius:
             raise ValueError(f"CostmapConfig.inscribed_margin ({self.inscribed_margin}) must not exceed "
                              f"inflation_radius ({self.inflation_radius})")

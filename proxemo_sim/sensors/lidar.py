@@ -41,6 +41,9 @@ class HitKind(enum.IntEnum):
     FLOOR = 4  # only when the robot tilts far enough for the plane to meet the ground
 
 
+MAX_BEAMS = 100_000  # far beyond any 2D lidar; bounds what a config file can make us allocate
+
+
 @dataclass(frozen=True)
 class LidarConfig:
     """The scanner's figures; defaults are the Jackal's SICK LMS1xx (REFERENCE section 6)."""
@@ -55,8 +58,9 @@ class LidarConfig:
     def __post_init__(self) -> None:
         if not (0 < self.fov_deg <= 360):
             raise ValueError(f"LidarConfig.fov_deg must be in (0, 360], got {self.fov_deg!r}")
-        if isinstance(self.n_beams, bool) or not isinstance(self.n_beams, int) or self.n_beams < 1:
-            raise ValueError(f"LidarConfig.n_beams must be a positive integer, got {self.n_beams!r}")
+        if (isinstance(self.n_beams, bool) or not isinstance(self.n_beams, int) or not
+                1 <= self.n_beams <= MAX_BEAMS):
+            raise ValueError(f"LidarConfig.n_beams must be an integer in [1, {MAX_BEAMS}], got {self.n_beams!r}")
         if not (0 <= self.min_range < self.max_range) or not np.isfinite(self.max_range):
             raise ValueError("LidarConfig needs 0 <= min_range < max_range < inf, got "
                              f"min_range={self.min_range!r}, max_range={self.max_range!r}")

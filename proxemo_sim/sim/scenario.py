@@ -353,10 +353,13 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     return parse_scenario(data, path)
 
 
+MAX_PEDESTRIANS = 256  # a crowd size bound for arguments (each group in a file: at most 64)
+
+
 def with_pedestrian_count(scenario: Scenario, count: int) -> Scenario:
     """The same scenario with ``count`` pedestrians, spread over its groups in proportion."""
-    if isinstance(count, bool) or not isinstance(count, int) or count < 0:
-        raise ScenarioError(f"pedestrian count must be an integer >= 0, got {count!r}")
+    if isinstance(count, bool) or not isinstance(count, int) or not 0 <= count <= MAX_PEDESTRIANS:
+        raise ScenarioError(f"pedestrian count must be an integer in [0, {MAX_PEDESTRIANS}], got {count!r}")
     if not scenario.pedestrians:
         if count:
             raise ScenarioError(f"{scenario.path}: has no pedestrian groups to put {count} pedestrians in")
