@@ -121,3 +121,14 @@ def test_a_saved_agent_applies_its_action_map(ppo_run, tmp_path):
     (folder / "agent.json").write_text(json.dumps(description))
     with pytest.raises(ValueError, match="action_map 'sideways' unknown"):
         load_agent(folder)
+
+
+def test_subprocess_envs_give_the_weights_of_in_process_envs(tmp_path):
+    # Same seeds, same episodes in worker processes: the trained weights are identical.
+    args = ["--timesteps", "128", "--n-envs", "2", "--n-steps", "64", "--batch-size", "64", "--eval-every", "0",
+            "--no-progress"]
+    assert main(["train-rl", "--out", str(tmp_path / "dummy"), *args]) == 0
+    assert main(["train-rl", "--out", str(tmp_path / "subproc"), "--vec-env", "subproc", *args]) == 0
+    a = load_file(str(tmp_path / "dummy" / "policy.safetensors"))
+    b = load_file(str(tmp_path / "subproc" / "policy.safetensors"))
+    assert all(np.array_equal(a[k], b[k]) for k in a)

@@ -16,6 +16,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     tr.add_argument("--timesteps", type=int, default=d.timesteps, help="environment steps in total")
     tr.add_argument("--out", required=True, help="run folder (agent, config, evaluations)")
     tr.add_argument("--n-envs", type=int, default=d.n_envs)
+    tr.add_argument("--vec-env", choices=("dummy", "subproc"), default=d.vec_env,
+                    help="dummy: all envs in this process; subproc: one worker process per env")
     tr.add_argument("--seed", type=int, default=d.seed)
     tr.add_argument("--features", choices=tuple(FEATURES), default=d.features,
                     help="observation: lidar only, plus the pedestrians table, or plus ProxEmo's emotions")
@@ -43,7 +45,8 @@ def _train(args: argparse.Namespace) -> int:
     from proxemo_sim.rl.train import RLTrainConfig, train
 
     cfg = RLTrainConfig(algo=args.algo, env=args.env, timesteps=args.timesteps, out=args.out, n_envs=args.n_envs,
-                        seed=args.seed, features=args.features, learning_rate=args.learning_rate, gamma=args.gamma,
+                        vec_env=args.vec_env, seed=args.seed, features=args.features,
+                        learning_rate=args.learning_rate, gamma=args.gamma,
                         n_steps=args.n_steps, batch_size=args.batch_size, net_arch=list(args.net_arch),
                         n_epochs=args.n_epochs, ent_coef=args.ent_coef, extractor=args.extractor,
                         lidar_pool=args.lidar_pool, lidar_clip=args.lidar_clip, action_map=args.action_map,

@@ -33,7 +33,8 @@ class RLTrainConfig:
     env: str = "proxemo_sim/SocialNav-v0"  # environment id
     timesteps: int = 100_000  # environment steps in total, over all envs
     out: str = "runs/rl"  # run folder
-    n_envs: int = 1  # parallel environments (DummyVecEnv: on 2 cores it beats subprocesses)
+    n_envs: int = 1  # parallel environments
+    vec_env: str = "dummy"  # dummy (one process; on 2 cores it is as fast) | subproc (a worker process per env)
     seed: int = 0  # seeds the env resets, the policy's initial weights and SB3's sampling
     features: str = "lidar"  # lidar | pedestrians | emotions
     learning_rate: float = 3e-4
@@ -64,6 +65,8 @@ class RLTrainConfig:
 
         if self.action_map not in ACTION_MAPS:
             raise ValueError(f"--action-map must be one of {', '.join(ACTION_MAPS)}, got {self.action_map!r}")
+        if self.vec_env not in ("dummy", "subproc"):
+            raise ValueError(f"--vec-env must be dummy or subproc, got {self.vec_env!r}")
         if self.extractor not in EXTRACTORS:
             raise ValueError(f"--extractor must be one of {', '.join(EXTRACTORS)}, got {self.extractor!r}")
         if not self.lidar_clip > 0 or self.ent_coef < 0:
@@ -157,7 +160,15 @@ def train(cfg: RLTrainConfig) -> dict:
     from proxemo_sim.rl.actions import MappedActions
 
     wrap = partial(MappedActions, name=cfg.action_map)
-    venv = make_vec_env(cfg.env, n_envs=cfg.n_envs, seed=cfg.seed, env_kwargs=env_kwargs, wrapper_class=wrap)
+    if cfg.vec_env == "subproc":
+        from stable_baselines3.common.vec_env import SubprocVecEnv
+
+        # "module:id": a worker started by forkserver imports proxemo_sim (registering the ids) itself.
+        venv = make_vec_env(f"proxemo_sim:{cfg.env}", n_envs=cfg.n_envs, seed=cfg.seed, env_kwargs=env_kwargs,
+                            wrapper_class=wrap, vec_env_cls=SubprocVecEnv,
+                            vec_env_kwargs={"start_method": "forkserver"})
+    else:
+        venv = make_vec_env(cfg.env, n_envs=cfg.n_envs, seed=cfg.seed, env_kwargs=env_kwargs, wrapper_class=wrap)
     policy_kwargs = policy_kwargs_for(cfg)
     algo = algorithm_class(cfg.algo)
     common = dict(learning_rate=cfg.learning_rate, gamma=cfg.gamma, batch_size=cfg.batch_size, seed=cfg.seed,
