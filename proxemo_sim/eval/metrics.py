@@ -138,7 +138,8 @@ def wilson_interval(successes: float, n: int, confidence: float = 0.95) -> tuple
     p = successes / n
     centre = (p + z * z / (2 * n)) / (1 + z * z / n)
     half = z * math.sqrt(p * (1 - p) / n + z * z / (4 * n * n)) / (1 + z * z / n)
-    return (max(0.0, centre - half), min(1.0, centre + half))
+    # Exactly 0 (or 1) at the ends, where rounding left 1e-17 above (below) the observed rate.
+    return (min(max(0.0, centre - half), p), max(min(1.0, centre + half), p))
 
 
 def mean_interval(values: np.ndarray, confidence: float = 0.95) -> tuple[float, float, float, int]:

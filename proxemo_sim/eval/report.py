@@ -155,8 +155,10 @@ def _plot(results, labels, envs, key: str, title: str, path: Path) -> None:
             mean = value["mean"] if ok else np.nan
             low, high = value["ci95"] if ok else (np.nan, np.nan)
             means.append(mean)
-            errs[0].append(mean - low if math.isfinite(low) else 0.0)
-            errs[1].append(high - mean if math.isfinite(high) else 0.0)
+            # An interval clipped to a metric's range may not contain the mean (a rate of 0 or 1 with
+            # a t interval); matplotlib wants non-negative bar lengths.
+            errs[0].append(max(mean - low, 0.0) if math.isfinite(low) and math.isfinite(mean) else 0.0)
+            errs[1].append(max(high - mean, 0.0) if math.isfinite(high) and math.isfinite(mean) else 0.0)
         ax.bar(x + (i - (len(labels) - 1) / 2) * width, means, width, yerr=errs, capsize=2, label=label)
     ax.set_xticks(x, [e.split("/")[-1].removesuffix("-v0") for e in envs])
     ax.set_ylabel(title)
