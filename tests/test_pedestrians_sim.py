@@ -142,3 +142,14 @@ def test_collision_culling_of_far_pedestrians_changes_nothing(seed):
     full, kind_full = _episode(seed, False)
     assert kind == kind_full == "pedestrian"
     assert np.array_equal(culled, full)
+
+
+def test_a_crowded_start_region_does_not_jam():
+    # Ten people in SocialNav's 8 x 0.8 m start strip: random draws jammed on about one reset in
+    # 130 (seed 107 here; the 10^6-step soak found it). The group is placed again instead.
+    world = World(with_pedestrian_count(load_scenario("social_nav"), 10))
+    world.reset(np.random.default_rng(107))
+    pos = world.pedestrian_positions()
+    assert len(pos) == 10
+    gaps = np.linalg.norm(pos[:, None] - pos[None], axis=-1) + np.eye(10) * 9
+    assert gaps.min() >= 0.7 - 1e-9

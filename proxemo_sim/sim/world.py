@@ -27,6 +27,7 @@ from proxemo_sim.sim.scenario import Scenario
 # Pedestrians' body radius as an agent for the robot's clearance (shoulder half-width).
 PEDESTRIAN_RADIUS = 0.25
 _MAX_TRIES = 200
+_GROUP_ATTEMPTS = 20
 _BAD_STATE_WARNINGS = [int(w) for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
                                          mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADCTRL)]
 
@@ -91,6 +92,18 @@ def _inside_box(points: np.ndarray, scenario: Scenario) -> np.ndarray:
     return inside
 
 
+def _hex_candidates(region, step: float) -> np.ndarray:
+    """Points of a hexagonal grid with spacing ``step`` covering the box ``region``."""
+    half = 0.5 * np.asarray(region.size, dtype=float)
+    low, high = np.asarray(region.center, dtype=float) - half, np.asarray(region.center, dtype=float) + half
+    points = []
+    dy = step * math.sqrt(3.0) / 2.0
+    for row, y in enumerate(np.arange(low[1], high[1] + 1e-9, dy)):
+        for x in np.arange(low[0] + (step / 2 if row % 2 else 0.0), high[0] + 1e-9, step):
+            points.append((x, y))
+    return np.array(points).reshape(-1, 2)
+
+
 class World:
     """One scenario's scene and everything that moves in it."""
 
@@ -151,15 +164,22 @@ class World:
     # ------------------------------------------------------------------------------------------
     def _sample_free(self, region, rng: np.random.Generator, clearance: float,
                      others: list[np.ndarray], spacing: float, what: str) -> np.ndarray:
+        def free(p: np.ndarray) -> bool:
+            return (not _inside_box(p[None], self.scenario)[0]
+                    and clearance_to_arena(p[None], self.segments, self.circles)[0] >= clearance
+                    and not any(np.hypot(*(p - o)) < spacing for o in others))
+
         for _ in range(_MAX_TRIES):
             p = region.sample(rng)
-            if _inside_box(p[None], self.scenario)[0]:
-                continue
-            if clearance_to_arena(p[None], self.segments, self.circles)[0] < clearance:
-                continue
-            if any(np.hypot(*(p - o)) < spacing for o in others):
-                continue
-            return p
+            if free(p):
+                return p
+        # Random draws jam in a crowded region before it is full (10 people in SocialNav's 8 x 0.8 m
+        # strip failed about one reset in 130, found by the 10^6-step soak): try every point of a
+        # fine hexagonal grid (a third of the spacing), in random order.
+        grid = _hex_candidates(region, max(spacing / 3.0, 0.05))
+        for p in grid[rng.permutation(len(grid))]:
+            if free(p):
+                return p
         raise PlacementError(f"{self.scenario.path}: could not place {what} in the region centred at "
                              f"{list(region.center)} with size {list(region.size)} after {_MAX_TRIES} tries; "
                              "make the region larger or clear of obstacles")
@@ -187,23 +207,36 @@ class World:
         # Pedestrians: group by group, each with a body, an emotion and a gait of its own.
         positions, waypoints, aware, loops, emotions, bodies, params = [], [], [], [], [], [], []
         placed = [start]
+        lists = (positions, waypoints, aware, loops, emotions, bodies, params)
         for group in self.scenario.pedestrians:
             weights = np.array([group.emotions[e] for e in EMOTIONS])
-            for _ in range(group.count):
-                if len(positions) >= self.n_pedestrians:
+            # A crowded start region can jam (random draws leave no gap wide enough before it is
+            # full): place the whole group again from scratch, a few times, before giving up.
+            for attempt in range(_GROUP_ATTEMPTS):
+                marks, placed_mark = [len(x) for x in lists], len(placed)
+                try:
+                    for _ in range(group.count):
+                        if len(positions) >= self.n_pedestrians:
+                            break
+                        p = self._sample_free(group.start, rng, 0.4, placed, 0.7, "a pedestrian")
+                        placed.append(p)
+                        g = self._sample_free(group.goal, rng, 0.4, [], 0.0, "a pedestrian goal")
+                        emotion = int(rng.choice(len(EMOTIONS), p=weights))
+                        body = sample_body(rng)
+                        positions.append(p)
+                        waypoints.append(np.array([*group.waypoints, g], dtype=float).reshape(-1, 2))
+                        aware.append(bool(rng.random() < group.aware_of_robot))
+                        loops.append(group.loop)
+                        emotions.append(emotion)
+                        bodies.append(body)
+                        params.append(sample_gait_params(EMOTIONS[emotion], rng, body))
                     break
-                p = self._sample_free(group.start, rng, 0.4, placed, 0.7, "a pedestrian")
-                placed.append(p)
-                g = self._sample_free(group.goal, rng, 0.4, [], 0.0, "a pedestrian goal")
-                emotion = int(rng.choice(len(EMOTIONS), p=weights))
-                body = sample_body(rng)
-                positions.append(p)
-                waypoints.append(np.array([*group.waypoints, g], dtype=float).reshape(-1, 2))
-                aware.append(bool(rng.random() < group.aware_of_robot))
-                loops.append(group.loop)
-                emotions.append(emotion)
-                bodies.append(body)
-                params.append(sample_gait_params(EMOTIONS[emotion], rng, body))
+                except PlacementError:
+                    if attempt == _GROUP_ATTEMPTS - 1:
+                        raise
+                    for x, mark in zip(lists, marks, strict=True):
+                        del x[mark:]
+                    del placed[placed_mark:]
         n = len(positions)
         state = PedestrianState(emotions=np.array(emotions, np.int64), aware=np.array(aware, bool),
                                 desired_speed=np.array([p.speed for p in params]))
