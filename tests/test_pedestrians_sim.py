@@ -153,3 +153,11 @@ def test_a_crowded_start_region_does_not_jam():
     assert len(pos) == 10
     gaps = np.linalg.norm(pos[:, None] - pos[None], axis=-1) + np.eye(10) * 9
     assert gaps.min() >= 0.7 - 1e-9
+
+
+def test_a_region_too_small_for_its_crowd_is_one_clear_error():
+    from proxemo_sim.sim.world import PlacementError
+
+    world = World(with_pedestrian_count(load_scenario("social_nav"), 60))  # the strip holds about 20
+    with pytest.raises(PlacementError, match=r"social_nav.toml: could not place a pedestrian in the region"):
+        world.reset(np.random.default_rng(0))
