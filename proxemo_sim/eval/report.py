@@ -66,7 +66,6 @@ def run_report(policies: list[str], envs: list[str], episodes: int, seed: int, o
     out = Path(out)
     (out / "runs").mkdir(parents=True, exist_ok=True)
     results: dict[str, dict[str, dict]] = {}
-    start = time.perf_counter()
     for env_id in envs:
         results[env_id] = {}
         for spec, label in zip(policies, labels, strict=True):
@@ -80,12 +79,13 @@ def run_report(policies: list[str], envs: list[str], episodes: int, seed: int, o
                 except (OSError, json.JSONDecodeError):
                     summary = None
             if summary is None:
+                t0 = time.perf_counter()
                 summary = evaluate(spec, env_id, episodes, seed=seed, engine=engine, progress=progress,
                                    workers=workers)
+                summary["wall_s"] = time.perf_counter() - t0
                 atomic_write_text(file, json.dumps(summary, indent=1, allow_nan=True) + "\n")
             results[env_id][label] = summary
-    wall = time.perf_counter() - start
-    return write_report(results, policies, labels, envs, episodes, seed, engine, out, wall)
+    return write_report(results, policies, labels, envs, episodes, seed, engine, out)
 
 
 def _cell(summary: dict, key: str, fmt: str) -> str:
@@ -99,16 +99,20 @@ def _cell(summary: dict, key: str, fmt: str) -> str:
     return text
 
 
-def write_report(results, policies, labels, envs, episodes, seed, engine, out: Path, wall: float) -> dict:
+def write_report(results, policies, labels, envs, episodes, seed, engine, out: Path) -> dict:
     from proxemo_sim.files import atomic_write_text
     from proxemo_sim.provenance import git_revision, write_provenance
 
+    walls = [s.get("wall_s") for per in results.values() for s in per.values()]
+    timed = [w for w in walls if isinstance(w, (int, float))]
+    wall_text = f"{sum(timed) / 60:.0f} min of evaluation" + (
+        f" ({len(walls) - len(timed)} pairs run before their time was recorded)" if len(timed) < len(walls) else "")
     lines = [
         "# Policies compared on every scenario",
         "",
         f"Made by `proxemo-sim report` on {time.strftime('%Y-%m-%d', time.gmtime())} at revision "
         f"`{git_revision()[:12]}`: {episodes} episodes per policy and scenario, seeds {seed}..{seed + episodes - 1} "
-        f"(the same starts, goals and crowds for every policy), engine `{engine}`, {wall / 60:.0f} min of wall time.",
+        f"(the same starts, goals and crowds for every policy), engine `{engine}`, {wall_text}.",
         "Each cell is the mean with its 95% interval (Wilson for rates, Student t for the others). Definitions: "
         "`proxemo_sim/eval/metrics.py` (REFERENCE section 9); nav time over successful episodes only; "
         "clearance from the robot's footprint to a 0.25 m body circle; comfort intrusion against each "
@@ -125,6 +129,9 @@ def write_report(results, policies, labels, envs, episodes, seed, engine, out: P
             lines.append(f"| {label} | " + " | ".join(_cell(summary, k, f) for k, _, f in COLUMNS) + " |")
         lines.append("")
     lines += ["## Plots", ""] + [f"![{title}]({key}.png)" for key, title in PLOTS] + [""]
+    notes = out / "notes.md"  # hand-written reading of the figures, kept across regenerations
+    if notes.is_file():
+        lines += ["## Notes", "", notes.read_text().strip(), ""]
     atomic_write_text(out / "README.md", "\n".join(lines))
     compact = {env_id: {label: {k: v for k, v in s.items() if k != "per_episode"} for label, s in per.items()}
                for env_id, per in results.items()}
