@@ -17,7 +17,6 @@ from __future__ import annotations
 import dataclasses
 import json
 import platform
-import subprocess
 import time
 from pathlib import Path
 
@@ -26,6 +25,7 @@ import torch
 import torch.nn.functional as F
 
 from proxemo_sim.files import read_json, read_safetensors
+from proxemo_sim.provenance import git_revision
 
 from .augment import augment
 from .checkpoint import CONFIG_FILE, check_tensors, save_model, save_tensors, write_json
@@ -47,18 +47,6 @@ def package_versions() -> dict[str, str]:
 
     return {"python": platform.python_version(), "torch": torch.__version__, "numpy": np.__version__,
             "h5py": h5py.__version__, "safetensors": safetensors.__version__}
-
-
-def git_revision() -> str:
-    root = Path(__file__).resolve().parents[2]
-    try:
-        rev = subprocess.run(["git", "rev-parse", "HEAD"], cwd=root, capture_output=True, text=True,
-                             timeout=10, check=True).stdout.strip()
-        dirty = subprocess.run(["git", "status", "--porcelain", "--", "proxemo_sim"], cwd=root,
-                               capture_output=True, text=True, timeout=10, check=True).stdout.strip()
-        return rev + ("-dirty" if dirty else "")
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
 
 
 def machine_description() -> str:
