@@ -86,7 +86,7 @@ from dataclasses import asdict, dataclass, fields, replace
 import numpy as np
 from numba import njit
 
-from .skeleton import ARM_ABDUCTION_DEG, EMOTIONS, N_JOINTS, BodyShape, sample_body
+from .skeleton import ARM_ABDUCTION_DEG, EMOTIONS, N_JOINTS, BodyShape, clamp, sample_body
 
 TWO_PI = 2.0 * np.pi
 HEADING_TAU = 0.2
@@ -163,7 +163,7 @@ def sample_style(rng: np.random.Generator, body: BodyShape | None = None) -> Gai
     h = body.height / 1.75
 
     def n(mean: float, sd: float, lo: float, hi: float) -> float:
-        return float(np.clip(rng.normal(mean, sd), lo, hi))
+        return clamp(rng.normal(mean, sd), lo, hi)
 
     return GaitStyle(
         speed=n(1.30, 0.14, 0.95, 1.70) * float(np.sqrt(body.leg_length / 0.86)),
@@ -264,12 +264,12 @@ def apply_emotion(style: GaitStyle, emotion: str, rng: np.random.Generator) -> G
             values[name] *= max(effect, 0.3)
         else:
             values[name] += effect
-    values["speed"] = float(np.clip(values["speed"], 0.5, 2.3))
+    values["speed"] = clamp(values["speed"], 0.5, 2.3)
     speed_gain = (values["speed"] / speed0) ** ARM_SPEED_EXPONENT
-    values["arm_swing"] = float(np.clip(values["arm_swing"] * speed_gain, 2.0, 40.0))
-    values["elbow_flexion"] = float(np.clip(values["elbow_flexion"], 0.0, 70.0))
-    values["jitter"] = float(np.clip(values["jitter"], 0.1, 4.0))
-    values["stomp"] = float(np.clip(values["stomp"], 0.0, 1.0))
+    values["arm_swing"] = clamp(values["arm_swing"] * speed_gain, 2.0, 40.0)
+    values["elbow_flexion"] = clamp(values["elbow_flexion"], 0.0, 70.0)
+    values["jitter"] = clamp(values["jitter"], 0.1, 4.0)
+    values["stomp"] = clamp(values["stomp"], 0.0, 1.0)
     step = np.sqrt(60.0 * values["walk_ratio"] * values["speed"])
     return GaitParams(emotion=emotion, cadence=float(values["speed"] / step), stride_length=float(2 * step),
                       **values)

@@ -148,6 +148,11 @@ class BodyShape:
         return {k: float(v) for k, v in asdict(self).items()}
 
 
+def clamp(x: float, lo: float, hi: float) -> float:
+    """``x`` limited to [lo, hi] as a float: np.clip's value, without its cost on scalars (~4 us)."""
+    return min(max(float(x), lo), hi)
+
+
 def body_from_height(height: float, ratios: dict[str, float] | None = None) -> BodyShape:
     """A body of stature ``height`` with the given (default: average) segment ratios.
 
@@ -169,9 +174,9 @@ def sample_body(rng: np.random.Generator, height: float | None = None) -> BodySh
     given, and every segment ratio varied independently by ``PROPORTION_CV``."""
     if height is None:
         male = rng.random() < 0.5
-        height = float(np.clip(rng.normal(1.76, 0.07) if male else rng.normal(1.63, 0.065), *HEIGHT_RANGE))
+        height = clamp(rng.normal(1.76, 0.07) if male else rng.normal(1.63, 0.065), *HEIGHT_RANGE)
     noise = rng.normal(0.0, PROPORTION_CV, size=len(_RATIOS))
-    ratios = {k: v * (1.0 + float(np.clip(e, -2.5 * PROPORTION_CV, 2.5 * PROPORTION_CV)))
+    ratios = {k: v * (1.0 + clamp(e, -2.5 * PROPORTION_CV, 2.5 * PROPORTION_CV))
               for (k, v), e in zip(_RATIOS.items(), noise, strict=True)}
     return body_from_height(height, ratios)
 

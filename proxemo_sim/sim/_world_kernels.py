@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import math
+
 import numba
 import numpy as np
 
@@ -56,5 +58,36 @@ def all_finite(a, b):
             return False
     for x in b:
         if not np.isfinite(x):
+            return False
+    return True
+
+
+@numba.njit(cache=True)
+def point_is_free(x, y, segments, circles, boxes, clearance, others, n_others, spacing):
+    """Whether (x, y) is outside every box, at least ``clearance`` from every wall or box outline
+    and cylinder surface, and at least ``spacing`` from the first ``n_others`` points of ``others``.
+    The arithmetic is ``clearance_to_arena``'s and ``_inside_box``'s, point by point.
+    ``boxes`` rows: centre x, y, cos yaw, sin yaw, half sizes x, y."""
+    for b in range(boxes.shape[0]):
+        rx, ry = x - boxes[b, 0], y - boxes[b, 1]
+        c, s = boxes[b, 2], boxes[b, 3]
+        if abs(c * rx + s * ry) <= boxes[b, 4] and abs(-s * rx + c * ry) <= boxes[b, 5]:
+            return False
+    best = np.inf
+    for m in range(segments.shape[0]):
+        ax, ay = segments[m, 0, 0], segments[m, 0, 1]
+        abx, aby = segments[m, 1, 0] - ax, segments[m, 1, 1] - ay
+        t = ((x - ax) * abx + (y - ay) * aby) / (abx * abx + aby * aby)
+        t = min(max(t, 0.0), 1.0)
+        dx, dy = x - (ax + t * abx), y - (ay + t * aby)
+        best = min(best, np.sqrt(dx * dx + dy * dy))
+    for k in range(circles.shape[0]):
+        dx, dy = x - circles[k, 0], y - circles[k, 1]
+        best = min(best, np.sqrt(dx * dx + dy * dy) - circles[k, 2])
+    if best < clearance:
+        return False
+    for i in range(n_others):
+        dx, dy = x - others[i, 0], y - others[i, 1]
+        if math.hypot(dx, dy) < spacing:  # np.hypot's function, as the check it replaces
             return False
     return True

@@ -124,6 +124,8 @@ class World:
         self.lidar = Lidar(self.model, self.robot.lidar_site, lidar_config)
         self.pedestrian_bodies = PedestrianBodies(self.model)
         self.segments, self.circles = arena_geometry(scenario)
+        self._box_table = np.array([[b.center[0], b.center[1], math.cos(b.yaw), math.sin(b.yaw), b.size[0] / 2,
+                                     b.size[1] / 2] for b in scenario.arena.boxes], dtype=float).reshape(-1, 6)
         self.crowd = SocialForceCrowd(crowd_config or SocialForceConfig(), self.segments, self.circles)
         self.gait: CrowdGait | None = None
         self.pedestrians = PedestrianState()
@@ -164,10 +166,11 @@ class World:
     # ------------------------------------------------------------------------------------------
     def _sample_free(self, region, rng: np.random.Generator, clearance: float,
                      others: list[np.ndarray], spacing: float, what: str) -> np.ndarray:
+        pts = np.array(others, dtype=float).reshape(-1, 2)
+
         def free(p: np.ndarray) -> bool:
-            return (not _inside_box(p[None], self.scenario)[0]
-                    and clearance_to_arena(p[None], self.segments, self.circles)[0] >= clearance
-                    and not any(np.hypot(*(p - o)) < spacing for o in others))
+            return _world_kernels.point_is_free(float(p[0]), float(p[1]), self.segments, self.circles,
+                                                self._box_table, clearance, pts, len(pts), spacing)
 
         for _ in range(_MAX_TRIES):
             p = region.sample(rng)
