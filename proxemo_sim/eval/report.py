@@ -105,8 +105,11 @@ def write_report(results, policies, labels, envs, episodes, seed, engine, out: P
 
     walls = [s.get("wall_s") for per in results.values() for s in per.values()]
     timed = [w for w in walls if isinstance(w, (int, float))]
-    wall_text = f"{sum(timed) / 60:.0f} min of evaluation" + (
-        f" ({len(walls) - len(timed)} pairs run before their time was recorded)" if len(timed) < len(walls) else "")
+    if not timed:
+        wall_text = "evaluation time not recorded (the pairs ran before the report kept it)"
+    else:
+        wall_text = f"{sum(timed) / 60:.0f} min of evaluation" + (
+            f" ({len(walls) - len(timed)} pairs without a recorded time)" if len(timed) < len(walls) else "")
     lines = [
         "# Policies compared on every scenario",
         "",
