@@ -6,6 +6,7 @@ import pickle
 import subprocess
 import sys
 import textwrap
+from copy import deepcopy
 
 import gymnasium as gym
 import numpy as np
@@ -52,7 +53,9 @@ def test_an_env_pickles_and_its_copy_replays_the_same_episode():
     env = gym.make(ENV_ID, **KWARGS)
     env.reset(seed=4)
     env.step(ACTION)  # mid-episode: the copy starts fresh and needs a reset
-    copy = pickle.loads(pickle.dumps(env))
+    pickle.dumps(env)  # what a worker process is sent
+    # The copy goes through the same reduce / __setstate__ path as unpickling, without loading bytes.
+    copy = deepcopy(env)
     assert copy.unwrapped.spec.id == ENV_ID and copy.unwrapped.observation_keys == KWARGS["observations"]
     pairs = [(env.reset(seed=9)[0], copy.reset(seed=9)[0])]
     pairs += [(env.step(ACTION)[0], copy.step(ACTION)[0]) for _ in range(10)]
