@@ -93,10 +93,9 @@ if _MJ_STEP is not None:
 
 
 def run_substeps(model: mujoco.MjModel, data: mujoco.MjData, robot, drive, target: np.ndarray, n_substeps: int,
-                 bodies=None, near: np.ndarray | None = None, previous: np.ndarray | None = None,
-                 final: np.ndarray | None = None) -> None:
-    """``jackal.drive_substeps`` plus, if ``near`` (pedestrian indices) is given, posing those
-    pedestrians at every substep from joints interpolated between ``previous`` and ``final``."""
+                 bodies, near: np.ndarray, previous: np.ndarray, final: np.ndarray) -> None:
+    """``jackal.drive_substeps`` plus posing the pedestrians ``near`` (indices; may be empty) of
+    ``bodies`` at every substep from joints interpolated between ``previous`` and ``final``."""
     lim = drive.limits
     dt = model.opt.timestep
     ki, cap = lim.yaw_ki, lim.yaw_boost_limit
@@ -104,14 +103,8 @@ def run_substeps(model: mujoco.MjModel, data: mujoco.MjData, robot, drive, targe
                        lim.max_angular_accel * dt, float(target[0]), float(target[1]), lim.yaw_kp, ki, cap,
                        cap / ki if ki > 0 else 0.0, dt])
     state = np.array([drive.v, drive.omega, drive._yaw_integral])
-    if near is None or bodies is None:
-        near = np.zeros(0, np.int64)
-        previous = final = np.zeros((1, 16, 3))
-        arrays = (np.zeros(1), np.zeros((1, 17), np.int64), np.zeros(1, np.int64), np.zeros((1, 3)),
-                  np.zeros((1, 4)), np.zeros((1, 3)), np.zeros((1, 4)))
-    else:
-        arrays = (bodies.head_offset, bodies.geoms, bodies.mocap, model.geom_pos, model.geom_quat,
-                  data.mocap_pos, data.mocap_quat)
+    arrays = (bodies.head_offset, bodies.geoms, bodies.mocap, model.geom_pos, model.geom_quat, data.mocap_pos,
+              data.mocap_quat)
     _substeps(model._address, data._address, int(n_substeps), data.ctrl, data.qvel,
               np.asarray(robot.actuators, np.int64), int(robot.qvel_adr + 5), params, state,
               np.ascontiguousarray(near, np.int64), np.ascontiguousarray(previous, np.float64),
