@@ -66,7 +66,8 @@ def all_finite(a, b):
 def point_is_free(x, y, segments, circles, boxes, clearance, others, n_others, spacing):
     """Whether (x, y) is outside every box, at least ``clearance`` from every wall or box outline
     and cylinder surface, and at least ``spacing`` from the first ``n_others`` points of ``others``.
-    The arithmetic is ``clearance_to_arena``'s and ``_inside_box``'s, point by point.
+    The arithmetic is ``world.clearance_to_arena``'s, point by point; a point inside a box
+    (where the outline distance says nothing) is never free.
     ``boxes`` rows: centre x, y, cos yaw, sin yaw, half sizes x, y."""
     for b in range(boxes.shape[0]):
         rx, ry = x - boxes[b, 0], y - boxes[b, 1]

@@ -81,17 +81,6 @@ def clearance_to_arena(points: np.ndarray, segments: np.ndarray, circles: np.nda
     return best
 
 
-def _inside_box(points: np.ndarray, scenario: Scenario) -> np.ndarray:
-    """Whether each point lies inside a box obstacle (where its outline distance says nothing)."""
-    inside = np.zeros(len(points), bool)
-    for box in scenario.arena.boxes:
-        c, s = math.cos(box.yaw), math.sin(box.yaw)
-        rel = points - box.center
-        local = np.stack([c * rel[:, 0] + s * rel[:, 1], -s * rel[:, 0] + c * rel[:, 1]], axis=1)
-        inside |= np.all(np.abs(local) <= np.array(box.size[:2]) / 2, axis=1)
-    return inside
-
-
 def _hex_candidates(region, step: float) -> np.ndarray:
     """Points of a hexagonal grid with spacing ``step`` covering the box ``region``."""
     half = 0.5 * np.asarray(region.size, dtype=float)
@@ -149,8 +138,8 @@ class World:
         # Collision culling: a pedestrian beyond contact_range cannot touch the robot within one
         # control step, so during the step's substeps its body leaves MuJoCo's broadphase
         # (body_contype/conaffinity 0); the model is whole again between steps, for anyone who
-        # moves things and calls mj_forward. Contacts are the same either way (a test compares whole episodes); the
-        # broadphase costs about 5 us less per physics step at 10 pedestrians.
+        # moves things and calls mj_forward. Contacts are the same either way (a test compares
+        # whole episodes); the broadphase costs about 5 us less per physics step at 10 pedestrians.
         self.cull_far_pedestrians = True
         # The substeps run in one compiled loop where MuJoCo's library allows (sim/native_step.py);
         # False: the Python loop (the reference the compiled one is tested against).
