@@ -11,7 +11,7 @@ SEEDS = range(20)
 
 
 def _min_clearance(name: str, seed: int) -> tuple[float, bool, bool]:
-    env = gym.make("proxemo_sim/AngryApproach-v0", **env_kwargs_for(name))
+    env = gym.make("proxemo_sim/AngryApproach-v1", **env_kwargs_for(name))
     policy = make_policy(name)
     obs, info = env.reset(seed=seed)
     closest = np.inf

@@ -8,7 +8,7 @@ import proxemo_sim  # noqa: F401
 from proxemo_sim.envs.social_nav import SocialNavEnv
 from proxemo_sim.nav.greedy import GreedyGoalPolicy
 
-ENV_ID = "proxemo_sim/SocialNav-v0"
+ENV_ID = "proxemo_sim/SocialNav-v1"
 
 
 def test_gymnasium_and_sb3_checkers_pass():
@@ -157,4 +157,4 @@ def test_a_blown_up_simulation_ends_the_episode_with_a_flag_and_reset_is_clean(t
 def test_huge_sizes_are_refused_before_anything_is_allocated(kwargs, message):
     # Agent folders and configs hand these arguments in from files: bounded, not just positive.
     with pytest.raises(ValueError, match=message):
-        gym.make("proxemo_sim/SocialNav-v0", **kwargs)
+        gym.make("proxemo_sim/SocialNav-v1", **kwargs)

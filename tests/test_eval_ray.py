@@ -7,7 +7,7 @@ import pytest
 
 from proxemo_sim.eval.runner import RAY_MISSING, MissingExtraError, evaluate
 
-ENV = "proxemo_sim/Crossing-v0"
+ENV = "proxemo_sim/Crossing-v1"
 SHORT = {"max_episode_steps": 30}  # short episodes: the comparison, not the navigation, is under test
 
 

@@ -804,11 +804,11 @@ def agent_dir(tmp_path_factory):
     from proxemo_sim.rl.features import policy_kwargs_from_json
 
     out = tmp_path_factory.mktemp("agent")
-    env = gym.make("proxemo_sim/SocialNav-v0")
+    env = gym.make("proxemo_sim/SocialNav-v1")
     model = algorithm_class("ppo")("MultiInputPolicy", env, policy_kwargs=policy_kwargs_from_json(AGENT_POLICY),
                                    n_steps=64, batch_size=64, device="cpu", seed=0)
     env.close()
-    save_agent(model, out, "ppo", "proxemo_sim/SocialNav-v0", {}, AGENT_POLICY)
+    save_agent(model, out, "ppo", "proxemo_sim/SocialNav-v1", {}, AGENT_POLICY)
     return out
 
 
@@ -834,19 +834,19 @@ def check_agent_folder(folder: Path) -> None:
 
 @SLOW_FUZZ
 @given(st.one_of(
-    mutated({"algo": "ppo", "env_id": "proxemo_sim/SocialNav-v0", "env_kwargs": {"observations": ["lidar", "goal"]},
+    mutated({"algo": "ppo", "env_id": "proxemo_sim/SocialNav-v1", "env_kwargs": {"observations": ["lidar", "goal"]},
              "policy_kwargs": AGENT_POLICY}, JSON_VALUES).map(lambda d: json.dumps(d).encode()),
     st.binary(max_size=200),
 ))
-@example(json.dumps({"algo": "ppo", "env_id": "proxemo_sim/SocialNav-v0", "env_kwargs": {"observations": 5},
+@example(json.dumps({"algo": "ppo", "env_id": "proxemo_sim/SocialNav-v1", "env_kwargs": {"observations": 5},
                      "policy_kwargs": AGENT_POLICY}).encode())
-@example(json.dumps({"algo": "ppo", "env_id": "proxemo_sim/SocialNav-v0", "env_kwargs": {"lidar_beams": "x"},
+@example(json.dumps({"algo": "ppo", "env_id": "proxemo_sim/SocialNav-v1", "env_kwargs": {"lidar_beams": "x"},
                      "policy_kwargs": AGENT_POLICY}).encode())
-@example(json.dumps({"algo": "ppo", "env_id": "proxemo_sim/SocialNav-v0", "env_kwargs": {},
+@example(json.dumps({"algo": "ppo", "env_id": "proxemo_sim/SocialNav-v1", "env_kwargs": {},
                      "policy_kwargs": {"net_arch": [10 ** 7]}}).encode())
-@example(json.dumps({"algo": "sac", "env_id": "proxemo_sim/SocialNav-v0", "env_kwargs": {},
+@example(json.dumps({"algo": "sac", "env_id": "proxemo_sim/SocialNav-v1", "env_kwargs": {},
                      "policy_kwargs": AGENT_POLICY}).encode())
-@example(json.dumps({"algo": "ppo", "env_id": "proxemo_sim/SocialNav-v0", "env_kwargs": {},
+@example(json.dumps({"algo": "ppo", "env_id": "proxemo_sim/SocialNav-v1", "env_kwargs": {},
                      "policy_kwargs": {**AGENT_POLICY, "activation_fn": "os.system"}}).encode())
 def test_agent_json(agent_dir, data):
     with fresh_dir() as folder:

@@ -51,6 +51,18 @@ def test_turn_in_place_at_commanded_rate(omega):
     assert np.hypot(*log[-1, 1:3]) < 0.15  # it turns on the spot
 
 
+@pytest.mark.parametrize("command", [(1.0, 0.0), (2.0, 0.0), (0.0, 1.0), (1.0, 1.0)])
+def test_the_10_ms_step_tracks_without_chatter(command):
+    m = mujoco.MjModel.from_xml_path(jackal.scene_xml_path())
+    assert m.opt.timestep == pytest.approx(0.01)
+    log = _run(command, seconds=4.0, model=m)
+    after = log[log[:, 0] > 1.5]
+    # Without the wheels' reflected motor inertia this step oscillates: at 1 m/s the speed's standard
+    # deviation was 0.26 m/s and the yaw rate's 1.1 rad/s (assets/jackal/README.md).
+    assert after[:, 4].std() < 0.05 and abs(after[:, 4].mean() - command[0]) < 0.06
+    assert after[:, 6].std() < 0.15 and abs(after[:, 6].mean() - command[1]) < 0.06
+
+
 def test_commands_are_clipped_to_the_limits_and_rate_limited():
     drive = jackal.SkidSteerDrive()
     assert drive.clip_target(5.0, -9.0) == pytest.approx([2.0, -4.0])

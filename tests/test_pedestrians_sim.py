@@ -120,7 +120,7 @@ def test_pedestrians_near_the_robot_are_posed_every_physics_step(monkeypatch):
 def _episode(seed: int, cull: bool) -> tuple[np.ndarray, str | None]:
     import gymnasium as gym
 
-    env = gym.make("proxemo_sim/SocialNav-v0", num_pedestrians=10)
+    env = gym.make("proxemo_sim/SocialNav-v1", num_pedestrians=10)
     env.unwrapped.world.cull_far_pedestrians = cull
     obs, _ = env.reset(seed=seed)
     rng = np.random.default_rng(seed)

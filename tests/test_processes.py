@@ -14,7 +14,7 @@ import pytest
 
 import proxemo_sim  # noqa: F401
 
-ENV_ID = "proxemo_sim/SocialNav-v0"
+ENV_ID = "proxemo_sim/SocialNav-v1"
 # A spawned or forkserver worker starts with an empty registry: "module:id" makes gym.make import us first.
 WORKER_ENV_ID = "proxemo_sim:" + ENV_ID
 # Perception on (the classifier's marginals are in the observation), so torch runs in the workers too.
@@ -119,10 +119,10 @@ DEAD_WORKER_SCRIPT = textwrap.dedent("""
             return self.env.step(action)
 
     def dying():
-        return DiesOnThirdStep(gym.make("proxemo_sim/SocialNav-v0", num_pedestrians=2))
+        return DiesOnThirdStep(gym.make("proxemo_sim/SocialNav-v1", num_pedestrians=2))
 
     def healthy():
-        return gym.make("proxemo_sim/SocialNav-v0", num_pedestrians=2)
+        return gym.make("proxemo_sim/SocialNav-v1", num_pedestrians=2)
 
     def outcome(call):
         try:

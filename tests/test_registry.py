@@ -37,3 +37,17 @@ def test_checkers_and_a_random_rollout(env_id):
             resets += 1
     assert resets >= 1  # random driving ends episodes (collisions) within 1,000 steps
     env.close()
+
+
+def test_versions_differ_only_in_their_physics_settings():
+    from proxemo_sim.envs.registration import DEFAULT_ENV, latest_ids
+
+    assert DEFAULT_ENV == "proxemo_sim/SocialNav-v1" and DEFAULT_ENV in latest_ids()
+    for v1 in latest_ids():
+        v0 = v1.replace("-v1", "-v0")
+        old, new = gym.make(v0).unwrapped, gym.make(v1).unwrapped
+        assert old.world.model.opt.timestep == 0.005 and new.world.model.opt.timestep == 0.01
+        wheel = old.world.model.joint("front_left_wheel").dofadr[0]
+        assert old.world.model.dof_armature[wheel] == 0.001 and new.world.model.dof_armature[wheel] == 0.02
+        assert gym.spec(v0).max_episode_steps == gym.spec(v1).max_episode_steps
+        assert old.observation_space == new.observation_space and old.action_space == new.action_space

@@ -9,16 +9,16 @@ from proxemo_sim.cli import main
 
 def test_report_writes_table_plots_and_record_and_resumes(tmp_path, monkeypatch):
     out = tmp_path / "results"
-    argv = ["report", "--policies", "greedy", "dwa", "--envs", "proxemo_sim/AngryApproach-v0",
-            "proxemo_sim/Plaza-v0", "--episodes", "2", "--seed", "3", "--out", str(out), "--no-progress"]
+    argv = ["report", "--policies", "greedy", "dwa", "--envs", "proxemo_sim/AngryApproach-v1",
+            "proxemo_sim/Plaza-v1", "--episodes", "2", "--seed", "3", "--out", str(out), "--no-progress"]
     assert main(argv) == 0
     text = (out / "README.md").read_text()
-    assert "## proxemo_sim/AngryApproach-v0" in text and "## proxemo_sim/Plaza-v0" in text
+    assert "## proxemo_sim/AngryApproach-v1" in text and "## proxemo_sim/Plaza-v1" in text
     assert text.count("| greedy |") == 2 and text.count("| dwa |") == 2
     for name in ("success_rate.png", "min_clearance.png", "comfort_intrusion_rate.png"):
         assert (out / name).read_bytes()[:4] == b"\x89PNG"
     results = json.loads((out / "results.json").read_text())
-    assert results["proxemo_sim/Plaza-v0"]["dwa"]["episodes"] == 2
+    assert results["proxemo_sim/Plaza-v1"]["dwa"]["episodes"] == 2
     record = json.loads((out / "README.md.provenance.json").read_text())
     assert record["command"] == "report" and record["seeds"] == [3, 4]
     assert len(list((out / "runs").glob("*.json"))) == 4

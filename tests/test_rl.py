@@ -37,11 +37,11 @@ def test_the_run_folder_is_complete_and_safe(ppo_run):
 
 def test_the_agent_loads_predicts_and_evaluates(ppo_run):
     agent = load_agent(ppo_run)
-    env = gym.make("proxemo_sim/SocialNav-v0", **agent.env_kwargs)
+    env = gym.make("proxemo_sim/SocialNav-v1", **agent.env_kwargs)
     obs, _ = env.reset(seed=0)
     action, _ = agent.predict(obs)
     assert action.shape == (2,) and np.all(np.abs(action) <= 1.0 + 1e-6)
-    result = run_episode(str(ppo_run), "proxemo_sim/Plaza-v0", seed=1)
+    result = run_episode(str(ppo_run), "proxemo_sim/Plaza-v1", seed=1)
     assert result["seed"] == 1 and result["path_length"] >= 0
 
 
@@ -72,7 +72,7 @@ def test_social_features_scale_and_min_pool():
 
     from proxemo_sim.rl.features import SocialNavFeatures
 
-    env = gym.make("proxemo_sim/SocialNav-v0", observations=("lidar", "goal", "velocity", "pedestrians"),
+    env = gym.make("proxemo_sim/SocialNav-v1", observations=("lidar", "goal", "velocity", "pedestrians"),
                    classifier="none")
     extractor = SocialNavFeatures(env.observation_space, lidar_pool=8, lidar_clip=5.0)
     assert extractor.features_dim == 90 + 3 + 2 + 8 * 17
@@ -95,7 +95,7 @@ def test_forward_action_map_never_reverses():
     mapped = map_action("forward", np.array([-1.0, -0.5], np.float32))
     assert mapped.tolist() == [0.0, -0.5]
     assert map_action("forward", np.array([1.0, 0.25], np.float32)).tolist() == [1.0, 0.25]
-    env = MappedActions(gym.make("proxemo_sim/SocialNav-v0", num_pedestrians=0), "forward")
+    env = MappedActions(gym.make("proxemo_sim/SocialNav-v1", num_pedestrians=0), "forward")
     env.reset(seed=0)
     for _ in range(10):
         env.step(np.array([-1.0, 0.0], np.float32))  # full reverse asked: the robot stays put
@@ -111,7 +111,7 @@ def test_a_saved_agent_applies_its_action_map(ppo_run, tmp_path):
     shutil.copytree(ppo_run, folder)
     agent = load_agent(folder)
     assert agent.action_map == "forward"  # train-rl's default
-    env = gym.make("proxemo_sim/SocialNav-v0")
+    env = gym.make("proxemo_sim/SocialNav-v1")
     obs, _ = env.reset(seed=0)
     raw, _ = agent.model.predict(obs, deterministic=True)
     mapped, _ = agent.predict(obs)

@@ -6,12 +6,12 @@ from proxemo_sim.eval.runner import evaluate, load_policy, run_episode
 
 
 def test_episodes_are_reproducible_and_aggregated():
-    a = evaluate("greedy", "proxemo_sim/Plaza-v0", episodes=2, seed=3, progress=False)
-    b = evaluate("greedy", "proxemo_sim/Plaza-v0", episodes=2, seed=3, progress=False)
+    a = evaluate("greedy", "proxemo_sim/Plaza-v1", episodes=2, seed=3, progress=False)
+    b = evaluate("greedy", "proxemo_sim/Plaza-v1", episodes=2, seed=3, progress=False)
     assert a["per_episode"] == b["per_episode"]
     assert a["episodes"] == 2 and [e["seed"] for e in a["per_episode"]] == [3, 4]
     assert 0.0 <= a["success_rate"]["mean"] <= 1.0
-    single = run_episode("greedy", "proxemo_sim/Plaza-v0", 4)
+    single = run_episode("greedy", "proxemo_sim/Plaza-v1", 4)
     assert single["path_length"] == a["per_episode"][1]["path_length"]
 
 
@@ -19,9 +19,9 @@ def test_bad_names_are_refused():
     with pytest.raises(ValueError, match="unknown policy 'astar'"):
         load_policy("astar")
     with pytest.raises(ValueError, match="unknown environment"):
-        evaluate("greedy", "proxemo_sim/Nowhere-v0", episodes=1)
+        evaluate("greedy", "proxemo_sim/Nowhere-v1", episodes=1)
     with pytest.raises(ValueError, match="episodes must be a positive integer"):
-        evaluate("greedy", "proxemo_sim/Plaza-v0", episodes=0)
+        evaluate("greedy", "proxemo_sim/Plaza-v1", episodes=0)
 
 
 def test_eval_command_writes_the_json_keys(tmp_path, capsys):
@@ -30,7 +30,7 @@ def test_eval_command_writes_the_json_keys(tmp_path, capsys):
     from proxemo_sim.cli import main
 
     out = tmp_path / "eval.json"
-    assert main(["eval", "--policy", "greedy", "--env", "proxemo_sim/Crossing-v0", "--episodes", "2",
+    assert main(["eval", "--policy", "greedy", "--env", "proxemo_sim/Crossing-v1", "--episodes", "2",
                  "--json", str(out), "--no-progress"]) == 0
     data = json.loads(out.read_text())
     for key in ("success_rate", "collision_rate", "timeout_rate", "nav_time", "path_length", "min_clearance",
@@ -47,5 +47,5 @@ def test_a_shipped_agent_is_found_by_name_and_navigates():
     assert agent_folder("../ppo_socialnav") is None and agent_folder("no_such_agent") is None
     policy, env_kwargs = load_policy("ppo_socialnav")
     assert policy.action_map == "forward" and env_kwargs == {}
-    result = run_episode("ppo_socialnav", "proxemo_sim/SocialNav-v0", seed=0)
+    result = run_episode("ppo_socialnav", "proxemo_sim/SocialNav-v1", seed=0)
     assert result["success"] == 1.0  # seed 0 is one of its 96 successes out of 100

@@ -88,7 +88,7 @@ def test_injected_faults_are_counted_and_the_run_goes_on(tmp_path, monkeypatch):
     (["--steps", "0"], "--steps must be an integer >= 1"),
     (["--steps", "100", "--warmup-steps", "100"], "--warmup-steps (100) must be below --steps (100)"),
     (["--steps", "100", "--max-growth", "nan"], "--max-growth must be a fraction"),
-    (["--steps", "100", "--env", "proxemo_sim/Nowhere-v0"], "--env: unknown environment"),
+    (["--steps", "100", "--env", "proxemo_sim/Nowhere-v1"], "--env: unknown environment"),
 ])
 def test_bad_arguments_get_one_clear_line(tmp_path, capsys, args, message):
     assert main(["soak", "--json", str(tmp_path / "x.json"), *args]) == 2

@@ -25,7 +25,7 @@ from proxemo_sim.viz.rerun_logger import (
     _max_pool,
 )
 
-ENV = "proxemo_sim/SocialNav-v0"
+ENV = "proxemo_sim/SocialNav-v1"
 STEPS = 28
 RERUN = Path(sys.executable).with_name("rerun")
 
@@ -155,7 +155,7 @@ def test_demo_writes_the_recording_and_prints_metrics(tmp_path, capsys):
     out = tmp_path / "sub" / "demo.rrd"
     assert main(["demo", "--policy", "greedy", "--seed", "1", "--max-steps", "6", "--out", str(out)]) == 0
     text = capsys.readouterr().out
-    assert "proxemo_sim/SocialNav-v0 seed 1 policy greedy: timeout after 6 steps" in text
+    assert "proxemo_sim/SocialNav-v1 seed 1 policy greedy: timeout after 6 steps" in text
     for metric in ("path_length", "min_clearance", "comfort_intrusion_rate", "jerk"):
         assert metric in text
     assert f"recording: {out}" in text
@@ -167,10 +167,10 @@ def test_demo_writes_the_recording_and_prints_metrics(tmp_path, capsys):
 
 def test_demo_default_path_is_under_runs_demo(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
-    assert main(["demo", "--policy", "greedy", "--env", "proxemo_sim/Plaza-v0", "--seed", "2",
+    assert main(["demo", "--policy", "greedy", "--env", "proxemo_sim/Plaza-v1", "--seed", "2",
                  "--max-steps", "2"]) == 0
-    assert "recording: runs/demo/Plaza-v0-seed2.rrd" in capsys.readouterr().out
-    assert (tmp_path / "runs/demo/Plaza-v0-seed2.rrd").stat().st_size > 0
+    assert "recording: runs/demo/Plaza-v1-seed2.rrd" in capsys.readouterr().out
+    assert (tmp_path / "runs/demo/Plaza-v1-seed2.rrd").stat().st_size > 0
 
 
 def test_record_writes_one_file_per_episode(tmp_path, capsys):
@@ -178,7 +178,7 @@ def test_record_writes_one_file_per_episode(tmp_path, capsys):
                  "--out-dir", str(tmp_path), "--no-progress"]) == 0
     assert "2 episodes of greedy" in capsys.readouterr().out
     names = sorted(p.name for p in tmp_path.iterdir())
-    assert names == ["SocialNav-v0-greedy-seed5.rrd", "SocialNav-v0-greedy-seed6.rrd", "metrics.json"]
+    assert names == ["SocialNav-v1-greedy-seed5.rrd", "SocialNav-v1-greedy-seed6.rrd", "metrics.json"]
     summary = json.loads((tmp_path / "metrics.json").read_text())
     assert [e["seed"] for e in summary["episodes"]] == [5, 6]
     assert all(e["steps"] == 3 and e["outcome"] == "timeout" for e in summary["episodes"])

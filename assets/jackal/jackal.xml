@@ -25,7 +25,9 @@
         </default>
       </default>
       <default class="wheel">
-        <joint type="hinge" axis="0 1 0" damping="0.01" armature="0.001" frictionloss="0.0"/>
+        <!-- armature: the motor rotor and gearbox inertia reflected to the wheel (not in the URDF;
+             see README). It keeps the wheel servo and the skid contacts steady at a 10 ms step. -->
+        <joint type="hinge" axis="0 1 0" damping="0.01" armature="0.02" frictionloss="0.0"/>
       </default>
       <default class="wheel_motor">
         <!-- Velocity servo on the wheel: torque = kv (target - actual), limited to the motor's

@@ -2,7 +2,7 @@
 <mujoco model="jackal scene">
   <include file="jackal.xml"/>
 
-  <option timestep="0.005" integrator="implicitfast"/>
+  <option timestep="0.01" integrator="implicitfast"/>
   <visual>
     <global offwidth="640" offheight="480"/>
     <quality shadowsize="0" offsamples="0"/>

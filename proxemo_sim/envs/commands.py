@@ -12,7 +12,7 @@ DEMO_POLICY = "dwa-proxemo" if importlib.util.find_spec("proxemo_sim.nav.policie
 
 def register(sub: argparse._SubParsersAction) -> None:
     demo = sub.add_parser("demo", help="run one seeded episode, record it for rerun and print its metrics")
-    demo.add_argument("--env", default="proxemo_sim/SocialNav-v0", help="environment id")
+    demo.add_argument("--env", default="proxemo_sim/SocialNav-v1", help="environment id")
     demo.add_argument("--seed", type=int, default=0, help="episode seed")
     demo.add_argument("--policy", default=DEMO_POLICY,
                       help=f"greedy, dwa, dwa-fixed, dwa-proxemo, dwa-oracle or a saved agent folder "

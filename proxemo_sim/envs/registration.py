@@ -4,23 +4,42 @@ from __future__ import annotations
 
 import gymnasium as gym
 
-# id -> (entry point, scenario file stem, max_episode_steps)
 _ENTRY = "proxemo_sim.envs.social_nav:SocialNavEnv"
-ENVIRONMENTS = {
-    "proxemo_sim/SocialNav-v0": (_ENTRY, "social_nav", 600),
-    "proxemo_sim/Plaza-v0": (_ENTRY, "plaza", 400),
-    "proxemo_sim/Corridor-v0": (_ENTRY, "corridor", 500),
-    "proxemo_sim/Crossing-v0": (_ENTRY, "crossing", 450),
-    "proxemo_sim/Doorway-v0": (_ENTRY, "doorway", 500),
-    "proxemo_sim/Overtake-v0": (_ENTRY, "overtake", 450),
-    "proxemo_sim/AngryApproach-v0": (_ENTRY, "angry_approach", 300),
+# name -> (scenario file stem, max_episode_steps)
+_SCENES = {
+    "SocialNav": ("social_nav", 600),
+    "Plaza": ("plaza", 400),
+    "Corridor": ("corridor", 500),
+    "Crossing": ("crossing", 450),
+    "Doorway": ("doorway", 500),
+    "Overtake": ("overtake", 450),
+    "AngryApproach": ("angry_approach", 300),
 }
+# Each version's settings on top of the scenario (the constructor's defaults are the newest version's).
+# v0 stepped the physics at 5 ms with a light wheel inertia; v1 steps at 10 ms (SocialNavEnv's
+# version history).
+VERSIONS = {
+    "v0": {"physics_timestep": 0.005, "wheel_armature": 0.001},
+    "v1": {},
+}
+LATEST_VERSION = "v1"
+# id -> (entry point, kwargs, max_episode_steps)
+ENVIRONMENTS = {
+    f"proxemo_sim/{name}-{version}": (_ENTRY, {"scenario": stem, **settings}, max_steps)
+    for version, settings in VERSIONS.items() for name, (stem, max_steps) in _SCENES.items()
+}
+
+DEFAULT_ENV = f"proxemo_sim/SocialNav-{LATEST_VERSION}"
+
+
+def latest_ids() -> list[str]:
+    """The newest version of every scene, in the order of ``_SCENES``."""
+    return [f"proxemo_sim/{name}-{LATEST_VERSION}" for name in _SCENES]
 
 
 def register_envs() -> None:
     """Register every environment id; safe to call more than once."""
-    for env_id, (entry_point, scenario, max_steps) in ENVIRONMENTS.items():
+    for env_id, (entry_point, kwargs, max_steps) in ENVIRONMENTS.items():
         if env_id in gym.registry:
             continue
-        gym.register(id=env_id, entry_point=entry_point, max_episode_steps=max_steps,
-                     kwargs={"scenario": scenario})
+        gym.register(id=env_id, entry_point=entry_point, max_episode_steps=max_steps, kwargs=dict(kwargs))

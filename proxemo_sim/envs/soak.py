@@ -33,7 +33,7 @@ RESET_RETRIES = 10  # consecutive failed resets before the run gives up
 
 @dataclasses.dataclass
 class SoakConfig:
-    env: str = "proxemo_sim/SocialNav-v0"
+    env: str = "proxemo_sim/SocialNav-v1"
     steps: int = 100_000
     seed: int = 0
     num_pedestrians: int = 10

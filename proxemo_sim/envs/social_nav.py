@@ -1,4 +1,4 @@
-"""``proxemo_sim/SocialNav-v0``: drive a Clearpath Jackal to a goal through a crowd."""
+"""``proxemo_sim/SocialNav-v1``: drive a Clearpath Jackal to a goal through a crowd."""
 
 from __future__ import annotations
 
@@ -12,6 +12,7 @@ from gymnasium.utils import EzPickle
 
 from proxemo_sim.sensors.lidar import LidarConfig
 from proxemo_sim.sim import jackal
+from proxemo_sim.sim.arena import PHYSICS_TIMESTEP, WHEEL_ARMATURE
 from proxemo_sim.sim.scenario import Scenario, load_scenario, with_pedestrian_count
 from proxemo_sim.sim.world import World
 
@@ -102,7 +103,7 @@ class SocialNavEnv(gym.Env, EzPickle):
     ``terminated`` when the robot is within ``goal_tolerance`` of the goal (``info["is_success"]``
     is then True), when it touches anything but the floor (``info["collision"]``), or when the
     physics goes unstable (``info["physics_fault"]``; the next reset is clean). Truncation comes from
-    the registered time limit (``max_episode_steps``, 600 steps = 60 s for ``SocialNav-v0``).
+    the registered time limit (``max_episode_steps``, 600 steps = 60 s for ``SocialNav-v1``).
 
     ## Arguments
 
@@ -114,7 +115,8 @@ class SocialNavEnv(gym.Env, EzPickle):
     | render_width/height | 640 / 480      | pixels                                                    |
     | num_pedestrians     | None           | crowd size, spread over the scenario's groups (None: as in the file) |
     | control_period      | 0.1            | s per ``step``                                            |
-    | physics_timestep    | 0.005          | s per MuJoCo step                                         |
+    | physics_timestep    | 0.01           | s per MuJoCo step (v0: 0.005)                             |
+    | wheel_armature      | 0.02           | kg m^2, motor inertia reflected to each wheel (v0: 0.001) |
     | lidar_fov_deg       | 270            | degrees swept by the scan                                 |
     | lidar_beams         | 720            | beams per scan                                            |
     | lidar_min_range / lidar_max_range | 0.1 / 30 | m                                                  |
@@ -136,9 +138,14 @@ class SocialNavEnv(gym.Env, EzPickle):
 
     ## Version history
 
+    - v1: the physics steps at 10 ms instead of 5 ms, half the substeps per control step (about
+      1.5x faster), with the wheels' reflected motor inertia (0.02 kg m^2, was 0.001) that keeps
+      the wheel servos and skid contacts steady at that step. Spaces, rewards and scenarios are
+      unchanged; the robot tracks commands as before (``assets/jackal/README.md``).
     - v0: first release: lidar, goal and velocity observations; crowd of emotional walkers;
       optional ``pedestrians`` and ``costmap`` observations (off by default, so the default
-      observation keeps its shape).
+      observation keeps its shape). Still registered (``physics_timestep=0.005``,
+      ``wheel_armature=0.001``), so results measured on it can be reproduced.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
@@ -152,7 +159,8 @@ class SocialNavEnv(gym.Env, EzPickle):
         render_height: int = 480,
         num_pedestrians: int | None = None,
         control_period: float = 0.1,
-        physics_timestep: float = 0.005,
+        physics_timestep: float = PHYSICS_TIMESTEP,
+        wheel_armature: float = WHEEL_ARMATURE,
         lidar_fov_deg: float = 270.0,
         lidar_beams: int = 720,
         lidar_min_range: float = 0.1,
@@ -190,6 +198,7 @@ class SocialNavEnv(gym.Env, EzPickle):
         if render_camera not in RENDER_CAMERAS:
             raise ValueError(f"render_camera must be one of {RENDER_CAMERAS}, got {render_camera!r}")
         for name, value in (("control_period", control_period), ("physics_timestep", physics_timestep),
+                            ("wheel_armature", wheel_armature),
                             ("max_linear_speed", max_linear_speed), ("max_angular_speed", max_angular_speed)):
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ValueError(f"{name} must be a positive number, got {value!r}")
@@ -214,7 +223,7 @@ class SocialNavEnv(gym.Env, EzPickle):
         self.lidar_config = LidarConfig(fov_deg=lidar_fov_deg, n_beams=lidar_beams, min_range=lidar_min_range,
                                         max_range=lidar_max_range, noise_std=lidar_noise_std)
         self.world = World(self.scenario, self.lidar_config,
-                           timestep=physics_timestep, limits=limits, render_size=(render_width, render_height))
+                           timestep=physics_timestep, wheel_armature=wheel_armature, limits=limits, render_size=(render_width, render_height))
         self.control_period = float(control_period)
         self.max_linear_speed = float(max_linear_speed)
         self.max_angular_speed = float(max_angular_speed)

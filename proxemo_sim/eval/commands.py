@@ -10,7 +10,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     ev.add_argument("--policy", required=True,
                     help="scripted policy (greedy, dwa, dwa-fixed, dwa-proxemo, dwa-oracle), a shipped agent "
                     "(ppo_socialnav, ppo_socialnav_emotions) or an agent folder")
-    ev.add_argument("--env", default="proxemo_sim/SocialNav-v0", help="environment id")
+    ev.add_argument("--env", default="proxemo_sim/SocialNav-v1", help="environment id")
     ev.add_argument("--episodes", type=int, default=20, help="episodes (seeds SEED .. SEED+N-1)")
     ev.add_argument("--seed", type=int, default=0, help="seed of the first episode")
     ev.add_argument("--json", metavar="OUT", help="write the figures and the per-episode results here")

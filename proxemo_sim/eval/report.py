@@ -12,6 +12,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import re
 import time
 from pathlib import Path
 
@@ -170,7 +171,7 @@ def _plot(results, labels, envs, key: str, title: str, path: Path) -> None:
             errs[0].append(max(mean - low, 0.0) if math.isfinite(low) and math.isfinite(mean) else 0.0)
             errs[1].append(max(high - mean, 0.0) if math.isfinite(high) and math.isfinite(mean) else 0.0)
         ax.bar(x + (i - (len(labels) - 1) / 2) * width, means, width, yerr=errs, capsize=2, label=label)
-    ax.set_xticks(x, [e.split("/")[-1].removesuffix("-v0") for e in envs])
+    ax.set_xticks(x, [re.sub(r"-v\d+$", "", e.split("/")[-1]) for e in envs])
     ax.set_ylabel(title)
     ax.set_title(f"{title} (mean, 95% interval)")
     ax.legend(fontsize=8, ncol=min(len(labels), 3))
@@ -199,9 +200,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _report(args: argparse.Namespace) -> int:
-    from proxemo_sim.envs.registration import ENVIRONMENTS
+    from proxemo_sim.envs.registration import latest_ids
 
-    envs = args.envs or list(ENVIRONMENTS)
+    envs = args.envs or latest_ids()
     run_report(list(args.policies), envs, args.episodes, args.seed, Path(args.out), engine=args.engine,
                workers=args.workers, resume=args.resume, progress=not args.no_progress)
     print(f"wrote {Path(args.out) / 'README.md'}")

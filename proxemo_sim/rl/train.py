@@ -30,7 +30,7 @@ class RLTrainConfig:
     """Arguments of a training run; every field is a ``train-rl`` option."""
 
     algo: str = "ppo"  # ppo | sac
-    env: str = "proxemo_sim/SocialNav-v0"  # environment id
+    env: str = "proxemo_sim/SocialNav-v1"  # environment id
     timesteps: int = 100_000  # environment steps in total, over all envs
     out: str = "runs/rl"  # run folder
     n_envs: int = 1  # parallel environments

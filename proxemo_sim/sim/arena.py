@@ -34,7 +34,8 @@ CONTYPE_ARENA, CONTYPE_ROBOT, CONTYPE_PEDESTRIAN = 1, 2, 4
 WALL_PREFIX, OBSTACLE_PREFIX, PEDESTRIAN_PREFIX = "wall", "obstacle", "ped"
 
 N_BONES = len(BONES)
-PHYSICS_TIMESTEP = 0.005  # s; 0.01 lets skid turns chatter (assets/jackal/README.md)
+PHYSICS_TIMESTEP = 0.01  # s; steady with the wheels' reflected motor inertia (assets/jackal/README.md)
+WHEEL_ARMATURE = 0.02  # kg m^2, as in jackal.xml; the v0 environments used 0.001 with a 5 ms step
 
 
 @dataclass(frozen=True)
@@ -43,6 +44,7 @@ class SceneOptions:
 
     max_pedestrians: int | None = None  # bodies to create; None = the scenario's count
     timestep: float = PHYSICS_TIMESTEP
+    wheel_armature: float = WHEEL_ARMATURE  # kg m^2 on each wheel joint
     render_width: int = 640
     render_height: int = 480
 
@@ -57,6 +59,8 @@ def build_spec(scenario: Scenario, options: SceneOptions | None = None) -> mujoc
     spec = mujoco.MjSpec.from_file(jackal.robot_xml_path())
     spec.modelname = f"proxemo_sim {scenario.name}"
     spec.option.timestep = options.timestep
+    for name in jackal.WHEEL_NAMES:
+        spec.joint(name).armature = options.wheel_armature
     spec.option.integrator = mujoco.mjtIntegrator.mjINT_IMPLICITFAST
     # Pedestrian limbs are posed by rewriting their geoms' local poses; the midphase's per-body
     # bounding-volume trees are built at compile time and would then prune real contacts (measured:

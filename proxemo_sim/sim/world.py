@@ -19,7 +19,7 @@ from proxemo_sim.gait.generator import CrowdGait, sample_gait_params
 from proxemo_sim.gait.skeleton import EMOTIONS, sample_body
 from proxemo_sim.sensors.lidar import Lidar, LidarConfig, LidarScan
 from proxemo_sim.sim import _world_kernels, jackal, native_step
-from proxemo_sim.sim.arena import WALL_PREFIX, SceneOptions, build_model
+from proxemo_sim.sim.arena import PHYSICS_TIMESTEP, WALL_PREFIX, WHEEL_ARMATURE, SceneOptions, build_model
 from proxemo_sim.sim.crowd import SocialForceConfig, SocialForceCrowd
 from proxemo_sim.sim.pedestrians import PedestrianBodies
 from proxemo_sim.sim.scenario import Scenario
@@ -97,7 +97,8 @@ class World:
     """One scenario's scene and everything that moves in it."""
 
     def __init__(self, scenario: Scenario, lidar_config: LidarConfig | None = None,
-                 max_pedestrians: int | None = None, timestep: float = 0.005, gait_rate: float = 30.0,
+                 max_pedestrians: int | None = None, timestep: float = PHYSICS_TIMESTEP,
+                 wheel_armature: float = WHEEL_ARMATURE, gait_rate: float = 30.0,
                  limits: jackal.JackalLimits | None = None, crowd_config: SocialForceConfig | None = None,
                  render_size: tuple[int, int] = (640, 480)):
         self.scenario = scenario
@@ -105,6 +106,7 @@ class World:
         if self.n_pedestrians < 0:
             raise ValueError(f"max_pedestrians must be >= 0, got {max_pedestrians!r}")
         self.model = build_model(scenario, SceneOptions(max_pedestrians=self.n_pedestrians, timestep=timestep,
+                                                        wheel_armature=wheel_armature,
                                                         render_width=render_size[0],
                                                         render_height=render_size[1]))
         self.data = mujoco.MjData(self.model)
@@ -274,8 +276,12 @@ class World:
             else:
                 before_step = None
                 if near.any():
+                    # Only the near ones move between control steps; the others stay at ``final``.
+                    joints = final.copy()
+
                     def before_step(k: int) -> None:
-                        self.pedestrian_bodies.pose(d, previous + (k / n_sub) * (final - previous))
+                        joints[near] = previous[near] + (k / n_sub) * (final[near] - previous[near])
+                        self.pedestrian_bodies.pose(d, joints)
 
                 jackal.drive_substeps(m, d, self.robot, self.drive, target, n_sub, before_step)
         finally:
