@@ -78,8 +78,13 @@ def test_model_folder_round_trip_and_bad_weights(tmp_path):
     loaded, config = load_model(tmp_path)
     for (ka, a), (kb, b) in zip(net.state_dict().items(), loaded.state_dict().items(), strict=True):
         assert ka == kb and torch.equal(a, b)
-    (tmp_path / "config.json").write_text(json.dumps({"model": "lstm", "n_groups": 4, "window": 75}))
+    (tmp_path / "config.json").write_text(json.dumps({"model": "lstm", "n_groups": 4, "window": 75,
+                                                      "input": "root_relative"}))
     with pytest.raises(ValueError, match="does not fit"):
+        load_model(tmp_path)
+    # An LSTM trained on the old min-max sequence input is refused, not fed the wrong numbers.
+    (tmp_path / "config.json").write_text(json.dumps({"model": "lstm", "n_groups": 4, "window": 75}))
+    with pytest.raises(ValueError, match="retrain"):
         load_model(tmp_path)
     with pytest.raises(FileNotFoundError, match="neither a shipped model"):
         load_classifier(tmp_path / "nowhere")

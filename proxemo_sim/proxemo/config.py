@@ -39,6 +39,7 @@ class TrainConfig:
     beta1: float = 0.9
     beta2: float = 0.999
     weight_decay: float = 1e-5
+    grad_clip: float = 0.0         # max gradient L2 norm; 0: no clipping (the paper's setting)
     lr_decay: float = 0.1          # fraction removed at each decay step
     decay_every: int = 250         # epochs
     samples_per_epoch: int = 0     # 0: the whole augmented training set
@@ -66,6 +67,8 @@ class TrainConfig:
         for name in ("epochs", "batch_size", "decay_every", "checkpoint_every", "threads", "window"):
             if int(getattr(self, name)) < 1:
                 raise ValueError(f"{name} must be at least 1, got {getattr(self, name)}")
+        if not (self.grad_clip >= 0 and self.grad_clip < float("inf")):
+            raise ValueError(f"--grad-clip must be a finite number >= 0, got {self.grad_clip}")
         if not (self.lr > 0 and 0 <= self.lr_decay < 1 and 0 <= self.beta1 < 1 and 0 <= self.beta2 < 1):
             raise ValueError("need lr > 0 and lr_decay, beta1, beta2 in [0, 1)")
         split = self.split

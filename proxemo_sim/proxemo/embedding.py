@@ -66,9 +66,25 @@ def embed_small(joints: np.ndarray | torch.Tensor, step: int = FAST_STEP) -> tor
 
 
 def embed_sequence(joints: np.ndarray | torch.Tensor) -> torch.Tensor:
-    """The LSTM's input: the same normalised values as a sequence (B, T, 48), joint-major per frame."""
-    image = normalise_gaits(joints)  # (B, 3, T, 16)
-    return image.permute(0, 2, 3, 1).reshape(image.shape[0], image.shape[2], 3 * N_JOINTS)
+    """The LSTM's input: each frame's joints relative to its root, divided by the sample's vertical
+    span (head to feet, about the stature) and doubled: (B, T, 48), joint-major (x, y, z) per frame,
+    values near [-1, 1].
+
+    Not the image normalisation: min-max over the whole window is dominated by the walker's travel
+    toward or across the camera, which leaves the posture cues a few hundredths of the range; an LSTM
+    fed that stays at chance on emotion (docs/proxemo.md). Like the image, it does not depend on the
+    walker's size or the camera distance.
+    """
+    x = as_joint_tensor(joints)
+    b, t = x.shape[:2]
+    relative = x - x[:, :, :1]
+    height = x[..., 1].reshape(b, -1)
+    span = (height.amax(dim=1) - height.amin(dim=1)).clamp_min(_EPS).view(b, 1, 1, 1)
+    return (2.0 * relative / span).reshape(b, t, 3 * N_JOINTS)
+
+
+# What the LSTM reads, recorded in its config.json; weights trained on another input are refused.
+LSTM_INPUT = "root_relative"
 
 
 EMBEDDERS = {"full": embed_gaits, "fast": embed_small, "lstm": embed_sequence}

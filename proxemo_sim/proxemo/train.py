@@ -185,7 +185,9 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
     if resume:
         state = _read_state(state_path, steps_per_epoch)
         old = state["config"]
-        changed = [k for k in resolved if k not in _RESUMABLE_CHANGES and old.get(k) != resolved[k]]
+        # A setting added after the run started counts as its default there.
+        defaults = _resolved(TrainConfig())
+        changed = [k for k in resolved if k not in _RESUMABLE_CHANGES and old.get(k, defaults[k]) != resolved[k]]
         if changed:
             raise ValueError(f"--resume: settings {changed} differ from the run in {out}; only "
                              f"{_RESUMABLE_CHANGES} may change")
@@ -251,6 +253,8 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
             loss = F.cross_entropy(cell_logits(model(embed_for(cfg.model, joints))), target)
             opt.zero_grad(set_to_none=True)
             loss.backward()
+            if cfg.grad_clip > 0:
+                torch.nn.utils.clip_grad_norm_(model.parameters(), cfg.grad_clip)
             opt.step()
             state["step_in_epoch"] += 1
             state["global_step"] += 1
