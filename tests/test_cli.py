@@ -32,7 +32,7 @@ def test_bench_writes_json(tmp_path):
     for n in (5, 10):
         lidar, full = data[f"crowd_{n}"]["lidar"], data[f"crowd_{n}"]["full"]
         assert lidar["overhead_ratio"] == pytest.approx(lidar["env_step_us"] / lidar["raw_us"])
-        assert lidar["physics_substeps"] == 20 and lidar["timed_steps"] == 20
+        assert lidar["physics_substeps"] == 10 and lidar["timed_steps"] == 20
         # the stages and "other" make up the instrumented step
         for figures, stages in ((lidar, ("physics", "pedestrians", "lidar", "info", "other")),
                                 (full, ("physics", "pedestrians", "lidar", "camera", "proxemo", "tracking",

@@ -31,7 +31,8 @@ _V = np.array(VIEW_GROUP_WEIGHTS)
 
 
 
-def true_social_state(world: World) -> dict[str, np.ndarray]:
+def true_social_state(world: World, pose: tuple[float, float, float] | None = None,
+                      positions: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """Per pedestrian (true index): view group from the robot's camera, comfort radius, clearance.
 
     The view group is :func:`proxemo_sim.gait.views.view_group` of
@@ -40,17 +41,18 @@ def true_social_state(world: World) -> dict[str, np.ndarray]:
     agree). Clearance is the gap between the robot's footprint rectangle (the manual's outer size)
     and the person's body circle (radius ``PEDESTRIAN_RADIUS``, the crowd model's 0.25 m); it is 0 or
     less only in, or very near, contact. The robot intrudes when its footprint reaches within the
-    comfort radius of the person's centre. This runs every step, hence the compiled kernel.
+    comfort radius of the person's centre. This runs every step, hence the compiled kernel; the env
+    passes the robot's ``pose`` (x, y, yaw) and the ``positions`` it has already read.
     """
-    pos = world.pedestrian_positions()
+    pos = world.pedestrian_positions() if positions is None else positions
     n = len(pos)
     groups = np.zeros(n, np.int64)
     comfort, clearance = np.zeros(n), np.zeros(n)
     intrusion = np.zeros(n, bool)
     if n:
-        x, y, yaw = world.robot.pose2d(world.data)
+        x, y, yaw = world.robot.pose2d(world.data) if pose is None else pose
         cam = world.data.site_xpos[world.robot.camera_site]
-        _social_kernel(pos, world.pedestrian_velocities(), np.ascontiguousarray(world.gait.heading, dtype=np.float64),
+        _social_kernel(pos, world.crowd.velocities, np.ascontiguousarray(world.gait.heading, dtype=np.float64),
                        world.pedestrians.emotions, float(cam[0]), float(cam[1]), x, y, yaw, _C, _V,
                        FIXED_INNER_SPACE, jackal.FOOTPRINT_HALF_LENGTH, jackal.FOOTPRINT_HALF_WIDTH,
                        PEDESTRIAN_RADIUS, groups, comfort, clearance, intrusion)

@@ -311,7 +311,9 @@ class SocialNavEnv(gym.Env, EzPickle):
 
     def _read_pose(self) -> None:
         """The robot's pose after the physics moved, read once for the observation, reward and info."""
-        self._pose = self.world.robot.pose2d(self.world.data).tolist()
+        x, y, yaw, v_forward, v_lateral, omega = self.world.robot.state2d(self.world.data)
+        self._pose = [x, y, yaw]
+        self._velocity = np.array([v_forward, v_lateral, omega])
         self._distance, self._bearing = self._goal_polar()
 
     def _observation(self) -> dict[str, np.ndarray]:
@@ -323,8 +325,7 @@ class SocialNavEnv(gym.Env, EzPickle):
             for frame_time, joints in zip(world.frame_times, world.joint_frames, strict=True):
                 self.perception.camera_frame(world.data, joints, self.np_random, float(frame_time))
             self.estimates = self.perception.update(scan, float(world.data.time), self.np_random)
-        vel = world.robot.body_velocity(world.data)
-        self._velocity = vel
+        vel = self._velocity
         obs = {
             "lidar": scan.ranges.astype(np.float32),
             "goal": np.array([min(self._distance, self._goal_high), self._bearing], np.float32),
@@ -350,7 +351,8 @@ class SocialNavEnv(gym.Env, EzPickle):
 
         world = self.world
         x, y, yaw = self._pose
-        truth = true_social_state(world)
+        positions = world.pedestrian_positions()
+        truth = true_social_state(world, (x, y, yaw), positions)
         n = len(truth["clearance"])
         predicted = np.full(n, -1, np.int64)
         confidence = np.zeros(n)
@@ -365,7 +367,7 @@ class SocialNavEnv(gym.Env, EzPickle):
             "goal_position": np.array(world.goal, dtype=float),
             "distance_to_goal": self._distance,
             "sim_time": float(world.data.time),
-            "pedestrian_positions": world.pedestrian_positions(),
+            "pedestrian_positions": positions,
             "pedestrian_clearance": float(truth["clearance"].min()) if n else math.inf,
             "clearances": truth["clearance"],
             "true_emotions": world.pedestrians.emotions.copy(),

@@ -52,6 +52,19 @@ def robot_touch(pairs, ncon, is_robot, floor, owner, is_wall):
 
 
 @numba.njit(cache=True)
+def state_went_bad(number, bad_warnings, last_counts, qpos, qvel):
+    """Whether MuJoCo raised one of ``bad_warnings`` since ``last_counts`` (updated in place) or the
+    state holds a non-finite value."""
+    bad = False
+    for k in range(bad_warnings.size):
+        count = number[bad_warnings[k]]
+        if count != last_counts[k]:
+            bad = True
+            last_counts[k] = count
+    return bad or not all_finite(qpos, qvel)
+
+
+@numba.njit(cache=True)
 def all_finite(a, b):
     for x in a:
         if not np.isfinite(x):

@@ -92,21 +92,42 @@ if _MJ_STEP is not None:
         state[0], state[1], state[2] = v, w, integral
 
 
-def run_substeps(model: mujoco.MjModel, data: mujoco.MjData, robot, drive, target: np.ndarray, n_substeps: int,
-                 bodies, near: np.ndarray, previous: np.ndarray, final: np.ndarray) -> None:
-    """``jackal.drive_substeps`` plus posing the pedestrians ``near`` (indices; may be empty) of
-    ``bodies`` at every substep from joints interpolated between ``previous`` and ``final``."""
-    lim = drive.limits
-    dt = model.opt.timestep
-    ki, cap = lim.yaw_ki, lim.yaw_boost_limit
-    params = np.array([0.5 * lim.effective_separation, 1.0 / lim.wheel_radius, lim.max_linear_accel * dt,
-                       lim.max_angular_accel * dt, float(target[0]), float(target[1]), lim.yaw_kp, ki, cap,
-                       cap / ki if ki > 0 else 0.0, dt])
-    state = np.array([drive.v, drive.omega, drive._yaw_integral])
-    arrays = (bodies.head_offset, bodies.geoms, bodies.mocap, model.geom_pos, model.geom_quat, data.mocap_pos,
-              data.mocap_quat)
-    _substeps(model._address, data._address, int(n_substeps), data.ctrl, data.qvel,
-              np.asarray(robot.actuators, np.int64), int(robot.qvel_adr + 5), params, state,
-              np.ascontiguousarray(near, np.int64), np.ascontiguousarray(previous, np.float64),
-              np.ascontiguousarray(final, np.float64), *arrays)
-    drive.v, drive.omega, drive._yaw_integral = float(state[0]), float(state[1]), float(state[2])
+class SubstepLoop:
+    """``jackal.drive_substeps`` plus posing the pedestrians ``near`` at every substep, for one
+    model and data. The arrays the loop reads are looked up once here: the call happens every
+    control step, where each Python-side lookup and allocation shows."""
+
+    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, robot, drive, bodies) -> None:
+        self.model, self.data, self.drive = model, data, drive
+        self._set_params(model.opt.timestep)
+        self._state = np.zeros(3)
+        self._head = (model._address, data._address)
+        self._robot = (data.ctrl, data.qvel, np.asarray(robot.actuators, np.int64), int(robot.qvel_adr + 5))
+        self._arrays = (bodies.head_offset, bodies.geoms, bodies.mocap, model.geom_pos, model.geom_quat,
+                        data.mocap_pos, data.mocap_quat)
+
+    def _set_params(self, dt: float) -> None:
+        lim = self.drive.limits
+        self._dt = dt
+        ki, cap = lim.yaw_ki, lim.yaw_boost_limit
+        self._params = np.array([0.5 * lim.effective_separation, 1.0 / lim.wheel_radius, lim.max_linear_accel * dt,
+                                 lim.max_angular_accel * dt, 0.0, 0.0, lim.yaw_kp, ki, cap,
+                                 cap / ki if ki > 0 else 0.0, dt])
+
+    def run(self, target: np.ndarray, n_substeps: int, near: np.ndarray, previous: np.ndarray,
+            final: np.ndarray) -> None:
+        """Substeps toward the (v, omega) ``target``; ``near``: pedestrian indices (may be empty)
+        whose joints are interpolated from ``previous`` to ``final`` across the substeps."""
+        if self.model.opt.timestep != self._dt:
+            self._set_params(self.model.opt.timestep)
+        drive, params, state = self.drive, self._params, self._state
+        params[4], params[5] = float(target[0]), float(target[1])
+        state[0], state[1], state[2] = drive.v, drive.omega, drive._yaw_integral
+        if near.dtype != np.int64:
+            near = near.astype(np.int64)
+        if previous.dtype != np.float64 or not previous.flags.c_contiguous:
+            previous = np.ascontiguousarray(previous, np.float64)
+        if final.dtype != np.float64 or not final.flags.c_contiguous:
+            final = np.ascontiguousarray(final, np.float64)
+        _substeps(*self._head, int(n_substeps), *self._robot, params, state, near, previous, final, *self._arrays)
+        drive.v, drive.omega, drive._yaw_integral = float(state[0]), float(state[1]), float(state[2])

@@ -129,7 +129,13 @@ class World:
         self._wall_geom = np.array([(mujoco.mj_id2name(self.model, mujoco.mjtObj.mjOBJ_GEOM, g) or "")
                                     .startswith(WALL_PREFIX) for g in range(self.model.ngeom)])
         self.n_substeps = 0
-        self._bad_counts = [0] * len(_BAD_STATE_WARNINGS)
+        # Views of the data kept once (the bindings return the same arrays; the checks run every step).
+        self._warning_number = self.data.warning.number
+        self._bad_warnings = np.array(_BAD_STATE_WARNINGS, np.int64)
+        self._bad_counts = np.zeros(len(_BAD_STATE_WARNINGS), self._warning_number.dtype)
+        self._qpos, self._qvel = self.data.qpos, self.data.qvel
+        self.substep_loop = (native_step.SubstepLoop(self.model, self.data, self.robot, self.drive,
+                                                     self.pedestrian_bodies) if native_step.available() else None)
         if not (math.isfinite(gait_rate) and gait_rate > 0):
             raise ValueError(f"gait_rate must be a positive number of frames per second, got {gait_rate!r}")
         self.gait_rate = float(gait_rate)
@@ -183,7 +189,7 @@ class World:
         a goal, and the crowd with emotions, bodies and gaits drawn from ``rng``."""
         m, d = self.model, self.data
         mujoco.mj_resetDataKeyframe(m, d, mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "home"))
-        self._bad_counts = d.warning.number[_BAD_STATE_WARNINGS].tolist()
+        self._bad_counts[:] = self._warning_number[self._bad_warnings]
         task = self.scenario.robot
         start = self._sample_free(task.start, rng, jackal.FOOTPRINT_RADIUS + 0.05, [], 0.0, "the robot")
         for _ in range(_MAX_TRIES):
@@ -271,8 +277,7 @@ class World:
         final = self.pedestrians.joints
         try:
             if self.native_step:
-                native_step.run_substeps(m, d, self.robot, self.drive, target, n_sub, self.pedestrian_bodies,
-                                         np.flatnonzero(near), previous, final)
+                self.substep_loop.run(target, n_sub, np.flatnonzero(near), previous, final)
             else:
                 before_step = None
                 if near.any():
@@ -364,9 +369,5 @@ class World:
     def unstable(self) -> bool:
         """Whether the last step went bad: MuJoCo flagged a NaN/huge position, velocity, acceleration
         or control (it then resets the state itself, so the robot has jumped), or the state holds NaN."""
-        d = self.data
-        number = d.warning.number
-        counts = [int(number[w]) for w in _BAD_STATE_WARNINGS]
-        bad = counts != self._bad_counts
-        self._bad_counts = counts
-        return bool(bad or not _world_kernels.all_finite(d.qpos, d.qvel))
+        return bool(_world_kernels.state_went_bad(self._warning_number, self._bad_warnings, self._bad_counts,
+                                                  self._qpos, self._qvel))
