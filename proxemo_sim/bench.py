@@ -57,6 +57,8 @@ def run_bench(scenario: str = "social_nav", steps: int = 1000, pedestrians: int 
             figures["full"] = pipeline_bench.bench_config(scenario, n, "full", steps, warmup, repeats)
         per_size[n] = figures
     top = per_size[sizes[-1]]["lidar"]
+    # The same figure with v0's settings (5 ms physics): the speed-up of the current version.
+    v0 = pipeline_bench.bench_version(scenario, sizes[-1], "v0", steps, warmup)
     env = SocialNavEnv(scenario=scenario, num_pedestrians=sizes[-1])
     env.reset(seed=0)
     world = env.world
@@ -77,6 +79,10 @@ def run_bench(scenario: str = "social_nav", steps: int = 1000, pedestrians: int 
         "lidar_mj_multiray_us": median_us(lambda: world.lidar.scan_multiray(world.data), max(10, repeats // 3)),
         "raw_us": top["raw_us"],
         "overhead_ratio": top["overhead_ratio"],
+        "physics_timestep": world.model.opt.timestep,
+        "v0_env_step_us": v0["env_step_us"],
+        "v0_steps_per_s": v0["steps_per_s"],
+        "speedup_over_v0": v0["env_step_us"] / top["env_step_us"],
         "machine": {"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
                     "cpus": os.cpu_count(), "python": platform.python_version(), "mujoco": mujoco.__version__,
                     "torch_threads": torch.get_num_threads()},

@@ -29,6 +29,8 @@ def test_bench_writes_json(tmp_path):
                 "pedestrians_us", "raw_us", "overhead_ratio", "full_steps_per_s"):
         assert key in data
     assert data["pedestrians"] == 10 and data["lidar_beams"] == 720
+    assert data["physics_timestep"] == 0.01
+    assert data["speedup_over_v0"] == pytest.approx(data["v0_env_step_us"] / data["env_step_us"])
     for n in (5, 10):
         lidar, full = data[f"crowd_{n}"]["lidar"], data[f"crowd_{n}"]["full"]
         assert lidar["overhead_ratio"] == pytest.approx(lidar["env_step_us"] / lidar["raw_us"])

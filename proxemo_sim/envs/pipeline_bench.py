@@ -50,13 +50,25 @@ class StageClock:
         setattr(owner, attribute, timed)
 
 
-def _make_env(scenario: str, pedestrians: int, config: str):
+def _make_env(scenario: str, pedestrians: int, config: str, **settings):
     from proxemo_sim.envs.social_nav import SocialNavEnv
 
     if config == "lidar":
-        return SocialNavEnv(scenario=scenario, num_pedestrians=pedestrians)
+        return SocialNavEnv(scenario=scenario, num_pedestrians=pedestrians, **settings)
     return SocialNavEnv(scenario=scenario, num_pedestrians=pedestrians, observations=FULL_OBSERVATIONS,
-                        classifier="fast")
+                        classifier="fast", **settings)
+
+
+def bench_version(scenario: str, pedestrians: int, version: str, steps: int, warmup: int) -> dict:
+    """The default configuration with an older version's registered settings (e.g. v0's 5 ms physics),
+    timed the same way (median ``env.step``), for the speed-up between versions in one run."""
+    from proxemo_sim.envs.registration import VERSIONS
+
+    env = _make_env(scenario, pedestrians, "lidar", **VERSIONS[version])
+    times, _ = _drive(env, steps, warmup)
+    step_us = float(np.median(times) * 1e6)
+    env.close()
+    return {"env_step_us": step_us, "steps_per_s": 1e6 / step_us, "settings": dict(VERSIONS[version])}
 
 
 def _drive(env, steps: int, warmup: int, clock: StageClock | None = None) -> tuple[list[float], int]:
