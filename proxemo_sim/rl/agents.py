@@ -9,6 +9,7 @@ policy from the environment's spaces and copies the weights in.
 from __future__ import annotations
 
 import json
+import warnings
 from pathlib import Path
 from typing import Any
 
@@ -68,7 +69,11 @@ class SavedAgent:
         if "observations" in self.env_kwargs:
             self.env_kwargs["observations"] = tuple(self.env_kwargs["observations"])
         try:
-            env = gym.make(self.env_id, **self.env_kwargs)
+            # Only the spaces are needed here; an agent trained on an older version (v0) is still
+            # loaded without Gymnasium's "out of date" warning, which is meant for whoever runs it.
+            with warnings.catch_warnings():
+                warnings.simplefilter("ignore", DeprecationWarning)
+                env = gym.make(self.env_id, **self.env_kwargs)
         except (TypeError, ValueError) as exc:  # unknown or invalid environment arguments
             raise ValueError(f"{file}: env_kwargs do not make a {self.env_id} environment "
                              f"({first_line(exc)})") from None
