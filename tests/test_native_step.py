@@ -18,10 +18,9 @@ def test_the_compiled_loop_is_used_on_linux():
     assert World(with_pedestrian_count(load_scenario("social_nav"), 1)).native_step
 
 
-def _trajectory(native: bool, seed: int, robot_only: bool = True) -> list[np.ndarray]:
+def _trajectory(native: bool, seed: int) -> list[np.ndarray]:
     world = World(with_pedestrian_count(load_scenario("social_nav"), 6))
     world.native_step = native
-    world.robot_only_substeps = robot_only
     rng = np.random.default_rng(seed)
     world.reset(rng)
     # Park the robot right beside a walker so that limbs are posed substep by substep.
@@ -45,34 +44,3 @@ def test_compiled_and_python_loops_agree_bit_for_bit(seed):
     python, touched_python = _trajectory(False, seed)
     assert touched == touched_python
     assert all(np.array_equal(a, b) for a, b in zip(native, python, strict=True))
-
-
-@pytest.mark.parametrize("native", [True, False])
-def test_robot_only_substeps_leave_the_states_unchanged(native):
-    if native and not native_step.available():
-        pytest.skip("MuJoCo's shared library not found")
-    # The robot starts 0.9 m from a walker and drives off: steps with and without someone near.
-    fast, touched = _trajectory(native, 0, robot_only=True)
-    full, touched_full = _trajectory(native, 0, robot_only=False)
-    assert touched == touched_full
-    assert all(np.array_equal(a, b) for a, b in zip(fast, full, strict=True))
-
-
-def test_whole_episodes_are_the_same_with_robot_only_substeps():
-    import gymnasium as gym
-
-    def episode(robot_only):
-        env = gym.make("proxemo_sim/Crossing-v1")
-        env.unwrapped.world.robot_only_substeps = robot_only
-        obs, _ = env.reset(seed=3)
-        rng = np.random.default_rng(3)
-        out = []
-        for _ in range(150):
-            obs, reward, terminated, truncated, info = env.step(rng.uniform([0.2, -0.6], [1.0, 0.6]).astype(np.float32))
-            out.append(np.concatenate([obs["lidar"], obs["goal"], obs["velocity"], [reward], info["clearances"]]))
-            if terminated or truncated:
-                obs, _ = env.reset(seed=4)
-        return out
-
-    a, b = episode(True), episode(False)
-    assert all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))

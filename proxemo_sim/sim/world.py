@@ -9,7 +9,6 @@ passed to :meth:`World.reset`.
 
 from __future__ import annotations
 
-import dataclasses
 import math
 from dataclasses import dataclass, field
 
@@ -94,34 +93,6 @@ def _hex_candidates(region, step: float) -> np.ndarray:
     return np.array(points).reshape(-1, 2)
 
 
-_NOBODY = np.zeros(0, np.int64)  # no pedestrian indices
-
-
-class _RobotOnly:
-    """The scene without pedestrians and the state copies to and from the full scene's data."""
-
-    # Everything mj_step reads that can differ between the two: the robot's integration state.
-    STATE = int(mujoco.mjtState.mjSTATE_TIME | mujoco.mjtState.mjSTATE_QPOS | mujoco.mjtState.mjSTATE_QVEL
-                | mujoco.mjtState.mjSTATE_ACT | mujoco.mjtState.mjSTATE_WARMSTART | mujoco.mjtState.mjSTATE_CTRL)
-
-    def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, full: mujoco.MjModel) -> None:
-        self.model, self.data, self.full = model, data, full
-        if (model.nq, model.nv, model.nu) != (full.nq, full.nv, full.nu):
-            raise RuntimeError("the robot-only scene does not match the full scene's robot")
-        self.buffer = np.empty(mujoco.mj_stateSize(model, self.STATE))
-        self.warning_number = data.warning.number
-        self.bad_counts = np.zeros(len(_BAD_STATE_WARNINGS), self.warning_number.dtype)
-        self.substep_loop = None
-
-    def state_from(self, d: mujoco.MjData) -> None:
-        mujoco.mj_getState(self.full, d, self.buffer, self.STATE)
-        mujoco.mj_setState(self.model, self.data, self.buffer, self.STATE)
-
-    def state_to(self, d: mujoco.MjData) -> None:
-        mujoco.mj_getState(self.model, self.data, self.buffer, self.STATE)
-        mujoco.mj_setState(self.full, d, self.buffer, self.STATE)
-
-
 class World:
     """One scenario's scene and everything that moves in it."""
 
@@ -134,18 +105,11 @@ class World:
         self.n_pedestrians = scenario.n_pedestrians if max_pedestrians is None else max_pedestrians
         if self.n_pedestrians < 0:
             raise ValueError(f"max_pedestrians must be >= 0, got {max_pedestrians!r}")
-        options = SceneOptions(max_pedestrians=self.n_pedestrians, timestep=timestep, wheel_armature=wheel_armature,
-                               render_width=render_size[0], render_height=render_size[1])
-        self.model = build_model(scenario, options)
+        self.model = build_model(scenario, SceneOptions(max_pedestrians=self.n_pedestrians, timestep=timestep,
+                                                        wheel_armature=wheel_armature,
+                                                        render_width=render_size[0],
+                                                        render_height=render_size[1]))
         self.data = mujoco.MjData(self.model)
-        # The same scene without pedestrians, for substeps while nobody is within contact range: its
-        # robot and arena have the same bodies, geoms and order, so the robot moves exactly as in the
-        # full model with the far pedestrians culled (tested), without MuJoCo placing 16 geoms per
-        # person at every substep (about 7 us of each 26 us step at 10 pedestrians).
-        self._robot_only = None
-        if self.n_pedestrians > 0:
-            ro_model = build_model(scenario, dataclasses.replace(options, max_pedestrians=0))
-            self._robot_only = _RobotOnly(ro_model, mujoco.MjData(ro_model), self.model)
         self.robot = jackal.JackalHandles(self.model)
         self.drive = jackal.SkidSteerDrive(limits)
         self.lidar = Lidar(self.model, self.robot.lidar_site, lidar_config)
@@ -172,10 +136,6 @@ class World:
         self._qpos, self._qvel = self.data.qpos, self.data.qvel
         self.substep_loop = (native_step.SubstepLoop(self.model, self.data, self.robot, self.drive,
                                                      self.pedestrian_bodies) if native_step.available() else None)
-        if self._robot_only is not None and native_step.available():
-            ro = self._robot_only
-            ro.substep_loop = native_step.SubstepLoop(ro.model, ro.data, self.robot, self.drive,
-                                                      PedestrianBodies(ro.model))
         if not (math.isfinite(gait_rate) and gait_rate > 0):
             raise ValueError(f"gait_rate must be a positive number of frames per second, got {gait_rate!r}")
         self.gait_rate = float(gait_rate)
@@ -189,9 +149,6 @@ class World:
         # moves things and calls mj_forward. Contacts are the same either way (a test compares
         # whole episodes); the broadphase costs about 5 us less per physics step at 10 pedestrians.
         self.cull_far_pedestrians = True
-        # While nobody is within contact_range, all but the last substep run on the scene without
-        # pedestrians (see _robot_only above); False: every substep on the full scene.
-        self.robot_only_substeps = True
         # The substeps run in one compiled loop where MuJoCo's library allows (sim/native_step.py);
         # False: the Python loop (the reference the compiled one is tested against).
         self.native_step = native_step.available()
@@ -233,8 +190,6 @@ class World:
         m, d = self.model, self.data
         mujoco.mj_resetDataKeyframe(m, d, mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "home"))
         self._bad_counts[:] = self._warning_number[self._bad_warnings]
-        if self._robot_only is not None:
-            self._robot_only.bad_counts[:] = self._robot_only.warning_number[self._bad_warnings]
         task = self.scenario.robot
         start = self._sample_free(task.start, rng, jackal.FOOTPRINT_RADIUS + 0.05, [], 0.0, "the robot")
         for _ in range(_MAX_TRIES):
@@ -312,7 +267,6 @@ class World:
         Pedestrians near the robot (within ``contact_range``) are posed at every physics substep,
         their joints interpolated between the two control steps, so that contacts see limbs move
         continuously; the others are posed once per control step, where only the sensors see them.
-        While nobody is near, all substeps but the last run on the scene without pedestrians.
         """
         m, d = self.model, self.data
         target = self.drive.clip_target(float(command[0]), float(command[1]))
@@ -322,22 +276,8 @@ class World:
         self.advance_pedestrians(duration)
         final = self.pedestrians.joints
         try:
-            ro = self._robot_only
-            if (ro is not None and self.robot_only_substeps and n_sub > 1 and not near.any()
-                    and ro.model.opt.timestep == m.opt.timestep):
-                # All but the last substep on the robot-only scene; the last on the full one, so that
-                # everything MuJoCo computes in a step (poses, contacts, sensors) is of the full scene.
-                ro.state_from(d)
-                if self.native_step:
-                    ro.substep_loop.run(target, n_sub - 1, _NOBODY, previous, final)
-                else:
-                    jackal.drive_substeps(ro.model, ro.data, self.robot, self.drive, target, n_sub - 1)
-                ro.state_to(d)
-                n_full = 1
-            else:
-                n_full = n_sub
             if self.native_step:
-                self.substep_loop.run(target, n_full, np.flatnonzero(near), previous, final)
+                self.substep_loop.run(target, n_sub, np.flatnonzero(near), previous, final)
             else:
                 before_step = None
                 if near.any():
@@ -348,7 +288,7 @@ class World:
                         joints[near] = previous[near] + (k / n_sub) * (final[near] - previous[near])
                         self.pedestrian_bodies.pose(d, joints)
 
-                jackal.drive_substeps(m, d, self.robot, self.drive, target, n_full, before_step)
+                jackal.drive_substeps(m, d, self.robot, self.drive, target, n_sub, before_step)
         finally:
             self._restore_collisions()
         self.n_substeps = n_sub
@@ -429,10 +369,5 @@ class World:
     def unstable(self) -> bool:
         """Whether the last step went bad: MuJoCo flagged a NaN/huge position, velocity, acceleration
         or control (it then resets the state itself, so the robot has jumped), or the state holds NaN."""
-        bad = _world_kernels.state_went_bad(self._warning_number, self._bad_warnings, self._bad_counts,
-                                            self._qpos, self._qvel)
-        ro = self._robot_only
-        if ro is not None:  # its warnings count too (MuJoCo resets a state that blew up there)
-            bad |= _world_kernels.state_went_bad(ro.warning_number, self._bad_warnings, ro.bad_counts,
-                                                 self._qpos, self._qvel)
-        return bool(bad)
+        return bool(_world_kernels.state_went_bad(self._warning_number, self._bad_warnings, self._bad_counts,
+                                                  self._qpos, self._qvel))
