@@ -223,7 +223,8 @@ class SocialNavEnv(gym.Env, EzPickle):
         self.lidar_config = LidarConfig(fov_deg=lidar_fov_deg, n_beams=lidar_beams, min_range=lidar_min_range,
                                         max_range=lidar_max_range, noise_std=lidar_noise_std)
         self.world = World(self.scenario, self.lidar_config,
-                           timestep=physics_timestep, wheel_armature=wheel_armature, limits=limits, render_size=(render_width, render_height))
+                           timestep=physics_timestep, wheel_armature=wheel_armature, limits=limits,
+                           render_size=(render_width, render_height))
         self.control_period = float(control_period)
         self.max_linear_speed = float(max_linear_speed)
         self.max_angular_speed = float(max_angular_speed)
