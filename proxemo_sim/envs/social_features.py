@@ -32,7 +32,8 @@ _V = np.array(VIEW_GROUP_WEIGHTS)
 
 
 def true_social_state(world: World, pose: tuple[float, float, float] | None = None,
-                      positions: np.ndarray | None = None) -> dict[str, np.ndarray]:
+                      positions: np.ndarray | None = None,
+                      out: tuple[np.ndarray, ...] | None = None) -> dict[str, np.ndarray]:
     """Per pedestrian (true index): view group from the robot's camera, comfort radius, clearance.
 
     The view group is :func:`proxemo_sim.gait.views.view_group` of
@@ -42,13 +43,15 @@ def true_social_state(world: World, pose: tuple[float, float, float] | None = No
     and the person's body circle (radius ``PEDESTRIAN_RADIUS``, the crowd model's 0.25 m); it is 0 or
     less only in, or very near, contact. The robot intrudes when its footprint reaches within the
     comfort radius of the person's centre. This runs every step, hence the compiled kernel; the env
-    passes the robot's ``pose`` (x, y, yaw) and the ``positions`` it has already read.
+    passes the robot's ``pose`` (x, y, yaw), the ``positions`` it has already read and the arrays to
+    fill (``out``: view groups, comfort, clearance, intrusion, each of length N).
     """
     pos = world.pedestrian_positions() if positions is None else positions
     n = len(pos)
-    groups = np.zeros(n, np.int64)
-    comfort, clearance = np.zeros(n), np.zeros(n)
-    intrusion = np.zeros(n, bool)
+    if out is None:
+        groups, comfort, clearance, intrusion = np.zeros(n, np.int64), np.zeros(n), np.zeros(n), np.zeros(n, bool)
+    else:
+        groups, comfort, clearance, intrusion = out
     if n:
         x, y, yaw = world.robot.pose2d(world.data) if pose is None else pose
         cam = world.data.site_xpos[world.robot.camera_site]

@@ -310,11 +310,16 @@ class SocialNavEnv(gym.Env, EzPickle):
         bearing = math.atan2(dy, dx) - yaw
         return math.hypot(dx, dy), math.atan2(math.sin(bearing), math.cos(bearing))
 
-    def _read_pose(self) -> None:
-        """The robot's pose after the physics moved, read once for the observation, reward and info."""
-        x, y, yaw, v_forward, v_lateral, omega = self.world.robot.state2d(self.world.data)
+    def _read_pose(self, state: np.ndarray | None = None) -> None:
+        """The robot's pose after the physics moved, read once for the observation, reward and info
+        (``state``: the world's ``robot_state`` when ``after_step`` has just filled it)."""
+        if state is None:
+            x, y, yaw, v_forward, v_lateral, omega = self.world.robot.state2d(self.world.data)
+            self._velocity = np.array([v_forward, v_lateral, omega])
+        else:
+            x, y, yaw = state[:3].tolist()
+            self._velocity = state[3:].copy()
         self._pose = [x, y, yaw]
-        self._velocity = np.array([v_forward, v_lateral, omega])
         self._distance, self._bearing = self._goal_polar()
 
     def _observation(self) -> dict[str, np.ndarray]:
@@ -353,28 +358,35 @@ class SocialNavEnv(gym.Env, EzPickle):
         world = self.world
         x, y, yaw = self._pose
         positions = world.pedestrian_positions()
-        truth = true_social_state(world, (x, y, yaw), positions)
-        n = len(truth["clearance"])
-        predicted = np.full(n, -1, np.int64)
-        confidence = np.zeros(n)
+        n = len(positions)
+        # Few allocations: the per-person arrays are rows of three blocks (contiguous views), the robot's
+        # vectors slices of one; every step gets new blocks, so infos kept by the caller stay as they were.
+        reals, ints, intrusion = np.zeros((3, n)), np.empty((3, n), np.int64), np.empty(n, bool)
+        comfort, clearance, confidence = reals
+        groups, emotions, predicted = ints
+        true_social_state(world, (x, y, yaw), positions, (groups, comfort, clearance, intrusion))
+        emotions[:] = world.pedestrians.emotions
+        predicted[:] = -1
         for est in self.estimates:
             if est.emotion_probs is not None and 0 <= est.true_index < n:
                 emo = np.asarray(est.emotion_probs).sum(axis=1)
                 predicted[est.true_index] = int(np.argmax(emo))
                 confidence[est.true_index] = float(emo.max())
+        vel = self._velocity
+        robot = np.array([x, y, yaw, vel[0], vel[2], world.goal[0], world.goal[1]], dtype=float)
         return {
-            "robot_pose": np.array([x, y, yaw]),
-            "robot_velocity": self._velocity[[0, 2]],
-            "goal_position": np.array(world.goal, dtype=float),
+            "robot_pose": robot[0:3],
+            "robot_velocity": robot[3:5],
+            "goal_position": robot[5:7],
             "distance_to_goal": self._distance,
             "sim_time": float(world.data.time),
             "pedestrian_positions": positions,
-            "pedestrian_clearance": float(truth["clearance"].min()) if n else math.inf,
-            "clearances": truth["clearance"],
-            "true_emotions": world.pedestrians.emotions.copy(),
-            "true_view_groups": truth["view_groups"],
-            "true_comfort": truth["comfort"],
-            "comfort_intrusions": truth["intrusion"],
+            "pedestrian_clearance": float(clearance.min()) if n else math.inf,
+            "clearances": clearance,
+            "true_emotions": emotions,
+            "true_view_groups": groups,
+            "true_comfort": comfort,
+            "comfort_intrusions": intrusion,
             "predicted_emotions": predicted,
             "predicted_confidence": confidence,
             "tracked": len(self.estimates),
@@ -404,8 +416,8 @@ class SocialNavEnv(gym.Env, EzPickle):
         self.world.step(command, self.control_period)
         self._steps += 1
 
-        fault = self.world.unstable()
-        self._read_pose()
+        fault, touching, kind, _ = self.world.after_step()
+        self._read_pose(self.world.robot_state)
         if fault:
             # Keep the observation inside its space; the episode ends and reset() starts clean.
             obs = {k: np.clip(np.zeros(s.shape, s.dtype), s.low, s.high).astype(s.dtype)
@@ -413,7 +425,7 @@ class SocialNavEnv(gym.Env, EzPickle):
             collided, kind = False, None
         else:
             obs = self._observation()
-            collided, kind, _ = self.world.robot_contacts()
+            collided = touching
         distance = self._distance if not fault else self._prev_distance
         reached = (not fault) and distance <= self.goal_tolerance
         w = self.reward_weights

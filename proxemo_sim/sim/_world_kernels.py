@@ -105,3 +105,28 @@ def point_is_free(x, y, segments, circles, boxes, clearance, others, n_others, s
         if math.hypot(dx, dy) < spacing:  # np.hypot's function, as the check it replaces
             return False
     return True
+
+
+@numba.njit(cache=True)
+def after_step(number, bad_warnings, last_counts, qpos, qvel, qpos_adr, qvel_adr, pairs, ncon, is_robot, floor,
+               owner, is_wall, robot_state, touch):
+    """What the env reads after every step, in one call: whether the state went bad
+    (:func:`state_went_bad`, returned), the robot's (x, y, yaw, v forward, v lateral, yaw rate)
+    into ``robot_state`` (as ``JackalHandles.state2d``), and :func:`robot_touch`'s (code, pedestrian)
+    into ``touch``."""
+    bad = state_went_bad(number, bad_warnings, last_counts, qpos, qvel)
+    a, b = qpos_adr, qvel_adr
+    w, qx, qy, qz = qpos[a + 3], qpos[a + 4], qpos[a + 5], qpos[a + 6]
+    yaw = math.atan2(2.0 * (w * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
+    c, s = math.cos(yaw), math.sin(yaw)
+    vx, vy = qvel[b], qvel[b + 1]
+    robot_state[0] = qpos[a]
+    robot_state[1] = qpos[a + 1]
+    robot_state[2] = yaw
+    robot_state[3] = c * vx + s * vy
+    robot_state[4] = -s * vx + c * vy
+    robot_state[5] = qvel[b + 5]
+    code, who = robot_touch(pairs, ncon, is_robot, floor, owner, is_wall)
+    touch[0] = code
+    touch[1] = who
+    return bad

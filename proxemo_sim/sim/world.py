@@ -134,6 +134,8 @@ class World:
         self._bad_warnings = np.array(_BAD_STATE_WARNINGS, np.int64)
         self._bad_counts = np.zeros(len(_BAD_STATE_WARNINGS), self._warning_number.dtype)
         self._qpos, self._qvel = self.data.qpos, self.data.qvel
+        self.robot_state = np.zeros(6)  # filled by after_step: x, y, yaw, v forward, v lateral, yaw rate
+        self._touch = np.zeros(2, np.int64)
         self.substep_loop = (native_step.SubstepLoop(self.model, self.data, self.robot, self.drive,
                                                      self.pedestrian_bodies) if native_step.available() else None)
         if not (math.isfinite(gait_rate) and gait_rate > 0):
@@ -355,6 +357,20 @@ class World:
         if code == 0:
             return False, None, -1
         return True, _CONTACT_KINDS[code], int(who)
+
+    def after_step(self) -> tuple[bool, bool, str | None, int]:
+        """The checks of every step in one compiled call: (physics fault, touching, kind, pedestrian id),
+        as :meth:`unstable` and :meth:`robot_contacts`; ``robot_state`` gets the robot's
+        (x, y, yaw, v forward, v lateral, yaw rate), as ``JackalHandles.state2d``."""
+        d, touch = self.data, self._touch
+        fault = _world_kernels.after_step(self._warning_number, self._bad_warnings, self._bad_counts, self._qpos,
+                                          self._qvel, self.robot.qpos_adr, self.robot.qvel_adr, d.contact.geom,
+                                          d.ncon, self._robot_geom, self.floor_geom, self._geom_owner,
+                                          self._wall_geom, self.robot_state, touch)
+        code = int(touch[0])
+        if code == 0:
+            return bool(fault), False, None, -1
+        return bool(fault), True, _CONTACT_KINDS[code], int(touch[1])
 
     def pedestrian_positions(self) -> np.ndarray:
         if self.gait is None:
