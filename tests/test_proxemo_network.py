@@ -14,6 +14,7 @@ from proxemo_sim.proxemo import (
     embed_gaits,
     embed_sequence,
     embed_small,
+    embed_small_relative,
     normalise_gaits,
 )
 from proxemo_sim.proxemo.evaluate import view_groups_of
@@ -81,6 +82,7 @@ def test_embedding_channels_and_range():
     assert float(full.min()) >= 0.0 and float(full.max()) <= 1.0
     assert embed_small(joints).shape == (3, 3, 25, 16)
     assert embed_sequence(joints).shape == (3, 75, 48)
+    assert embed_small_relative(joints).shape == (3, 3, 25, 16)
 
 
 def test_embedding_ignores_translation_and_scale_and_is_batched():
@@ -90,6 +92,11 @@ def test_embedding_ignores_translation_and_scale_and_is_batched():
     torch.testing.assert_close(embed_gaits(joints), embed_gaits(moved), atol=1e-5, rtol=0)
     one = embed_gaits(joints[1:2])
     torch.testing.assert_close(embed_gaits(joints)[1:2], one)
+    # The root-relative inputs too; and they keep each frame's posture, not the travel.
+    for embed in (embed_sequence, embed_small_relative):
+        torch.testing.assert_close(embed(joints), embed(moved), atol=1e-5, rtol=0)
+    rel = embed_small_relative(joints)
+    torch.testing.assert_close(rel[:, :, :, 0], torch.zeros_like(rel[:, :, :, 0]))  # the root is the origin
 
 
 def test_embedding_rejects_bad_input():

@@ -92,3 +92,25 @@ def test_config_rejects_shared_views_and_bad_values(data_dir, tmp_path):
         train(_cfg(data_dir, tmp_path / "x", model="cnn"), progress=False)
     with pytest.raises(FileNotFoundError):
         train(_cfg(tmp_path / "nowhere", tmp_path / "x"), progress=False)
+
+
+def test_fast_model_on_root_relative_input_round_trips(data_dir, tmp_path):
+    out = tmp_path / "fast_rr"
+    train(_cfg(data_dir, out, epochs=1, input="root_relative"), progress=False)
+    config = json.loads((out / "config.json").read_text())
+    assert config["input"] == "root_relative"
+    clf = load_classifier(out)
+    assert clf.input == "root_relative"
+    joints = np.random.default_rng(0).normal(size=(2, 75, 16, 3))
+    probs = clf.predict_proba(joints)
+    assert probs.shape == (2, 4, 4) and np.allclose(probs.reshape(2, -1).sum(axis=1), 1.0)
+    # The input is part of what the weights mean: the same weights read as min-max give other answers.
+    config["input"] = "minmax"
+    (out / "config.json").write_text(json.dumps(config))
+    assert not np.allclose(load_classifier(out).predict_proba(joints), probs)
+    config["input"] = "sideways"
+    (out / "config.json").write_text(json.dumps(config))
+    with pytest.raises(ValueError, match="input"):
+        load_classifier(out)
+    with pytest.raises(ValueError, match="input"):
+        _cfg(data_dir, tmp_path / "x", model="full", input="root_relative").validate()

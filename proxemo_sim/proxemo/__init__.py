@@ -15,7 +15,7 @@ import importlib
 _EXPORTS = {
     "EmotionClassifier": "classifier", "fill_missing": "classifier", "load_classifier": "classifier",
     "embed_gaits": "embedding", "embed_sequence": "embedding", "embed_small": "embedding",
-    "normalise_gaits": "embedding",
+    "embed_small_relative": "embedding", "normalise_gaits": "embedding", "relative_joints": "embedding",
     "FastProxEmoNet": "network", "GaitLSTM": "network", "ProxEmoNet": "network", "build_model": "network",
     "count_parameters": "network",
 }

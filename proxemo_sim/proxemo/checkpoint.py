@@ -19,7 +19,7 @@ from torch import nn
 from proxemo_sim.files import atomic_write_text, read_json, read_safetensors
 from proxemo_sim.gait.skeleton import EMOTIONS
 
-from .embedding import LSTM_INPUT
+from .embedding import DEFAULT_INPUT, INPUTS, LSTM_INPUT
 from .network import FAST_STEP, FAST_TIME, MODEL_KINDS, build_model
 
 WEIGHTS_FILE = "model.safetensors"
@@ -104,6 +104,11 @@ def read_config(model_dir: Path) -> dict:
     if kind == "lstm" and config.get("input") != LSTM_INPUT:
         raise ValueError(f"{path}: this LSTM was trained on input {config.get('input', 'min-max sequence')!r:.80}; "
                          f"the package's LSTM reads {LSTM_INPUT!r} (embedding.embed_sequence): retrain it")
+    # Image models written before "input" existed read the released min-max image.
+    config.setdefault("input", DEFAULT_INPUT[kind])
+    if config["input"] not in INPUTS[kind]:
+        raise ValueError(f"{path}: input {config['input']!r:.80} is not one the {kind} model reads; expected one "
+                         f"of {INPUTS[kind]}")
     if not isinstance(config.get("train", {}), dict):
         raise ValueError(f"{path}: train must be an object of training settings")
     return config
@@ -114,8 +119,7 @@ def save_model(model_dir: Path, model: nn.Module, config: dict) -> None:
     model_dir = Path(model_dir)
     model_dir.mkdir(parents=True, exist_ok=True)
     config = {"emotions": list(EMOTIONS), **config}
-    if config["model"] == "lstm":
-        config["input"] = LSTM_INPUT
+    config.setdefault("input", DEFAULT_INPUT[config["model"]])
     save_tensors(model_dir / WEIGHTS_FILE, model.state_dict(), {"model": str(config["model"])})
     write_json(model_dir / CONFIG_FILE, config)
 

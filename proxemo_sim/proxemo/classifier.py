@@ -15,7 +15,7 @@ from proxemo_sim.gait.skeleton import EMOTIONS, N_JOINTS
 from proxemo_sim.paths import policy_dir
 
 from .checkpoint import load_model
-from .embedding import embed_for
+from .embedding import DEFAULT_INPUT, embed_for
 from .network import MODEL_KINDS
 
 SHIPPED = MODEL_KINDS
@@ -62,6 +62,7 @@ class EmotionClassifier:
         self.config = config
         self.name = name
         self.kind: str = config["model"]
+        self.input: str = config.get("input") or DEFAULT_INPUT[self.kind]  # what the model reads
         self.n_groups = int(config["n_groups"])
         self.window = int(config["window"])
         self.emotions = EMOTIONS
@@ -84,7 +85,7 @@ class EmotionClassifier:
             return np.zeros((0, len(EMOTIONS), self.n_groups))
         x, empty = fill_missing(x)
         with torch.inference_mode():
-            logits = self.model(embed_for(self.kind, x.astype(np.float32, copy=False)))
+            logits = self.model(embed_for(self.kind, x.astype(np.float32, copy=False), self.input))
             probs = torch.softmax(logits.reshape(len(x), cells).double(), dim=1)
         out = probs.numpy().reshape(len(x), len(EMOTIONS), self.n_groups).copy()
         out[empty] = 1.0 / cells

@@ -35,6 +35,9 @@ def register(subparsers) -> None:
     tr.add_argument("--beta1", type=float, default=d.beta1)
     tr.add_argument("--beta2", type=float, default=d.beta2)
     tr.add_argument("--weight-decay", type=float, default=d.weight_decay)
+    tr.add_argument("--input", choices=("minmax", "root_relative"), default=None,
+                    help="what the model reads: the released min-max image or root-relative joints (default: "
+                         "minmax for full and fast, root_relative for lstm, the only one it reads)")
     tr.add_argument("--grad-clip", type=float, default=d.grad_clip,
                     help="clip the gradient's L2 norm to this (0: no clipping, the paper's setting)")
     tr.add_argument("--lr-decay", type=float, default=d.lr_decay,
@@ -100,7 +103,8 @@ def _train(args: argparse.Namespace) -> int:
     cfg = TrainConfig(
         model=args.model, data=str(args.data), out=str(args.out), n_groups=args.n_groups, seed=args.seed,
         epochs=args.epochs, batch_size=args.batch_size, lr=args.lr, beta1=args.beta1, beta2=args.beta2,
-        weight_decay=args.weight_decay, grad_clip=args.grad_clip, lr_decay=args.lr_decay, decay_every=args.decay_every,
+        weight_decay=args.weight_decay, grad_clip=args.grad_clip,
+        input=args.input or "", lr_decay=args.lr_decay, decay_every=args.decay_every,
         samples_per_epoch=args.samples_per_epoch, split=tuple(args.split), train_angles=args.train_angles,
         test_angles=args.test_angles, train_distances=args.train_distances,
         test_distances=args.test_distances,

@@ -65,33 +65,53 @@ def embed_small(joints: np.ndarray | torch.Tensor, step: int = FAST_STEP) -> tor
     return normalise_gaits(x[:, ::step])
 
 
-def embed_sequence(joints: np.ndarray | torch.Tensor) -> torch.Tensor:
-    """The LSTM's input: each frame's joints relative to its root, divided by the sample's vertical
-    span (head to feet, about the stature) and doubled: (B, T, 48), joint-major (x, y, z) per frame,
-    values near [-1, 1].
+def relative_joints(joints: np.ndarray | torch.Tensor) -> torch.Tensor:
+    """(B, T, 16, 3) joints -> each frame's joints relative to its root, divided by the window's
+    vertical span (head to feet, about the stature) and doubled: values near [-1, 1].
 
-    Not the image normalisation: min-max over the whole window is dominated by the walker's travel
-    toward or across the camera, which leaves the posture cues a few hundredths of the range; an LSTM
-    fed that stays at chance on emotion (docs/proxemo.md). Like the image, it does not depend on the
-    walker's size or the camera distance.
+    Unlike the image's whole-window min-max, this keeps the posture cues at full scale: over a
+    2.5 s window the walker's travel toward or across the camera spans most of the depth and
+    lateral ranges and leaves the posture a few hundredths of them (docs/proxemo.md). Like the
+    min-max, it depends on neither the walker's size nor the camera distance.
     """
     x = as_joint_tensor(joints)
-    b, t = x.shape[:2]
-    relative = x - x[:, :, :1]
+    b = x.shape[0]
     height = x[..., 1].reshape(b, -1)
     span = (height.amax(dim=1) - height.amin(dim=1)).clamp_min(_EPS).view(b, 1, 1, 1)
-    return (2.0 * relative / span).reshape(b, t, 3 * N_JOINTS)
+    return 2.0 * (x - x[:, :, :1]) / span
 
 
-# What the LSTM reads, recorded in its config.json; weights trained on another input are refused.
-LSTM_INPUT = "root_relative"
+def embed_sequence(joints: np.ndarray | torch.Tensor) -> torch.Tensor:
+    """The LSTM's input: :func:`relative_joints` as a sequence (B, T, 48), joint-major (x, y, z)
+    per frame. Fed the image's min-max values instead, the LSTM stays at chance on emotion."""
+    rel = relative_joints(joints)
+    return rel.reshape(rel.shape[0], rel.shape[1], 3 * N_JOINTS)
 
 
-EMBEDDERS = {"full": embed_gaits, "fast": embed_small, "lstm": embed_sequence}
+def embed_small_relative(joints: np.ndarray | torch.Tensor, step: int = FAST_STEP) -> torch.Tensor:
+    """The real-time variant's root-relative input: every ``step``-th frame, :func:`relative_joints`
+    as a (B, 3, ceil(T / step), 16) image, channels (x, y, z)."""
+    x = torch.as_tensor(joints, dtype=torch.float32)
+    if x.ndim != 4:
+        raise ValueError(f"expected joints of shape (B, T, {N_JOINTS}, 3), got {tuple(x.shape)}")
+    return relative_joints(x[:, ::step]).permute(0, 3, 1, 2).contiguous()
 
 
-def embed_for(kind: str, joints: np.ndarray | torch.Tensor) -> torch.Tensor:
-    """Embed ``joints`` the way model ``kind`` expects."""
-    if kind not in EMBEDDERS:
-        raise ValueError(f"unknown model kind {kind!r}; expected one of {tuple(EMBEDDERS)}")
-    return EMBEDDERS[kind](joints)
+# What a model reads ("input" in its config.json): the released min-max image, or root-relative joints.
+MINMAX, ROOT_RELATIVE = "minmax", "root_relative"
+INPUTS = {"full": (MINMAX,), "fast": (MINMAX, ROOT_RELATIVE), "lstm": (ROOT_RELATIVE,)}
+DEFAULT_INPUT = {"full": MINMAX, "fast": MINMAX, "lstm": ROOT_RELATIVE}
+LSTM_INPUT = ROOT_RELATIVE
+_EMBEDDERS = {("full", MINMAX): embed_gaits, ("fast", MINMAX): embed_small,
+              ("fast", ROOT_RELATIVE): embed_small_relative, ("lstm", ROOT_RELATIVE): embed_sequence}
+EMBEDDERS = {"full": embed_gaits, "fast": embed_small, "lstm": embed_sequence}  # each kind's default
+
+
+def embed_for(kind: str, joints: np.ndarray | torch.Tensor, model_input: str | None = None) -> torch.Tensor:
+    """Embed ``joints`` the way model ``kind`` reading ``model_input`` (None: the kind's default) expects."""
+    if kind not in DEFAULT_INPUT:
+        raise ValueError(f"unknown model kind {kind!r}; expected one of {tuple(DEFAULT_INPUT)}")
+    model_input = model_input or DEFAULT_INPUT[kind]
+    if model_input not in INPUTS[kind]:
+        raise ValueError(f"the {kind} model reads one of {INPUTS[kind]}, not {model_input!r}")
+    return _EMBEDDERS[kind, model_input](joints)

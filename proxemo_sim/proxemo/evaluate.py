@@ -29,7 +29,8 @@ def view_groups_of(angles_deg: np.ndarray, n_groups: int) -> np.ndarray:
 
 
 def predict_dataset(model: torch.nn.Module, kind: str, n_groups: int, dataset, indices: np.ndarray,
-                    batch_size: int = 64, progress: bool = False) -> dict[str, np.ndarray]:
+                    batch_size: int = 64, progress: bool = False,
+                    model_input: str | None = None) -> dict[str, np.ndarray]:
     """Cell probabilities and labels for ``dataset`` (an AugmentedGaits) items ``indices``."""
     from tqdm import tqdm
 
@@ -40,7 +41,7 @@ def predict_dataset(model: torch.nn.Module, kind: str, n_groups: int, dataset, i
     with torch.inference_mode():
         for s in tqdm(starts, desc=f"eval {kind}", unit="batch", disable=not progress):
             batch = dataset.batch(indices[s:s + batch_size])
-            logits = model(embed_for(kind, batch["joints"]))
+            logits = model(embed_for(kind, batch["joints"], model_input))
             probs = torch.softmax(logits.reshape(len(logits), -1).double(), dim=1)
             parts["probs"].append(probs.numpy().reshape(len(logits), len(EMOTIONS), n_groups))
             parts["emotion"].append(batch["emotion"].numpy())
@@ -126,7 +127,8 @@ def evaluate(model_dir: Path, data: Path, split: str = "test", max_samples: int 
     else:
         idx = np.arange(n)
     n_groups = int(config["n_groups"])
-    pred = predict_dataset(model, config["model"], n_groups, dataset, idx, progress=progress)
+    pred = predict_dataset(model, config["model"], n_groups, dataset, idx, progress=progress,
+                           model_input=config["input"])
     figures = score(pred["probs"], pred["emotion"], pred["view_group"])
     figures["per_distance"] = score_by(pred["probs"], pred["emotion"], pred["view_group"], pred["distance"])
     figures.update({"model": config["model"], "model_dir": str(model_dir), "data": str(features),

@@ -208,7 +208,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
                 "source_window": data.source_window}
 
     def model_config(stopped: str) -> dict:
-        return {"model": cfg.model, "n_groups": cfg.n_groups, "window": cfg.window,
+        return {"model": cfg.model, "input": cfg.model_input(), "n_groups": cfg.n_groups, "window": cfg.window,
                 "model_kwargs": cfg.model_kwargs, "train": resolved, **run_info,
                 "epochs_done": state["epoch"] + state["step_in_epoch"] / steps_per_epoch,
                 "global_step": state["global_step"], "samples_seen": state["samples_seen"],
@@ -250,7 +250,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
             view = view_groups_of(batch["angle"].numpy(), cfg.n_groups)
             target = torch.as_tensor(batch["emotion"].numpy() * cfg.n_groups + view)
             torch.manual_seed(_seed(cfg.seed, 4, epoch, step))  # dropout
-            loss = F.cross_entropy(cell_logits(model(embed_for(cfg.model, joints))), target)
+            loss = F.cross_entropy(cell_logits(model(embed_for(cfg.model, joints, cfg.model_input()))), target)
             opt.zero_grad(set_to_none=True)
             loss.backward()
             if cfg.grad_clip > 0:
@@ -287,7 +287,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
 def _validate(model: torch.nn.Module, cfg: TrainConfig, data: _Data) -> dict:
     n = min(cfg.val_samples, len(data.val))
     idx = np.sort(np.random.default_rng(_seed(cfg.seed, 5)).choice(len(data.val), size=n, replace=False))
-    result = predict_dataset(model, cfg.model, cfg.n_groups, data.val, idx)
+    result = predict_dataset(model, cfg.model, cfg.n_groups, data.val, idx, model_input=cfg.model_input())
     figures = score(result["probs"], result["emotion"], result["view_group"])
     return {"val_mean_accuracy": round(figures["mean_accuracy"], 4),
             "val_emotion_accuracy": round(figures["emotion_accuracy"], 4),
