@@ -51,3 +51,11 @@ def test_versions_differ_only_in_their_physics_settings():
         assert old.world.model.dof_armature[wheel] == 0.001 and new.world.model.dof_armature[wheel] == 0.02
         assert gym.spec(v0).max_episode_steps == gym.spec(v1).max_episode_steps
         assert old.observation_space == new.observation_space and old.action_space == new.action_space
+
+
+def test_v0_keeps_the_first_real_time_classifier_weights():
+    table = ("lidar", "goal", "velocity", "pedestrians")
+    old = gym.make("proxemo_sim/SocialNav-v0", observations=table).unwrapped
+    new = gym.make("proxemo_sim/SocialNav-v1", observations=table).unwrapped
+    assert old.perception.classifier.name == "fast_v0" and old.perception.classifier.input == "minmax"
+    assert new.perception.classifier.name == "fast" and new.perception.classifier.input == "root_relative"

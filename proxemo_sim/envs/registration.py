@@ -16,10 +16,11 @@ _SCENES = {
     "AngryApproach": ("angry_approach", 300),
 }
 # Each version's settings on top of the scenario (the constructor's defaults are the newest version's).
-# v0 stepped the physics at 5 ms with a light wheel inertia; v1 steps at 10 ms (SocialNavEnv's
+# v0 stepped the physics at 5 ms with a light wheel inertia and its real-time classifier read the
+# min-max image; v1 steps at 10 ms and its classifier reads root-relative joints (SocialNavEnv's
 # version history).
 VERSIONS = {
-    "v0": {"physics_timestep": 0.005, "wheel_armature": 0.001},
+    "v0": {"physics_timestep": 0.005, "wheel_armature": 0.001, "classifier_weights": "v0"},
     "v1": {},
 }
 LATEST_VERSION = "v1"

@@ -127,6 +127,7 @@ class SocialNavEnv(gym.Env, EzPickle):
     | observations        | lidar, goal, velocity | which observations, from ``OBSERVATION_KEYS``      |
     | classifier          | "fast"         | fast, full, lstm, oracle, none (perception only)          |
     | classifier_period   | 0.5            | s between classifier runs                                 |
+    | classifier_weights  | "v1"           | weights "fast" loads: v1 (root-relative input), v0 (first release) |
     | perception          | None           | None: run when an observation needs it; True: always      |
     | max_tracked         | 8              | rows K of the ``pedestrians`` observation                 |
     | costmap_size / costmap_resolution | 10.0 / 0.05 | m                                          |
@@ -139,13 +140,15 @@ class SocialNavEnv(gym.Env, EzPickle):
     ## Version history
 
     - v1: the physics steps at 10 ms instead of 5 ms, half the substeps per control step (about
-      1.5x faster), with the wheels' reflected motor inertia (0.02 kg m^2, was 0.001) that keeps
-      the wheel servos and skid contacts steady at that step. Spaces, rewards and scenarios are
-      unchanged; the robot tracks commands as before (``assets/jackal/README.md``).
+      1.4x faster), with the wheels' reflected motor inertia (0.02 kg m^2, was 0.001) that keeps
+      the wheel servos and skid contacts steady at that step; the real-time classifier ("fast")
+      reads root-relative joints (better on held-out and real walks, ``docs/proxemo.md``). Spaces,
+      rewards and scenarios are unchanged; the robot tracks commands as before
+      (``assets/jackal/README.md``).
     - v0: first release: lidar, goal and velocity observations; crowd of emotional walkers;
       optional ``pedestrians`` and ``costmap`` observations (off by default, so the default
       observation keeps its shape). Still registered (``physics_timestep=0.005``,
-      ``wheel_armature=0.001``), so results measured on it can be reproduced.
+      ``wheel_armature=0.001``, ``classifier_weights="v0"``), so results measured on it reproduce.
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 10}
@@ -176,6 +179,7 @@ class SocialNavEnv(gym.Env, EzPickle):
         observations: tuple[str, ...] = ("lidar", "goal", "velocity"),
         classifier: str = "fast",
         classifier_period: float = 0.5,
+        classifier_weights: str = "v1",
         perception: bool | None = None,
         max_tracked: int = 8,
         costmap_size: float = 10.0,
@@ -239,6 +243,8 @@ class SocialNavEnv(gym.Env, EzPickle):
             raise ValueError(f"observations must be distinct names from {OBSERVATION_KEYS}, got {observations!r}")
         if classifier not in CLASSIFIERS:
             raise ValueError(f"classifier must be one of {CLASSIFIERS}, got {classifier!r}")
+        if classifier_weights not in ("v1", "v0"):
+            raise ValueError(f"classifier_weights must be 'v1' or 'v0', got {classifier_weights!r}")
         if isinstance(max_tracked, bool) or not isinstance(max_tracked, int) or not 1 <= max_tracked <= 256:
             raise ValueError(f"max_tracked must be an integer in [1, 256], got {max_tracked!r}")
         self.observation_keys = observations
@@ -255,7 +261,10 @@ class SocialNavEnv(gym.Env, EzPickle):
             from proxemo_sim.sensors.perception import Perception, PerceptionConfig
 
             self.world.camera_frames = True
-            self.perception = Perception(self.world, PerceptionConfig(classifier=classifier, period=classifier_period,
+            # v0 environments keep the first release's real-time weights (min-max input), so that what was
+            # measured on them reproduces; full and lstm have one set of weights.
+            model = "fast_v0" if (classifier == "fast" and classifier_weights == "v0") else classifier
+            self.perception = Perception(self.world, PerceptionConfig(classifier=model, period=classifier_period,
                                                                       max_tracks=max_tracked))
         self.costmap_config = None
         if "costmap" in observations:

@@ -18,7 +18,9 @@ from .checkpoint import load_model
 from .embedding import DEFAULT_INPUT, embed_for
 from .network import MODEL_KINDS
 
-SHIPPED = MODEL_KINDS
+# Shipped model folders under policies/proxemo/: one per kind, and the first release's real-time
+# weights (min-max input), which the v0 environments load.
+SHIPPED = (*MODEL_KINDS, "fast_v0")
 
 
 def fill_missing(joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
