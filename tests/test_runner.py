@@ -39,13 +39,15 @@ def test_eval_command_writes_the_json_keys(tmp_path, capsys):
     assert "success_rate" in capsys.readouterr().out
 
 
-def test_a_shipped_agent_is_found_by_name_and_navigates():
+@pytest.mark.parametrize("name, env_id", [("ppo_socialnav", "proxemo_sim/SocialNav-v0"),
+                                           ("ppo_socialnav_v1", "proxemo_sim/SocialNav-v1")])
+def test_a_shipped_agent_is_found_by_name_and_navigates(name, env_id):
     from proxemo_sim.eval.runner import agent_folder, load_policy
 
-    folder = agent_folder("ppo_socialnav")
+    folder = agent_folder(name)
     assert folder is not None and (folder / "policy.safetensors").is_file()
-    assert agent_folder("../ppo_socialnav") is None and agent_folder("no_such_agent") is None
-    policy, env_kwargs = load_policy("ppo_socialnav")
+    assert agent_folder(f"../{name}") is None and agent_folder("no_such_agent") is None
+    policy, env_kwargs = load_policy(name)
     assert policy.action_map == "forward" and env_kwargs == {}
-    result = run_episode("ppo_socialnav", "proxemo_sim/SocialNav-v1", seed=0)
-    assert result["success"] == 1.0  # seed 0 is one of its 96 successes out of 100
+    result = run_episode(name, env_id, seed=0)
+    assert result["success"] == 1.0  # seed 0 is one of its successes on its own version (eval JSONs beside it)
