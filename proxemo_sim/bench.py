@@ -13,6 +13,7 @@ import json
 import os
 import platform
 
+from proxemo_sim.envs.registration import DEFAULT_ENV
 from proxemo_sim.files import atomic_write_text
 from proxemo_sim.timing import median_us
 
@@ -93,7 +94,7 @@ def run_bench(scenario: str = "social_nav", steps: int = 1000, pedestrians: int 
     for n, figures in per_size.items():
         result[f"crowd_{n}"] = figures
     if vector:
-        result.update(pipeline_bench.bench_vector("proxemo_sim/SocialNav-v1", sizes[-1], 20 if quick else 300,
+        result.update(pipeline_bench.bench_vector(DEFAULT_ENV, sizes[-1], 20 if quick else 300,
                                                   3 if quick else 30))
     env.close()
     for name in EXTRA_BENCHMARKS:

@@ -6,13 +6,15 @@ import argparse
 import importlib.util
 from pathlib import Path
 
+from proxemo_sim.envs.registration import DEFAULT_ENV
+
 # The demo drives with the proxemic planner once the planners exist; the greedy controller before.
 DEMO_POLICY = "dwa-proxemo" if importlib.util.find_spec("proxemo_sim.nav.policies") is not None else "greedy"
 
 
 def register(sub: argparse._SubParsersAction) -> None:
     demo = sub.add_parser("demo", help="run one seeded episode, record it for rerun and print its metrics")
-    demo.add_argument("--env", default="proxemo_sim/SocialNav-v1", help="environment id")
+    demo.add_argument("--env", default=DEFAULT_ENV, help="environment id")
     demo.add_argument("--seed", type=int, default=0, help="episode seed")
     demo.add_argument("--policy", default=DEMO_POLICY,
                       help=f"greedy, dwa, dwa-fixed, dwa-proxemo, dwa-oracle or a saved agent folder "

@@ -27,13 +27,15 @@ from typing import Any
 
 import numpy as np
 
+from proxemo_sim.envs.registration import DEFAULT_ENV
+
 EXCEPTIONS_LISTED = 20  # exceptions (and NaN finds) kept in the report; all are counted
 RESET_RETRIES = 10  # consecutive failed resets before the run gives up
 
 
 @dataclasses.dataclass
 class SoakConfig:
-    env: str = "proxemo_sim/SocialNav-v1"
+    env: str = DEFAULT_ENV
     steps: int = 100_000
     seed: int = 0
     num_pedestrians: int = 10

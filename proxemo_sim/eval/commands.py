@@ -4,13 +4,15 @@ from __future__ import annotations
 
 import argparse
 
+from proxemo_sim.envs.registration import DEFAULT_ENV
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     ev = sub.add_parser("eval", help="evaluate a policy: social-navigation metrics with 95%% intervals")
     ev.add_argument("--policy", required=True,
                     help="scripted policy (greedy, dwa, dwa-fixed, dwa-proxemo, dwa-oracle), a shipped agent "
                     "(ppo_socialnav, ppo_socialnav_emotions) or an agent folder")
-    ev.add_argument("--env", default="proxemo_sim/SocialNav-v1", help="environment id")
+    ev.add_argument("--env", default=DEFAULT_ENV, help="environment id")
     ev.add_argument("--episodes", type=int, default=20, help="episodes (seeds SEED .. SEED+N-1)")
     ev.add_argument("--seed", type=int, default=0, help="seed of the first episode")
     ev.add_argument("--json", metavar="OUT", help="write the figures and the per-episode results here")

@@ -18,6 +18,8 @@ import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+from proxemo_sim.envs.registration import DEFAULT_ENV
+
 FEATURES = {
     "lidar": {},
     "pedestrians": {"observations": ("lidar", "goal", "velocity", "pedestrians"), "classifier": "none"},
@@ -30,7 +32,7 @@ class RLTrainConfig:
     """Arguments of a training run; every field is a ``train-rl`` option."""
 
     algo: str = "ppo"  # ppo | sac
-    env: str = "proxemo_sim/SocialNav-v1"  # environment id
+    env: str = DEFAULT_ENV  # environment id
     timesteps: int = 100_000  # environment steps in total, over all envs
     out: str = "runs/rl"  # run folder
     n_envs: int = 1  # parallel environments

@@ -5,12 +5,14 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from proxemo_sim.envs.registration import DEFAULT_ENV
+
 
 def register(sub: argparse._SubParsersAction) -> None:
     from proxemo_sim.envs.commands import DEMO_POLICY
 
     rec = sub.add_parser("record", help="record episodes of a policy to .rrd files (one per episode)")
-    rec.add_argument("--env", default="proxemo_sim/SocialNav-v1", help="environment id")
+    rec.add_argument("--env", default=DEFAULT_ENV, help="environment id")
     rec.add_argument("--policy", default=DEMO_POLICY,
                      help=f"greedy, dwa, dwa-fixed, dwa-proxemo, dwa-oracle or a saved agent folder "
                           f"(default {DEMO_POLICY})")
