@@ -65,10 +65,19 @@ def bench_version(scenario: str, pedestrians: int, version: str, steps: int, war
     from proxemo_sim.envs.registration import VERSIONS
 
     env = _make_env(scenario, pedestrians, "lidar", **VERSIONS[version])
-    times, _ = _drive(env, steps, warmup)
-    step_us = float(np.median(times) * 1e6)
+    result = _timed(env, steps, warmup)
     env.close()
-    return {"env_step_us": step_us, "steps_per_s": 1e6 / step_us, "settings": dict(VERSIONS[version])}
+    return {"env_step_us": result["env_step_us"], "steps_per_s": result["steps_per_s"],
+            "settings": dict(VERSIONS[version])}
+
+
+def _timed(env, steps: int, warmup: int) -> dict:
+    """Median ``env.step`` of an uninstrumented drive, and what follows from it."""
+    times, resets = _drive(env, steps, warmup)
+    step_us = float(np.median(times) * 1e6)
+    return {"env_step_us": step_us, "steps_per_s": 1e6 / step_us,
+            "realtime_factor": env.control_period * 1e6 / step_us, "timed_steps": len(times),
+            "resets_during_timing": resets}
 
 
 def _drive(env, steps: int, warmup: int, clock: StageClock | None = None) -> tuple[list[float], int]:
@@ -164,11 +173,8 @@ def raw_cost_us(env, repeats: int) -> dict[str, float]:
 
 def bench_config(scenario: str, pedestrians: int, config: str, steps: int, warmup: int, repeats: int) -> dict:
     env = _make_env(scenario, pedestrians, config)
-    times, resets = _drive(env, steps, warmup)
-    step_us = float(np.median(times) * 1e6)
-    result = {"env_step_us": step_us, "steps_per_s": 1e6 / step_us,
-              "realtime_factor": env.control_period * 1e6 / step_us, "timed_steps": len(times),
-              "resets_during_timing": resets}
+    result = _timed(env, steps, warmup)
+    step_us = result["env_step_us"]
     env.close()
 
     # The same episodes again, instrumented (resets between episodes are not timed in either).

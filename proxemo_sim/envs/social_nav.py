@@ -319,15 +319,12 @@ class SocialNavEnv(gym.Env, EzPickle):
         bearing = math.atan2(dy, dx) - yaw
         return math.hypot(dx, dy), math.atan2(math.sin(bearing), math.cos(bearing))
 
-    def _read_pose(self, state: np.ndarray | None = None) -> None:
-        """The robot's pose after the physics moved, read once for the observation, reward and info
-        (``state``: the world's ``robot_state`` when ``after_step`` has just filled it)."""
-        if state is None:
-            x, y, yaw, v_forward, v_lateral, omega = self.world.robot.state2d(self.world.data)
-            self._velocity = np.array([v_forward, v_lateral, omega])
-        else:
-            x, y, yaw = state[:3].tolist()
-            self._velocity = state[3:].copy()
+    def _read_pose(self) -> None:
+        """The robot's pose after the physics moved, read once for the observation, reward and info,
+        from the world's ``robot_state`` (filled by ``after_step``)."""
+        state = self.world.robot_state
+        x, y, yaw = state[:3].tolist()
+        self._velocity = state[3:].copy()
         self._pose = [x, y, yaw]
         self._distance, self._bearing = self._goal_polar()
 
@@ -407,6 +404,7 @@ class SocialNavEnv(gym.Env, EzPickle):
         if self.perception is not None:
             self.perception.reset()
         self._steps = 0
+        self.world.after_step()  # fills robot_state; the counts reset() just took stay as they are
         self._read_pose()
         obs = self._observation()
         self._prev_distance = self._distance
@@ -426,7 +424,7 @@ class SocialNavEnv(gym.Env, EzPickle):
         self._steps += 1
 
         fault, touching, kind, _ = self.world.after_step()
-        self._read_pose(self.world.robot_state)
+        self._read_pose()
         if fault:
             # Keep the observation inside its space; the episode ends and reset() starts clean.
             obs = {k: np.clip(np.zeros(s.shape, s.dtype), s.low, s.high).astype(s.dtype)

@@ -15,7 +15,8 @@ from proxemo_sim.gait.skeleton import EMOTIONS, N_JOINTS
 from proxemo_sim.paths import policy_dir
 
 from .checkpoint import load_model
-from .embedding import DEFAULT_INPUT, embed_for
+from .config import DEFAULT_INPUT
+from .embedding import embed_for
 from .network import MODEL_KINDS
 
 # Shipped model folders under policies/proxemo/: one per kind, and the first release's real-time

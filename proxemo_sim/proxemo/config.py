@@ -8,6 +8,10 @@ from dataclasses import dataclass, field
 from proxemo_sim.gait.skeleton import EMOTIONS
 
 _MODEL_KINDS = ("full", "fast", "lstm")
+# What a model reads ("input" in its config.json): the released min-max image, or root-relative joints.
+MINMAX, ROOT_RELATIVE = "minmax", "root_relative"
+INPUTS = {"full": (MINMAX,), "fast": (MINMAX, ROOT_RELATIVE), "lstm": (ROOT_RELATIVE,)}
+DEFAULT_INPUT = {"full": MINMAX, "fast": MINMAX, "lstm": ROOT_RELATIVE}
 
 
 @dataclass(frozen=True)
@@ -61,15 +65,13 @@ class TrainConfig:
     input: str = ""                # what the model reads: "minmax" or "root_relative"; "": the kind's default
 
     def model_input(self) -> str:
-        defaults = {"full": "minmax", "fast": "minmax", "lstm": "root_relative"}
-        return self.input or defaults[self.model]
+        return self.input or DEFAULT_INPUT[self.model]
 
     def validate(self) -> None:
         if self.model not in _MODEL_KINDS:
             raise ValueError(f"--model must be one of {_MODEL_KINDS}, got {self.model!r}")
-        allowed = {"full": ("minmax",), "fast": ("minmax", "root_relative"), "lstm": ("root_relative",)}
-        if self.input and self.input not in allowed[self.model]:
-            raise ValueError(f"--input: the {self.model} model reads one of {allowed[self.model]}, got {self.input!r}")
+        if self.input and self.input not in INPUTS[self.model]:
+            raise ValueError(f"--input: the {self.model} model reads one of {INPUTS[self.model]}, got {self.input!r}")
         if self.n_groups not in (4, 6, 8):
             raise ValueError(f"--n-groups must be 4, 6 or 8, got {self.n_groups}")
         for name in ("epochs", "batch_size", "decay_every", "checkpoint_every", "threads", "window"):

@@ -15,6 +15,7 @@ import torch.nn.functional as F
 
 from proxemo_sim.gait.skeleton import N_JOINTS
 
+from .config import DEFAULT_INPUT, INPUTS, MINMAX, ROOT_RELATIVE
 from .network import FAST_STEP, FULL_INPUT_SIZE
 
 # Camera-frame axis index for each image channel: R = z, G = y, B = x.
@@ -97,14 +98,8 @@ def embed_small_relative(joints: np.ndarray | torch.Tensor, step: int = FAST_STE
     return relative_joints(x[:, ::step]).permute(0, 3, 1, 2).contiguous()
 
 
-# What a model reads ("input" in its config.json): the released min-max image, or root-relative joints.
-MINMAX, ROOT_RELATIVE = "minmax", "root_relative"
-INPUTS = {"full": (MINMAX,), "fast": (MINMAX, ROOT_RELATIVE), "lstm": (ROOT_RELATIVE,)}
-DEFAULT_INPUT = {"full": MINMAX, "fast": MINMAX, "lstm": ROOT_RELATIVE}
-LSTM_INPUT = ROOT_RELATIVE
 _EMBEDDERS = {("full", MINMAX): embed_gaits, ("fast", MINMAX): embed_small,
               ("fast", ROOT_RELATIVE): embed_small_relative, ("lstm", ROOT_RELATIVE): embed_sequence}
-EMBEDDERS = {"full": embed_gaits, "fast": embed_small, "lstm": embed_sequence}  # each kind's default
 
 
 def embed_for(kind: str, joints: np.ndarray | torch.Tensor, model_input: str | None = None) -> torch.Tensor:

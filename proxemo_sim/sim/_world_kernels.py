@@ -112,8 +112,8 @@ def after_step(number, bad_warnings, last_counts, qpos, qvel, qpos_adr, qvel_adr
                owner, is_wall, robot_state, touch):
     """What the env reads after every step, in one call: whether the state went bad
     (:func:`state_went_bad`, returned), the robot's (x, y, yaw, v forward, v lateral, yaw rate)
-    into ``robot_state`` (as ``JackalHandles.state2d``), and :func:`robot_touch`'s (code, pedestrian)
-    into ``touch``."""
+    into ``robot_state`` (as ``JackalHandles.pose2d`` and ``body_velocity``), and
+    :func:`robot_touch`'s (code, pedestrian) into ``touch``."""
     bad = state_went_bad(number, bad_warnings, last_counts, qpos, qvel)
     a, b = qpos_adr, qvel_adr
     w, qx, qy, qz = qpos[a + 3], qpos[a + 4], qpos[a + 5], qpos[a + 6]

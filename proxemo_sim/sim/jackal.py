@@ -168,15 +168,6 @@ class JackalHandles:
         yaw = math.atan2(2.0 * (w * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
         return np.array([x, y, yaw])
 
-    def state2d(self, data: mujoco.MjData) -> tuple[float, float, float, float, float, float]:
-        """(x, y, yaw, v forward, v lateral, omega yaw) as plain floats, read once: the env's per-step view."""
-        a, b = self.qpos_adr, self.qvel_adr
-        x, y, _, w, qx, qy, qz = data.qpos[a:a + 7].tolist()
-        vx, vy, _, _, _, wz = data.qvel[b:b + 6].tolist()
-        yaw = math.atan2(2.0 * (w * qz + qx * qy), 1.0 - 2.0 * (qy * qy + qz * qz))
-        c, s = math.cos(yaw), math.sin(yaw)
-        return x, y, yaw, c * vx + s * vy, -s * vx + c * vy, wz
-
     def body_velocity(self, data: mujoco.MjData) -> np.ndarray:
         """(v forward, v lateral, omega yaw) in the robot frame."""
         yaw = float(self.pose2d(data)[2])

@@ -360,8 +360,9 @@ class World:
 
     def after_step(self) -> tuple[bool, bool, str | None, int]:
         """The checks of every step in one compiled call: (physics fault, touching, kind, pedestrian id),
-        as :meth:`unstable` and :meth:`robot_contacts`; ``robot_state`` gets the robot's
-        (x, y, yaw, v forward, v lateral, yaw rate), as ``JackalHandles.state2d``."""
+        the fault being a MuJoCo warning of a bad state (it then resets the state itself, so the robot
+        has jumped) or a non-finite state, the contacts as :meth:`robot_contacts`; ``robot_state`` gets
+        the robot's (x, y, yaw, v forward, v lateral, yaw rate)."""
         d, touch = self.data, self._touch
         fault = _world_kernels.after_step(self._warning_number, self._bad_warnings, self._bad_counts, self._qpos,
                                           self._qvel, self.robot.qpos_adr, self.robot.qvel_adr, d.contact.geom,
@@ -381,9 +382,3 @@ class World:
         if self.gait is None:
             return np.zeros((0, 2))
         return np.array(self.crowd.velocities)
-
-    def unstable(self) -> bool:
-        """Whether the last step went bad: MuJoCo flagged a NaN/huge position, velocity, acceleration
-        or control (it then resets the state itself, so the robot has jumped), or the state holds NaN."""
-        return bool(_world_kernels.state_went_bad(self._warning_number, self._bad_warnings, self._bad_counts,
-                                                  self._qpos, self._qvel))
