@@ -59,7 +59,7 @@ def run_bench(scenario: str = "social_nav", steps: int = 1000, pedestrians: int 
         per_size[n] = figures
     top = per_size[sizes[-1]]["lidar"]
     # The same figure with v0's settings (5 ms physics): the speed-up of the current version.
-    v0 = pipeline_bench.bench_version(scenario, sizes[-1], "v0", steps, warmup)
+    v0 = pipeline_bench.bench_version(scenario, sizes[-1], "v0", steps, warmup, repeats)
     env = SocialNavEnv(scenario=scenario, num_pedestrians=sizes[-1])
     env.reset(seed=0)
     world = env.world
@@ -83,6 +83,8 @@ def run_bench(scenario: str = "social_nav", steps: int = 1000, pedestrians: int 
         "physics_timestep": world.model.opt.timestep,
         "v0_env_step_us": v0["env_step_us"],
         "v0_steps_per_s": v0["steps_per_s"],
+        "v0_raw_us": v0["raw_us"],
+        "v0_overhead_ratio": v0["overhead_ratio"],
         "speedup_over_v0": v0["env_step_us"] / top["env_step_us"],
         "machine": {"platform": platform.platform(), "processor": platform.processor() or platform.machine(),
                     "cpus": os.cpu_count(), "python": platform.python_version(), "mujoco": mujoco.__version__,
@@ -126,7 +128,12 @@ def _print_table(result: dict, prefix: str = "") -> None:
     width = max(len(k) for k in flat)
     for key, value in flat.items():
         if isinstance(value, float):
-            print(f"{key:<{width}}  {value:12.3f}" if key.split(".")[-1].startswith(("share_", "overhead"))
-                  else f"{key:<{width}}  {value:12.1f}")
+            name = key.split(".")[-1]
+            if name.startswith(("share_", "overhead", "speedup")):
+                print(f"{key:<{width}}  {value:12.3f}")
+            elif name == "physics_timestep":  # seconds: 0.01 would print as 0.0
+                print(f"{key:<{width}}  {value:12.4g}")
+            else:
+                print(f"{key:<{width}}  {value:12.1f}")
         else:
             print(f"{key:<{width}}  {value!s:>12}")

@@ -1,4 +1,5 @@
-"""The compiled substep loop (sim/native_step.py) reaches exactly the states of the Python loop."""
+"""The compiled control step (sim/native_step.py: crowd, gaits, posing, culling and substeps in one
+call) reaches exactly the states of the Python path."""
 
 import sys
 
@@ -32,7 +33,9 @@ def _trajectory(native: bool, seed: int) -> list[np.ndarray]:
         world.step(np.array([rng.uniform(0.0, 1.0), rng.uniform(-2.0, 2.0)]), 0.1)
         d = world.data
         touched |= world.robot_contacts()[0]
-        states.append(np.concatenate([d.qpos, d.qvel, d.ctrl, world.model.geom_pos.ravel(), d.mocap_pos.ravel(),
+        states.append(np.concatenate([d.qpos, d.qvel, d.ctrl, d.sensordata, world.model.geom_pos.ravel(), d.mocap_pos.ravel(),
+                                      world.pedestrians.joints.ravel(), world.crowd.positions.ravel(),
+                                      world.crowd.velocities.ravel(),
                                       [world.drive.v, world.drive.omega, world.drive._yaw_integral]]))
     return states, touched
 
@@ -44,3 +47,48 @@ def test_compiled_and_python_loops_agree_bit_for_bit(seed):
     python, touched_python = _trajectory(False, seed)
     assert touched == touched_python
     assert all(np.array_equal(a, b) for a, b in zip(native, python, strict=True))
+
+
+def _env_episode(native: bool) -> list:
+    import gymnasium as gym
+
+    env = gym.make("proxemo_sim/SocialNav-v1", num_pedestrians=8).unwrapped
+    env.world.native_step = native
+    obs, info = env.reset(seed=4)
+    rng = np.random.default_rng(4)
+    steps = [(obs, info)]
+    for _ in range(120):
+        obs, reward, terminated, _, info = env.step(rng.uniform([-0.2, -1.0], [1.0, 1.0]))
+        steps.append((obs, info, reward, terminated))
+        if terminated:
+            steps.append(env.reset())
+    return steps
+
+
+def _same(a, b) -> bool:
+    if isinstance(a, dict):
+        return a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+    if isinstance(a, (tuple, list)):
+        return len(a) == len(b) and all(_same(x, y) for x, y in zip(a, b, strict=True))
+    if isinstance(a, np.ndarray):
+        return a.dtype == b.dtype and np.array_equal(a, b)
+    return a == b or (a != a and b != b)
+
+
+@pytest.mark.skipif(not native_step.available(), reason="MuJoCo's shared library not found")
+def test_env_episodes_are_the_same_on_the_compiled_and_python_paths():
+    assert _same(_env_episode(True), _env_episode(False))
+
+
+@pytest.mark.skipif(not native_step.available(), reason="MuJoCo's shared library not found")
+def test_sensors_are_switched_off_only_inside_the_step():
+    world = World(with_pedestrian_count(load_scenario("social_nav"), 2))
+    assert world.substep_loop.sensors_at_last_substep
+    view = native_step.disable_flags_view(world.model)
+    world.model.opt.disableflags = world.model.opt.disableflags | int(mujoco.mjtDisableBit.mjDSBL_WARMSTART)
+    assert view[0] == world.model.opt.disableflags  # a live view of the option
+    before = int(world.model.opt.disableflags)
+    world.reset(np.random.default_rng(0))
+    world.step(np.array([1.0, 0.5]), 0.1)
+    assert world.model.opt.disableflags == before
+    assert np.any(world.data.sensordata != 0)  # the IMU was read at the last substep

@@ -11,7 +11,9 @@ Two configurations of the environment, each at several crowd sizes:
 For each, ``env_step_us`` is the median over the timed steps of an uninstrumented run; a second,
 instrumented run of the same episodes splits the step into stages (time spent inside each
 stage's function, per env step, averaged over the steps since the classifier runs only every
-fifth step) and reports each stage's share of the instrumented step.
+fifth step) and reports each stage's share of the instrumented step. Without a camera the world
+runs the crowd, gaits and physics as one compiled call; the instrumented run makes them separate
+calls (``World.fused_step = False``, the same computations) so that each can be timed.
 
 ``raw_us`` is what the same scene costs in MuJoCo alone: ``mj_step`` for one control step's
 substeps (one call, no Python in between) plus one lidar scan, on the model as compiled (every
@@ -59,16 +61,18 @@ def _make_env(scenario: str, pedestrians: int, config: str, **settings):
                         classifier="fast", **settings)
 
 
-def bench_version(scenario: str, pedestrians: int, version: str, steps: int, warmup: int) -> dict:
+def bench_version(scenario: str, pedestrians: int, version: str, steps: int, warmup: int, repeats: int) -> dict:
     """The default configuration with an older version's registered settings (e.g. v0's 5 ms physics),
-    timed the same way (median ``env.step``), for the speed-up between versions in one run."""
+    timed the same way (median ``env.step``), for the speed-up between versions in one run, and its
+    overhead over raw MuJoCo on its own scene (twice the substeps for v0)."""
     from proxemo_sim.envs.registration import VERSIONS
 
     env = _make_env(scenario, pedestrians, "lidar", **VERSIONS[version])
     result = _timed(env, steps, warmup)
+    raw = raw_cost_us(env, repeats)
     env.close()
-    return {"env_step_us": result["env_step_us"], "steps_per_s": result["steps_per_s"],
-            "settings": dict(VERSIONS[version])}
+    return {"env_step_us": result["env_step_us"], "steps_per_s": result["steps_per_s"], "raw_us": raw["raw_us"],
+            "overhead_ratio": result["env_step_us"] / raw["raw_us"], "settings": dict(VERSIONS[version])}
 
 
 def _timed(env, steps: int, warmup: int) -> dict:
@@ -114,9 +118,10 @@ def _instrument(env) -> StageClock:
 
     clock = StageClock()
     world = env.world
+    world.fused_step = False  # the crowd, gait and physics as separate calls, to time each
     clock.wrap(world, "step", "world_step")  # physics + pedestrians
     clock.wrap(world, "advance_pedestrians", "pedestrians")
-    clock.wrap(world, "scan", "lidar")
+    clock.wrap(world.lidar, "scan", "lidar")
     clock.wrap(env, "_info", "info")
     if env.perception is not None:
         clock.wrap(env.perception, "camera_frame", "camera")

@@ -84,6 +84,52 @@ def _social_kernel(pos, vel, heading, emotions, cam_x, cam_y, x, y, yaw, comfort
         intrusion[i] = gap < comfort[i]
 
 
+class StepTruth:
+    """:func:`true_social_state` for the env's every step, with ``info``'s other per-person and robot
+    arrays, in one compiled call; what it reads is gathered once per episode (:meth:`reset`)."""
+
+    def __init__(self, world: World):
+        self.world = world
+        self._cam = (world.data.site_xpos, int(world.robot.camera_site))
+        self._constants = (_C, _V, FIXED_INNER_SPACE, jackal.FOOTPRINT_HALF_LENGTH, jackal.FOOTPRINT_HALF_WIDTH,
+                           PEDESTRIAN_RADIUS)
+        self.n = 0
+        self._people: tuple = ()
+
+    def reset(self) -> None:
+        w = self.world
+        self.n = 0 if w.gait is None else len(w.crowd.positions)
+        self._people = (w.crowd.positions, w.crowd.velocities, w.gait.heading, w.pedestrians.emotions) if self.n else ()
+
+    def fill(self, robot: tuple[float, ...], positions: np.ndarray, reals: np.ndarray, ints: np.ndarray,
+             intrusion: np.ndarray, robot_block: np.ndarray) -> float:
+        """Fill ``positions`` (N, 2), ``reals`` rows (comfort, clearance; row 2 untouched), ``ints``
+        rows (view group, true emotion, -1), ``intrusion`` and ``robot_block`` (the 7 floats of
+        ``robot``: x, y, yaw, v, yaw rate, goal x, goal y); returns the smallest clearance (inf if
+        nobody)."""
+        if not self.n:
+            robot_block[:] = robot
+            return math.inf
+        return _step_truth_kernel(*self._people, *self._cam, *robot, *self._constants, positions, reals, ints,
+                                  intrusion, robot_block)
+
+
+@numba.njit(cache=True)
+def _step_truth_kernel(pos, vel, heading, emotions, site_xpos, cam_site, x, y, yaw, v, yaw_rate, goal_x, goal_y,
+                       comfort_constants, view_weights, r_fixed, half_length, half_width, body_radius, positions, reals,
+                       ints, intrusion, robot_block):
+    for i in range(pos.shape[0]):
+        positions[i, 0], positions[i, 1] = pos[i, 0], pos[i, 1]
+        ints[1, i] = emotions[i]
+        ints[2, i] = -1
+    _social_kernel(positions, vel, heading, emotions, site_xpos[cam_site, 0], site_xpos[cam_site, 1], x, y, yaw,
+                   comfort_constants, view_weights, r_fixed, half_length, half_width, body_radius, ints[0], reals[0],
+                   reals[1], intrusion)
+    robot_block[0], robot_block[1], robot_block[2], robot_block[3] = x, y, yaw, v
+    robot_block[4], robot_block[5], robot_block[6] = yaw_rate, goal_x, goal_y
+    return reals[1].min()
+
+
 def marginals(probs: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
     if probs is None:
         return np.zeros(4), np.zeros(4)

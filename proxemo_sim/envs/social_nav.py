@@ -10,6 +10,7 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
+from proxemo_sim.envs.social_features import StepTruth
 from proxemo_sim.sensors.lidar import LidarConfig
 from proxemo_sim.sim import jackal
 from proxemo_sim.sim.arena import PHYSICS_TIMESTEP, WHEEL_ARMATURE
@@ -300,6 +301,9 @@ class SocialNavEnv(gym.Env, EzPickle):
         self._goal_high = float(all_spaces["goal"].high[0])
         self._speed_high, self._yaw_rate_high = (float(v) for v in all_spaces["velocity"].high)
         self.lidar = self.world.lidar
+        self._default_observations = observations == ("lidar", "goal", "velocity")
+        self._truth = StepTruth(self.world)
+        self._goal = (0.0, 0.0)
         self.estimates: list = []
         self.costmap = None
         self._prev_distance = 0.0
@@ -313,24 +317,19 @@ class SocialNavEnv(gym.Env, EzPickle):
         self.spec = state["spec"]  # what gym.make recorded (id, max_episode_steps, kwargs)
 
     # ------------------------------------------------------------------------------------------
-    def _goal_polar(self) -> tuple[float, float]:
-        x, y, yaw = self._pose
-        dx, dy = self.world.goal[0] - x, self.world.goal[1] - y
-        bearing = math.atan2(dy, dx) - yaw
-        return math.hypot(dx, dy), math.atan2(math.sin(bearing), math.cos(bearing))
-
     def _read_pose(self) -> None:
         """The robot's pose after the physics moved, read once for the observation, reward and info,
         from the world's ``robot_state`` (filled by ``after_step``)."""
-        state = self.world.robot_state
-        x, y, yaw = state[:3].tolist()
-        self._velocity = state[3:].copy()
-        self._pose = [x, y, yaw]
-        self._distance, self._bearing = self._goal_polar()
+        x, y, yaw, v, v_lateral, yaw_rate = self.world.robot_state.tolist()
+        self._pose = (x, y, yaw)
+        self._velocity = (v, v_lateral, yaw_rate)
+        dx, dy = self._goal[0] - x, self._goal[1] - y
+        bearing = math.atan2(dy, dx) - yaw
+        self._distance, self._bearing = math.hypot(dx, dy), math.atan2(math.sin(bearing), math.cos(bearing))
 
     def _observation(self) -> dict[str, np.ndarray]:
         world = self.world
-        scan = world.scan(self.np_random)
+        scan = self.lidar.scan(world.data, self.np_random)
         self._last_scan = scan
         self.estimates = []
         if self.perception is not None:
@@ -344,6 +343,8 @@ class SocialNavEnv(gym.Env, EzPickle):
             "velocity": np.array([min(max(vel[0], -self._speed_high), self._speed_high),
                                   min(max(vel[2], -self._yaw_rate_high), self._yaw_rate_high)], np.float32),
         }
+        if self._default_observations:
+            return obs
         if "pedestrians" in self.observation_keys:
             from proxemo_sim.envs.social_features import pedestrian_table
 
@@ -359,39 +360,33 @@ class SocialNavEnv(gym.Env, EzPickle):
         return {k: obs[k] for k in self.observation_keys}
 
     def _info(self) -> dict[str, Any]:
-        from proxemo_sim.envs.social_features import true_social_state
-
-        world = self.world
         x, y, yaw = self._pose
-        positions = world.pedestrian_positions()
-        n = len(positions)
+        vel = self._velocity
+        truth = self._truth
+        n = truth.n
         # Few allocations: the per-person arrays are rows of three blocks (contiguous views), the robot's
         # vectors slices of one; every step gets new blocks, so infos kept by the caller stay as they were.
-        reals, ints, intrusion = np.zeros((3, n)), np.empty((3, n), np.int64), np.empty(n, bool)
-        comfort, clearance, confidence = reals
-        groups, emotions, predicted = ints
-        true_social_state(world, (x, y, yaw), positions, (groups, comfort, clearance, intrusion))
-        emotions[:] = world.pedestrians.emotions
-        predicted[:] = -1
+        positions, reals, ints = np.empty((n, 2)), np.zeros((3, n)), np.empty((3, n), np.int64)
+        intrusion, robot = np.empty(n, bool), np.empty(7)
+        nearest = truth.fill((x, y, yaw, vel[0], vel[2], *self._goal), positions, reals, ints, intrusion, robot)
+        predicted, confidence = ints[2], reals[2]
         for est in self.estimates:
             if est.emotion_probs is not None and 0 <= est.true_index < n:
                 emo = np.asarray(est.emotion_probs).sum(axis=1)
                 predicted[est.true_index] = int(np.argmax(emo))
                 confidence[est.true_index] = float(emo.max())
-        vel = self._velocity
-        robot = np.array([x, y, yaw, vel[0], vel[2], world.goal[0], world.goal[1]], dtype=float)
         return {
             "robot_pose": robot[0:3],
             "robot_velocity": robot[3:5],
             "goal_position": robot[5:7],
             "distance_to_goal": self._distance,
-            "sim_time": float(world.data.time),
+            "sim_time": float(self.world.data.time),
             "pedestrian_positions": positions,
-            "pedestrian_clearance": float(clearance.min()) if n else math.inf,
-            "clearances": clearance,
-            "true_emotions": emotions,
-            "true_view_groups": groups,
-            "true_comfort": comfort,
+            "pedestrian_clearance": float(nearest),
+            "clearances": reals[1],
+            "true_emotions": ints[1],
+            "true_view_groups": ints[0],
+            "true_comfort": reals[0],
             "comfort_intrusions": intrusion,
             "predicted_emotions": predicted,
             "predicted_confidence": confidence,
@@ -401,6 +396,8 @@ class SocialNavEnv(gym.Env, EzPickle):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         self.world.reset(self.np_random)
+        self._goal = tuple(self.world.goal.tolist())
+        self._truth.reset()
         if self.perception is not None:
             self.perception.reset()
         self._steps = 0
@@ -430,25 +427,25 @@ class SocialNavEnv(gym.Env, EzPickle):
             obs = {k: np.clip(np.zeros(s.shape, s.dtype), s.low, s.high).astype(s.dtype)
                    for k, s in self.observation_space.spaces.items()}
             collided, kind = False, None
+            distance = self._prev_distance
         else:
             obs = self._observation()
             collided = touching
-        distance = self._distance if not fault else self._prev_distance
+            distance = self._distance
         reached = (not fault) and distance <= self.goal_tolerance
         w = self.reward_weights
-        terms = {
-            "progress": w["progress"] * (self._prev_distance - distance),
-            "goal": w["goal"] if reached else 0.0,
-            "collision": w["collision"] if collided else 0.0,
-            "time": w["time"],
-        }
+        progress = w["progress"] * (self._prev_distance - distance)
+        goal = w["goal"] if reached else 0.0
+        collision = w["collision"] if collided else 0.0
+        time_term = w["time"]
         self._prev_distance = distance
-        reward = float(sum(terms.values()))
+        reward = float(sum((progress, goal, collision, time_term)))
         terminated = bool(reached or collided or fault)
         info = self._info() if not fault else {"sim_time": float(self.world.data.time)}
         info.update(is_success=bool(reached), collision=bool(collided), collided_with=kind,
-                    physics_fault=bool(fault), reward_terms=terms,
-                    **{f"reward_{k}": v for k, v in terms.items()})
+                    physics_fault=bool(fault),
+                    reward_terms={"progress": progress, "goal": goal, "collision": collision, "time": time_term},
+                    reward_progress=progress, reward_goal=goal, reward_collision=collision, reward_time=time_term)
         return obs, reward, terminated, False, info
 
     # ------------------------------------------------------------------------------------------

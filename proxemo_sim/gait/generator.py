@@ -815,6 +815,13 @@ class CrowdGait:
                              f"and {velocities.shape}")
         return self._run_kernel(float(dt), positions, velocities, advance=True)
 
+    def kernel_step_args(self) -> tuple:
+        """The per-person arrays :func:`_crowd_kernel` steps (const, coef, same_angle, fk, noise,
+        state, feet, flags), for a caller that runs the kernel inside a compiled loop (the World's
+        control step). Valid for this generator's lifetime."""
+        return (self._const, self._coef, self._same_angle, self._fk, self._noise, self._state, self._feet,
+                self._flags)
+
     def _run_kernel(self, dt: float, positions: np.ndarray, velocities: np.ndarray,
                     advance: bool) -> np.ndarray:
         joints = np.empty((self.n, N_JOINTS, 3))

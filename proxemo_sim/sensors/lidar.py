@@ -155,6 +155,18 @@ def _wrap(a):
 
 
 @numba.njit(cache=True)
+def _scan(site, site_xpos, site_xmat, geom_xpos, geom_xmat, origin, rot, geom_size, geoms, types, kinds, hit_ids,
+          floors, cos_a, sin_a, a0, da, min_range, max_range, noise, noise_std, best, winner, ranges, kind, hit_id):
+    """:func:`_cast` from the lidar site's pose, copied into ``origin`` and ``rot`` (3 x 3)."""
+    for i in range(3):
+        origin[i] = site_xpos[site, i]
+        for j in range(3):
+            rot[i, j] = site_xmat[site, 3 * i + j]
+    _cast(origin, rot, geom_xpos, geom_xmat, geom_size, geoms, types, kinds, hit_ids, floors, cos_a, sin_a, a0, da,
+          min_range, max_range, noise, noise_std, best, winner, ranges, kind, hit_id)
+
+
+@numba.njit(cache=True)
 def _cast(origin, rot, geom_xpos, geom_xmat, geom_size, geoms, types, kinds, hit_ids, floors,
           cos_a, sin_a, a0, da, min_range, max_range, noise, noise_std, best, winner, ranges, kind, hit_id):
     """Cast every beam against the geoms, culling by the angle each geom subtends in the scan plane.
@@ -356,22 +368,31 @@ class Lidar:
         self._best = np.empty(cfg.n_beams)
         self._winner = np.empty(cfg.n_beams, np.int64)
         self._no_noise = np.empty(0)
+        self._data = self._bound_config = None
 
     def scan(self, data: mujoco.MjData, rng: np.random.Generator | None = None) -> LidarScan:
         """One scan; ``rng`` adds the configured range noise (None: noise-free)."""
-        cfg, m = self.config, self.model
-        n = cfg.n_beams
-        origin = data.site_xpos[self.site].copy()
-        rot = data.site_xmat[self.site].reshape(3, 3).copy()
-        noise = rng.standard_normal(n) if (rng is not None and cfg.noise_std > 0) else self._no_noise
-        ranges = np.empty(n)
-        kind = np.empty(n, np.int8)
-        hit_id = np.empty(n, np.int16)
-        _cast(origin, rot, data.geom_xpos, data.geom_xmat, m.geom_size, self.geoms, self._type,
-              self.geom_kind, self.geom_hit_id, self.floor_geoms, self._cos, self._sin, self._a0, self._da,
-              cfg.min_range, cfg.max_range, noise, cfg.noise_std, self._best, self._winner,
+        if data is not self._data or self.config is not self._bound_config:
+            self._bind(data)
+        n = self._n
+        noise = rng.standard_normal(out=self._noise) if (rng is not None and self._noise_std > 0) else self._no_noise
+        origin, rot = np.empty(3), np.empty((3, 3))
+        ranges, kind, hit_id = np.empty(n), np.empty(n, np.int8), np.empty(n, np.int16)
+        _scan(self.site, *self._views, origin, rot, *self._static, noise, self._noise_std, self._best, self._winner,
               ranges, kind, hit_id)
         return LidarScan(ranges, kind, hit_id, origin, rot)
+
+    def _bind(self, data: mujoco.MjData) -> None:
+        """Keep the arrays every scan reads (the bindings build a new array object on each attribute
+        access; every scan would pay for a dozen)."""
+        cfg, m = self.config, self.model
+        self._data, self._bound_config = data, cfg
+        self._n = cfg.n_beams
+        self._noise = np.empty(cfg.n_beams)
+        self._noise_std = float(cfg.noise_std)
+        self._views = (data.site_xpos, data.site_xmat, data.geom_xpos, data.geom_xmat)
+        self._static = (m.geom_size, self.geoms, self._type, self.geom_kind, self.geom_hit_id, self.floor_geoms,
+                        self._cos, self._sin, self._a0, self._da, float(cfg.min_range), float(cfg.max_range))
 
     def scan_multiray(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray]:
         """The same scan through ``mj_multiRay`` over the whole scene: (distances, geom ids).

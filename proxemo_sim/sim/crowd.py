@@ -561,6 +561,21 @@ class SocialForceCrowd:
         self._step_kernel(*self._kernel_args, rx, ry, vx, vy, self._substeps)
         return self._pos_view, self._vel_view
 
+    def kernel_step_args(self, dt: float, robot_radius: float) -> tuple:
+        """The step kernel's arguments but the robot's state, for a caller that runs
+        ``_crowd_kernels.step`` itself inside a compiled loop (the World's control step): readies
+        the step length and robot radius as :meth:`step` does, and returns (buffers..., substeps).
+        Valid until the next call or reset; the caller checks its own inputs."""
+        if not self._ready:
+            self._require_ready()
+        if dt != self._cached_dt:
+            self._set_step_length(float(dt))
+        if robot_radius != self._robot_radius:
+            self._robot_radius = float(robot_radius)
+            self._offset[self._n] = self._robot_radius
+            self._update_log_amplitude()
+        return (*self._kernel_args, self._substeps)
+
     @staticmethod
     def box_segments(center_xy: np.ndarray, size_xy: np.ndarray, yaw: float) -> np.ndarray:
         """(4, 2, 2) outline segments of a box with full side lengths ``size_xy``, rotated by ``yaw``.

@@ -20,6 +20,7 @@ from __future__ import annotations
 
 import ctypes
 import glob
+import math
 import os
 
 import llvmlite.binding
@@ -28,7 +29,13 @@ import numba
 import numpy as np
 from numba import types
 
-from proxemo_sim.sim.pedestrians import pose_person
+from proxemo_sim.gait.generator import _crowd_kernel
+from proxemo_sim.sim import _crowd_kernels as crowd_kernels
+from proxemo_sim.sim._world_kernels import cull
+from proxemo_sim.sim.pedestrians import _pose_kernel, pose_person
+
+# What control_step returns (0: the step ran).
+STEP_OK, STEP_ROBOT_NOT_FINITE, STEP_CROWD_NOT_FINITE, STEP_JOINTS_NOT_FINITE = range(4)
 
 
 def _load_mj_step():
@@ -56,18 +63,54 @@ def available() -> bool:
     return _MJ_STEP is not None
 
 
+# MuJoCo's sensors (the Jackal's IMU: its accelerometer needs the whole-body accelerations and forces
+# after the constraint solve) cost about 1.5 us a physics step here, and nothing reads them between
+# two control steps: the compiled loop switches them off for all substeps but the last, so
+# ``data.sensordata`` after a control step holds what it always held. The physics never reads
+# sensors, so states are the same (tests/test_native_step.py).
+SENSORS_AT_LAST_SUBSTEP = os.environ.get("PROXEMO_SIM_SENSORS_EVERY_SUBSTEP", "0") != "1"
+_SENSOR_BIT = int(mujoco.mjtDisableBit.mjDSBL_SENSOR)
+
+
+def disable_flags_view(model: mujoco.MjModel) -> np.ndarray | None:
+    """A one-element int32 array over ``model.opt.disableflags``, for the compiled loop to switch a
+    flag per substep. The bindings give no address for it, so it is found: the word of the model's
+    struct that follows the field through two different values. None if that fails."""
+    original = int(model.opt.disableflags)
+    words = np.ctypeslib.as_array((ctypes.c_int32 * _SCANNED_WORDS).from_address(model._address))
+    try:
+        found = None
+        for probe in (0x2AAAA, 0x15555):
+            before = words.copy()
+            model.opt.disableflags = probe
+            changed = np.flatnonzero(words != before) if found is None else np.array([found])
+            if changed.size != 1 or words[changed[0]] != probe:
+                return None
+            found = int(changed[0])
+            model.opt.disableflags = original
+            if words[found] != original:
+                return None
+    finally:
+        model.opt.disableflags = original
+    return np.ctypeslib.as_array((ctypes.c_int32 * 1).from_address(model._address + 4 * found))
+
+
+_SCANNED_WORDS = 512  # 2 KB from the start of mjModel: its sizes and then mjOption lie within
+
+
 if _MJ_STEP is not None:
     _mj_step = _MJ_STEP
 
     @numba.njit(cache=True)
     def _substeps(model_addr, data_addr, n_sub, ctrl, qvel, wheels, yaw_index, params, state, near, previous, final,
-                  head_offset, geoms, mocap, geom_pos, geom_quat, mocap_pos, mocap_quat):
+                  head_offset, geoms, mocap, geom_pos, geom_quat, mocap_pos, mocap_quat, disable_flags, skip_bits):
         half, inv_r, dv, dw, tv, tw, kp, ki, cap, bound, dt = (params[0], params[1], params[2], params[3], params[4],
                                                                params[5], params[6], params[7], params[8], params[9],
                                                                params[10])
         v, w, integral = state[0], state[1], state[2]
         fl, fr, rl, rr = wheels[0], wheels[1], wheels[2], wheels[3]
         joints = np.empty((previous.shape[1], 3))
+        flags = disable_flags[0]
         for k in range(1, n_sub + 1):
             frac = k / n_sub
             for i in range(near.size):
@@ -88,8 +131,49 @@ if _MJ_STEP is not None:
             ctrl[rl] = left
             ctrl[fr] = right
             ctrl[rr] = right
+            # Sensors only where anyone can read them, at the last substep (see SENSORS_AT_LAST_SUBSTEP).
+            disable_flags[0] = flags if k == n_sub else flags | skip_bits
             _mj_step(model_addr, data_addr)
+        disable_flags[0] = flags
         state[0], state[1], state[2] = v, w, integral
+
+    @numba.njit(cache=True)
+    def _control_step(model_addr, data_addr, n_sub, ctrl, qpos, qvel, wheels, yaw_index, qpos_adr, qvel_adr, params,
+                      state, cbuf, fbuf, ibuf, reached, waypoints, crowd_substeps, dt, const, coef, same_angle,
+                      fk, noise, gait_state, feet, flags, positions, velocities, previous, joints, head_offset, geoms,
+                      mocap, n_active, geom_pos, geom_quat, mocap_pos, mocap_quat, park_depth, range_sq, cull_far,
+                      ped_contype, ped_conaffinity, body_ids, body_contype, body_conaffinity, near, disable_flags,
+                      skip_bits):
+        """``World.step`` without a camera, in one call: the crowd moves (``crowd.step``), the gaits
+        follow into ``joints`` (``CrowdGait.step``), the bodies are posed, pedestrians beyond the
+        contact range leave the broadphase (from ``previous``, their joints before the step), the
+        substeps run (:func:`_substeps`) and the collision masks are restored. The same calls, in
+        the same order, as the Python path; returns a ``STEP_*`` code."""
+        rx, ry = qpos[qpos_adr], qpos[qpos_adr + 1]
+        vx, vy = qvel[qvel_adr], qvel[qvel_adr + 1]
+        if not math.isfinite(rx + ry + vx + vy):
+            return STEP_ROBOT_NOT_FINITE
+        crowd_kernels.step(cbuf, fbuf, ibuf, reached, waypoints, rx, ry, vx, vy, crowd_substeps)
+        anchor = crowd_kernels._zb(cbuf, ibuf, crowd_kernels.Z_ANCHOR)
+        vel = crowd_kernels._zb(cbuf, ibuf, crowd_kernels.Z_VEL)
+        for i in range(positions.shape[0]):
+            positions[i, 0], positions[i, 1] = anchor[i].real, anchor[i].imag
+            velocities[i, 0], velocities[i, 1] = vel[i].real, vel[i].imag
+        if not _crowd_kernel(dt, positions, velocities, const, coef, same_angle, fk, noise, gait_state, feet, flags,
+                             joints, True):
+            return STEP_CROWD_NOT_FINITE
+        if not _pose_kernel(joints, head_offset, geoms, mocap, n_active, geom_pos, geom_quat, mocap_pos, mocap_quat,
+                            park_depth):
+            return STEP_JOINTS_NOT_FINITE
+        cull(previous, n_active, rx, ry, range_sq, cull_far, ped_contype, ped_conaffinity, body_ids, body_contype,
+             body_conaffinity, near)
+        _substeps(model_addr, data_addr, n_sub, ctrl, qvel, wheels, yaw_index, params, state,
+                  np.flatnonzero(near[:n_active]), previous, joints, head_offset, geoms, mocap, geom_pos, geom_quat,
+                  mocap_pos, mocap_quat, disable_flags, skip_bits)
+        for i in range(body_ids.size):
+            body_contype[body_ids[i]] = ped_contype[i]
+            body_conaffinity[body_ids[i]] = ped_conaffinity[i]
+        return STEP_OK
 
 
 class SubstepLoop:
@@ -99,12 +183,19 @@ class SubstepLoop:
 
     def __init__(self, model: mujoco.MjModel, data: mujoco.MjData, robot, drive, bodies) -> None:
         self.model, self.data, self.drive = model, data, drive
+        self._opt = model.opt  # a live view of the options (each model.opt builds a new one)
         self._set_params(model.opt.timestep)
         self._state = np.zeros(3)
         self._head = (model._address, data._address)
         self._robot = (data.ctrl, data.qvel, np.asarray(robot.actuators, np.int64), int(robot.qvel_adr + 5))
+        self._robot_step = (data.ctrl, data.qpos, data.qvel, self._robot[2], self._robot[3], int(robot.qpos_adr),
+                            int(robot.qvel_adr))
         self._arrays = (bodies.head_offset, bodies.geoms, bodies.mocap, model.geom_pos, model.geom_quat,
                         data.mocap_pos, data.mocap_quat)
+        flags = disable_flags_view(model)
+        self.sensors_at_last_substep = flags is not None and SENSORS_AT_LAST_SUBSTEP
+        self._flags = ((flags, _SENSOR_BIT) if self.sensors_at_last_substep
+                       else (np.zeros(1, np.int32), 0))  # a scratch word: nothing switched
 
     def _set_params(self, dt: float) -> None:
         lim = self.drive.limits
@@ -129,5 +220,20 @@ class SubstepLoop:
             previous = np.ascontiguousarray(previous, np.float64)
         if final.dtype != np.float64 or not final.flags.c_contiguous:
             final = np.ascontiguousarray(final, np.float64)
-        _substeps(*self._head, int(n_substeps), *self._robot, params, state, near, previous, final, *self._arrays)
+        _substeps(*self._head, int(n_substeps), *self._robot, params, state, near, previous, final, *self._arrays,
+                  *self._flags)
         drive.v, drive.omega, drive._yaw_integral = float(state[0]), float(state[1]), float(state[2])
+
+    def control_step(self, target: tuple[float, float], n_substeps: int, crowd_args: tuple, gait_args: tuple,
+                     pose_args: tuple, cull_args: tuple, previous: np.ndarray, joints: np.ndarray) -> int:
+        """``World.step``'s compiled path (see :func:`_control_step`); the argument tuples are the
+        World's, gathered once per episode. Returns a ``STEP_*`` code."""
+        if self._opt.timestep != self._dt:
+            self._set_params(self._opt.timestep)
+        drive, params, state = self.drive, self._params, self._state
+        params[4], params[5] = target
+        state[0], state[1], state[2] = drive.v, drive.omega, drive._yaw_integral
+        code = _control_step(*self._head, n_substeps, *self._robot_step, params, state, *crowd_args, *gait_args,
+                             previous, joints, *pose_args, *cull_args, *self._flags)
+        drive.v, drive.omega, drive._yaw_integral = float(state[0]), float(state[1]), float(state[2])
+        return code

@@ -21,7 +21,7 @@ from proxemo_sim.sensors.lidar import Lidar, LidarConfig, LidarScan
 from proxemo_sim.sim import _world_kernels, jackal, native_step
 from proxemo_sim.sim.arena import PHYSICS_TIMESTEP, WALL_PREFIX, WHEEL_ARMATURE, SceneOptions, build_model
 from proxemo_sim.sim.crowd import SocialForceConfig, SocialForceCrowd
-from proxemo_sim.sim.pedestrians import PedestrianBodies
+from proxemo_sim.sim.pedestrians import PARK_DEPTH, PedestrianBodies
 from proxemo_sim.sim.scenario import Scenario
 
 # Pedestrians' body radius as an agent for the robot's clearance (shoulder half-width).
@@ -33,6 +33,11 @@ _BAD_STATE_WARNINGS = [int(w) for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco
 
 
 _CONTACT_KINDS = {1: "pedestrian", 2: "wall", 3: "obstacle"}
+_STEP_ERRORS = {
+    native_step.STEP_ROBOT_NOT_FINITE: "the robot's position or velocity is not finite (a physics fault): reset()",
+    native_step.STEP_CROWD_NOT_FINITE: "positions or velocities contain NaN or infinite values",
+    native_step.STEP_JOINTS_NOT_FINITE: "pedestrian joints contain NaN or inf",
+}
 
 
 class PlacementError(RuntimeError):
@@ -136,6 +141,10 @@ class World:
         self._qpos, self._qvel = self.data.qpos, self.data.qvel
         self.robot_state = np.zeros(6)  # filled by after_step: x, y, yaw, v forward, v lateral, yaw rate
         self._touch = np.zeros(2, np.int64)
+        self._after_state = (self._warning_number, self._bad_warnings, self._bad_counts, self._qpos, self._qvel,
+                             self.robot.qpos_adr, self.robot.qvel_adr)
+        self._after_contacts = (self._robot_geom, self.floor_geom, self._geom_owner, self._wall_geom,
+                                self.robot_state, self._touch)
         self.substep_loop = (native_step.SubstepLoop(self.model, self.data, self.robot, self.drive,
                                                      self.pedestrian_bodies) if native_step.available() else None)
         if not (math.isfinite(gait_rate) and gait_rate > 0):
@@ -154,10 +163,14 @@ class World:
         # The substeps run in one compiled loop where MuJoCo's library allows (sim/native_step.py);
         # False: the Python loop (the reference the compiled one is tested against).
         self.native_step = native_step.available()
+        # With no camera, the crowd, the gaits, the posing and the substeps run as one compiled call
+        # (_control_step); False: as separate calls, each of which can be timed (the bench's stages).
+        self.fused_step = True
         self._ped_body_ids = self.pedestrian_bodies.body_ids
         self._ped_contype = self.model.body_contype[self._ped_body_ids].copy()
         self._ped_conaffinity = self.model.body_conaffinity[self._ped_body_ids].copy()
         self._frames_start, self._frames_step = 0.0, 0.0
+        self._step_args: tuple | None = None
         # Skeleton frames of the last step, at the gait rate (what a 30 Hz camera sees): (F, N, 16, 3)
         # and their simulation times.
         self.joint_frames = np.zeros((0, 0, 16, 3))
@@ -257,6 +270,7 @@ class World:
             state.joints = np.zeros((0, 16, 3))
         self.pedestrians = state
         self.pedestrian_bodies.pose(d, state.joints)
+        self._step_args = None  # the compiled control step's arguments belong to this episode's crowd
         self.joint_frames = state.joints[None].copy()
         self._frames_start, self._frames_step = float(d.time), 0.0
         mujoco.mj_forward(m, d)
@@ -271,6 +285,9 @@ class World:
         continuously; the others are posed once per control step, where only the sensors see them.
         """
         m, d = self.model, self.data
+        if self.fused_step and self.native_step and self.gait is not None and not self.camera_frames:
+            self._control_step(command, duration)
+            return
         target = self.drive.clip_target(float(command[0]), float(command[1]))
         n_sub = max(1, int(round(duration / m.opt.timestep)))
         previous = self.pedestrians.joints
@@ -294,6 +311,45 @@ class World:
         finally:
             self._restore_collisions()
         self.n_substeps = n_sub
+
+    def _control_step(self, command: np.ndarray, duration: float) -> None:
+        """:meth:`step` as one compiled call (``native_step.control_step``): the same crowd, gait,
+        posing, culling and substeps, with the arguments gathered once per episode and step length.
+        Used when nothing needs the gait frames in between (no camera)."""
+        lim = self.drive.limits
+        target = (min(max(float(command[0]), -lim.max_linear_speed), lim.max_linear_speed),
+                  min(max(float(command[1]), -lim.max_angular_speed), lim.max_angular_speed))
+        key = (duration, self.contact_range, self.cull_far_pedestrians)
+        if self._step_args is None or self._step_args[0] != key:
+            self._gather_step_args(duration)
+        _, n_sub, gait_args, pose_args, cull_args = self._step_args
+        crowd_args = self.crowd.kernel_step_args(duration, jackal.FOOTPRINT_RADIUS)
+        previous = self.pedestrians.joints
+        joints = np.empty_like(previous)
+        start = float(self.data.time)
+        code = self.substep_loop.control_step(target, n_sub, crowd_args, gait_args, pose_args, cull_args, previous,
+                                              joints)
+        if code != native_step.STEP_OK:
+            raise ValueError(_STEP_ERRORS[code])
+        self.joint_frames = joints[None]
+        self._frames_start, self._frames_step = start, duration
+        self.pedestrians.joints = joints
+        self.n_substeps = n_sub
+
+    def _gather_step_args(self, duration: float) -> None:
+        """The compiled control step's arguments for this episode and step length."""
+        if not (duration > 0 and math.isfinite(duration)):
+            raise ValueError(f"dt must be a positive number of seconds, got {duration!r}")
+        m, d, bodies = self.model, self.data, self.pedestrian_bodies
+        n = bodies.active
+        n_sub = max(1, int(round(duration / m.opt.timestep)))
+        gait_args = (float(duration), *self.gait.kernel_step_args(), np.empty((n, 2)), np.empty((n, 2)))
+        pose_args = (bodies.head_offset, bodies.geoms, bodies.mocap, n, m.geom_pos, m.geom_quat, d.mocap_pos,
+                     d.mocap_quat, PARK_DEPTH)
+        cull_args = (self.contact_range**2, self.cull_far_pedestrians, self._ped_contype, self._ped_conaffinity,
+                     self._ped_body_ids, m.body_contype, m.body_conaffinity, np.zeros(n, bool))
+        key = (duration, self.contact_range, self.cull_far_pedestrians)
+        self._step_args = (key, n_sub, gait_args, pose_args, cull_args)
 
     def _cull_collisions(self, joints: np.ndarray) -> np.ndarray:
         """Take pedestrians beyond ``contact_range`` out of collision detection, put near ones back;
@@ -364,10 +420,7 @@ class World:
         has jumped) or a non-finite state, the contacts as :meth:`robot_contacts`; ``robot_state`` gets
         the robot's (x, y, yaw, v forward, v lateral, yaw rate)."""
         d, touch = self.data, self._touch
-        fault = _world_kernels.after_step(self._warning_number, self._bad_warnings, self._bad_counts, self._qpos,
-                                          self._qvel, self.robot.qpos_adr, self.robot.qvel_adr, d.contact.geom,
-                                          d.ncon, self._robot_geom, self.floor_geom, self._geom_owner,
-                                          self._wall_geom, self.robot_state, touch)
+        fault = _world_kernels.after_step(*self._after_state, d.contact.geom, d.ncon, *self._after_contacts)
         code = int(touch[0])
         if code == 0:
             return bool(fault), False, None, -1
