@@ -256,7 +256,7 @@ def _check_emotion(emotion: str) -> None:
 def apply_emotion(style: GaitStyle, emotion: str, rng: np.random.Generator) -> GaitParams:
     """``style`` walked with ``emotion``: each cue drawn from that emotion's distribution."""
     _check_emotion(emotion)
-    values = asdict(style)
+    values = dict(vars(style))  # the fields, all floats (asdict's deep copy costs 10x more)
     speed0 = values["speed"]
     for name, (mean, sd) in EMOTION_EFFECTS[emotion].items():
         effect = rng.normal(mean, sd)
@@ -627,8 +627,9 @@ class CrowdGait:
         self._coef = self._angle_coefficients(p)
         # Many bones share an angle (the trunk segments, the arm yaws): each distinct row is computed once.
         coef = self._coef
-        self._same_angle = np.array([next(q for q in range(r + 1) if np.array_equal(coef[q], coef[r]))
-                                     for r in range(2 * N_FK)], dtype=np.int64)
+        first: dict[bytes, int] = {}  # a row's values (+ 0.0 makes -0.0 and 0.0 one key) -> its first row
+        self._same_angle = np.array([first.setdefault((coef[r] + 0.0).tobytes(), r) for r in range(2 * N_FK)],
+                                    dtype=np.int64)
         self._fk = np.stack(self._bone_templates(b))  # (3 templates, 3, N_FK, N)
         # The kernel's packed inputs (few arguments keep the call cheap).
         rows = {C_STRIDE_K: self._stride_k, C_DUTY_K: self._duty_k, C_BOUNCE_K: self._bounce_k,

@@ -171,6 +171,7 @@ class World:
         self._ped_conaffinity = self.model.body_conaffinity[self._ped_body_ids].copy()
         self._frames_start, self._frames_step = 0.0, 0.0
         self._step_args: tuple | None = None
+        self._opt = self.model.opt  # a live view (each model.opt access builds a new one)
         # Skeleton frames of the last step, at the gait rate (what a 30 Hz camera sees): (F, N, 16, 3)
         # and their simulation times.
         self.joint_frames = np.zeros((0, 0, 16, 3))
@@ -319,9 +320,9 @@ class World:
         lim = self.drive.limits
         target = (min(max(float(command[0]), -lim.max_linear_speed), lim.max_linear_speed),
                   min(max(float(command[1]), -lim.max_angular_speed), lim.max_angular_speed))
-        key = (duration, self.contact_range, self.cull_far_pedestrians)
+        key = (duration, self._opt.timestep, self.contact_range, self.cull_far_pedestrians)
         if self._step_args is None or self._step_args[0] != key:
-            self._gather_step_args(duration)
+            self._gather_step_args(key)
         _, n_sub, gait_args, pose_args, cull_args = self._step_args
         crowd_args = self.crowd.kernel_step_args(duration, jackal.FOOTPRINT_RADIUS)
         previous = self.pedestrians.joints
@@ -336,8 +337,10 @@ class World:
         self.pedestrians.joints = joints
         self.n_substeps = n_sub
 
-    def _gather_step_args(self, duration: float) -> None:
-        """The compiled control step's arguments for this episode and step length."""
+    def _gather_step_args(self, key: tuple) -> None:
+        """The compiled control step's arguments for this episode, step length, physics timestep and
+        culling settings (``key``)."""
+        duration = key[0]
         if not (duration > 0 and math.isfinite(duration)):
             raise ValueError(f"dt must be a positive number of seconds, got {duration!r}")
         m, d, bodies = self.model, self.data, self.pedestrian_bodies
@@ -348,7 +351,6 @@ class World:
                      d.mocap_quat, PARK_DEPTH)
         cull_args = (self.contact_range**2, self.cull_far_pedestrians, self._ped_contype, self._ped_conaffinity,
                      self._ped_body_ids, m.body_contype, m.body_conaffinity, np.zeros(n, bool))
-        key = (duration, self.contact_range, self.cull_far_pedestrians)
         self._step_args = (key, n_sub, gait_args, pose_args, cull_args)
 
     def _cull_collisions(self, joints: np.ndarray) -> np.ndarray:
