@@ -207,7 +207,8 @@ def _env_factory(env_id: str, pedestrians: int):
 
 def bench_vector(env_id: str, pedestrians: int, steps: int, warmup: int, sizes=(1, 2)) -> dict[str, float]:
     """Environment steps per second (summed over the envs) through Gymnasium's and SB3's vector
-    envs, in-process and in worker processes. Random forward-biased actions; autoreset included."""
+    envs, in-process and in worker processes. Random forward-biased actions, the same for every
+    kind of vector env of one size; autoreset included."""
     from gymnasium.vector import AsyncVectorEnv, SyncVectorEnv
     from stable_baselines3.common.vec_env import DummyVecEnv, SubprocVecEnv
 
@@ -218,9 +219,10 @@ def bench_vector(env_id: str, pedestrians: int, steps: int, warmup: int, sizes=(
         "sb3_subproc": lambda fns: SubprocVecEnv(fns, start_method="forkserver"),
     }
     results = {}
-    rng = np.random.default_rng(0)
     for kind, build in kinds.items():
         for n in sizes:
+            rng = np.random.default_rng(n)  # the same actions for every kind of vector env of this size
+            actions = rng.uniform([0.0, -0.5], [1.0, 0.5], size=(warmup + steps, n, 2)).astype(np.float32)
             venv = build([_env_factory(env_id, pedestrians) for _ in range(n)])
             try:
                 if kind.startswith("gym"):
@@ -228,8 +230,6 @@ def bench_vector(env_id: str, pedestrians: int, steps: int, warmup: int, sizes=(
                 else:
                     venv.seed(0)
                     venv.reset()
-                actions = np.stack([rng.uniform([0.0, -0.5], [1.0, 0.5], size=(n, 2))
-                                    for _ in range(warmup + steps)]).astype(np.float32)
                 for i in range(warmup):
                     venv.step(actions[i])
                 t0 = time.perf_counter()
