@@ -129,7 +129,7 @@ def _print_table(result: dict, prefix: str = "") -> None:
     for key, value in flat.items():
         if isinstance(value, float):
             name = key.split(".")[-1]
-            if name.startswith(("share_", "overhead", "speedup")):
+            if name.startswith(("share_", "speedup")) or "overhead" in name:
                 print(f"{key:<{width}}  {value:12.3f}")
             elif name == "physics_timestep":  # seconds: 0.01 would print as 0.0
                 print(f"{key:<{width}}  {value:12.4g}")
