@@ -119,3 +119,18 @@ def test_out_of_range_reads_max_range():
     robot = _place_robot(m, d, 0.0, 0.0, 0.0)
     scan = Lidar(m, robot.lidar_site, LidarConfig(noise_std=0.0, max_range=30.0)).scan(d)
     assert np.all(scan.ranges == 30.0) and np.all(scan.hit_kind == HitKind.NOTHING)
+
+
+def test_a_config_with_other_beams_is_refused_rather_than_cast_out_of_bounds():
+    import dataclasses
+
+    m = build_model(_empty_room())
+    d = mujoco.MjData(m)
+    _place_robot(m, d, 0.0, 0.0, 0.0)
+    lidar = Lidar(m)
+    lidar.scan(d)
+    lidar.config = dataclasses.replace(lidar.config, noise_std=0.01)  # same beams: fine
+    assert lidar.scan(d, np.random.default_rng(0)).ranges.shape == (720,)
+    lidar.config = dataclasses.replace(lidar.config, n_beams=360)
+    with pytest.raises(ValueError, match="n_beams 360.*build a new Lidar"):
+        lidar.scan(d)

@@ -92,3 +92,24 @@ def test_sensors_are_switched_off_only_inside_the_step():
     world.step(np.array([1.0, 0.5]), 0.1)
     assert world.model.opt.disableflags == before
     assert np.any(world.data.sensordata != 0)  # the IMU was read at the last substep
+
+
+def test_a_robot_state_gone_bad_is_an_error_and_the_collision_masks_come_back():
+    world = World(with_pedestrian_count(load_scenario("social_nav"), 3))
+    world.reset(np.random.default_rng(0))
+    contype = world.model.body_contype.copy()
+    world.data.qvel[world.robot.qvel_adr] = np.nan
+    with pytest.raises(ValueError, match="robot state must be finite"):
+        world.step(np.array([0.5, 0.0]), 0.1)
+    assert np.array_equal(world.model.body_contype, contype)
+
+
+def test_the_env_follows_a_world_reset_made_behind_its_back():
+    import gymnasium as gym
+
+    env = gym.make("proxemo_sim/SocialNav-v1", num_pedestrians=4).unwrapped
+    env.reset(seed=0)
+    env.world.reset(np.random.default_rng(9))
+    _, _, _, _, info = env.step(np.zeros(2))
+    assert np.array_equal(info["pedestrian_positions"], env.world.pedestrian_positions())
+    assert np.array_equal(info["goal_position"], env.world.goal)

@@ -95,9 +95,11 @@ class StepTruth:
                            PEDESTRIAN_RADIUS)
         self.n = 0
         self._people: tuple = ()
+        self._gait = None
 
     def reset(self) -> None:
         w = self.world
+        self._gait = w.gait  # the episode these views belong to (World.reset makes a new gait)
         self.n = 0 if w.gait is None else len(w.crowd.positions)
         self._people = (w.crowd.positions, w.crowd.velocities, w.gait.heading, w.pedestrians.emotions) if self.n else ()
 
@@ -107,6 +109,8 @@ class StepTruth:
         rows (view group, true emotion, -1), ``intrusion`` and ``robot_block`` (the 7 floats of
         ``robot``: x, y, yaw, v, yaw rate, goal x, goal y); returns the smallest clearance (inf if
         nobody)."""
+        if self.world.gait is not self._gait:  # the world was reset by someone other than the env
+            self.reset()
         if not self.n:
             robot_block[:] = robot
             return math.inf

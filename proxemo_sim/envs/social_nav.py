@@ -303,7 +303,7 @@ class SocialNavEnv(gym.Env, EzPickle):
         self.lidar = self.world.lidar
         self._default_observations = observations == ("lidar", "goal", "velocity")
         self._truth = StepTruth(self.world)
-        self._goal = (0.0, 0.0)
+        self._goal = [0.0, 0.0]
         self.estimates: list = []
         self.costmap = None
         self._prev_distance = 0.0
@@ -323,7 +323,8 @@ class SocialNavEnv(gym.Env, EzPickle):
         x, y, yaw, v, v_lateral, yaw_rate = self.world.robot_state.tolist()
         self._pose = (x, y, yaw)
         self._velocity = (v, v_lateral, yaw_rate)
-        dx, dy = self._goal[0] - x, self._goal[1] - y
+        self._goal = goal = self.world.goal.tolist()
+        dx, dy = goal[0] - x, goal[1] - y
         bearing = math.atan2(dy, dx) - yaw
         self._distance, self._bearing = math.hypot(dx, dy), math.atan2(math.sin(bearing), math.cos(bearing))
 
@@ -396,7 +397,6 @@ class SocialNavEnv(gym.Env, EzPickle):
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
         self.world.reset(self.np_random)
-        self._goal = tuple(self.world.goal.tolist())
         self._truth.reset()
         if self.perception is not None:
             self.perception.reset()

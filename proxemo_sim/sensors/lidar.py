@@ -369,6 +369,7 @@ class Lidar:
         self._winner = np.empty(cfg.n_beams, np.int64)
         self._no_noise = np.empty(0)
         self._data = self._bound_config = None
+        self._fov_deg, self._groups = cfg.fov_deg, tuple(cfg.groups)  # what the tables above were built for
 
     def scan(self, data: mujoco.MjData, rng: np.random.Generator | None = None) -> LidarScan:
         """One scan; ``rng`` adds the configured range noise (None: noise-free)."""
@@ -386,6 +387,10 @@ class Lidar:
         """Keep the arrays every scan reads (the bindings build a new array object on each attribute
         access; every scan would pay for a dozen)."""
         cfg, m = self.config, self.model
+        if cfg.n_beams != self._cos.size or cfg.fov_deg != self._fov_deg or tuple(cfg.groups) != self._groups:
+            raise ValueError(f"lidar.config changed its beams or geom groups (n_beams {cfg.n_beams}, fov_deg "
+                             f"{cfg.fov_deg}, groups {tuple(cfg.groups)}); expected those it was built with "
+                             f"({self._cos.size}, {self._fov_deg}, {self._groups}): build a new Lidar")
         self._data, self._bound_config = data, cfg
         self._n = cfg.n_beams
         self._noise = np.empty(cfg.n_beams)

@@ -92,7 +92,9 @@ def disable_flags_view(model: mujoco.MjModel) -> np.ndarray | None:
                 return None
     finally:
         model.opt.disableflags = original
-    return np.ctypeslib.as_array((ctypes.c_int32 * 1).from_address(model._address + 4 * found))
+    word = (ctypes.c_int32 * 1).from_address(model._address + 4 * found)
+    word.model = model  # the view's buffer keeps the model (and so the memory under it) alive
+    return np.ctypeslib.as_array(word)
 
 
 _SCANNED_WORDS = 512  # 2 KB from the start of mjModel: its sizes and then mjOption lie within
@@ -198,7 +200,7 @@ class SubstepLoop:
                        else (np.zeros(1, np.int32), 0))  # a scratch word: nothing switched
 
     def _set_params(self, dt: float) -> None:
-        lim = self.drive.limits
+        lim = self._limits = self.drive.limits
         self._dt = dt
         ki, cap = lim.yaw_ki, lim.yaw_boost_limit
         self._params = np.array([0.5 * lim.effective_separation, 1.0 / lim.wheel_radius, lim.max_linear_accel * dt,
@@ -209,8 +211,8 @@ class SubstepLoop:
             final: np.ndarray) -> None:
         """Substeps toward the (v, omega) ``target``; ``near``: pedestrian indices (may be empty)
         whose joints are interpolated from ``previous`` to ``final`` across the substeps."""
-        if self.model.opt.timestep != self._dt:
-            self._set_params(self.model.opt.timestep)
+        if self._opt.timestep != self._dt or self.drive.limits is not self._limits:
+            self._set_params(self._opt.timestep)
         drive, params, state = self.drive, self._params, self._state
         params[4], params[5] = float(target[0]), float(target[1])
         state[0], state[1], state[2] = drive.v, drive.omega, drive._yaw_integral
@@ -228,7 +230,7 @@ class SubstepLoop:
                      pose_args: tuple, cull_args: tuple, previous: np.ndarray, joints: np.ndarray) -> int:
         """``World.step``'s compiled path (see :func:`_control_step`); the argument tuples are the
         World's, gathered once per episode. Returns a ``STEP_*`` code."""
-        if self._opt.timestep != self._dt:
+        if self._opt.timestep != self._dt or self.drive.limits is not self._limits:
             self._set_params(self._opt.timestep)
         drive, params, state = self.drive, self._params, self._state
         params[4], params[5] = target

@@ -34,7 +34,6 @@ _BAD_STATE_WARNINGS = [int(w) for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco
 
 _CONTACT_KINDS = {1: "pedestrian", 2: "wall", 3: "obstacle"}
 _STEP_ERRORS = {
-    native_step.STEP_ROBOT_NOT_FINITE: "the robot's position or velocity is not finite (a physics fault): reset()",
     native_step.STEP_CROWD_NOT_FINITE: "positions or velocities contain NaN or infinite values",
     native_step.STEP_JOINTS_NOT_FINITE: "pedestrian joints contain NaN or inf",
 }
@@ -292,10 +291,10 @@ class World:
         target = self.drive.clip_target(float(command[0]), float(command[1]))
         n_sub = max(1, int(round(duration / m.opt.timestep)))
         previous = self.pedestrians.joints
-        near = self._cull_collisions(previous)
-        self.advance_pedestrians(duration)
-        final = self.pedestrians.joints
-        try:
+        try:  # the collision masks come back whatever fails (as in the compiled control step)
+            near = self._cull_collisions(previous)
+            self.advance_pedestrians(duration)
+            final = self.pedestrians.joints
             if self.native_step:
                 self.substep_loop.run(target, n_sub, np.flatnonzero(near), previous, final)
             else:
@@ -330,6 +329,10 @@ class World:
         start = float(self.data.time)
         code = self.substep_loop.control_step(target, n_sub, crowd_args, gait_args, pose_args, cull_args, previous,
                                               joints)
+        if code == native_step.STEP_ROBOT_NOT_FINITE:
+            a, b = self.robot.qpos_adr, self.robot.qvel_adr
+            raise ValueError(f"robot state must be finite (a physics fault: reset()), got pos {self._qpos[a:a + 2]}, "
+                             f"vel {self._qvel[b:b + 2]}")
         if code != native_step.STEP_OK:
             raise ValueError(_STEP_ERRORS[code])
         self.joint_frames = joints[None]
