@@ -33,9 +33,9 @@ def _trajectory(native: bool, seed: int) -> list[np.ndarray]:
         world.step(np.array([rng.uniform(0.0, 1.0), rng.uniform(-2.0, 2.0)]), 0.1)
         d = world.data
         touched |= world.robot_contacts()[0]
-        states.append(np.concatenate([d.qpos, d.qvel, d.ctrl, d.sensordata, world.model.geom_pos.ravel(), d.mocap_pos.ravel(),
-                                      world.pedestrians.joints.ravel(), world.crowd.positions.ravel(),
-                                      world.crowd.velocities.ravel(),
+        states.append(np.concatenate([d.qpos, d.qvel, d.ctrl, d.sensordata, world.model.geom_pos.ravel(),
+                                      d.mocap_pos.ravel(), world.pedestrians.joints.ravel(),
+                                      world.crowd.positions.ravel(), world.crowd.velocities.ravel(),
                                       [world.drive.v, world.drive.omega, world.drive._yaw_integral]]))
     return states, touched
 
