@@ -142,10 +142,10 @@ if _MJ_STEP is not None:
     @numba.njit(cache=True)
     def _control_step(model_addr, data_addr, n_sub, ctrl, qpos, qvel, wheels, yaw_index, qpos_adr, qvel_adr, params,
                       state, cbuf, fbuf, ibuf, reached, waypoints, crowd_substeps, dt, const, coef, same_angle,
-                      fk, noise, gait_state, feet, flags, positions, velocities, previous, joints, head_offset, geoms,
-                      mocap, n_active, geom_pos, geom_quat, mocap_pos, mocap_quat, park_depth, range_sq, cull_far,
-                      ped_contype, ped_conaffinity, body_ids, body_contype, body_conaffinity, near, disable_flags,
-                      skip_bits):
+                      fk, noise, gait_state, feet, flags, positions, velocities, advance, previous, joints,
+                      head_offset, geoms, mocap, n_active, geom_pos, geom_quat, mocap_pos, mocap_quat, park_depth,
+                      range_sq, cull_far, ped_contype, ped_conaffinity, body_ids, body_contype, body_conaffinity, near,
+                      disable_flags, skip_bits):
         """``World.step`` without a camera, in one call: the crowd moves (``crowd.step``), the gaits
         follow into ``joints`` (``CrowdGait.step``), the bodies are posed, pedestrians beyond the
         contact range leave the broadphase (from ``previous``, their joints before the step), the
@@ -162,7 +162,7 @@ if _MJ_STEP is not None:
             positions[i, 0], positions[i, 1] = anchor[i].real, anchor[i].imag
             velocities[i, 0], velocities[i, 1] = vel[i].real, vel[i].imag
         if not _crowd_kernel(dt, positions, velocities, const, coef, same_angle, fk, noise, gait_state, feet, flags,
-                             joints, True):
+                             joints, advance):
             return STEP_CROWD_NOT_FINITE
         if not _pose_kernel(joints, head_offset, geoms, mocap, n_active, geom_pos, geom_quat, mocap_pos, mocap_quat,
                             park_depth):

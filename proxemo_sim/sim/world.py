@@ -349,7 +349,9 @@ class World:
         m, d, bodies = self.model, self.data, self.pedestrian_bodies
         n = bodies.active
         n_sub = max(1, int(round(duration / m.opt.timestep)))
-        gait_args = (float(duration), *self.gait.kernel_step_args(), np.empty((n, 2)), np.empty((n, 2)))
+        # advance=True comes from here, not as a constant in the kernel: numba would type that as a literal
+        # and compile the gait kernel a second time.
+        gait_args = (float(duration), *self.gait.kernel_step_args(), np.empty((n, 2)), np.empty((n, 2)), True)
         pose_args = (bodies.head_offset, bodies.geoms, bodies.mocap, n, m.geom_pos, m.geom_quat, d.mocap_pos,
                      d.mocap_quat, PARK_DEPTH)
         cull_args = (self.contact_range**2, self.cull_far_pedestrians, self._ped_contype, self._ped_conaffinity,
