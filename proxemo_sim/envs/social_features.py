@@ -32,8 +32,7 @@ _V = np.array(VIEW_GROUP_WEIGHTS)
 
 
 def true_social_state(world: World, pose: tuple[float, float, float] | None = None,
-                      positions: np.ndarray | None = None,
-                      out: tuple[np.ndarray, ...] | None = None) -> dict[str, np.ndarray]:
+                      positions: np.ndarray | None = None) -> dict[str, np.ndarray]:
     """Per pedestrian (true index): view group from the robot's camera, comfort radius, clearance.
 
     The view group is :func:`proxemo_sim.gait.views.view_group` of
@@ -42,16 +41,12 @@ def true_social_state(world: World, pose: tuple[float, float, float] | None = No
     agree). Clearance is the gap between the robot's footprint rectangle (the manual's outer size)
     and the person's body circle (radius ``PEDESTRIAN_RADIUS``, the crowd model's 0.25 m); it is 0 or
     less only in, or very near, contact. The robot intrudes when its footprint reaches within the
-    comfort radius of the person's centre. This runs every step, hence the compiled kernel; the env
-    passes the robot's ``pose`` (x, y, yaw), the ``positions`` it has already read and the arrays to
-    fill (``out``: view groups, comfort, clearance, intrusion, each of length N).
+    comfort radius of the person's centre. The env's every step goes through :class:`StepTruth`,
+    which runs the same kernel on arrays gathered once per episode.
     """
     pos = world.pedestrian_positions() if positions is None else positions
     n = len(pos)
-    if out is None:
-        groups, comfort, clearance, intrusion = np.zeros(n, np.int64), np.zeros(n), np.zeros(n), np.zeros(n, bool)
-    else:
-        groups, comfort, clearance, intrusion = out
+    groups, comfort, clearance, intrusion = np.zeros(n, np.int64), np.zeros(n), np.zeros(n), np.zeros(n, bool)
     if n:
         x, y, yaw = world.robot.pose2d(world.data) if pose is None else pose
         cam = world.data.site_xpos[world.robot.camera_site]

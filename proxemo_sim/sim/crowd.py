@@ -552,12 +552,7 @@ class SocialForceCrowd:
             )
         if self._n == 0:
             return self._pos_view, self._vel_view
-        if dt != self._cached_dt:
-            self._set_step_length(float(dt))
-        if rr != self._robot_radius:
-            self._robot_radius = rr
-            self._offset[self._n] = rr
-            self._update_log_amplitude()
+        self._ready_step(dt, rr)
         self._step_kernel(*self._kernel_args, rx, ry, vx, vy, self._substeps)
         return self._pos_view, self._vel_view
 
@@ -568,13 +563,18 @@ class SocialForceCrowd:
         Valid until the next call or reset; the caller checks its own inputs."""
         if not self._ready:
             self._require_ready()
+        self._ready_step(dt, float(robot_radius))
+        return (*self._kernel_args, self._substeps)
+
+    def _ready_step(self, dt: float, robot_radius: float) -> None:
+        """Substep constants for calls of length ``dt`` and the robot's radius in the potentials,
+        recomputed only when either changes."""
         if dt != self._cached_dt:
             self._set_step_length(float(dt))
         if robot_radius != self._robot_radius:
-            self._robot_radius = float(robot_radius)
-            self._offset[self._n] = self._robot_radius
+            self._robot_radius = robot_radius
+            self._offset[self._n] = robot_radius
             self._update_log_amplitude()
-        return (*self._kernel_args, self._substeps)
 
     @staticmethod
     def box_segments(center_xy: np.ndarray, size_xy: np.ndarray, yaw: float) -> np.ndarray:

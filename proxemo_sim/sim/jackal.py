@@ -93,9 +93,13 @@ class SkidSteerDrive:
         self.v = self.omega = self._yaw_integral = 0.0
 
     def clip_target(self, v: float, omega: float) -> np.ndarray:
+        return np.array(self.clip(v, omega))
+
+    def clip(self, v: float, omega: float) -> tuple[float, float]:
+        """(v, omega) within the speed limits, as floats."""
         lim = self.limits
-        return np.array([min(max(float(v), -lim.max_linear_speed), lim.max_linear_speed),
-                         min(max(float(omega), -lim.max_angular_speed), lim.max_angular_speed)])
+        return (min(max(float(v), -lim.max_linear_speed), lim.max_linear_speed),
+                min(max(float(omega), -lim.max_angular_speed), lim.max_angular_speed))
 
     def advance(self, target: np.ndarray, dt: float) -> np.ndarray:
         """Move the applied command toward ``target`` within the acceleration limits over ``dt``."""

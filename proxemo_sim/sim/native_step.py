@@ -170,7 +170,7 @@ if _MJ_STEP is not None:
         cull(previous, n_active, rx, ry, range_sq, cull_far, ped_contype, ped_conaffinity, body_ids, body_contype,
              body_conaffinity, near)
         _substeps(model_addr, data_addr, n_sub, ctrl, qvel, wheels, yaw_index, params, state,
-                  np.flatnonzero(near[:n_active]), previous, joints, head_offset, geoms, mocap, geom_pos, geom_quat,
+                  np.flatnonzero(near), previous, joints, head_offset, geoms, mocap, geom_pos, geom_quat,
                   mocap_pos, mocap_quat, disable_flags, skip_bits)
         for i in range(body_ids.size):
             body_contype[body_ids[i]] = ped_contype[i]
@@ -211,11 +211,7 @@ class SubstepLoop:
             final: np.ndarray) -> None:
         """Substeps toward the (v, omega) ``target``; ``near``: pedestrian indices (may be empty)
         whose joints are interpolated from ``previous`` to ``final`` across the substeps."""
-        if self._opt.timestep != self._dt or self.drive.limits is not self._limits:
-            self._set_params(self._opt.timestep)
-        drive, params, state = self.drive, self._params, self._state
-        params[4], params[5] = float(target[0]), float(target[1])
-        state[0], state[1], state[2] = drive.v, drive.omega, drive._yaw_integral
+        params, state = self._load_drive(target)
         if near.dtype != np.int64:
             near = near.astype(np.int64)
         if previous.dtype != np.float64 or not previous.flags.c_contiguous:
@@ -224,18 +220,28 @@ class SubstepLoop:
             final = np.ascontiguousarray(final, np.float64)
         _substeps(*self._head, int(n_substeps), *self._robot, params, state, near, previous, final, *self._arrays,
                   *self._flags)
-        drive.v, drive.omega, drive._yaw_integral = float(state[0]), float(state[1]), float(state[2])
+        self._store_drive()
 
     def control_step(self, target: tuple[float, float], n_substeps: int, crowd_args: tuple, gait_args: tuple,
                      pose_args: tuple, cull_args: tuple, previous: np.ndarray, joints: np.ndarray) -> int:
         """``World.step``'s compiled path (see :func:`_control_step`); the argument tuples are the
         World's, gathered once per episode. Returns a ``STEP_*`` code."""
+        params, state = self._load_drive(target)
+        code = _control_step(*self._head, n_substeps, *self._robot_step, params, state, *crowd_args, *gait_args,
+                             previous, joints, *pose_args, *cull_args, *self._flags)
+        self._store_drive()
+        return code
+
+    def _load_drive(self, target) -> tuple[np.ndarray, np.ndarray]:
+        """The loop's parameters (refreshed if the timestep or the limits changed) with the (v, omega)
+        ``target``, and its state from the drive's."""
         if self._opt.timestep != self._dt or self.drive.limits is not self._limits:
             self._set_params(self._opt.timestep)
         drive, params, state = self.drive, self._params, self._state
-        params[4], params[5] = target
+        params[4], params[5] = float(target[0]), float(target[1])
         state[0], state[1], state[2] = drive.v, drive.omega, drive._yaw_integral
-        code = _control_step(*self._head, n_substeps, *self._robot_step, params, state, *crowd_args, *gait_args,
-                             previous, joints, *pose_args, *cull_args, *self._flags)
+        return params, state
+
+    def _store_drive(self) -> None:
+        drive, state = self.drive, self._state
         drive.v, drive.omega, drive._yaw_integral = float(state[0]), float(state[1]), float(state[2])
-        return code

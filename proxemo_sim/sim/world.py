@@ -316,9 +316,7 @@ class World:
         """:meth:`step` as one compiled call (``native_step.control_step``): the same crowd, gait,
         posing, culling and substeps, with the arguments gathered once per episode and step length.
         Used when nothing needs the gait frames in between (no camera)."""
-        lim = self.drive.limits
-        target = (min(max(float(command[0]), -lim.max_linear_speed), lim.max_linear_speed),
-                  min(max(float(command[1]), -lim.max_angular_speed), lim.max_angular_speed))
+        target = self.drive.clip(command[0], command[1])
         key = (duration, self._opt.timestep, self.contact_range, self.cull_far_pedestrians)
         if self._step_args is None or self._step_args[0] != key:
             self._gather_step_args(key)
@@ -348,7 +346,7 @@ class World:
             raise ValueError(f"dt must be a positive number of seconds, got {duration!r}")
         m, d, bodies = self.model, self.data, self.pedestrian_bodies
         n = bodies.active
-        n_sub = max(1, int(round(duration / m.opt.timestep)))
+        n_sub = max(1, int(round(duration / key[1])))
         # advance=True comes from here, not as a constant in the kernel: numba would type that as a literal
         # and compile the gait kernel a second time.
         gait_args = (float(duration), *self.gait.kernel_step_args(), np.empty((n, 2)), np.empty((n, 2)), True)
