@@ -39,23 +39,45 @@ def test_checkers_and_a_random_rollout(env_id):
     env.close()
 
 
-def test_versions_differ_only_in_their_physics_settings():
+def test_versions_differ_only_in_their_documented_settings():
     from proxemo_sim.envs.registration import DEFAULT_ENV, latest_ids
 
-    assert DEFAULT_ENV == "proxemo_sim/SocialNav-v1" and DEFAULT_ENV in latest_ids()
-    for v1 in latest_ids():
-        v0 = v1.replace("-v1", "-v0")
-        old, new = gym.make(v0).unwrapped, gym.make(v1).unwrapped
-        assert old.world.model.opt.timestep == 0.005 and new.world.model.opt.timestep == 0.01
+    assert DEFAULT_ENV == "proxemo_sim/SocialNav-v2" and DEFAULT_ENV in latest_ids()
+    for v2 in latest_ids():
+        v0, v1 = v2.replace("-v2", "-v0"), v2.replace("-v2", "-v1")
+        old, mid, new = gym.make(v0).unwrapped, gym.make(v1).unwrapped, gym.make(v2).unwrapped
+        assert old.world.model.opt.timestep == 0.005
+        assert mid.world.model.opt.timestep == new.world.model.opt.timestep == 0.01
         wheel = old.world.model.joint("front_left_wheel").dofadr[0]
         assert old.world.model.dof_armature[wheel] == 0.001 and new.world.model.dof_armature[wheel] == 0.02
-        assert gym.spec(v0).max_episode_steps == gym.spec(v1).max_episode_steps
+        assert not old.world.loop_to_start and not mid.world.loop_to_start and new.world.loop_to_start
+        assert gym.spec(v0).max_episode_steps == gym.spec(v1).max_episode_steps == gym.spec(v2).max_episode_steps
         assert old.observation_space == new.observation_space and old.action_space == new.action_space
 
 
-def test_v0_keeps_the_first_real_time_classifier_weights():
+def test_each_version_keeps_its_classifier_weights():
     table = ("lidar", "goal", "velocity", "pedestrians")
-    old = gym.make("proxemo_sim/SocialNav-v0", observations=table).unwrapped
-    new = gym.make("proxemo_sim/SocialNav-v1", observations=table).unwrapped
-    assert old.perception.classifier.name == "fast_v0" and old.perception.classifier.input == "minmax"
-    assert new.perception.classifier.name == "fast" and new.perception.classifier.input == "root_relative"
+    names = {}
+    for version in ("v0", "v1", "v2"):
+        env = gym.make(f"proxemo_sim/SocialNav-{version}", observations=table).unwrapped
+        names[version] = (env.perception.classifier.name, env.perception.classifier.input)
+    assert names == {"v0": ("fast_v0", "minmax"), "v1": ("fast_v1", "root_relative"),
+                     "v2": ("fast", "root_relative")}
+    lstm = gym.make("proxemo_sim/SocialNav-v1", observations=table, classifier="lstm").unwrapped
+    assert lstm.perception.classifier.name == "lstm_v1"
+
+
+def test_v2_crowd_walks_back_to_its_start():
+    """v0 and v1 keep their crowd that stops at its goals; in v2 a looping group keeps walking."""
+    speeds = {}
+    for version in ("v1", "v2"):
+        env = gym.make(f"proxemo_sim/SocialNav-{version}")
+        env.reset(seed=100)
+        world = env.unwrapped.world
+        late = []
+        for t in range(300):
+            env.step(np.zeros(2, np.float32))
+            if t >= 150:
+                late.append(np.linalg.norm(np.asarray(world.pedestrian_velocities()), axis=1))
+        speeds[version] = float(np.median(late))
+    assert speeds["v1"] < 0.2 < 0.8 < speeds["v2"]

@@ -17,13 +17,14 @@ _SCENES = {
 }
 # Each version's settings on top of the scenario (the constructor's defaults are the newest version's).
 # v0 stepped the physics at 5 ms with a light wheel inertia and its real-time classifier read the
-# min-max image; v1 steps at 10 ms and its classifier reads root-relative joints (SocialNavEnv's
-# version history).
+# min-max image; v1 steps at 10 ms and its classifier reads root-relative joints; v2's crowd loops back
+# to its starts and its classifiers are retrained on the camera's windows (SocialNavEnv's version history).
 VERSIONS = {
-    "v0": {"physics_timestep": 0.005, "wheel_armature": 0.001, "classifier_weights": "v0"},
-    "v1": {},
+    "v0": {"physics_timestep": 0.005, "wheel_armature": 0.001, "classifier_weights": "v0", "loop_to_start": False},
+    "v1": {"classifier_weights": "v1", "loop_to_start": False},
+    "v2": {},
 }
-LATEST_VERSION = "v1"
+LATEST_VERSION = "v2"
 # id -> (entry point, kwargs, max_episode_steps)
 ENVIRONMENTS = {
     f"proxemo_sim/{name}-{version}": (_ENTRY, {"scenario": stem, **settings}, max_steps)

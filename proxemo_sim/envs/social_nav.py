@@ -20,6 +20,13 @@ from proxemo_sim.sim.world import World
 RENDER_CAMERAS = ("top_down", "robot_camera")
 OBSERVATION_KEYS = ("lidar", "goal", "velocity", "costmap", "pedestrians")
 CLASSIFIERS = ("fast", "full", "lstm", "oracle", "none")
+# classifier_weights -> the shipped model folder (policies/proxemo/) each classifier name loads; a
+# version keeps the weights its results were measured with.
+CLASSIFIER_WEIGHTS = {
+    "v0": {"fast": "fast_v0", "lstm": "lstm_v1"},
+    "v1": {"fast": "fast_v1", "lstm": "lstm_v1"},
+    "v2": {"fast": "fast", "lstm": "lstm"},
+}
 
 
 class SocialNavEnv(gym.Env, EzPickle):
@@ -128,7 +135,8 @@ class SocialNavEnv(gym.Env, EzPickle):
     | observations        | lidar, goal, velocity | which observations, from ``OBSERVATION_KEYS``      |
     | classifier          | "fast"         | fast, full, lstm, oracle, none (perception only)          |
     | classifier_period   | 0.5            | s between classifier runs                                 |
-    | classifier_weights  | "v1"           | weights "fast" loads: v1 (root-relative input), v0 (first release) |
+    | classifier_weights  | "v2"           | weights of "fast" / "lstm": v2, v1, v0 (``CLASSIFIER_WEIGHTS``) |
+    | loop_to_start       | True           | looping groups walk back to their start (v0/v1: False)    |
     | perception          | None           | None: run when an observation needs it; True: always      |
     | max_tracked         | 8              | rows K of the ``pedestrians`` observation                 |
     | costmap_size / costmap_resolution | 10.0 / 0.05 | m                                          |
@@ -140,6 +148,11 @@ class SocialNavEnv(gym.Env, EzPickle):
 
     ## Version history
 
+    - v2: looping pedestrians walk back to where they started (``loop_to_start``); in v0 and v1 a
+      looping group without waypoints stopped at its goal for good, so after about 10 s most of the
+      crowd stood still and the camera saw no gait. The real-time classifier and the LSTM load
+      weights trained on the current gait generator and on the windows the robot's camera delivers
+      (``classifier_weights="v2"``, ``docs/proxemo.md``). Spaces, rewards and scenarios are unchanged.
     - v1: the physics steps at 10 ms instead of 5 ms, half the substeps per control step (about
       1.4x faster), with the wheels' reflected motor inertia (0.02 kg m^2, was 0.001) that keeps
       the wheel servos and skid contacts steady at that step; the real-time classifier ("fast")
@@ -180,7 +193,8 @@ class SocialNavEnv(gym.Env, EzPickle):
         observations: tuple[str, ...] = ("lidar", "goal", "velocity"),
         classifier: str = "fast",
         classifier_period: float = 0.5,
-        classifier_weights: str = "v1",
+        classifier_weights: str = "v2",
+        loop_to_start: bool = True,
         perception: bool | None = None,
         max_tracked: int = 8,
         costmap_size: float = 10.0,
@@ -229,7 +243,7 @@ class SocialNavEnv(gym.Env, EzPickle):
                                         max_range=lidar_max_range, noise_std=lidar_noise_std)
         self.world = World(self.scenario, self.lidar_config,
                            timestep=physics_timestep, wheel_armature=wheel_armature, limits=limits,
-                           render_size=(render_width, render_height))
+                           render_size=(render_width, render_height), loop_to_start=loop_to_start)
         self.control_period = float(control_period)
         self.max_linear_speed = float(max_linear_speed)
         self.max_angular_speed = float(max_angular_speed)
@@ -244,8 +258,11 @@ class SocialNavEnv(gym.Env, EzPickle):
             raise ValueError(f"observations must be distinct names from {OBSERVATION_KEYS}, got {observations!r}")
         if classifier not in CLASSIFIERS:
             raise ValueError(f"classifier must be one of {CLASSIFIERS}, got {classifier!r}")
-        if classifier_weights not in ("v1", "v0"):
-            raise ValueError(f"classifier_weights must be 'v1' or 'v0', got {classifier_weights!r}")
+        if classifier_weights not in CLASSIFIER_WEIGHTS:
+            raise ValueError(f"classifier_weights must be one of {tuple(CLASSIFIER_WEIGHTS)}, "
+                             f"got {classifier_weights!r}")
+        if not isinstance(loop_to_start, bool):
+            raise ValueError(f"loop_to_start must be True or False, got {loop_to_start!r}")
         if isinstance(max_tracked, bool) or not isinstance(max_tracked, int) or not 1 <= max_tracked <= 256:
             raise ValueError(f"max_tracked must be an integer in [1, 256], got {max_tracked!r}")
         self.observation_keys = observations
@@ -262,9 +279,8 @@ class SocialNavEnv(gym.Env, EzPickle):
             from proxemo_sim.sensors.perception import Perception, PerceptionConfig
 
             self.world.camera_frames = True
-            # v0 environments keep the first release's real-time weights (min-max input), so that what was
-            # measured on them reproduces; full and lstm have one set of weights.
-            model = "fast_v0" if (classifier == "fast" and classifier_weights == "v0") else classifier
+            # Each version keeps the weights it was measured with (CLASSIFIER_WEIGHTS).
+            model = CLASSIFIER_WEIGHTS[classifier_weights].get(classifier, classifier)
             self.perception = Perception(self.world, PerceptionConfig(classifier=model, period=classifier_period,
                                                                       max_tracks=max_tracked))
         self.costmap_config = None

@@ -25,6 +25,34 @@ def register(sub: argparse._SubParsersAction) -> None:
     ev.add_argument("--no-progress", action="store_true", help="no progress bar")
     ev.set_defaults(func=_eval)
 
+    ep = sub.add_parser("eval-perception",
+                        help="the classifier in the loop: emotion and view-group accuracy on the windows the "
+                             "robot's camera delivers, per camera imperfection, with 95%% intervals")
+    ep.add_argument("--env", default=DEFAULT_ENV, help="environment id")
+    ep.add_argument("--episodes", type=int, default=6, help="episodes (seeds SEED .. SEED+N-1)")
+    ep.add_argument("--seed", type=int, default=100, help="seed of the first episode")
+    ep.add_argument("--num-pedestrians", type=int, default=None, help="crowd size (default: the scenario's)")
+    ep.add_argument("--classifier", nargs="+", default=["fast", "lstm"],
+                    help="shipped classifiers (fast, lstm, full, fast_v1, lstm_v1, fast_v0) or model folders")
+    ep.add_argument("--variants", nargs="+", default=None,
+                    help="camera variants (default: all; perfect, field_of_view, occlusion, joint_dropout, "
+                         "pixel_noise, depth_noise, camera, camera_raw_frame, camera_tracker_errors)")
+    ep.add_argument("--policy", default="stand",
+                    help="what drives the robot: stand (zero action) or a policy of proxemo-sim eval")
+    ep.add_argument("--max-steps", type=int, default=None, help="steps per episode (default: the time limit)")
+    ep.add_argument("--json", metavar="OUT", help="write the figures here")
+    ep.add_argument("--no-progress", action="store_true", help="no progress bar")
+    ep.set_defaults(func=_eval_perception)
+
+    hv = sub.add_parser("harvest-windows",
+                        help="record the windows the robot's camera delivers, with their truth, as training data "
+                             "for the classifiers (.npz)")
+    hv.add_argument("--out", required=True, help="the .npz file to write")
+    hv.add_argument("--episodes", type=int, default=30, help="episodes per scenario and robot behaviour")
+    hv.add_argument("--seed", type=int, default=10000, help="first episode seed (keep away from evaluation seeds)")
+    hv.add_argument("--no-progress", action="store_true", help="no progress bar")
+    hv.set_defaults(func=_harvest)
+
 
 def _eval(args: argparse.Namespace) -> int:
     import json
@@ -48,4 +76,53 @@ def _eval(args: argparse.Namespace) -> int:
         atomic_write_text(args.json, json.dumps(result, indent=2, allow_nan=True) + "\n")
         record = write_command_provenance(args.json, args, seeds=[args.seed + i for i in range(args.episodes)])
         print(f"wrote {args.json} and {record}")
+    return 0
+
+
+def _eval_perception(args: argparse.Namespace) -> int:
+    import json
+
+    from proxemo_sim.eval.perception_accuracy import VARIANTS, collect, format_table, summarise
+    from proxemo_sim.files import atomic_write_text
+
+    variants = tuple(args.variants) if args.variants else VARIANTS
+    if args.num_pedestrians is not None and not 0 <= args.num_pedestrians <= 256:
+        raise ValueError(f"--num-pedestrians must be in [0, 256], got {args.num_pedestrians}")
+    kwargs = {} if args.num_pedestrians is None else {"num_pedestrians": args.num_pedestrians}
+    records = collect(args.env, args.episodes, seed=args.seed, classifiers=tuple(args.classifier),
+                      variants=variants, policy=args.policy, max_steps=args.max_steps, env_kwargs=kwargs,
+                      progress=not args.no_progress)
+    summary = summarise(records)
+    print(f"{args.env}, {args.episodes} episodes from seed {args.seed}, robot: {args.policy}; "
+          "accuracy over classified windows (one per ready track and classifier run)")
+    print(format_table(summary))
+    if args.json:
+        from proxemo_sim.provenance import write_command_provenance
+
+        result = {"env": args.env, "episodes": args.episodes, "seed": args.seed, "policy": args.policy,
+                  "num_pedestrians": args.num_pedestrians, "classifiers": summary}
+        atomic_write_text(args.json, json.dumps(result, indent=2, allow_nan=True) + "\n")
+        record = write_command_provenance(args.json, args, seeds=[args.seed + i for i in range(args.episodes)])
+        print(f"wrote {args.json} and {record}")
+    return 0
+
+
+def _harvest(args: argparse.Namespace) -> int:
+    import io
+
+    import numpy as np
+
+    from proxemo_sim.eval.perception_accuracy import harvest_training_mix
+    from proxemo_sim.files import atomic_write_bytes
+
+    if not str(args.out).endswith(".npz"):
+        raise ValueError(f"--out must name an .npz file, got {args.out!r}")
+    if args.episodes < 1:
+        raise ValueError(f"--episodes must be a positive integer, got {args.episodes}")
+    data = harvest_training_mix(args.episodes, args.seed, progress=not args.no_progress)
+    buffer = io.BytesIO()
+    np.savez(buffer, **data)
+    atomic_write_bytes(args.out, buffer.getvalue())
+    counts = np.bincount(data["emotion"], minlength=4).tolist()
+    print(f"wrote {args.out}: {len(data['emotion'])} windows (happy, sad, angry, neutral: {counts})")
     return 0

@@ -92,6 +92,33 @@ def write_emotion_gait(out_dir, gaits: Sequence[Gait], params: dict[str, dict] |
         shutil.rmtree(tmp, ignore_errors=True)
 
 
+def data_fingerprint(features: str | Path) -> str:
+    """sha256 (first 16 hex digits) of a features file's gaits: keys and joint values, in key order.
+    Two files with the same fingerprint hold the same gaits, whatever HDF5 wrote around them."""
+    import hashlib
+
+    digest = hashlib.sha256()
+    with open_h5(Path(features)) as f:
+        for key in sorted(f.keys()):
+            digest.update(key.encode())
+            digest.update(np.ascontiguousarray(f[key][()], dtype=np.float32).tobytes())
+    return digest.hexdigest()[:16]
+
+
+def generator_fingerprint() -> str:
+    """sha256 (first 16 hex digits) of the source of the modules that shape synthetic gaits
+    (generator, skeleton, dataset layout): it changes whenever ``gaits make`` may make other gaits."""
+    import hashlib
+
+    from proxemo_sim.gait import generator, skeleton
+
+    digest = hashlib.sha256()
+    for module in (generator, skeleton):
+        digest.update(Path(module.__file__).read_bytes())
+    digest.update(Path(__file__).read_bytes())
+    return digest.hexdigest()[:16]
+
+
 MAX_GAIT_FRAMES = 100_000
 """Longest gait read from a file (about 55 minutes at 30 fps); longer datasets are refused before reading."""
 

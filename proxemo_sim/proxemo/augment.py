@@ -7,7 +7,10 @@ On top of the paper's view augmentation (``gait.dataset.AugmentedGaits``) each t
 * body-proportion variation: bone lengths scaled per body part (legs, arms, trunk, head, shoulder and
   hip widths), keeping joint angles (a uniform size change is cancelled by the min-max embedding);
 * a slightly tilted camera (pitch and roll), as a robot camera is rarely perfectly level;
-* joint noise: a constant per-joint offset (marker / keypoint placement) plus white noise per frame.
+* joint noise: a constant per-joint offset (marker / keypoint placement) plus white noise per frame;
+* optionally what the robot's camera adds (:func:`camera_imperfections`): its keypoint and stereo
+  depth noise at a random distance, random joint misses and body parts hidden for a run of frames,
+  then filled the way the classifier fills them in the loop.
 
 All randomness comes from a ``torch.Generator`` passed in.
 """
@@ -89,3 +92,49 @@ def augment(source: torch.Tensor, window: int, gen: torch.Generator,
     x = x + config.offset_std * torch.randn((b, 1, N_JOINTS, 3), generator=gen)
     sigma = _uniform((b, 1, 1, 1), 0.0, config.noise_max, gen)
     return x + sigma * torch.randn(x.shape, generator=gen)
+
+
+# Body parts that an occluder (another person, a box, the image border) hides together.
+_OCCLUDED_PARTS = (
+    ("l_hip", "l_knee", "l_foot", "r_hip", "r_knee", "r_foot"),  # legs behind a low obstacle
+    ("l_knee", "l_foot", "r_knee", "r_foot"),  # feet below the image or behind someone
+    ("l_shoulder", "l_elbow", "l_hand", "l_hip", "l_knee", "l_foot"),  # the left side
+    ("r_shoulder", "r_elbow", "r_hand", "r_hip", "r_knee", "r_foot"),  # the right side
+    ("head", "neck", "l_shoulder", "r_shoulder"),  # the top, out of the image when close
+)
+
+
+def camera_imperfections(joints: torch.Tensor, gen: torch.Generator, config: AugmentConfig) -> torch.Tensor:
+    """(B, T, 16, 3) clean camera-frame windows -> the same with the robot camera's noise and misses,
+    NaN where missing (fill with ``classifier.fill_missing`` before embedding)."""
+    from proxemo_sim.sensors.camera import CameraConfig  # the camera's own figures, one table
+
+    x = joints.clone()
+    b, t = x.shape[:2]
+    if config.camera_noise:
+        cam = CameraConfig()
+        fx = cam.focal_px[0]
+        distance = _uniform((b, 1, 1), 1.0, 8.0, gen)
+        z = distance + x[..., 2] - x[..., 2].mean(dim=(1, 2), keepdim=True)
+        stereo = z * z * cam.subpixel_rms / (cam.depth_focal_px * cam.stereo_baseline)
+        sigma_z = torch.sqrt(stereo * stereo + cam.depth_noise_floor ** 2)
+        sigma_xy = z * cam.pixel_noise / fx
+        noise = torch.randn(x.shape, generator=gen)
+        x[..., 0] += sigma_xy * noise[..., 0]
+        x[..., 1] += sigma_xy * noise[..., 1]
+        x[..., 2] += sigma_z * noise[..., 2]
+    missing = torch.zeros((b, t, N_JOINTS), dtype=torch.bool)
+    if config.dropout_max > 0:
+        p = _uniform((b, 1, 1), 0.0, config.dropout_max, gen)
+        missing |= torch.rand((b, t, N_JOINTS), generator=gen) < p
+    if config.occlusion_prob > 0:
+        hide = torch.rand(b, generator=gen) < config.occlusion_prob
+        part = torch.randint(len(_OCCLUDED_PARTS), (b,), generator=gen)
+        length = torch.randint(1, t + 1, (b,), generator=gen)
+        start = (torch.rand(b, generator=gen) * (t - length + 1)).long()
+        for i in torch.nonzero(hide).flatten().tolist():
+            cols = [JOINT_INDEX[name] for name in _OCCLUDED_PARTS[int(part[i])]]
+            s, n = int(start[i]), int(length[i])
+            missing[i, s:s + n, cols] = True
+    x[missing] = float("nan")
+    return x

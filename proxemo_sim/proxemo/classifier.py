@@ -19,9 +19,10 @@ from .config import DEFAULT_INPUT
 from .embedding import embed_for
 from .network import MODEL_KINDS
 
-# Shipped model folders under policies/proxemo/: one per kind, and the first release's real-time
-# weights (min-max input), which the v0 environments load.
-SHIPPED = (*MODEL_KINDS, "fast_v0")
+# Shipped model folders under policies/proxemo/: one per kind (the newest weights), and the weights
+# that older environment versions load (envs.social_nav.CLASSIFIER_WEIGHTS): fast_v0 (min-max input,
+# v0), fast_v1 and lstm_v1 (trained on an earlier generator's gaits, v0 and v1).
+SHIPPED = (*MODEL_KINDS, "fast_v0", "fast_v1", "lstm_v1")
 
 
 def fill_missing(joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

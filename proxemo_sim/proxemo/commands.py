@@ -51,6 +51,16 @@ def register(subparsers) -> None:
     tr.add_argument("--train-distances", type=_floats, default=d.train_distances, help="metres")
     tr.add_argument("--test-distances", type=_floats, default=d.test_distances)
     tr.add_argument("--no-augment", action="store_true", help="train without the robustness augmentation")
+    tr.add_argument("--camera-augment", action="store_true",
+                    help="add the robot camera's imperfections to the training views: keypoint and depth noise "
+                         "at a random distance, joint misses (up to 10%%), body parts hidden for a run of "
+                         "frames (30%% of windows)")
+    tr.add_argument("--loop-data", type=Path, default=None,
+                    help="windows the robot's camera delivered (.npz of eval-perception --harvest), mixed into "
+                         "each batch")
+    tr.add_argument("--loop-share", type=float, default=d.loop_share, help="share of each batch from --loop-data")
+    tr.add_argument("--loop-val-data", type=Path, default=None,
+                    help="held-out loop windows scored after each epoch")
     tr.add_argument("--val-samples", type=int, default=d.val_samples)
     tr.add_argument("--checkpoint-every", type=int, default=d.checkpoint_every, help="steps")
     tr.add_argument("--time-limit-min", type=float, default=d.time_limit_min,
@@ -97,6 +107,17 @@ def register(subparsers) -> None:
     cl.set_defaults(func=_classify)
 
 
+def _augment_config(camera: bool) -> dict:
+    import dataclasses
+
+    from proxemo_sim.proxemo.config import AugmentConfig
+
+    base = AugmentConfig()
+    if camera:
+        base = dataclasses.replace(base, camera_noise=True, dropout_max=0.1, occlusion_prob=0.3)
+    return dataclasses.asdict(base)
+
+
 def _train(args: argparse.Namespace) -> int:
     from proxemo_sim.proxemo.train import TrainConfig, train
 
@@ -109,6 +130,9 @@ def _train(args: argparse.Namespace) -> int:
         test_angles=args.test_angles, train_distances=args.train_distances,
         test_distances=args.test_distances,
         augment=not args.no_augment, val_samples=args.val_samples, checkpoint_every=args.checkpoint_every,
+        augment_config=_augment_config(args.camera_augment),
+        loop_data=str(args.loop_data or ""), loop_share=args.loop_share,
+        loop_val_data=str(args.loop_val_data or ""),
         time_limit_min=args.time_limit_min, threads=args.threads,
         label_order=tuple(s.strip().lower() for s in args.label_order.split(",")),
     )

@@ -22,6 +22,10 @@ class AugmentConfig:
     tilt_deg: float = 8.0        # camera pitch U(-t, t), roll U(-t/3, t/3)
     offset_std: float = 0.015    # per-joint constant offset, metres
     noise_max: float = 0.015     # white noise std drawn per sample from U(0, noise_max), metres
+    # What the robot's camera adds (sensors.camera.CameraConfig); all off by default (the first recipes).
+    camera_noise: bool = False   # keypoint and stereo-depth noise of the camera at a distance U(1, 8) m
+    dropout_max: float = 0.0     # per joint and frame miss probability drawn per sample from U(0, dropout_max)
+    occlusion_prob: float = 0.0  # chance that a body part is hidden for a run of frames (filled as in the loop)
 
 
 
@@ -63,6 +67,9 @@ class TrainConfig:
     label_order: tuple[str, ...] = EMOTIONS
     model_kwargs: dict = field(default_factory=dict)
     input: str = ""                # what the model reads: "minmax" or "root_relative"; "": the kind's default
+    loop_data: str = ""            # .npz of windows the robot's camera delivered (eval-perception --harvest)
+    loop_share: float = 0.5        # share of each batch drawn from loop_data (class-balanced by emotion)
+    loop_val_data: str = ""        # held-out loop windows scored after each epoch (val_loop_* in the log)
 
     def model_input(self) -> str:
         return self.input or DEFAULT_INPUT[self.model]
@@ -81,6 +88,8 @@ class TrainConfig:
             raise ValueError(f"--grad-clip must be a finite number >= 0, got {self.grad_clip}")
         if not (self.lr > 0 and 0 <= self.lr_decay < 1 and 0 <= self.beta1 < 1 and 0 <= self.beta2 < 1):
             raise ValueError("need lr > 0 and lr_decay, beta1, beta2 in [0, 1)")
+        if not 0.0 <= self.loop_share <= 1.0:
+            raise ValueError(f"--loop-share must be in [0, 1], got {self.loop_share}")
         split = self.split
         if len(split) != 3 or min(split) < 0 or abs(sum(split) - 1) > 1e-6 or split[2] == 0:
             raise ValueError(f"split must be three fractions (train, val, test) summing to 1, got {split}")

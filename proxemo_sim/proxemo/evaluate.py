@@ -90,7 +90,7 @@ def evaluate(model_dir: Path, data: Path, split: str = "test", max_samples: int 
              angles: list[float] | None = None, distances: list[float] | None = None,
              progress: bool = True) -> tuple[dict, dict]:
     """Evaluate a model folder on a data folder; returns (figures, predictions)."""
-    from proxemo_sim.gait.dataset import AugmentedGaits, load_emotion_gait
+    from proxemo_sim.gait.dataset import AugmentedGaits, data_fingerprint, load_emotion_gait
 
     model_dir, data = Path(model_dir), Path(data)
     model, config = load_model(model_dir)
@@ -132,6 +132,7 @@ def evaluate(model_dir: Path, data: Path, split: str = "test", max_samples: int 
     figures = score(pred["probs"], pred["emotion"], pred["view_group"])
     figures["per_distance"] = score_by(pred["probs"], pred["emotion"], pred["view_group"], pred["distance"])
     figures.update({"model": config["model"], "model_dir": str(model_dir), "data": str(features),
+                    "data_sha256": data_fingerprint(features), "trained_on_sha256": config.get("data_sha256"),
                     "split": split, "n_gaits": len(chosen), "angles": [float(a) for a in angles],
                     "distances": [float(d) for d in distances], "max_samples": int(max_samples),
                     "sample_seed": int(seed), "n_groups": n_groups})

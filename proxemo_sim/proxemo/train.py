@@ -25,9 +25,10 @@ import torch
 import torch.nn.functional as F
 
 from proxemo_sim.files import read_json, read_safetensors
+from proxemo_sim.gait.dataset import generator_fingerprint
 from proxemo_sim.provenance import git_revision
 
-from .augment import augment
+from .augment import augment, camera_imperfections
 from .checkpoint import CONFIG_FILE, check_tensors, save_model, save_tensors, write_json
 from .config import AugmentConfig, TrainConfig
 from .embedding import embed_for
@@ -62,7 +63,7 @@ class _Data:
     """Gaits of a data folder, split by identity, as the three augmented datasets."""
 
     def __init__(self, cfg: TrainConfig) -> None:
-        from proxemo_sim.gait.dataset import AugmentedGaits, load_emotion_gait, split_by_gait
+        from proxemo_sim.gait.dataset import AugmentedGaits, data_fingerprint, load_emotion_gait, split_by_gait
 
         data = Path(cfg.data)
         features = data / "features.h5" if data.is_dir() else data
@@ -82,6 +83,46 @@ class _Data:
         self.val = (AugmentedGaits(pick["val"], cfg.test_angles, cfg.test_distances, window=cfg.window)
                     if pick["val"] else None)
         self.n_gaits = len(gaits)
+        self.fingerprint = data_fingerprint(features)
+        self.loop = read_loop_windows(cfg.loop_data) if cfg.loop_data else None
+        self.loop_val = read_loop_windows(cfg.loop_val_data) if cfg.loop_val_data else None
+
+
+LOOP_KEYS = ("windows", "emotion", "view_group")
+
+
+def read_loop_windows(path: str | Path) -> dict[str, np.ndarray]:
+    """Windows the robot's camera delivered, with their truth (``proxemo-sim eval-perception --harvest``):
+    an ``.npz`` read without pickle."""
+    path = Path(path)
+    try:
+        with np.load(path, allow_pickle=False) as f:
+            data = {k: f[k] for k in LOOP_KEYS}
+    except (OSError, ValueError, KeyError) as exc:
+        raise ValueError(f"{path}: not a loop-window file with arrays {LOOP_KEYS} ({exc})") from exc
+    w, e, v = data["windows"], data["emotion"], data["view_group"]
+    if w.ndim != 4 or w.shape[2:] != (16, 3) or len(e) != len(w) or len(v) != len(w) or len(w) == 0:
+        raise ValueError(f"{path}: expected windows (K, T, 16, 3) and K emotions and view groups, got "
+                         f"{w.shape}, {e.shape}, {v.shape}")
+    if e.min() < 0 or e.max() > 3 or v.min() < 0 or v.max() > 3:
+        raise ValueError(f"{path}: emotions and view groups must be integers 0..3")
+    return {"windows": w, "emotion": e.astype(np.int64), "view_group": v.astype(np.int64)}
+
+
+def _loop_order(labels: np.ndarray, n: int, rng: np.random.Generator) -> np.ndarray:
+    """``n`` loop-window indices drawn with each emotion equally likely (the loop's crowds are not balanced)."""
+    counts = np.bincount(labels, minlength=4).astype(float)
+    weight = np.where(counts[labels] > 0, 1.0 / np.maximum(counts[labels], 1), 0.0)
+    return rng.choice(len(labels), size=n, p=weight / weight.sum())
+
+
+def _loop_batch(loop: dict, idx: np.ndarray, window: int, n_groups: int) -> tuple[np.ndarray, torch.Tensor]:
+    from .classifier import fill_missing
+
+    joints = loop["windows"][idx, -window:].astype(np.float32)
+    joints, _ = fill_missing(joints)
+    target = torch.as_tensor(loop["emotion"][idx] * n_groups + loop["view_group"][idx])
+    return joints.astype(np.float32), target
 
 
 def _optimizer_tensors(opt: torch.optim.Optimizer) -> dict[str, torch.Tensor]:
@@ -204,6 +245,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
                 "versions": package_versions(),
                 "git_revision": git_revision(), "machine": machine_description(),
                 "n_parameters": count_parameters(model), "n_gaits": data.n_gaits,
+                "data_sha256": data.fingerprint, "generator": generator_fingerprint(),
                 "n_train_views": n_train, "steps_per_epoch": steps_per_epoch,
                 "source_window": data.source_window}
 
@@ -222,6 +264,8 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
         save_model(out, model, model_config(stopped))
 
     augment_cfg = AugmentConfig(**cfg.augment_config)
+    camera_aug = augment_cfg.camera_noise or augment_cfg.dropout_max > 0 or augment_cfg.occlusion_prob > 0
+    n_loop = int(round(cfg.batch_size * cfg.loop_share)) if data.loop is not None else 0
     total_steps = cfg.epochs * steps_per_epoch
     bar = tqdm(total=total_steps, initial=min(state["global_step"], total_steps), unit="step",
                desc=f"train {cfg.model}", disable=not progress, dynamic_ncols=True)
@@ -234,6 +278,9 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
         for group in opt.param_groups:
             group["lr"] = cfg.lr * (1.0 - cfg.lr_decay) ** (epoch // cfg.decay_every)
         order = np.random.default_rng(_seed(cfg.seed, 2, epoch)).permutation(n_train)[:per_epoch]
+        if data.loop is not None:
+            loop_order = _loop_order(data.loop["emotion"], steps_per_epoch * n_loop,
+                                     np.random.default_rng(_seed(cfg.seed, 6, epoch)))
         model.train()
         while state["step_in_epoch"] < steps_per_epoch:
             if deadline is not None and time.monotonic() > deadline:
@@ -242,13 +289,26 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
             step = state["step_in_epoch"]
             t0 = time.perf_counter()
             idx = order[step * cfg.batch_size:(step + 1) * cfg.batch_size]
+            if data.loop is not None:
+                idx = idx[:len(idx) - n_loop]
             batch = data.train.batch(idx)
             gen = torch.Generator().manual_seed(_seed(cfg.seed, 3, epoch, step))
             joints = batch["joints"]
             if cfg.augment:
                 joints = augment(joints, cfg.window, gen, augment_cfg)
+                if camera_aug:
+                    from .classifier import fill_missing
+
+                    joints = torch.as_tensor(fill_missing(camera_imperfections(joints, gen, augment_cfg)
+                                                          .numpy())[0], dtype=torch.float32)
             view = view_groups_of(batch["angle"].numpy(), cfg.n_groups)
             target = torch.as_tensor(batch["emotion"].numpy() * cfg.n_groups + view)
+            if data.loop is not None and n_loop:
+                loop_idx = loop_order[step * n_loop:(step + 1) * n_loop]
+                loop_joints, loop_target = _loop_batch(data.loop, loop_idx, cfg.window, cfg.n_groups)
+                joints = torch.cat([torch.as_tensor(joints, dtype=torch.float32), torch.as_tensor(loop_joints)])
+                target = torch.cat([target, loop_target])
+                idx = np.concatenate([idx, loop_idx])
             torch.manual_seed(_seed(cfg.seed, 4, epoch, step))  # dropout
             loss = F.cross_entropy(cell_logits(model(embed_for(cfg.model, joints, cfg.model_input()))), target)
             opt.zero_grad(set_to_none=True)
@@ -273,6 +333,8 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
                  "lr": opt.param_groups[0]["lr"], "train_seconds": round(state["train_seconds"], 1)}
         if data.val is not None:
             entry.update(_validate(model, cfg, data))
+        if data.loop_val is not None:
+            entry.update(_validate_loop(model, cfg, data.loop_val))
         state["history"].append(entry)
         with open(out / LOG_FILE, "a") as log:
             log.write(json.dumps(entry) + "\n")
@@ -292,3 +354,20 @@ def _validate(model: torch.nn.Module, cfg: TrainConfig, data: _Data) -> dict:
     return {"val_mean_accuracy": round(figures["mean_accuracy"], 4),
             "val_emotion_accuracy": round(figures["emotion_accuracy"], 4),
             "val_view_group_accuracy": round(figures["view_group_accuracy"], 4)}
+
+
+def _validate_loop(model: torch.nn.Module, cfg: TrainConfig, loop: dict, batch_size: int = 256) -> dict:
+    """Emotion and view-group accuracy on held-out windows of the robot's camera."""
+    model.eval()
+    hits_e = hits_v = 0
+    with torch.inference_mode():
+        for s in range(0, len(loop["emotion"]), batch_size):
+            idx = np.arange(s, min(s + batch_size, len(loop["emotion"])))
+            joints, _ = _loop_batch(loop, idx, cfg.window, cfg.n_groups)
+            logits = model(embed_for(cfg.model, joints, cfg.model_input()))
+            probs = torch.softmax(logits.reshape(len(idx), -1), dim=1).reshape(len(idx), 4, cfg.n_groups)
+            hits_e += int((probs.sum(2).argmax(1).numpy() == loop["emotion"][idx]).sum())
+            hits_v += int((probs.sum(1).argmax(1).numpy() == loop["view_group"][idx]).sum())
+    model.train()
+    n = len(loop["emotion"])
+    return {"val_loop_emotion_accuracy": round(hits_e / n, 4), "val_loop_view_group_accuracy": round(hits_v / n, 4)}

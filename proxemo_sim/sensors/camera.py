@@ -99,6 +99,8 @@ class CameraConfig:
     depth_noise_floor: float = 0.02  # m, depth error that does not shrink with distance (assumed)
     joint_dropout: float = 0.02  # chance that a visible joint is missed in a frame
     min_joints: int = 8  # joints needed for a detection
+    occlusion: bool = True  # walls, obstacles and other people hide joints (False: for ablations only)
+    view_limits: bool = True  # the image's borders and the working range cut joints (False: ablations only)
     render_rgb: bool = False  # also render an RGB image each frame (EGL)
 
     def __post_init__(self) -> None:
@@ -231,13 +233,13 @@ def _segment_distance2(px, py, pz, ux, uy, uz, qx, qy, qz, vx, vy, vz):
 @numba.njit(cache=True)
 def _visibility(joints, origin, rot, fx, fy, cx, cy, width, height, zmin, zmax, radii, half, head_offset,
                 parent, child, head, neck,
-                a_pos, a_mat, a_size, a_type, a_rbound, cam, visible):
+                a_pos, a_mat, a_size, a_type, a_rbound, occlude, cam, visible):
     """Camera-frame joints and their visibility (FOV, range, occlusion) for all pedestrians at once.
 
     ``joints`` (N, 16, 3) world; ``rot`` rows are the camera axes in the world; ``radii`` (N, 16)
     the limb radius of each bone (15) and the head (last), ``half`` (N, 16) the capsules' segment
     half-lengths, ``head_offset`` (N,) how far the head sphere's centre lies beyond the head joint;
-    ``a_*`` the arena's blocking geoms.
+    ``a_*`` the arena's blocking geoms; ``occlude`` False skips the occlusion test.
     Writes ``cam`` (N, 16, 3) and ``visible`` (N, 16).
     """
     n = joints.shape[0]
@@ -280,7 +282,7 @@ def _visibility(joints, origin, rot, fx, fy, cx, cy, width, height, zmin, zmax, 
         zhi[p] += rr
     for p in range(n):
         for j in range(nj):
-            if not visible[p, j]:
+            if not visible[p, j] or not occlude:
                 continue
             ux, uy, uz = joints[p, j, 0] - ox, joints[p, j, 1] - oy, joints[p, j, 2] - oz
             length = math.sqrt(ux * ux + uy * uy + uz * uz)
@@ -483,10 +485,15 @@ class SkeletonCamera:
         radii, half = size[..., 0], size[..., 1]
         cam = np.empty((n, N_JOINTS, 3))
         visible = np.empty((n, N_JOINTS), dtype=np.bool_)
-        _visibility(joints, position, rotation, self.fx, self.fy, self.cx, self.cy, float(cfg.width),
-                    float(cfg.height), cfg.min_range, cfg.max_range, radii, half, self._head_offset(n),
+        if cfg.view_limits:
+            width, height, zmin, zmax = float(cfg.width), float(cfg.height), cfg.min_range, cfg.max_range
+        else:  # any joint in front of the camera, whatever its pixel or depth (the intrinsics stay)
+            width = height = zmax = math.inf
+            zmin = 0.0
+        _visibility(joints, position, rotation, self.fx, self.fy, self.cx, self.cy, width,
+                    height, zmin, zmax, radii, half, self._head_offset(n),
                     _PARENT, _CHILD, _HEAD, _NECK, *self._arena_pose(data), self._arena_size,
-                    self._arena_type, self._arena_rbound, cam, visible)
+                    self._arena_type, self._arena_rbound, bool(cfg.occlusion), cam, visible)
         return cam, visible
 
     def _head_offset(self, n: int) -> np.ndarray:

@@ -101,6 +101,17 @@ class PedestrianEstimate:
     classified_at: float | None = None  # s, time of the classifier run that gave emotion_probs
 
 
+@dataclass(frozen=True)
+class ClassifierRun:
+    """What the classifier saw and said in the last run of this control step (None in steps without
+    one): for in-the-loop evaluation (``proxemo_sim.eval.perception_accuracy``)."""
+
+    time: float  # s
+    tracks: tuple[Track, ...]  # the classified tracks, in batch order
+    windows: np.ndarray  # (B, W, 16, 3) the classifier's input, NaN where missing
+    probs: np.ndarray  # (B, 4, G) its output
+
+
 class Perception:
     """Camera, tracker, classifier and lidar association for one :class:`~proxemo_sim.sim.world.World`."""
 
@@ -140,6 +151,7 @@ class Perception:
         self._next_run: float | None = None
         self.n_classifier_runs = 0
         self.last_batch_size = 0
+        self.last_run: ClassifierRun | None = None
 
     # -----------------------------------------------------------------------------------------
     def frame_times(self, start: float, duration: float) -> np.ndarray:
@@ -168,6 +180,7 @@ class Perception:
         """
         del rng
         cfg = self.config
+        self.last_run = None
         if self._next_run is None:
             self._next_run = sim_time
         run_classifier = sim_time >= self._next_run - 1e-9
@@ -225,6 +238,7 @@ class Perception:
             for track, p in zip(ready, probs, strict=True):
                 track.emotion_probs = p
                 track.classified_at = sim_time
+            self.last_run = ClassifierRun(sim_time, tuple(ready), batch, np.asarray(probs))
         self.n_classifier_runs += 1
 
     def centred_window(self, track: Track) -> np.ndarray:

@@ -104,8 +104,12 @@ class World:
                  max_pedestrians: int | None = None, timestep: float = PHYSICS_TIMESTEP,
                  wheel_armature: float = WHEEL_ARMATURE, gait_rate: float = 30.0,
                  limits: jackal.JackalLimits | None = None, crowd_config: SocialForceConfig | None = None,
-                 render_size: tuple[int, int] = (640, 480)):
+                 render_size: tuple[int, int] = (640, 480), loop_to_start: bool = True):
+        """``loop_to_start``: a looping group walks its route back to where each person started (True),
+        or, as before version 2, only between its waypoints and goal, so that a group without waypoints
+        stops at its goal for good (False; v0 and v1 environments)."""
         self.scenario = scenario
+        self.loop_to_start = bool(loop_to_start)
         self.n_pedestrians = scenario.n_pedestrians if max_pedestrians is None else max_pedestrians
         if self.n_pedestrians < 0:
             raise ValueError(f"max_pedestrians must be >= 0, got {max_pedestrians!r}")
@@ -239,7 +243,12 @@ class World:
                         emotion = int(rng.choice(len(EMOTIONS), p=weights))
                         body = sample_body(rng)
                         positions.append(p)
-                        waypoints.append(np.array([*group.waypoints, g], dtype=float).reshape(-1, 2))
+                        route = [*group.waypoints, g]
+                        if group.loop and self.loop_to_start:
+                            # The start is the route's first point: reached at once, it is where the
+                            # ping-pong turns back.
+                            route = [p, *route]
+                        waypoints.append(np.array(route, dtype=float).reshape(-1, 2))
                         aware.append(bool(rng.random() < group.aware_of_robot))
                         loops.append(group.loop)
                         emotions.append(emotion)
@@ -258,7 +267,8 @@ class World:
         self.pedestrian_bodies.set_bodies(bodies)
         if n:
             pos = np.array(positions)
-            first = np.array([w[0] for w in waypoints])
+            first = np.array([w[1] if (len(w) > 1 and np.array_equal(w[0], p)) else w[0]
+                              for w, p in zip(waypoints, positions, strict=True)])
             heading = np.arctan2(first[:, 1] - pos[:, 1], first[:, 0] - pos[:, 0])
             # Everyone is already walking toward their first waypoint when the episode starts.
             velocity = state.desired_speed[:, None] * np.stack([np.cos(heading), np.sin(heading)], axis=1)

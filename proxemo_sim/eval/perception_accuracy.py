@@ -1,0 +1,312 @@
+"""How well the classifier reads people *in the loop*: ``proxemo-sim eval-perception``.
+
+Offline figures (``eval-proxemo``) score clean synthetic views. In an episode the classifier sees
+what the mast camera and the tracker deliver: a limited field of view and range, occlusion by
+walls and other people, keypoint and depth noise that grows with distance, random misses filled by
+interpolation, windows with missing frames. This module measures the classifier on those windows.
+
+One run drives an environment (the robot standing still, or any policy ``proxemo-sim eval``
+knows) and attaches several **camera variants** to the same world: each is a
+:class:`~proxemo_sim.sensors.perception.Perception` of its own (its own camera settings, tracker and
+noise generator) fed the same pedestrian frames, so every variant sees the same walkers at the same
+moments. ``perfect`` sees every joint exactly; each of the next variants adds one imperfection of
+the real camera alone; ``camera`` is the environment's camera with everything on. At every
+classifier run of a variant (every ``period`` s) each ready track's window goes to every
+classifier asked for; a window's truth is the emotion of the person the track follows and their
+view group seen from the camera at that moment.
+
+Figures are accuracies over classified windows with 95% Wilson intervals, overall, by distance
+(camera to person) and by true view group.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, replace
+
+import numpy as np
+
+from proxemo_sim.gait.skeleton import EMOTIONS
+from proxemo_sim.sensors.camera import CameraConfig
+from proxemo_sim.sensors.tracking import TrackerConfig
+
+DISTANCE_BINS = (0.0, 2.0, 4.0, 6.0, math.inf)  # m, camera to the person's centre
+
+
+def _perfect() -> CameraConfig:
+    """Every joint of everyone in front of the camera, exactly: no noise, misses, occlusion or range limit."""
+    return CameraConfig(pixel_noise=0.0, subpixel_rms=0.0, depth_noise_floor=0.0, joint_dropout=0.0,
+                        occlusion=False, view_limits=False)
+
+
+def camera_variants() -> dict[str, tuple[CameraConfig, TrackerConfig, str]]:
+    """name -> (camera, tracker, window frame). The first is the perfect camera, the middle ones add one
+    imperfection each, ``camera`` is the environment's; the last two add what the environment's does not."""
+    real, perfect = CameraConfig(), _perfect()
+    tracker = TrackerConfig()
+    return {
+        "perfect": (perfect, tracker, "centred"),
+        "field_of_view": (replace(perfect, view_limits=True), tracker, "centred"),
+        "occlusion": (replace(perfect, occlusion=True), tracker, "centred"),
+        "joint_dropout": (replace(perfect, joint_dropout=real.joint_dropout), tracker, "centred"),
+        "pixel_noise": (replace(perfect, pixel_noise=real.pixel_noise), tracker, "centred"),
+        "depth_noise": (replace(perfect, subpixel_rms=real.subpixel_rms,
+                                depth_noise_floor=real.depth_noise_floor), tracker, "centred"),
+        "camera": (real, tracker, "centred"),
+        "camera_raw_frame": (real, tracker, "camera"),
+        "camera_tracker_errors": (real, TrackerConfig(drop_prob=0.002, id_switch_prob=0.01), "centred"),
+    }
+
+
+VARIANTS = tuple(camera_variants())
+
+
+class _Recorder:
+    """Stands in for the classifier inside a variant's Perception: the windows are scored afterwards by
+    every classifier at once."""
+
+    window = 75
+
+    def predict_proba(self, joints: np.ndarray) -> np.ndarray:
+        return np.full((len(joints), len(EMOTIONS), 4), 1.0 / (4 * len(EMOTIONS)))
+
+
+@dataclass
+class LoopRecords:
+    """One row per classified window and variant."""
+
+    variant: list[str]
+    classifier: list[str]
+    episode: list[int]
+    time: list[float]
+    true_emotion: list[int]
+    true_view: list[int]
+    distance: list[float]
+    missing: list[float]  # share of the window's joint values that were missing (NaN)
+    pred_emotion: list[int]
+    pred_view: list[int]
+
+    @classmethod
+    def empty(cls) -> LoopRecords:
+        return cls(*([] for _ in range(10)))
+
+    def arrays(self) -> dict[str, np.ndarray]:
+        return {k: np.asarray(v) for k, v in self.__dict__.items()}
+
+
+def collect(env_id: str, episodes: int, seed: int = 0, classifiers: tuple[str, ...] = ("fast",),
+            variants: tuple[str, ...] = VARIANTS, policy: str = "stand", max_steps: int | None = None,
+            env_kwargs: dict | None = None, progress: bool = False) -> LoopRecords:
+    """Drive ``episodes`` seeded episodes (seeds ``seed .. seed + episodes - 1``) and score every
+    classifier on every variant's windows. ``policy``: ``stand`` (zero action) or a policy name or agent
+    folder of ``proxemo-sim eval``; ``max_steps`` caps each episode (default: the registry's limit).
+    ``classifiers``: shipped names or model folders."""
+    from proxemo_sim.proxemo.classifier import load_classifier
+
+    models = {name: load_classifier(name) for name in classifiers}
+    records = LoopRecords.empty()
+
+    def score(variant: str, episode: int, now: float, windows: np.ndarray, truth: dict) -> None:
+        for cname, model in models.items():
+            probs = model.predict_proba(windows)
+            pred_e = probs.sum(axis=2).argmax(axis=1)
+            pred_v = probs.sum(axis=1).argmax(axis=1)
+            k = len(windows)
+            records.variant.extend([variant] * k)
+            records.classifier.extend([cname] * k)
+            records.episode.extend([episode] * k)
+            records.time.extend([now] * k)
+            records.true_emotion.extend(truth["emotion"].tolist())
+            records.true_view.extend(truth["view_group"].tolist())
+            records.distance.extend(truth["distance"].tolist())
+            records.missing.extend(truth["missing"].tolist())
+            records.pred_emotion.extend(pred_e.tolist())
+            records.pred_view.extend(pred_v.tolist())
+
+    drive(env_id, episodes, score, seed=seed, variants=variants, policy=policy, max_steps=max_steps,
+          env_kwargs=env_kwargs, progress=progress)
+    return records
+
+
+def drive(env_id: str, episodes: int, on_run, seed: int = 0, variants: tuple[str, ...] = VARIANTS,
+          policy: str = "stand", max_steps: int | None = None, env_kwargs: dict | None = None,
+          progress: bool = False) -> None:
+    """Run the episodes with every variant attached; call ``on_run(variant, episode, time, windows,
+    truth)`` at each classifier run of a variant that had ready tracks (``truth``: arrays ``emotion``,
+    ``view_group``, ``distance`` and ``missing``, one entry per window)."""
+    import gymnasium as gym
+
+    import proxemo_sim  # noqa: F401  (registers the environments)
+    from proxemo_sim.eval.runner import load_policy
+    from proxemo_sim.sensors.perception import Perception, PerceptionConfig
+
+    table = camera_variants()
+    unknown = [v for v in variants if v not in table]
+    if unknown:
+        raise ValueError(f"unknown camera variant(s) {unknown}; expected names from {list(table)}")
+    if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
+        raise ValueError(f"episodes must be a positive integer, got {episodes!r}")
+    if policy == "stand":
+        agent, needed = None, {}
+    else:
+        agent, needed = load_policy(policy)
+    kwargs = {**needed, **(env_kwargs or {}), "perception": True}
+    kwargs.setdefault("classifier", "none")
+    env = gym.make(env_id, **kwargs)
+    try:
+        base = env.unwrapped
+        world = base.world
+        limit = max_steps or (env.spec.max_episode_steps if env.spec else None) or 600
+        from tqdm import tqdm
+
+        bar = tqdm(total=episodes * limit, desc="eval-perception", unit="step", disable=not progress)
+        for ep in range(episodes):
+            obs, _ = env.reset(seed=seed + ep)
+            probes = {}
+            for k, name in enumerate(variants):
+                camera, tracker, frame = table[name]
+                cfg = PerceptionConfig(classifier="recorder", camera=camera, tracker=tracker, window_frame=frame,
+                                       period=base.perception.config.period, max_tracks=64)
+                probes[name] = (Perception(world, cfg, classifier=_Recorder()),
+                                np.random.default_rng([seed + ep, k, 7919]))
+            state, start = None, True
+            for _step in range(limit):
+                if agent is None:
+                    action = np.zeros(2, dtype=np.float32)
+                else:
+                    action, state = agent.predict(obs, state=state, episode_start=start, deterministic=True)
+                start = False
+                obs, _, terminated, truncated, _ = env.step(action)
+                bar.update(1)
+                _observe(world, probes, ep, on_run)
+                if terminated or truncated:
+                    break
+        bar.close()
+    finally:
+        env.close()
+
+
+def _observe(world, probes: dict, episode: int, on_run) -> None:
+    """Feed this step's frames to every variant and hand on the windows of those that classified."""
+    scan = world.scan(None)
+    now = float(world.data.time)
+    truth_view = None
+    emotions = np.asarray(world.pedestrians.emotions)
+    positions = np.asarray(world.pedestrian_positions())
+    for name, (perception, rng) in probes.items():
+        for frame_time, joints in zip(world.frame_times, world.joint_frames, strict=True):
+            perception.camera_frame(world.data, joints, rng, float(frame_time))
+        perception.update(scan, now)
+        run = perception.last_run
+        if run is None:
+            continue
+        if truth_view is None:
+            truth_view = perception.true_view_groups()
+            cam_xy = world.data.cam_xpos[perception.camera.camera, :2].copy()
+        people = np.array([t.true_index for t in run.tracks])
+        truth = {"emotion": emotions[people].astype(np.int64), "view_group": truth_view[people],
+                 "distance": np.linalg.norm(positions[people, :2] - cam_xy, axis=1),
+                 "missing": np.isnan(run.windows).mean(axis=(1, 2, 3))}
+        on_run(name, episode, now, run.windows, truth)
+
+
+def _rate(hits: np.ndarray) -> dict:
+    from proxemo_sim.eval.metrics import wilson_interval
+
+    n = int(hits.size)
+    k = int(hits.sum())
+    low, high = wilson_interval(k, n) if n else (float("nan"), float("nan"))
+    return {"accuracy": k / n if n else float("nan"), "ci95": [low, high], "n": n}
+
+
+def summarise(records: LoopRecords) -> dict:
+    """{classifier: {variant: {emotion, view_group, by_distance, by_view_group, emotion_confusion}}}."""
+    a = records.arrays()
+    out: dict = {}
+    if not len(a["variant"]):
+        return out
+    for cname in dict.fromkeys(records.classifier):
+        out[cname] = {}
+        for variant in dict.fromkeys(records.variant):
+            m = (a["classifier"] == cname) & (a["variant"] == variant)
+            emo_hit = a["pred_emotion"][m] == a["true_emotion"][m]
+            view_hit = a["pred_view"][m] == a["true_view"][m]
+            dist, view = a["distance"][m], a["true_view"][m]
+            by_distance = {}
+            for lo, hi in zip(DISTANCE_BINS[:-1], DISTANCE_BINS[1:], strict=True):
+                sel = (dist >= lo) & (dist < hi)
+                label = f"{lo:g}-{hi:g} m" if math.isfinite(hi) else f">={lo:g} m"
+                by_distance[label] = {"emotion": _rate(emo_hit[sel]), "view_group": _rate(view_hit[sel])}
+            by_view = {str(g + 1): {"emotion": _rate(emo_hit[view == g]), "view_group": _rate(view_hit[view == g])}
+                       for g in range(4)}
+            conf = np.zeros((len(EMOTIONS), len(EMOTIONS)), dtype=int)
+            np.add.at(conf, (a["true_emotion"][m], a["pred_emotion"][m]), 1)
+            out[cname][variant] = {"emotion": _rate(emo_hit), "view_group": _rate(view_hit),
+                                   "mean_missing": float(a["missing"][m].mean()) if m.any() else float("nan"),
+                                   "by_distance": by_distance, "by_view_group": by_view,
+                                   "emotion_confusion": conf.tolist()}
+    return out
+
+
+def format_table(summary: dict) -> str:
+    """Plain-text table: one row per classifier and variant."""
+    lines = [f"{'classifier':<12} {'camera variant':<22} {'windows':>7}  {'emotion % [95% CI]':<20} "
+             f"{'view group % [95% CI]':<22} {'missing %':>9}"]
+    for cname, rows in summary.items():
+        for variant, r in rows.items():
+            e, v = r["emotion"], r["view_group"]
+            lines.append(f"{cname:<12} {variant:<22} {e['n']:>7}  "
+                         f"{100 * e['accuracy']:5.1f} [{100 * e['ci95'][0]:4.1f}, {100 * e['ci95'][1]:4.1f}]   "
+                         f"{100 * v['accuracy']:5.1f} [{100 * v['ci95'][0]:4.1f}, {100 * v['ci95'][1]:4.1f}]    "
+                         f"{100 * r['mean_missing']:8.1f}")
+    return "\n".join(lines)
+
+
+def harvest_many(env_ids: list[str], episodes: int, seed: int, policies: tuple[str, ...] = ("stand",),
+                 num_pedestrians: int | None = None, progress: bool = False) -> dict[str, np.ndarray]:
+    """:func:`harvest` over several environments and policies; episode seeds are ``seed + i`` for the
+    i-th (environment, policy, episode) in that order, so no two runs share a seed."""
+    parts, k = [], 0
+    for env_id in env_ids:
+        for policy in policies:
+            kwargs = {} if num_pedestrians is None else {"num_pedestrians": num_pedestrians}
+            chunk = _harvest_with(env_id, episodes, seed + k * episodes, policy, kwargs, progress)
+            chunk["env"] = np.full(len(chunk["emotion"]), env_ids.index(env_id), dtype=np.int64)
+            parts.append(chunk)
+            k += 1
+    out = {key: np.concatenate([p[key] for p in parts]) for key in parts[0]}
+    out["env_ids"] = np.array(env_ids)
+    return out
+
+
+def _harvest_with(env_id, episodes, seed, policy, env_kwargs, progress):
+    keys = ("windows", "emotion", "view_group", "distance", "missing", "episode")
+    parts: dict[str, list] = {k: [] for k in keys}
+
+    def keep(_variant, episode, _now, windows, truth):
+        parts["windows"].append(windows.astype(np.float16))
+        for key in ("emotion", "view_group", "distance", "missing"):
+            parts[key].append(truth[key])
+        parts["episode"].append(np.full(len(windows), seed + episode, dtype=np.int64))
+
+    drive(env_id, episodes, keep, seed=seed, variants=("camera",), policy=policy, env_kwargs=env_kwargs,
+          progress=progress)
+    if not parts["windows"]:
+        return {"windows": np.zeros((0, 75, 16, 3), np.float16),
+                **{k: np.zeros(0, np.float64 if k in ("distance", "missing") else np.int64) for k in keys[1:]}}
+    return {k: np.concatenate(v) for k, v in parts.items()}
+
+
+def harvest_training_mix(episodes: int, seed: int, progress: bool = False) -> dict[str, np.ndarray]:
+    """The classifiers' loop data: every scenario of the newest version, the robot standing and driving
+    straight to its goal (``greedy``), ``episodes`` episodes each, plus SocialNav with 10 pedestrians."""
+    from proxemo_sim.envs.registration import latest_ids
+
+    ids = latest_ids()
+    mix = harvest_many(ids, episodes, seed, policies=("stand", "greedy"), progress=progress)
+    crowded = harvest_many(ids[:1], episodes, seed + 100_000, policies=("stand", "greedy"), num_pedestrians=10,
+                           progress=progress)
+    crowded["env"][:] = len(ids)
+    out = {k: np.concatenate([mix[k], crowded[k]]) for k in mix if k != "env_ids"}
+    out["env_ids"] = np.array([*ids, f"{ids[0]} (10 pedestrians)"])
+    return out
