@@ -4,6 +4,7 @@ import mujoco
 import numpy as np
 import pytest
 
+from proxemo_sim.gait.skeleton import JOINT_INDEX
 from proxemo_sim.sensors.lidar import HitKind
 from proxemo_sim.sim.scenario import load_scenario, with_pedestrian_count
 from proxemo_sim.sim.world import World, clearance_to_arena
@@ -92,8 +93,58 @@ def test_limb_geoms_follow_their_bones():
             g = world.pedestrian_bodies.geoms[p, b]
             axis = world.data.geom_xmat[g].reshape(3, 3)[:, 2]
             bone = joints[p, child] - joints[p, parent]
-            assert np.allclose(axis, bone / np.linalg.norm(bone), atol=1e-6)
-            assert np.allclose(world.data.geom_xpos[g], (joints[p, child] + joints[p, parent]) / 2, atol=1e-6)
+            unit = bone / np.linalg.norm(bone)
+            assert np.allclose(axis, unit, atol=1e-6)
+            # Whole bodies: a shin's capsule is shifted half its extension beyond the bone's midpoint.
+            shift = 0.5 * world.pedestrian_bodies.shin_extension[p] * (child in (JOINT_INDEX["l_foot"],
+                                                                                  JOINT_INDEX["r_foot"]))
+            centre = (joints[p, child] + joints[p, parent]) / 2 + shift * unit
+            assert np.allclose(world.data.geom_xpos[g], centre, atol=1e-6)
+
+
+def _lowest_points(world, p: int, bones: list[int]) -> np.ndarray:
+    """z of the lowest point of each of person p's bone capsules ``bones``."""
+    out = []
+    for b in bones:
+        g = world.pedestrian_bodies.geoms[p, b]
+        radius, half = world.model.geom_size[g, :2]
+        axis = world.data.geom_xmat[g].reshape(3, 3)[:, 2]
+        centre = world.data.geom_xpos[g]
+        out.append(min(centre[2] + half * axis[2], centre[2] - half * axis[2]) - radius)
+    return np.array(out)
+
+
+@pytest.mark.parametrize("whole", [True, False])
+def test_bodies_have_no_zero_sized_part_and_planted_feet_stand_on_the_floor(whole):
+    """v2 bodies (whole): every capsule has length and a planted foot's shin reaches the floor (within 1 cm);
+    v0 / v1 bodies keep their zero-length chest and hips and shins that end at the ankle."""
+    from proxemo_sim.gait.skeleton import BONES
+
+    world = World(with_pedestrian_count(load_scenario("social_nav"), 6), whole_bodies=whole)
+    world.reset(np.random.default_rng(4))
+    shins = [b for b, (_, c) in enumerate(BONES) if c in (JOINT_INDEX["l_foot"], JOINT_INDEX["r_foot"])]
+    sizes = world.model.geom_size[world.pedestrian_bodies.geoms[:6]]
+    if whole:
+        assert (sizes[:, :, 0] > 0.02).all() and (sizes[:, :-1, 1] > 0.01).all()  # radii, capsule half-lengths
+    else:
+        assert (sizes[:, :-1, 1] == 0).any()
+    ankles = [JOINT_INDEX["l_foot"], JOINT_INDEX["r_foot"]]
+    gaps = []
+    for _ in range(40):
+        world.step(np.zeros(2), 0.1)
+        mujoco.mj_forward(world.model, world.data)
+        joints = world.pedestrians.joints
+        for p in range(6):
+            low = _lowest_points(world, p, shins)
+            # Planted: the ankle at its standing height (flat foot, before the heel rises).
+            planted_z = world.pedestrian_bodies.shin_extension[p] if whole else joints[p, ankles, 2].min()
+            gaps += [low[k] for k in range(2) if joints[p, ankles[k], 2] < max(planted_z, 0.03) + 0.003]
+    gaps = np.array(gaps)
+    assert len(gaps) > 100
+    if whole:
+        assert np.abs(gaps).max() < 0.01
+    else:
+        assert gaps.min() > 0.02  # the old shins float above the floor
 
 
 def test_pedestrians_near_the_robot_are_posed_every_physics_step(monkeypatch):

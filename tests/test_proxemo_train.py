@@ -114,3 +114,66 @@ def test_fast_model_on_root_relative_input_round_trips(data_dir, tmp_path):
         load_classifier(out)
     with pytest.raises(ValueError, match="input"):
         _cfg(data_dir, tmp_path / "x", model="full", input="root_relative").validate()
+
+
+def test_evaluation_and_training_validation_agree_on_the_same_views(data_dir, tmp_path):
+    """eval-proxemo on the val split gives the figures that training's validation logged (all val views)."""
+    out = tmp_path / "agree"
+    config = train(_cfg(data_dir, out, val_samples=10_000), progress=False)
+    logged = config["history"][-1]
+    figures, _ = evaluate(out, data_dir, split="val", progress=False)
+    assert figures["n_samples"] == 3 * 2  # 3 val gaits x 2 test angles x 1 test distance
+    assert logged["val_emotion_accuracy"] == round(figures["emotion_accuracy"], 4)
+    assert logged["val_view_group_accuracy"] == round(figures["view_group_accuracy"], 4)
+    assert logged["val_mean_accuracy"] == round(figures["mean_accuracy"], 4)
+    assert figures["data_sha256"] == figures["trained_on_sha256"] == config["data_sha256"]
+
+
+def _loop_file(path, n=40, seed=0):
+    rng = np.random.default_rng(seed)
+    gaits, _ = synthesize_gaits(1, seed=seed + 3, n_frames=75)
+    joints = np.stack([g.joints for g in gaits])[rng.integers(len(gaits), size=n)].astype(np.float32)
+    joints[:, :, 5] = np.nan  # a joint the camera never saw in these windows
+    np.savez(path, windows=joints.astype(np.float16), emotion=rng.integers(4, size=n),
+             view_group=rng.integers(4, size=n))
+    return path
+
+
+def test_training_mixes_loop_windows_and_camera_augmentation(data_dir, tmp_path):
+    loop = _loop_file(tmp_path / "loop.npz")
+    augment = {**TrainConfig().augment_config, "camera_noise": True, "dropout_max": 0.1, "occlusion_prob": 0.5}
+    config = train(_cfg(data_dir, tmp_path / "mixed", loop_data=str(loop), loop_val_data=str(loop), loop_share=0.5,
+                        augment_config=augment, input="window_relative"), progress=False)
+    # 24 views an epoch, half of each batch from the loop windows: the batches keep their size.
+    assert config["samples_seen"] == 2 * 24 and config["input"] == "window_relative"
+    entry = config["history"][-1]
+    assert 0 <= entry["val_loop_emotion_accuracy"] <= 1 and 0 <= entry["val_loop_view_group_accuracy"] <= 1
+    assert load_classifier(tmp_path / "mixed").input == "window_relative"
+
+
+def test_a_malformed_loop_file_is_refused(data_dir, tmp_path):
+    bad = tmp_path / "bad.npz"
+    np.savez(bad, windows=np.zeros((3, 75, 16, 2)), emotion=np.zeros(3, int), view_group=np.zeros(3, int))
+    with pytest.raises(ValueError, match="expected windows"):
+        train(_cfg(data_dir, tmp_path / "x", loop_data=str(bad)), progress=False)
+    (tmp_path / "text.npz").write_text("not a zip")
+    with pytest.raises(ValueError, match="not a loop-window file"):
+        train(_cfg(data_dir, tmp_path / "y", loop_data=str(tmp_path / "text.npz")), progress=False)
+
+
+def test_camera_imperfections_follow_the_camera_model():
+    from proxemo_sim.proxemo.augment import camera_imperfections
+    from proxemo_sim.proxemo.config import AugmentConfig
+
+    gaits, _ = synthesize_gaits(2, seed=5, n_frames=75)
+    clean = torch.as_tensor(np.stack([g.joints for g in gaits]), dtype=torch.float32)
+    gen = torch.Generator().manual_seed(0)
+    noisy = camera_imperfections(clean, gen, AugmentConfig(camera_noise=True))
+    assert torch.isfinite(noisy).all()
+    err = (noisy - clean).abs()
+    assert err[..., 2].mean() > err[..., 0].mean()  # stereo depth error dominates the keypoint error
+    assert 0.002 < float(err.mean()) < 0.2
+    missing = camera_imperfections(clean, gen, AugmentConfig(dropout_max=0.2, occlusion_prob=1.0))
+    share = float(torch.isnan(missing[..., 0]).float().mean())
+    assert 0.02 < share < 0.7
+    assert torch.equal(camera_imperfections(clean, gen, AugmentConfig()), clean)  # all off: unchanged

@@ -14,18 +14,21 @@ from rerun.chunk import RrdReader
 
 import proxemo_sim  # noqa: F401  (registers the environments)
 from proxemo_sim.cli import main
-from proxemo_sim.gait.skeleton import EMOTIONS
+from proxemo_sim.gait.skeleton import EMOTIONS, JOINT_NAMES
 from proxemo_sim.sensors.lidar import HitKind
 from proxemo_sim.viz.episode import record_to_file
 from proxemo_sim.viz.rerun_logger import (
     CHOSEN_COLOR,
+    EMOTION_COLORS,
     HIT_COLORS,
     RecorderConfig,
     _costmap_colors,
     _max_pool,
+    camera_pinhole,
+    clip_to_rect,
 )
 
-ENV = "proxemo_sim/SocialNav-v1"
+ENV = "proxemo_sim/SocialNav-v2"
 STEPS = 28
 RERUN = Path(sys.executable).with_name("rerun")
 
@@ -116,14 +119,19 @@ def test_contents_match_the_episode(dwa_recording):
         assert len(first.column("Points3D:positions")[0]) == 16
         assert first.column("Points3D:class_ids")[0].as_py() == [int(emotion)]
         assert first.column("Points3D:keypoint_ids")[0].as_py() == list(range(16))
-        label = first.column("Points3D:labels")[0].as_py()[0]
-        assert label == "not classified" or label.split()[0] in EMOTIONS
-        assert first.column("LineStrips3D:class_ids")[0].as_py() == [int(emotion)]  # the comfort circle
+        labels = first.column("Points3D:labels")[0].as_py()
+        shown = [lab for lab in labels if lab]
+        assert len(shown) == 1 and labels.index(shown[0]) == JOINT_NAMES.index("head")  # one label, on the head
+        assert shown[0] == f"not classified yet (true: {EMOTIONS[emotion]})"
+        # The comfort circle is in the true emotion's colour, without a second label.
+        assert first.column("LineStrips3D:colors")[0].as_py() == [_rgba(EMOTION_COLORS[EMOTIONS[emotion]])]
         assert len(first.column("LineStrips3D:strips")[0]) == 1
-    # Someone gets classified within the episode, and says so on their label.
+    # Someone gets classified within the episode, and says so on their label: "predicted: angry 0.97 (true: ...)".
     labels = [lab for i in range(len(emotions))
-              for row in column(temporal[f"/world/pedestrians/{i}"], "Points3D:labels") for lab in row]
-    assert any(lab.split()[0] in EMOTIONS and 0 < float(lab.split()[1]) <= 1 for lab in labels)
+              for row in column(temporal[f"/world/pedestrians/{i}"], "Points3D:labels") for lab in row if lab]
+    predicted = [lab.split() for lab in labels if lab.startswith("predicted: ")]
+    assert predicted and all(p[1] in EMOTIONS and 0 < float(p[2]) <= 1 and p[4].rstrip(")") in EMOTIONS
+                             for p in predicted)
 
     # Lidar at reset: one point per beam that hit something, coloured by what it hit.
     lidar = sorted(((b, i) for b in temporal["/world/robot/lidar"] for i in range(b.num_rows)),
@@ -155,7 +163,7 @@ def test_demo_writes_the_recording_and_prints_metrics(tmp_path, capsys):
     out = tmp_path / "sub" / "demo.rrd"
     assert main(["demo", "--policy", "greedy", "--seed", "1", "--max-steps", "6", "--out", str(out)]) == 0
     text = capsys.readouterr().out
-    assert "proxemo_sim/SocialNav-v1 seed 1 policy greedy: timeout after 6 steps" in text
+    assert "proxemo_sim/SocialNav-v2 seed 1 policy greedy: timeout after 6 steps" in text
     for metric in ("path_length", "min_clearance", "comfort_intrusion_rate", "jerk"):
         assert metric in text
     assert f"recording: {out}" in text
@@ -167,10 +175,10 @@ def test_demo_writes_the_recording_and_prints_metrics(tmp_path, capsys):
 
 def test_demo_default_path_is_under_runs_demo(tmp_path, monkeypatch, capsys):
     monkeypatch.chdir(tmp_path)
-    assert main(["demo", "--policy", "greedy", "--env", "proxemo_sim/Plaza-v1", "--seed", "2",
+    assert main(["demo", "--policy", "greedy", "--env", "proxemo_sim/Plaza-v2", "--seed", "2",
                  "--max-steps", "2"]) == 0
-    assert "recording: runs/demo/Plaza-v1-seed2.rrd" in capsys.readouterr().out
-    assert (tmp_path / "runs/demo/Plaza-v1-seed2.rrd").stat().st_size > 0
+    assert "recording: runs/demo/Plaza-v2-seed2.rrd" in capsys.readouterr().out
+    assert (tmp_path / "runs/demo/Plaza-v2-seed2.rrd").stat().st_size > 0
 
 
 def test_record_writes_one_file_per_episode(tmp_path, capsys):
@@ -178,7 +186,7 @@ def test_record_writes_one_file_per_episode(tmp_path, capsys):
                  "--out-dir", str(tmp_path), "--no-progress"]) == 0
     assert "2 episodes of greedy" in capsys.readouterr().out
     names = sorted(p.name for p in tmp_path.iterdir())
-    assert names == ["SocialNav-v1-greedy-seed5.rrd", "SocialNav-v1-greedy-seed6.rrd", "metrics.json"]
+    assert names == ["SocialNav-v2-greedy-seed5.rrd", "SocialNav-v2-greedy-seed6.rrd", "metrics.json"]
     summary = json.loads((tmp_path / "metrics.json").read_text())
     assert [e["seed"] for e in summary["episodes"]] == [5, 6]
     assert all(e["steps"] == 3 and e["outcome"] == "timeout" for e in summary["episodes"])
@@ -268,3 +276,23 @@ def test_recording_does_not_change_the_episode(tmp_path):
     plain = run_episode("dwa-proxemo", ENV, 4, env_kwargs={"max_episode_steps": 8})
     for key, value in plain.items():
         assert recorded[key] == value or (np.isnan(value) and np.isnan(recorded[key])), key
+
+
+def test_pinhole_covers_the_cameras_field_of_view():
+    pinhole = camera_pinhole(42.0, (320, 240))
+    resolution = pinhole.resolution.as_arrow_array().to_pylist()[0]
+    matrix = np.asarray(pinhole.image_from_camera.as_arrow_array().to_pylist()[0]).reshape(3, 3).T
+    assert resolution == [320.0, 240.0]
+    # Half the image height over the focal length is tan(fovy / 2).
+    np.testing.assert_allclose(120.0 / matrix[1, 1], np.tan(np.radians(21.0)), rtol=1e-6)
+    np.testing.assert_allclose(matrix[0, 0], matrix[1, 1])  # square pixels
+
+
+def test_costmap_polygon_is_clipped_to_the_arena():
+    square = np.array([[-5.0, -5.0], [5.0, -5.0], [5.0, 5.0], [-5.0, 5.0]])
+    clipped = clip_to_rect(square + (3.0, 0.0), (-6.0, -4.0, 6.0, 4.0))
+    assert clipped[:, 0].max() <= 6.0 + 1e-9 and clipped[:, 1].min() >= -4.0 - 1e-9
+    x, y = clipped[:, 0], clipped[:, 1]
+    area = 0.5 * abs(np.dot(x, np.roll(y, 1)) - np.dot(y, np.roll(x, 1)))
+    np.testing.assert_allclose(area, 8.0 * 8.0)  # x from -2 to 6, y from -4 to 4
+    assert len(clip_to_rect(square + (20.0, 0.0), (-6.0, -4.0, 6.0, 4.0))) == 0

@@ -28,6 +28,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                       help="serve the recording to a web viewer from this process (Ctrl-C ends it)")
     demo.add_argument("--camera-frames", action="store_true", help="also record the mast camera's RGB frames")
     demo.add_argument("--max-steps", type=int, default=None, help="end the episode after this many steps")
+    demo.add_argument("--gif", metavar="FILE.gif", default=None,
+                      help="also write the episode as an animated GIF: top-down view and robot camera side by side")
     demo.set_defaults(func=_demo)
 
     bench = sub.add_parser("bench", help="time the simulation's stages; prints a table, writes JSON")
@@ -59,9 +61,12 @@ def _demo(args: argparse.Namespace) -> int:
     config = RecorderConfig(camera_frames=args.camera_frames)
     if args.connect is None and not args.serve:
         path = default_recording_path(args.env, args.seed) if args.out is None else Path(args.out)
-        result = record_to_file(path, args.env, args.policy, args.seed, config, max_steps=args.max_steps)
+        result = record_to_file(path, args.env, args.policy, args.seed, config, max_steps=args.max_steps,
+                                gif=args.gif)
         print(format_metrics(result))
         print(f"recording: {path} (open it with: rerun {path})")
+        if args.gif:
+            print(f"animation: {args.gif}")
         return 0
     rec = new_recording(args.env, args.policy, args.seed)
     if args.serve:
@@ -69,12 +74,12 @@ def _demo(args: argparse.Namespace) -> int:
 
         import rerun as rr
 
-        url = rec.serve_grpc(default_blueprint=episode_blueprint())
+        url = rec.serve_grpc(default_blueprint=episode_blueprint(camera_frames=args.camera_frames))
         rr.serve_web_viewer(connect_to=url, open_browser=False)
         print(f"serving the recording at {url} (web viewer on http://localhost:9090); Ctrl-C ends it")
     else:
-        rec.connect_grpc(args.connect or None, default_blueprint=episode_blueprint())
-    result = run_episode(rec, args.env, args.policy, args.seed, config, max_steps=args.max_steps)
+        rec.connect_grpc(args.connect or None, default_blueprint=episode_blueprint(camera_frames=args.camera_frames))
+    result = run_episode(rec, args.env, args.policy, args.seed, config, max_steps=args.max_steps, gif=args.gif)
     print(format_metrics(result))
     try:
         rec.flush()

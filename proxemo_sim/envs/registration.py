@@ -18,10 +18,12 @@ _SCENES = {
 # Each version's settings on top of the scenario (the constructor's defaults are the newest version's).
 # v0 stepped the physics at 5 ms with a light wheel inertia and its real-time classifier read the
 # min-max image; v1 steps at 10 ms and its classifier reads root-relative joints; v2's crowd loops back
-# to its starts and its classifiers are retrained on the camera's windows (SocialNavEnv's version history).
+# to its starts, its classifiers are retrained on the camera's windows and its pedestrians have whole bodies
+# (SocialNavEnv's version history).
 VERSIONS = {
-    "v0": {"physics_timestep": 0.005, "wheel_armature": 0.001, "classifier_weights": "v0", "loop_to_start": False},
-    "v1": {"classifier_weights": "v1", "loop_to_start": False},
+    "v0": {"physics_timestep": 0.005, "wheel_armature": 0.001, "classifier_weights": "v0", "loop_to_start": False,
+           "emotion_fusion": "last", "whole_bodies": False},
+    "v1": {"classifier_weights": "v1", "loop_to_start": False, "emotion_fusion": "last", "whole_bodies": False},
     "v2": {},
 }
 LATEST_VERSION = "v2"

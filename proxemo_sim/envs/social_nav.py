@@ -1,4 +1,4 @@
-"""``proxemo_sim/SocialNav-v1``: drive a Clearpath Jackal to a goal through a crowd."""
+"""``proxemo_sim/SocialNav-v2``: drive a Clearpath Jackal to a goal through a crowd."""
 
 from __future__ import annotations
 
@@ -111,7 +111,7 @@ class SocialNavEnv(gym.Env, EzPickle):
     ``terminated`` when the robot is within ``goal_tolerance`` of the goal (``info["is_success"]``
     is then True), when it touches anything but the floor (``info["collision"]``), or when the
     physics goes unstable (``info["physics_fault"]``; the next reset is clean). Truncation comes from
-    the registered time limit (``max_episode_steps``, 600 steps = 60 s for ``SocialNav-v1``).
+    the registered time limit (``max_episode_steps``, 600 steps = 60 s for ``SocialNav-v2``).
 
     ## Arguments
 
@@ -137,6 +137,8 @@ class SocialNavEnv(gym.Env, EzPickle):
     | classifier_period   | 0.5            | s between classifier runs                                 |
     | classifier_weights  | "v2"           | weights of "fast" / "lstm": v2, v1, v0 (``CLASSIFIER_WEIGHTS``) |
     | loop_to_start       | True           | looping groups walk back to their start (v0/v1: False)    |
+    | emotion_fusion      | "track"        | a track's emotion from all its windows, or the "last" one (v0/v1) |
+    | whole_bodies        | True           | pedestrians with chest, hips and feet on the floor (v0/v1: False) |
     | perception          | None           | None: run when an observation needs it; True: always      |
     | max_tracked         | 8              | rows K of the ``pedestrians`` observation                 |
     | costmap_size / costmap_resolution | 10.0 / 0.05 | m                                          |
@@ -152,7 +154,11 @@ class SocialNavEnv(gym.Env, EzPickle):
       looping group without waypoints stopped at its goal for good, so after about 10 s most of the
       crowd stood still and the camera saw no gait. The real-time classifier and the LSTM load
       weights trained on the current gait generator and on the windows the robot's camera delivers
-      (``classifier_weights="v2"``, ``docs/proxemo.md``). Spaces, rewards and scenarios are unchanged.
+      (``classifier_weights="v2"``), and a track's emotion sums the evidence of all its windows
+      (``emotion_fusion="track"``; its view group is the last window's): ``docs/proxemo.md``. Pedestrians
+      have whole bodies (``whole_bodies``): a chest and hips (zero-length capsules before) and shins
+      down to the floor; the lidar, the camera's occlusion and the contacts see them.
+      Spaces, rewards and scenarios are unchanged.
     - v1: the physics steps at 10 ms instead of 5 ms, half the substeps per control step (about
       1.4x faster), with the wheels' reflected motor inertia (0.02 kg m^2, was 0.001) that keeps
       the wheel servos and skid contacts steady at that step; the real-time classifier ("fast")
@@ -195,6 +201,8 @@ class SocialNavEnv(gym.Env, EzPickle):
         classifier_period: float = 0.5,
         classifier_weights: str = "v2",
         loop_to_start: bool = True,
+        emotion_fusion: str = "track",
+        whole_bodies: bool = True,
         perception: bool | None = None,
         max_tracked: int = 8,
         costmap_size: float = 10.0,
@@ -243,7 +251,8 @@ class SocialNavEnv(gym.Env, EzPickle):
                                         max_range=lidar_max_range, noise_std=lidar_noise_std)
         self.world = World(self.scenario, self.lidar_config,
                            timestep=physics_timestep, wheel_armature=wheel_armature, limits=limits,
-                           render_size=(render_width, render_height), loop_to_start=loop_to_start)
+                           render_size=(render_width, render_height), loop_to_start=loop_to_start,
+                           whole_bodies=whole_bodies)
         self.control_period = float(control_period)
         self.max_linear_speed = float(max_linear_speed)
         self.max_angular_speed = float(max_angular_speed)
@@ -261,8 +270,11 @@ class SocialNavEnv(gym.Env, EzPickle):
         if classifier_weights not in CLASSIFIER_WEIGHTS:
             raise ValueError(f"classifier_weights must be one of {tuple(CLASSIFIER_WEIGHTS)}, "
                              f"got {classifier_weights!r}")
-        if not isinstance(loop_to_start, bool):
-            raise ValueError(f"loop_to_start must be True or False, got {loop_to_start!r}")
+        if emotion_fusion not in ("last", "track"):
+            raise ValueError(f"emotion_fusion must be 'last' or 'track', got {emotion_fusion!r}")
+        for name, value in (("loop_to_start", loop_to_start), ("whole_bodies", whole_bodies)):
+            if not isinstance(value, bool):
+                raise ValueError(f"{name} must be True or False, got {value!r}")
         if isinstance(max_tracked, bool) or not isinstance(max_tracked, int) or not 1 <= max_tracked <= 256:
             raise ValueError(f"max_tracked must be an integer in [1, 256], got {max_tracked!r}")
         self.observation_keys = observations
@@ -282,7 +294,8 @@ class SocialNavEnv(gym.Env, EzPickle):
             # Each version keeps the weights it was measured with (CLASSIFIER_WEIGHTS).
             model = CLASSIFIER_WEIGHTS[classifier_weights].get(classifier, classifier)
             self.perception = Perception(self.world, PerceptionConfig(classifier=model, period=classifier_period,
-                                                                      max_tracks=max_tracked))
+                                                                      max_tracks=max_tracked,
+                                                                      emotion_fusion=emotion_fusion))
         self.costmap_config = None
         if "costmap" in observations:
             from proxemo_sim.nav.costmap import CostmapConfig

@@ -92,10 +92,12 @@ def _eval_perception(args: argparse.Namespace) -> int:
     records = collect(args.env, args.episodes, seed=args.seed, classifiers=tuple(args.classifier),
                       variants=variants, policy=args.policy, max_steps=args.max_steps, env_kwargs=kwargs,
                       progress=not args.no_progress)
-    summary = summarise(records)
+    summary = summarise(records, tuple(args.classifier), variants)
     print(f"{args.env}, {args.episodes} episodes from seed {args.seed}, robot: {args.policy}; "
           "accuracy over classified windows (one per ready track and classifier run)")
     print(format_table(summary))
+    if not records.variant:
+        print("no track held a full 75-frame window: run longer episodes (--max-steps) or more of them")
     if args.json:
         from proxemo_sim.provenance import write_command_provenance
 

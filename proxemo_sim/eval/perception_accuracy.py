@@ -83,12 +83,13 @@ class LoopRecords:
     true_view: list[int]
     distance: list[float]
     missing: list[float]  # share of the window's joint values that were missing (NaN)
-    pred_emotion: list[int]
+    pred_emotion: list[int]  # this window's prediction
     pred_view: list[int]
+    track_emotion: list[int]  # the track's emotion over every window so far (perception's "track" fusion)
 
     @classmethod
     def empty(cls) -> LoopRecords:
-        return cls(*([] for _ in range(10)))
+        return cls(*([] for _ in range(11)))
 
     def arrays(self) -> dict[str, np.ndarray]:
         return {k: np.asarray(v) for k, v in self.__dict__.items()}
@@ -102,15 +103,23 @@ def collect(env_id: str, episodes: int, seed: int = 0, classifiers: tuple[str, .
     folder of ``proxemo-sim eval``; ``max_steps`` caps each episode (default: the registry's limit).
     ``classifiers``: shipped names or model folders."""
     from proxemo_sim.proxemo.classifier import load_classifier
+    from proxemo_sim.sensors.perception import fuse_emotion
+    from proxemo_sim.sensors.tracking import Track
 
     models = {name: load_classifier(name) for name in classifiers}
     records = LoopRecords.empty()
+    evidence: dict[tuple, Track] = {}  # (variant, classifier, episode, track id) -> the fusion's state
 
     def score(variant: str, episode: int, now: float, windows: np.ndarray, truth: dict) -> None:
         for cname, model in models.items():
             probs = model.predict_proba(windows)
             pred_e = probs.sum(axis=2).argmax(axis=1)
             pred_v = probs.sum(axis=1).argmax(axis=1)
+            fused = []
+            for p, track_id in zip(probs, truth["track"].tolist(), strict=True):
+                state = evidence.setdefault((variant, cname, episode, track_id), Track(track_id, -1, np.zeros(0)))
+                fused.append(int(fuse_emotion(state, p).sum(axis=1).argmax()))
+            records.track_emotion.extend(fused)
             k = len(windows)
             records.variant.extend([variant] * k)
             records.classifier.extend([cname] * k)
@@ -205,6 +214,7 @@ def _observe(world, probes: dict, episode: int, on_run) -> None:
             cam_xy = world.data.cam_xpos[perception.camera.camera, :2].copy()
         people = np.array([t.true_index for t in run.tracks])
         truth = {"emotion": emotions[people].astype(np.int64), "view_group": truth_view[people],
+                 "track": np.array([t.track_id for t in run.tracks], dtype=np.int64),
                  "distance": np.linalg.norm(positions[people, :2] - cam_xy, axis=1),
                  "missing": np.isnan(run.windows).mean(axis=(1, 2, 3))}
         on_run(name, episode, now, run.windows, truth)
@@ -219,29 +229,35 @@ def _rate(hits: np.ndarray) -> dict:
     return {"accuracy": k / n if n else float("nan"), "ci95": [low, high], "n": n}
 
 
-def summarise(records: LoopRecords) -> dict:
-    """{classifier: {variant: {emotion, view_group, by_distance, by_view_group, emotion_confusion}}}."""
-    a = records.arrays()
+def summarise(records: LoopRecords, classifiers: tuple[str, ...] = (), variants: tuple[str, ...] = ()) -> dict:
+    """{classifier: {variant: {emotion, view_group, by_distance, by_view_group, emotion_confusion}}}, for
+    the classifiers and variants in the records plus those named (with n = 0 where nothing was classified)."""
+    a = {k: np.asarray(v, dtype=object if k in ("variant", "classifier") else None) for k, v in
+         records.__dict__.items()}
     out: dict = {}
-    if not len(a["variant"]):
-        return out
-    for cname in dict.fromkeys(records.classifier):
+    for cname in dict.fromkeys([*classifiers, *records.classifier]):
         out[cname] = {}
-        for variant in dict.fromkeys(records.variant):
+        for variant in dict.fromkeys([*variants, *records.variant]):
             m = (a["classifier"] == cname) & (a["variant"] == variant)
+            if not len(m):
+                m = np.zeros(0, bool)
             emo_hit = a["pred_emotion"][m] == a["true_emotion"][m]
+            track_hit = a["track_emotion"][m] == a["true_emotion"][m]
             view_hit = a["pred_view"][m] == a["true_view"][m]
             dist, view = a["distance"][m], a["true_view"][m]
             by_distance = {}
             for lo, hi in zip(DISTANCE_BINS[:-1], DISTANCE_BINS[1:], strict=True):
                 sel = (dist >= lo) & (dist < hi)
                 label = f"{lo:g}-{hi:g} m" if math.isfinite(hi) else f">={lo:g} m"
-                by_distance[label] = {"emotion": _rate(emo_hit[sel]), "view_group": _rate(view_hit[sel])}
-            by_view = {str(g + 1): {"emotion": _rate(emo_hit[view == g]), "view_group": _rate(view_hit[view == g])}
-                       for g in range(4)}
+                by_distance[label] = {"emotion": _rate(emo_hit[sel]), "emotion_track": _rate(track_hit[sel]),
+                                      "view_group": _rate(view_hit[sel])}
+            by_view = {str(g + 1): {"emotion": _rate(emo_hit[view == g]), "emotion_track": _rate(track_hit[view == g]),
+                                    "view_group": _rate(view_hit[view == g])} for g in range(4)}
             conf = np.zeros((len(EMOTIONS), len(EMOTIONS)), dtype=int)
-            np.add.at(conf, (a["true_emotion"][m], a["pred_emotion"][m]), 1)
-            out[cname][variant] = {"emotion": _rate(emo_hit), "view_group": _rate(view_hit),
+            if m.any():
+                np.add.at(conf, (a["true_emotion"][m].astype(int), a["pred_emotion"][m].astype(int)), 1)
+            out[cname][variant] = {"emotion": _rate(emo_hit), "emotion_track": _rate(track_hit),
+                                   "view_group": _rate(view_hit),
                                    "mean_missing": float(a["missing"][m].mean()) if m.any() else float("nan"),
                                    "by_distance": by_distance, "by_view_group": by_view,
                                    "emotion_confusion": conf.tolist()}
@@ -250,15 +266,16 @@ def summarise(records: LoopRecords) -> dict:
 
 def format_table(summary: dict) -> str:
     """Plain-text table: one row per classifier and variant."""
-    lines = [f"{'classifier':<12} {'camera variant':<22} {'windows':>7}  {'emotion % [95% CI]':<20} "
-             f"{'view group % [95% CI]':<22} {'missing %':>9}"]
+    def cell(rate: dict) -> str:
+        return f"{100 * rate['accuracy']:5.1f} [{100 * rate['ci95'][0]:4.1f}, {100 * rate['ci95'][1]:4.1f}]"
+
+    lines = ["emotion: each window alone; track: the track's evidence so far (what v2's perception reports)",
+             f"{'classifier':<16} {'camera variant':<22} {'windows':>7}  {'emotion % [95% CI]':<19} "
+             f"{'track emotion %':<19} {'view group %':<19} {'missing %':>9}"]
     for cname, rows in summary.items():
         for variant, r in rows.items():
-            e, v = r["emotion"], r["view_group"]
-            lines.append(f"{cname:<12} {variant:<22} {e['n']:>7}  "
-                         f"{100 * e['accuracy']:5.1f} [{100 * e['ci95'][0]:4.1f}, {100 * e['ci95'][1]:4.1f}]   "
-                         f"{100 * v['accuracy']:5.1f} [{100 * v['ci95'][0]:4.1f}, {100 * v['ci95'][1]:4.1f}]    "
-                         f"{100 * r['mean_missing']:8.1f}")
+            lines.append(f"{cname[-16:]:<16} {variant:<22} {r['emotion']['n']:>7}  {cell(r['emotion'])}  "
+                         f"{cell(r['emotion_track'])}  {cell(r['view_group'])}  {100 * r['mean_missing']:8.1f}")
     return "\n".join(lines)
 
 
@@ -280,12 +297,12 @@ def harvest_many(env_ids: list[str], episodes: int, seed: int, policies: tuple[s
 
 
 def _harvest_with(env_id, episodes, seed, policy, env_kwargs, progress):
-    keys = ("windows", "emotion", "view_group", "distance", "missing", "episode")
+    keys = ("windows", "emotion", "view_group", "distance", "missing", "track", "episode")
     parts: dict[str, list] = {k: [] for k in keys}
 
     def keep(_variant, episode, _now, windows, truth):
         parts["windows"].append(windows.astype(np.float16))
-        for key in ("emotion", "view_group", "distance", "missing"):
+        for key in ("emotion", "view_group", "distance", "missing", "track"):
             parts[key].append(truth[key])
         parts["episode"].append(np.full(len(windows), seed + episode, dtype=np.int64))
 

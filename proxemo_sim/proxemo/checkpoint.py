@@ -19,7 +19,7 @@ from torch import nn
 from proxemo_sim.files import atomic_write_text, read_json, read_safetensors
 from proxemo_sim.gait.skeleton import EMOTIONS
 
-from .config import DEFAULT_INPUT, INPUTS, ROOT_RELATIVE
+from .config import DEFAULT_INPUT, INPUTS
 from .network import FAST_STEP, FAST_TIME, MODEL_KINDS, build_model
 
 WEIGHTS_FILE = "model.safetensors"
@@ -101,9 +101,9 @@ def read_config(model_dir: Path) -> dict:
     if not isinstance(emotions, list) or tuple(emotions) != EMOTIONS:
         raise ValueError(f"{path}: emotions {emotions!r:.80} differ from the package order {EMOTIONS}")
     _check_model_kwargs(path, kind, config.get("model_kwargs", {}))
-    if kind == "lstm" and config.get("input") != ROOT_RELATIVE:
+    if kind == "lstm" and config.get("input") not in INPUTS["lstm"]:
         raise ValueError(f"{path}: this LSTM was trained on input {config.get('input', 'min-max sequence')!r:.80}; "
-                         f"the package's LSTM reads {ROOT_RELATIVE!r} (embedding.embed_sequence): retrain it")
+                         f"the package's LSTM reads one of {INPUTS['lstm']} (embedding.embed_sequence): retrain it")
     # Image models written before "input" existed read the released min-max image.
     config.setdefault("input", DEFAULT_INPUT[kind])
     if config["input"] not in INPUTS[kind]:

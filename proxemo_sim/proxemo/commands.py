@@ -35,9 +35,10 @@ def register(subparsers) -> None:
     tr.add_argument("--beta1", type=float, default=d.beta1)
     tr.add_argument("--beta2", type=float, default=d.beta2)
     tr.add_argument("--weight-decay", type=float, default=d.weight_decay)
-    tr.add_argument("--input", choices=("minmax", "root_relative"), default=None,
-                    help="what the model reads: the released min-max image or root-relative joints (default: "
-                         "minmax for full and fast, root_relative for lstm, the only one it reads)")
+    tr.add_argument("--input", choices=("minmax", "root_relative", "window_relative"), default=None,
+                    help="what the model reads: the released min-max image, joints relative to each frame's root, "
+                         "or relative to the window's mean root (travel kept; fast and lstm) (default: minmax for "
+                         "full and fast, root_relative for lstm)")
     tr.add_argument("--grad-clip", type=float, default=d.grad_clip,
                     help="clip the gradient's L2 norm to this (0: no clipping, the paper's setting)")
     tr.add_argument("--lr-decay", type=float, default=d.lr_decay,
@@ -55,6 +56,8 @@ def register(subparsers) -> None:
                     help="add the robot camera's imperfections to the training views: keypoint and depth noise "
                          "at a random distance, joint misses (up to 10%%), body parts hidden for a run of "
                          "frames (30%% of windows)")
+    tr.add_argument("--model-kwargs", type=json.loads, default={},
+                    help='the network\'s size arguments as JSON, e.g. \'{"per_group": 16}\' for a wider fast model')
     tr.add_argument("--loop-data", type=Path, default=None,
                     help="windows the robot's camera delivered (.npz of eval-perception --harvest), mixed into "
                          "each batch")
@@ -130,7 +133,7 @@ def _train(args: argparse.Namespace) -> int:
         test_angles=args.test_angles, train_distances=args.train_distances,
         test_distances=args.test_distances,
         augment=not args.no_augment, val_samples=args.val_samples, checkpoint_every=args.checkpoint_every,
-        augment_config=_augment_config(args.camera_augment),
+        augment_config=_augment_config(args.camera_augment), model_kwargs=args.model_kwargs,
         loop_data=str(args.loop_data or ""), loop_share=args.loop_share,
         loop_val_data=str(args.loop_val_data or ""),
         time_limit_min=args.time_limit_min, threads=args.threads,

@@ -8,9 +8,11 @@ from dataclasses import dataclass, field
 from proxemo_sim.gait.skeleton import EMOTIONS
 
 _MODEL_KINDS = ("full", "fast", "lstm")
-# What a model reads ("input" in its config.json): the released min-max image, or root-relative joints.
-MINMAX, ROOT_RELATIVE = "minmax", "root_relative"
-INPUTS = {"full": (MINMAX,), "fast": (MINMAX, ROOT_RELATIVE), "lstm": (ROOT_RELATIVE,)}
+# What a model reads ("input" in its config.json): the released min-max image, joints relative to each
+# frame's root, or joints relative to the window's mean root (the walker's travel kept).
+MINMAX, ROOT_RELATIVE, WINDOW_RELATIVE = "minmax", "root_relative", "window_relative"
+INPUTS = {"full": (MINMAX,), "fast": (MINMAX, ROOT_RELATIVE, WINDOW_RELATIVE),
+          "lstm": (ROOT_RELATIVE, WINDOW_RELATIVE)}
 DEFAULT_INPUT = {"full": MINMAX, "fast": MINMAX, "lstm": ROOT_RELATIVE}
 
 

@@ -15,7 +15,7 @@ import torch.nn.functional as F
 
 from proxemo_sim.gait.skeleton import N_JOINTS
 
-from .config import DEFAULT_INPUT, INPUTS, MINMAX, ROOT_RELATIVE
+from .config import DEFAULT_INPUT, INPUTS, MINMAX, ROOT_RELATIVE, WINDOW_RELATIVE
 from .network import FAST_STEP, FULL_INPUT_SIZE
 
 # Camera-frame axis index for each image channel: R = z, G = y, B = x.
@@ -82,6 +82,31 @@ def relative_joints(joints: np.ndarray | torch.Tensor) -> torch.Tensor:
     return 2.0 * (x - x[:, :, :1]) / span
 
 
+def window_relative_joints(joints: np.ndarray | torch.Tensor) -> torch.Tensor:
+    """(B, T, 16, 3) joints -> relative to the window's mean root position, divided by the vertical span
+    and doubled, as :func:`relative_joints` but keeping the walker's travel over the window: its speed
+    and, in the last frames, its current walking direction against the line of sight (the view group)."""
+    x = as_joint_tensor(joints)
+    b = x.shape[0]
+    height = x[..., 1].reshape(b, -1)
+    span = (height.amax(dim=1) - height.amin(dim=1)).clamp_min(_EPS).view(b, 1, 1, 1)
+    return 2.0 * (x - x[:, :, :1].mean(dim=1, keepdim=True)) / span
+
+
+def embed_sequence_window(joints: np.ndarray | torch.Tensor) -> torch.Tensor:
+    """The LSTM's input on :func:`window_relative_joints`: (B, T, 48)."""
+    rel = window_relative_joints(joints)
+    return rel.reshape(rel.shape[0], rel.shape[1], 3 * N_JOINTS)
+
+
+def embed_small_window(joints: np.ndarray | torch.Tensor, step: int = FAST_STEP) -> torch.Tensor:
+    """The real-time variant on :func:`window_relative_joints`: (B, 3, ceil(T / step), 16), channels (x, y, z)."""
+    x = torch.as_tensor(joints, dtype=torch.float32)
+    if x.ndim != 4:
+        raise ValueError(f"expected joints of shape (B, T, {N_JOINTS}, 3), got {tuple(x.shape)}")
+    return window_relative_joints(x[:, ::step]).permute(0, 3, 1, 2).contiguous()
+
+
 def embed_sequence(joints: np.ndarray | torch.Tensor) -> torch.Tensor:
     """The LSTM's input: :func:`relative_joints` as a sequence (B, T, 48), joint-major (x, y, z)
     per frame. Fed the image's min-max values instead, the LSTM stays at chance on emotion."""
@@ -99,7 +124,8 @@ def embed_small_relative(joints: np.ndarray | torch.Tensor, step: int = FAST_STE
 
 
 _EMBEDDERS = {("full", MINMAX): embed_gaits, ("fast", MINMAX): embed_small,
-              ("fast", ROOT_RELATIVE): embed_small_relative, ("lstm", ROOT_RELATIVE): embed_sequence}
+              ("fast", ROOT_RELATIVE): embed_small_relative, ("lstm", ROOT_RELATIVE): embed_sequence,
+              ("fast", WINDOW_RELATIVE): embed_small_window, ("lstm", WINDOW_RELATIVE): embed_sequence_window}
 
 
 def embed_for(kind: str, joints: np.ndarray | torch.Tensor, model_input: str | None = None) -> torch.Tensor:

@@ -290,7 +290,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
             t0 = time.perf_counter()
             idx = order[step * cfg.batch_size:(step + 1) * cfg.batch_size]
             if data.loop is not None:
-                idx = idx[:len(idx) - n_loop]
+                idx = idx[:max(len(idx) - n_loop, 0)]
             batch = data.train.batch(idx)
             gen = torch.Generator().manual_seed(_seed(cfg.seed, 3, epoch, step))
             joints = batch["joints"]

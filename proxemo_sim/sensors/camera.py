@@ -232,13 +232,14 @@ def _segment_distance2(px, py, pz, ux, uy, uz, qx, qy, qz, vx, vy, vz):
 
 @numba.njit(cache=True)
 def _visibility(joints, origin, rot, fx, fy, cx, cy, width, height, zmin, zmax, radii, half, head_offset,
-                parent, child, head, neck,
+                extension, parent, child, head, neck,
                 a_pos, a_mat, a_size, a_type, a_rbound, occlude, cam, visible):
     """Camera-frame joints and their visibility (FOV, range, occlusion) for all pedestrians at once.
 
     ``joints`` (N, 16, 3) world; ``rot`` rows are the camera axes in the world; ``radii`` (N, 16)
     the limb radius of each bone (15) and the head (last), ``half`` (N, 16) the capsules' segment
-    half-lengths, ``head_offset`` (N,) how far the head sphere's centre lies beyond the head joint;
+    half-lengths, ``head_offset`` (N,) how far the head sphere's centre lies beyond the head joint,
+    ``extension`` (N, 15) how far each capsule reaches beyond its child joint (the shins of whole bodies);
     ``a_*`` the arena's blocking geoms; ``occlude`` False skips the occlusion test.
     Writes ``cam`` (N, 16, 3) and ``visible`` (N, 16).
     """
@@ -309,9 +310,10 @@ def _visibility(joints, origin, rot, fx, fy, cx, cy, width, height, zmin, zmax, 
                     vz = joints[q, a1, 2] - joints[q, a0, 2]
                     bone = math.sqrt(vx * vx + vy * vy + vz * vz)
                     scale = half[q, b] / bone if bone > 1e-9 else 0.0
-                    qx = 0.5 * (joints[q, a0, 0] + joints[q, a1, 0]) - scale * vx
-                    qy = 0.5 * (joints[q, a0, 1] + joints[q, a1, 1]) - scale * vy
-                    qz = 0.5 * (joints[q, a0, 2] + joints[q, a1, 2]) - scale * vz
+                    shift = 0.5 * extension[q, b] / bone if bone > 1e-9 else 0.0
+                    qx = 0.5 * (joints[q, a0, 0] + joints[q, a1, 0]) + (shift - scale) * vx
+                    qy = 0.5 * (joints[q, a0, 1] + joints[q, a1, 1]) + (shift - scale) * vy
+                    qz = 0.5 * (joints[q, a0, 2] + joints[q, a1, 2]) + (shift - scale) * vz
                     d2 = _segment_distance2(ox, oy, oz, ux, uy, uz, qx, qy, qz,
                                             2 * scale * vx, 2 * scale * vy, 2 * scale * vz)
                     if d2 < r * r:
@@ -491,10 +493,19 @@ class SkeletonCamera:
             width = height = zmax = math.inf
             zmin = 0.0
         _visibility(joints, position, rotation, self.fx, self.fy, self.cx, self.cy, width,
-                    height, zmin, zmax, radii, half, self._head_offset(n),
+                    height, zmin, zmax, radii, half, self._head_offset(n), self._extension(n),
                     _PARENT, _CHILD, _HEAD, _NECK, *self._arena_pose(data), self._arena_size,
                     self._arena_type, self._arena_rbound, bool(cfg.occlusion), cam, visible)
         return cam, visible
+
+    def _extension(self, n: int) -> np.ndarray:
+        """(n, 15) how far each bone's capsule reaches beyond its child joint (PedestrianBodies.shin_extension)."""
+        from proxemo_sim.sim.pedestrians import _SHIN
+
+        shin = getattr(self.bodies, "shin_extension", None)
+        if shin is None:
+            return np.zeros((n, len(_SHIN)))
+        return np.ascontiguousarray(shin[:n, None] * _SHIN[None, :])
 
     def _head_offset(self, n: int) -> np.ndarray:
         offset = getattr(self.bodies, "head_offset", None)  # set per person by PedestrianBodies.set_bodies

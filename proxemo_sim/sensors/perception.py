@@ -44,6 +44,7 @@ if TYPE_CHECKING:
     from proxemo_sim.sim.world import World
 
 CLASSIFIER_MODES = ("fast", "full", "oracle", "none")
+EMOTION_FUSIONS = ("last", "track")
 ASSOCIATION_MODES = ("camera", "oracle")
 WINDOW_FRAMES = ("centred", "camera")
 _EMPTY_BEAMS = np.zeros(0, dtype=np.int64)
@@ -62,6 +63,9 @@ class PerceptionConfig:
     bearing_margin_deg: float = 1.0  # deg added on each side of the beams' window (camera-lidar calibration)
     depth_gate: float = 0.6  # m: a beam's range must be within this of the detection's distance
     max_tracks: int = 8  # estimates returned, nearest first
+    # "last": a track's table is its last classifier run's (v0, v1); "track": its emotion is the evidence
+    # of every run on the track (the mean log emotion marginal), its view group the last run's (v2).
+    emotion_fusion: str = "last"
 
     def __post_init__(self) -> None:
         if not isinstance(self.classifier, str) or not self.classifier:
@@ -70,6 +74,9 @@ class PerceptionConfig:
         if self.window_frame not in WINDOW_FRAMES:
             raise ValueError(f"PerceptionConfig.window_frame must be one of {WINDOW_FRAMES}, "
                              f"got {self.window_frame!r}")
+        if self.emotion_fusion not in EMOTION_FUSIONS:
+            raise ValueError(f"PerceptionConfig.emotion_fusion must be one of {EMOTION_FUSIONS}, "
+                             f"got {self.emotion_fusion!r}")
         if self.association not in ASSOCIATION_MODES:
             raise ValueError(f"PerceptionConfig.association must be one of {ASSOCIATION_MODES}, "
                              f"got {self.association!r}")
@@ -99,6 +106,23 @@ class PedestrianEstimate:
     missed: int = 0  # camera frames since the person was last detected
     n_frames: int = 0  # frames in the track so far
     classified_at: float | None = None  # s, time of the classifier run that gave emotion_probs
+
+
+def fuse_emotion(track: Track, probs: np.ndarray) -> np.ndarray:
+    """The track's (4, G) table after one more classifier run ``probs``: a person's emotion does not change
+    while they walk, so its marginal is the normalised geometric mean of every run's emotion marginal on
+    this track (each window's evidence counted alike; overlapping windows are not independent, so the
+    mean, not the sum, of the log-probabilities); the view group changes as they turn, so its marginal
+    is this run's. The two are combined as independent."""
+    emotion = probs.sum(axis=1)
+    view = probs.sum(axis=0)
+    log = np.log(np.clip(emotion, 1e-6, 1.0))
+    track.emotion_log_sum = log if track.emotion_log_sum is None else track.emotion_log_sum + log
+    track.n_runs += 1
+    mean = track.emotion_log_sum / track.n_runs
+    fused = np.exp(mean - mean.max())
+    fused /= fused.sum()
+    return np.outer(fused, view)
 
 
 @dataclass(frozen=True)
@@ -235,8 +259,9 @@ class Perception:
             else:
                 batch = np.stack([self.centred_window(t) for t in ready])
             probs = self.classifier.predict_proba(batch)
+            fuse = self.config.emotion_fusion == "track"
             for track, p in zip(ready, probs, strict=True):
-                track.emotion_probs = p
+                track.emotion_probs = fuse_emotion(track, p) if fuse else p
                 track.classified_at = sim_time
             self.last_run = ClassifierRun(sim_time, tuple(ready), batch, np.asarray(probs))
         self.n_classifier_runs += 1

@@ -71,6 +71,8 @@ class Track:
     history: np.ndarray = field(default_factory=lambda: np.zeros((0, 3)))  # (time, x, y) ring of detections
     n_history: int = 0  # detections written to ``history`` so far
     world_ring: np.ndarray | None = None  # (W, 16, 3) the same frames in world coordinates
+    emotion_log_sum: np.ndarray | None = None  # (4,) summed log emotion marginals of the classifier runs
+    n_runs: int = 0  # classifier runs on this track
 
     def __post_init__(self) -> None:
         if self.world_ring is None:

@@ -74,6 +74,9 @@ def build_spec(scenario: Scenario, options: SceneOptions | None = None) -> mujoc
     spec.visual.quality.offsamples = 0
     spec.visual.headlight.ambient = [0.4, 0.4, 0.4]
 
+    # A sky for the robot camera (without it the top of every frame is black): visual only.
+    spec.add_texture(name="sky", type=mujoco.mjtTexture.mjTEXTURE_SKYBOX, builtin=mujoco.mjtBuiltin.mjBUILTIN_GRADIENT,
+                     rgb1=[0.55, 0.70, 0.90], rgb2=[0.92, 0.94, 0.98], width=256, height=1536)
     spec.add_texture(name="grid", type=mujoco.mjtTexture.mjTEXTURE_2D,
                      builtin=mujoco.mjtBuiltin.mjBUILTIN_CHECKER,
                      rgb1=[0.55, 0.55, 0.55], rgb2=[0.62, 0.62, 0.62], width=256, height=256)
@@ -118,9 +121,21 @@ def build_spec(scenario: Scenario, options: SceneOptions | None = None) -> mujoc
     for p in range(n_peds):
         add_pedestrian(spec, p)
 
-    world.add_camera(name="top_down", pos=[0, 0, max(arena.size) * 1.05 + 2.0],
-                    xyaxes=[1, 0, 0, 0, 1, 0], fovy=60)
+    world.add_camera(name="top_down", pos=[0, 0, top_down_height(arena, options)],
+                    xyaxes=[1, 0, 0, 0, 1, 0], fovy=TOP_DOWN_FOVY)
     return spec
+
+
+TOP_DOWN_FOVY = 60.0  # deg
+
+
+def top_down_height(arena, options: SceneOptions) -> float:
+    """Height of the top-down camera that frames the arena with a 5% margin in the render's aspect ratio
+    (walls included: the frame is measured at the walls' top)."""
+    aspect = options.render_width / options.render_height
+    tall = max(arena.size[1], arena.size[0] / aspect) + 2 * arena.wall_thickness
+    return 1.05 * tall / (2 * math.tan(math.radians(TOP_DOWN_FOVY) / 2)) + max(
+        [w.height for w in arena.outer_walls()] or [0.0])
 
 
 def add_pedestrian(spec: mujoco.MjSpec, index: int) -> None:

@@ -105,7 +105,8 @@ if _MJ_STEP is not None:
 
     @numba.njit(cache=True)
     def _substeps(model_addr, data_addr, n_sub, ctrl, qvel, wheels, yaw_index, params, state, near, previous, final,
-                  head_offset, geoms, mocap, geom_pos, geom_quat, mocap_pos, mocap_quat, disable_flags, skip_bits):
+                  head_offset, shin_extension, geoms, mocap, geom_pos, geom_quat, mocap_pos, mocap_quat, disable_flags,
+                  skip_bits):
         half, inv_r, dv, dw, tv, tw, kp, ki, cap, bound, dt = (params[0], params[1], params[2], params[3], params[4],
                                                                params[5], params[6], params[7], params[8], params[9],
                                                                params[10])
@@ -120,7 +121,8 @@ if _MJ_STEP is not None:
                 for j in range(joints.shape[0]):
                     for c in range(3):
                         joints[j, c] = previous[p, j, c] + frac * (final[p, j, c] - previous[p, j, c])
-                pose_person(p, joints, head_offset, geoms, mocap, geom_pos, geom_quat, mocap_pos, mocap_quat)
+                pose_person(p, joints, head_offset, shin_extension, geoms, mocap, geom_pos, geom_quat, mocap_pos,
+                            mocap_quat)
             v += min(max(tv - v, -dv), dv)
             w += min(max(tw - w, -dw), dw)
             error = w - qvel[yaw_index]
@@ -143,7 +145,8 @@ if _MJ_STEP is not None:
     def _control_step(model_addr, data_addr, n_sub, ctrl, qpos, qvel, wheels, yaw_index, qpos_adr, qvel_adr, params,
                       state, cbuf, fbuf, ibuf, reached, waypoints, crowd_substeps, dt, const, coef, same_angle,
                       fk, noise, gait_state, feet, flags, positions, velocities, advance, previous, joints,
-                      head_offset, geoms, mocap, n_active, geom_pos, geom_quat, mocap_pos, mocap_quat, park_depth,
+                      head_offset, shin_extension, geoms, mocap, n_active, geom_pos, geom_quat, mocap_pos, mocap_quat,
+                      park_depth,
                       range_sq, cull_far, ped_contype, ped_conaffinity, body_ids, body_contype, body_conaffinity, near,
                       disable_flags, skip_bits):
         """``World.step`` without a camera, in one call: the crowd moves (``crowd.step``), the gaits
@@ -164,13 +167,14 @@ if _MJ_STEP is not None:
         if not _crowd_kernel(dt, positions, velocities, const, coef, same_angle, fk, noise, gait_state, feet, flags,
                              joints, advance):
             return STEP_CROWD_NOT_FINITE
-        if not _pose_kernel(joints, head_offset, geoms, mocap, n_active, geom_pos, geom_quat, mocap_pos, mocap_quat,
-                            park_depth):
+        if not _pose_kernel(joints, head_offset, shin_extension, geoms, mocap, n_active, geom_pos, geom_quat,
+                            mocap_pos, mocap_quat, park_depth):
             return STEP_JOINTS_NOT_FINITE
         cull(previous, n_active, rx, ry, range_sq, cull_far, ped_contype, ped_conaffinity, body_ids, body_contype,
              body_conaffinity, near)
         _substeps(model_addr, data_addr, n_sub, ctrl, qvel, wheels, yaw_index, params, state,
-                  np.flatnonzero(near), previous, joints, head_offset, geoms, mocap, geom_pos, geom_quat,
+                  np.flatnonzero(near), previous, joints, head_offset, shin_extension, geoms, mocap, geom_pos,
+                  geom_quat,
                   mocap_pos, mocap_quat, disable_flags, skip_bits)
         for i in range(body_ids.size):
             body_contype[body_ids[i]] = ped_contype[i]
@@ -192,8 +196,8 @@ class SubstepLoop:
         self._robot = (data.ctrl, data.qvel, np.asarray(robot.actuators, np.int64), int(robot.qvel_adr + 5))
         self._robot_step = (data.ctrl, data.qpos, data.qvel, self._robot[2], self._robot[3], int(robot.qpos_adr),
                             int(robot.qvel_adr))
-        self._arrays = (bodies.head_offset, bodies.geoms, bodies.mocap, model.geom_pos, model.geom_quat,
-                        data.mocap_pos, data.mocap_quat)
+        self._arrays = (bodies.head_offset, bodies.shin_extension, bodies.geoms, bodies.mocap, model.geom_pos,
+                        model.geom_quat, data.mocap_pos, data.mocap_quat)
         flags = disable_flags_view(model)
         self.sensors_at_last_substep = flags is not None and SENSORS_AT_LAST_SUBSTEP
         self._flags = ((flags, _SENSOR_BIT) if self.sensors_at_last_substep

@@ -22,6 +22,7 @@ _PARENT = np.array([p for p, _ in BONES])
 _CHILD = np.array([c for _, c in BONES])
 _HEAD = JOINT_INDEX["head"]
 _NECK_BONE = [c for _, c in BONES].index(_HEAD)  # the bone that ends at the head joint
+_SHIN = np.array([float(c in (JOINT_INDEX["l_foot"], JOINT_INDEX["r_foot"])) for _, c in BONES])  # knee -> ankle
 PARK_DEPTH = -50.0  # m: z of parked bodies
 
 
@@ -53,24 +54,33 @@ class PedestrianBodies:
         self._data = None
         self._mocap_arrays = ()
         self.head_offset = np.zeros(p)  # m beyond the head joint (skull base) along neck -> head
+        self.shin_extension = np.zeros(p)  # m the shin capsules reach beyond the ankle joint (whole bodies)
 
     def geom_owner(self) -> dict[int, int]:
         """Map geom id -> pedestrian index, for contact and sensor classification."""
         return {int(g): i for i in range(self.capacity) for g in self.geoms[i]}
 
-    def set_bodies(self, bodies: list[BodyShape]) -> None:
-        """Give the first ``len(bodies)`` slots these people's sizes; park the rest."""
+    def set_bodies(self, bodies: list[BodyShape], whole: bool = False) -> None:
+        """Give the first ``len(bodies)`` slots these people's sizes; park the rest.
+
+        ``whole`` (the v2 environments): every capsule keeps at least half its bone as its axis, so that
+        the trunk and pelvis, whose radii exceed half their bones, show as a chest and hips instead of
+        zero-length capsules (which MuJoCo does not draw), and each shin reaches the ankle height
+        beyond the ankle joint, so that a planted foot stands on the floor. Without it (v0, v1) the
+        capsules end at their joints, never below zero length."""
         if len(bodies) > self.capacity:
             raise ValueError(f"{len(bodies)} pedestrians requested but the scene has room for {self.capacity}")
         m = self.model
         for i, body in enumerate(bodies):
-            half = 0.5 * body.bone_lengths()
+            extension = body.ankle_height if whole else 0.0
+            half = 0.5 * (body.bone_lengths() + extension * _SHIN)
             radii = body.limb_radii()
             bone_geoms = self.geoms[i, :N_BONES]
             # A capsule's half-length excludes its round ends: shorten by the radius so limbs meet
-            # at the joints instead of overlapping past them, but never below zero.
+            # at the joints instead of overlapping past them, but never below zero (or half the bone).
             m.geom_size[bone_geoms, 0] = radii
-            m.geom_size[bone_geoms, 1] = np.maximum(half - radii, 0.0)
+            m.geom_size[bone_geoms, 1] = np.maximum(half - radii, 0.5 * half if whole else 0.0)
+            self.shin_extension[i] = extension
             m.geom_rbound[bone_geoms] = m.geom_size[bone_geoms, 1] + radii
             head = self.geoms[i, N_BONES]
             m.geom_size[head, 0] = body.head_radius
@@ -89,13 +99,14 @@ class PedestrianBodies:
             # The bindings build a new array object on every attribute access: keep the views.
             self._data = data
             self._mocap_arrays = (data.mocap_pos, data.mocap_quat)
-        if not _pose_kernel(joints, self.head_offset, self.geoms, self.mocap, n, self._geom_pos, self._geom_quat,
-                            *self._mocap_arrays, PARK_DEPTH):
+        if not _pose_kernel(joints, self.head_offset, self.shin_extension, self.geoms, self.mocap, n, self._geom_pos,
+                            self._geom_quat, *self._mocap_arrays, PARK_DEPTH):
             raise ValueError("pedestrian joints contain NaN or inf")
 
 
 @numba.njit(cache=True)
-def _pose_kernel(joints, head_offset, geoms, mocap, n, geom_pos, geom_quat, mocap_pos, mocap_quat, park_depth):
+def _pose_kernel(joints, head_offset, shin_extension, geoms, mocap, n, geom_pos, geom_quat, mocap_pos, mocap_quat,
+                 park_depth):
     """Write bodies and limb geoms for ``n`` active pedestrians; park the other slots.
 
     Returns False, writing nothing, if a joint is not finite.
@@ -106,7 +117,8 @@ def _pose_kernel(joints, head_offset, geoms, mocap, n, geom_pos, geom_quat, moca
                 if not np.isfinite(joints[p, j, k]):
                     return False
     for p in range(n):
-        pose_person(p, joints[p], head_offset, geoms, mocap, geom_pos, geom_quat, mocap_pos, mocap_quat)
+        pose_person(p, joints[p], head_offset, shin_extension, geoms, mocap, geom_pos, geom_quat, mocap_pos,
+                    mocap_quat)
     for p in range(n, mocap.size):
         mocap_pos[mocap[p], 0] = 0.0
         mocap_pos[mocap[p], 1] = 0.0
@@ -117,12 +129,14 @@ def _pose_kernel(joints, head_offset, geoms, mocap, n, geom_pos, geom_quat, moca
 
 
 @numba.njit(cache=True)
-def pose_person(p, joints, head_offset, geoms, mocap, geom_pos, geom_quat, mocap_pos, mocap_quat):
+def pose_person(p, joints, head_offset, shin_extension, geoms, mocap, geom_pos, geom_quat, mocap_pos, mocap_quat):
     """Write person ``p``'s body and limb geoms from their joints (16, 3).
 
     Each capsule sits at its bone's midpoint with its z-axis along the bone: the shortest rotation
     taking +z to the bone direction u, q = (1 + u_z, -u_y, u_x, 0) normalised (a half turn about x
-    when u = -z). The head sphere sits beyond the head joint (the skull base) along the neck.
+    when u = -z). A shin's capsule is centred ``shin_extension / 2`` further along the bone, so that it
+    reaches that far beyond the ankle. The head sphere sits beyond the head joint (the skull base)
+    along the neck.
     Geom poses are local to the person's body, which stands on the floor under the root.
     """
     n_bones = _CHILD.size
@@ -136,9 +150,10 @@ def pose_person(p, joints, head_offset, geoms, mocap, geom_pos, geom_quat, mocap
         length = max(np.sqrt(ux * ux + uy * uy + uz * uz), 1e-9)
         ux, uy, uz = ux / length, uy / length, uz / length
         g = geoms[p, b]
-        geom_pos[g, 0] = 0.5 * (joints[pa, 0] + joints[ch, 0]) - ox
-        geom_pos[g, 1] = 0.5 * (joints[pa, 1] + joints[ch, 1]) - oy
-        geom_pos[g, 2] = 0.5 * (joints[pa, 2] + joints[ch, 2])
+        shift = 0.5 * shin_extension[p] * _SHIN[b]
+        geom_pos[g, 0] = 0.5 * (joints[pa, 0] + joints[ch, 0]) + shift * ux - ox
+        geom_pos[g, 1] = 0.5 * (joints[pa, 1] + joints[ch, 1]) + shift * uy - oy
+        geom_pos[g, 2] = 0.5 * (joints[pa, 2] + joints[ch, 2]) + shift * uz
         w = 1.0 + uz
         if w < 1e-9:
             qw, qx, qy = 0.0, 1.0, 0.0

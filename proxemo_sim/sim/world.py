@@ -104,12 +104,17 @@ class World:
                  max_pedestrians: int | None = None, timestep: float = PHYSICS_TIMESTEP,
                  wheel_armature: float = WHEEL_ARMATURE, gait_rate: float = 30.0,
                  limits: jackal.JackalLimits | None = None, crowd_config: SocialForceConfig | None = None,
-                 render_size: tuple[int, int] = (640, 480), loop_to_start: bool = True):
+                 render_size: tuple[int, int] = (640, 480), loop_to_start: bool = True,
+                 whole_bodies: bool = True):
         """``loop_to_start``: a looping group walks its route back to where each person started (True),
         or, as before version 2, only between its waypoints and goal, so that a group without waypoints
-        stops at its goal for good (False; v0 and v1 environments)."""
+        stops at its goal for good (False; v0 and v1 environments). ``whole_bodies``: pedestrians have a
+        chest, hips and shins down to the floor (True), or the capsules of v0 and v1, where the chest
+        and hip capsules had zero length and the shins ended at the ankle
+        (:meth:`~proxemo_sim.sim.pedestrians.PedestrianBodies.set_bodies`)."""
         self.scenario = scenario
         self.loop_to_start = bool(loop_to_start)
+        self.whole_bodies = bool(whole_bodies)
         self.n_pedestrians = scenario.n_pedestrians if max_pedestrians is None else max_pedestrians
         if self.n_pedestrians < 0:
             raise ValueError(f"max_pedestrians must be >= 0, got {max_pedestrians!r}")
@@ -264,7 +269,7 @@ class World:
         n = len(positions)
         state = PedestrianState(emotions=np.array(emotions, np.int64), aware=np.array(aware, bool),
                                 desired_speed=np.array([p.speed for p in params]))
-        self.pedestrian_bodies.set_bodies(bodies)
+        self.pedestrian_bodies.set_bodies(bodies, whole=self.whole_bodies)
         if n:
             pos = np.array(positions)
             first = np.array([w[1] if (len(w) > 1 and np.array_equal(w[0], p)) else w[0]
@@ -360,8 +365,8 @@ class World:
         # advance=True comes from here, not as a constant in the kernel: numba would type that as a literal
         # and compile the gait kernel a second time.
         gait_args = (float(duration), *self.gait.kernel_step_args(), np.empty((n, 2)), np.empty((n, 2)), True)
-        pose_args = (bodies.head_offset, bodies.geoms, bodies.mocap, n, m.geom_pos, m.geom_quat, d.mocap_pos,
-                     d.mocap_quat, PARK_DEPTH)
+        pose_args = (bodies.head_offset, bodies.shin_extension, bodies.geoms, bodies.mocap, n, m.geom_pos, m.geom_quat,
+                     d.mocap_pos, d.mocap_quat, PARK_DEPTH)
         cull_args = (self.contact_range**2, self.cull_far_pedestrians, self._ped_contype, self._ped_conaffinity,
                      self._ped_body_ids, m.body_contype, m.body_conaffinity, np.zeros(n, bool))
         self._step_args = (key, n_sub, gait_args, pose_args, cull_args)

@@ -37,7 +37,7 @@ def check_env_id(env_id: str) -> None:
 
 
 def default_recording_path(env_id: str, seed: int, folder: str | Path = "runs/demo") -> Path:
-    """``<folder>/<env name>-seed<N>.rrd``, e.g. ``runs/demo/SocialNav-v1-seed0.rrd``."""
+    """``<folder>/<env name>-seed<N>.rrd``, e.g. ``runs/demo/SocialNav-v2-seed0.rrd``."""
     return Path(folder) / f"{env_id.split('/')[-1]}-seed{seed}.rrd"
 
 
@@ -53,10 +53,12 @@ def _check_max_steps(max_steps: int | None) -> None:
 
 def run_episode(rec: rr.RecordingStream, env_id: str, policy_name: str, seed: int,
                 config: RecorderConfig | None = None, env_kwargs: dict | None = None,
-                max_steps: int | None = None, loaded: tuple[Any, dict] | None = None) -> dict[str, Any]:
+                max_steps: int | None = None, loaded: tuple[Any, dict] | None = None,
+                gif: str | Path | None = None) -> dict[str, Any]:
     """Run one episode into ``rec``; returns the episode's metrics (:class:`EpisodeLog`) plus
     ``outcome``, ``steps``, ``return`` and ``sim_time``. ``loaded``: the (policy, env kwargs) of
-    ``load_policy(policy_name)`` if already made."""
+    ``load_policy(policy_name)`` if already made; ``gif``: also write the episode there as an animation
+    (top-down view and robot camera, :mod:`proxemo_sim.viz.animation`)."""
     from proxemo_sim.eval.metrics import EpisodeLog
     from proxemo_sim.eval.runner import load_policy
 
@@ -70,7 +72,17 @@ def run_episode(rec: rr.RecordingStream, env_id: str, policy_name: str, seed: in
         # The camera frames come from the model's offscreen buffer, which the render size sets.
         kwargs.setdefault("render_width", max(640, config.camera_size[0]))
         kwargs.setdefault("render_height", max(480, config.camera_size[1]))
-    env = RerunWrapper(gym.make(env_id, **kwargs), rec, config, policy=policy)
+    if gif is not None:
+        from proxemo_sim.viz.animation import FrameCollector, gif_env_kwargs
+
+        if Path(gif).suffix.lower() != ".gif":
+            raise ValueError(f"--gif must name a .gif file, got {str(gif)!r}")
+        for key, value in gif_env_kwargs().items():
+            kwargs.setdefault(key, value)
+        inner = FrameCollector(gym.make(env_id, **kwargs))
+    else:
+        inner = gym.make(env_id, **kwargs)
+    env = RerunWrapper(inner, rec, config, policy=policy)
     try:
         obs, info = env.reset(seed=seed)
         log = EpisodeLog(dt=env.unwrapped.control_period)
@@ -91,6 +103,10 @@ def run_episode(rec: rr.RecordingStream, env_id: str, policy_name: str, seed: in
         result["return"] = total
         if info.get("collided_with"):
             result["collided_with"] = info["collided_with"]
+        if gif is not None:
+            from proxemo_sim.viz.animation import write_gif
+
+            write_gif(gif, inner.frames, fps=1.0 / env.unwrapped.control_period)
         return result
     finally:
         env.close()
@@ -98,7 +114,7 @@ def run_episode(rec: rr.RecordingStream, env_id: str, policy_name: str, seed: in
 
 def record_to_file(path: str | Path, env_id: str, policy_name: str, seed: int,
                    config: RecorderConfig | None = None, env_kwargs: dict | None = None,
-                   max_steps: int | None = None) -> dict[str, Any]:
+                   max_steps: int | None = None, gif: str | Path | None = None) -> dict[str, Any]:
     """Record one episode into ``path`` (.rrd, folders created); returns the metrics of :func:`run_episode`."""
     from proxemo_sim.eval.runner import load_policy
 
@@ -111,9 +127,9 @@ def record_to_file(path: str | Path, env_id: str, policy_name: str, seed: int,
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     rec = new_recording(env_id, policy_name, seed)
-    rec.save(tmp, default_blueprint=episode_blueprint())
+    rec.save(tmp, default_blueprint=episode_blueprint(camera_frames=bool(config and config.camera_frames)))
     try:
-        result = run_episode(rec, env_id, policy_name, seed, config, env_kwargs, max_steps, loaded)
+        result = run_episode(rec, env_id, policy_name, seed, config, env_kwargs, max_steps, loaded, gif=gif)
         rec.flush()
         rec.disconnect()
         os.replace(tmp, path)

@@ -17,9 +17,12 @@ Entity tree (world frame z up, metres; robot frame x forward, y left):
 | ``world/robot/lidar``               | scan points (lidar frame), coloured by what they hit  | every step   |
 | ``world/robot/camera``              | mast camera pinhole (static); RGB frames if asked     | every step   |
 | ``world/pedestrians/<id>``          | 16 joints and bones (annotation context) and the true | every step   |
-|                                     | comfort circle; class = true emotion; label =         |              |
-|                                     | predicted emotion and confidence                      |              |
-| ``world/costmap``                   | robot-centred costmap, a textured quad on the ground  | with a costmap |
+|                                     | comfort circle; colour = true emotion; one label:     |              |
+|                                     | "predicted: angry 0.97 (true: angry)", held after the |              |
+|                                     | track ends ("last predicted: ...")                    |              |
+| ``legend``                          | the colour key (markdown)                             | static       |
+| ``world/costmap``                   | robot-centred costmap, a textured polygon on the      | with a costmap |
+|                                     | ground, clipped to the arena                          |              |
 | ``world/plan``                      | the planner's arcs at plan time: strip 0 the chosen   | with a plan  |
 |                                     | one, then candidates (grey; dark red if forbidden)    |              |
 | ``scalars/reward``                  | one series per reward term, and ``total``             | every step > 0 |
@@ -132,6 +135,47 @@ def _max_pool(grid: np.ndarray, k: int) -> np.ndarray:
     return padded.reshape(ph // k, k, pw // k, k).max(axis=(1, 3))
 
 
+def camera_pinhole(fovy_deg: float, size: tuple[int, int]) -> rr.Pinhole:
+    """The mast camera's pinhole: MuJoCo cameras look down -z with y up and x right (RUB) and have square
+    pixels and a vertical field of view, so the focal length in pixels is (h / 2) / tan(fovy / 2)."""
+    w, h = size
+    focal = 0.5 * h / math.tan(math.radians(fovy_deg) / 2)
+    return rr.Pinhole(focal_length=focal, width=w, height=h, camera_xyz=rr.ViewCoordinates.RUB,
+                      image_plane_distance=0.4)
+
+
+def legend_markdown() -> str:
+    """The colour key of a recording, as markdown."""
+    names = {"happy": "yellow", "sad": "blue", "angry": "red", "neutral": "grey"}
+    rows = "\n".join(f"| {name} | {names[name]} |" for name in EMOTIONS)
+    return ("**Pedestrians**: skeleton and comfort circle in the colour of the person's *true* emotion; "
+            "the label reads *predicted emotion and confidence (true emotion)*; the circle is the true comfort "
+            "radius (emotion and view group).\n\n| emotion | colour |\n|---|---|\n" + rows +
+            "\n\n**Lidar points**: grey wall, green obstacle, magenta pedestrian.\n\n**Costmap**: dark free, "
+            "yellow to orange comfort space, red the robot's inscribed radius, purple lethal.\n\n**Plan**: green "
+            "the chosen arc, grey candidates, dark red forbidden ones.")
+
+
+def clip_to_rect(polygon: np.ndarray, rect: tuple[float, float, float, float]) -> np.ndarray:
+    """A convex polygon (K, 2) clipped to the rectangle (x0, y0, x1, y1) (Sutherland-Hodgman); may be empty."""
+    x0, y0, x1, y1 = rect
+    out = [tuple(p) for p in polygon]
+    for axis, bound, keep_below in ((0, x0, False), (0, x1, True), (1, y0, False), (1, y1, True)):
+        if not out:
+            break
+        src, out = out, []
+        for i, cur in enumerate(src):
+            prev = src[i - 1]
+            inside_cur = cur[axis] <= bound if keep_below else cur[axis] >= bound
+            inside_prev = prev[axis] <= bound if keep_below else prev[axis] >= bound
+            if inside_cur != inside_prev:
+                t = (bound - prev[axis]) / (cur[axis] - prev[axis])
+                out.append((prev[0] + t * (cur[0] - prev[0]), prev[1] + t * (cur[1] - prev[1])))
+            if inside_cur:
+                out.append(cur)
+    return np.array(out, dtype=np.float64).reshape(-1, 2)
+
+
 def annotation_context() -> rr.AnnotationContext:
     """One class per emotion (its colour), with the 16 joints as keypoints and the 15 bones as connections."""
     keypoints = [rr.AnnotationInfo(id=i, label=name) for i, name in enumerate(JOINT_NAMES)]
@@ -154,6 +198,8 @@ class EpisodeRecorder:
         self._static_done = False
         self._renderer = None
         self._reward_names: list[str] = []
+        self._arena_rect: tuple[float, float, float, float] | None = None
+        self._last_label: dict[int, str] = {}  # person -> their last prediction, held after their track ends
 
     # -- timelines ------------------------------------------------------------------------------
     def _set_time(self, sim_time: float) -> None:
@@ -204,12 +250,12 @@ class EpisodeRecorder:
         cam_pos, cam_rot = data.cam_xpos[cam].copy(), data.cam_xmat[cam].reshape(3, 3).copy()
         rec.log("world/robot/camera", rr.Transform3D(translation=r_body.T @ (cam_pos - p_body),
                                                      mat3x3=r_body.T @ cam_rot), static=True)
-        w, h = self.config.camera_size
-        # MuJoCo cameras look down -z with y up and x right (RUB), square pixels, vertical fov in the model.
-        rec.log("world/robot/camera", rr.Pinhole(fov_y=math.radians(float(world.model.cam_fovy[cam])),
-                                                 aspect_ratio=w / h, width=w, height=h,
-                                                 camera_xyz=rr.ViewCoordinates.RUB, image_plane_distance=0.6),
+        rec.log("world/robot/camera", camera_pinhole(float(world.model.cam_fovy[cam]), self.config.camera_size),
                 static=True)
+        rec.log("legend", rr.TextDocument(legend_markdown(), media_type=rr.MediaType.MARKDOWN), static=True)
+        # The arena's inside (x0, y0, x1, y1): the costmap is drawn only there, not through the walls.
+        half_x, half_y = arena.size[0] / 2, arena.size[1] / 2
+        self._arena_rect = (-half_x, -half_y, half_x, half_y)
         self._static_done = True
 
     # -- per episode / per step -----------------------------------------------------------------
@@ -217,6 +263,7 @@ class EpisodeRecorder:
         """Log the arena (first time only), the goal and the state at reset (step 0)."""
         env = env.unwrapped if isinstance(env, gym.Env) else env
         self.step = 0
+        self._last_label = {}
         if not self._static_done:
             self._log_static(env)
         self._set_time(info["sim_time"])
@@ -280,10 +327,20 @@ class EpisodeRecorder:
         span_x = texture.shape[1] * k * resolution
         span_y = texture.shape[0] * k * resolution
         corners = np.array([[-half_w, -half_h], [-half_w + span_x, -half_h], [-half_w + span_x, -half_h + span_y],
-                            [-half_w, -half_h + span_y]], np.float32)
-        quad = rr.Mesh3D(vertex_positions=np.column_stack([corners, np.zeros(4, np.float32)]),
-                         triangle_indices=[[0, 1, 2], [0, 2, 3]],
-                         vertex_texcoords=[[0.0, 0.0], [1.0, 0.0], [1.0, 1.0], [0.0, 1.0]], albedo_texture=texture)
+                            [-half_w, -half_h + span_y]], np.float64)
+        if self._arena_rect is not None:
+            # Clip the quad to the arena in the world frame, then back to the robot frame: the part of the map
+            # beyond the walls is not drawn.
+            c, s_ = math.cos(pose[2]), math.sin(pose[2])
+            rot = np.array([[c, -s_], [s_, c]])
+            world_poly = clip_to_rect(corners @ rot.T + pose[:2], self._arena_rect)
+            if len(world_poly) < 3:
+                return
+            corners = (world_poly - pose[:2]) @ rot
+        uv = (corners - (-half_w, -half_h)) / (span_x, span_y)
+        fan = [[0, k, k + 1] for k in range(1, len(corners) - 1)]
+        quad = rr.Mesh3D(vertex_positions=np.column_stack([corners, np.zeros(len(corners))]).astype(np.float32),
+                         triangle_indices=fan, vertex_texcoords=uv.astype(np.float32), albedo_texture=texture)
         # One log call, so each step is one row of the entity.
         rec.log("world/costmap", rr.Transform3D(translation=(pose[0], pose[1], 0.005),
                                                 rotation=_yaw_quaternion(pose[2])), quad)
@@ -322,20 +379,37 @@ class EpisodeRecorder:
             comfort = np.asarray(info.get("true_comfort", np.zeros(len(joints))), dtype=float)
             positions = np.asarray(info.get("pedestrian_positions", joints[:, 0, :2]), dtype=float)
             for i in range(len(joints)):
-                label = (f"{EMOTIONS[predicted[i]]} {confidence[i]:.2f}" if predicted[i] >= 0 else "not classified")
                 emotion = int(emotions[i])
+                label = self.person_label(i, int(predicted[i]), float(confidence[i]), emotion)
                 circle = _circle(positions[i], float(comfort[i]), 0.015, cfg.circle_segments)
-                # Skeleton and comfort circle in one call (one row per step); both take the emotion's class colour.
+                # Skeleton and comfort circle in one call (one row per step), in the true emotion's colour; one
+                # label per person, on the head.
+                head = np.zeros(len(JOINT_NAMES), dtype=object)
+                head[:] = ""
+                head[JOINT_NAMES.index("head")] = label
                 rec.log(f"world/pedestrians/{i}",
                         rr.Points3D(joints[i], class_ids=emotion, keypoint_ids=np.arange(len(JOINT_NAMES)), radii=0.03,
-                                    labels=[label], show_labels=True),
-                        rr.LineStrips3D([circle], class_ids=emotion, radii=0.01))
+                                    labels=head.tolist(), show_labels=True),
+                        rr.LineStrips3D([circle], colors=EMOTION_COLORS[EMOTIONS[emotion]], radii=0.01,
+                                        show_labels=False))
 
         if cfg.costmap and env.costmap is not None:
             self.log_costmap(env.costmap.grid, env.costmap.resolution, tuple(info["robot_pose"]))
 
         if cfg.camera_frames:
             self._log_camera_frame(env)
+
+    def person_label(self, person: int, predicted: int, confidence: float, true: int) -> str:
+        """"predicted: angry 0.97 (true: angry)"; once the person's track ends the last prediction is held and
+        marked "last predicted"; "not classified yet" before the first."""
+        truth = EMOTIONS[true]
+        if predicted >= 0:
+            text = f"{EMOTIONS[predicted]} {confidence:.2f}"
+            self._last_label[person] = text
+            return f"predicted: {text} (true: {truth})"
+        if person in self._last_label:
+            return f"last predicted: {self._last_label[person]} (true: {truth})"
+        return f"not classified yet (true: {truth})"
 
     def _log_camera_frame(self, env: Any) -> None:
         import mujoco

@@ -1,0 +1,117 @@
+"""Model cards written from measured figures (``proxemo-sim model-card``).
+
+A card's tables come from the JSON files that ``eval-proxemo`` and ``eval-perception`` wrote, and its
+data and training sections from the model folder's ``config.json``; nothing in it is typed by hand,
+so ``scripts/reproduce_proxemo.sh`` can rebuild every figure from scratch and the card with it.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from proxemo_sim.files import atomic_write_text, read_json
+
+_TITLES = {"fast": "real-time variant (FastProxEmoNet)", "lstm": "vanilla LSTM baseline (GaitLSTM)",
+           "full": "ProxEmo network as released (ProxEmoNet)"}
+_OFFLINE_ROWS = (("mean_accuracy", "mean accuracy (16 cells, paper's metric)"),
+                 ("mean_f1", "mean F1 (16 cells)"), ("emotion_accuracy", "emotion accuracy"),
+                 ("view_group_accuracy", "view-group accuracy"),
+                 ("single_view_accuracy", "single-view accuracy (facing the camera, group 1)"))
+
+
+def _pct(x) -> str:
+    return "n/a" if x is None else f"{100 * float(x):.1f}"
+
+
+def _ci(rate: dict) -> str:
+    return f"{_pct(rate['accuracy'])} [{_pct(rate['ci95'][0])}, {_pct(rate['ci95'][1])}]"
+
+
+def offline_section(title: str, figures: dict) -> list[str]:
+    lines = [f"### {title}", "",
+             f"Data `{figures['data']}` (gaits fingerprint `{figures.get('data_sha256')}`), split "
+             f"`{figures['split']}`, {figures['n_samples']} views of {figures['n_gaits']} gaits"
+             + (f" (random subset, seed {figures['sample_seed']})" if figures.get("max_samples") else "") + ".", "",
+             "| metric | % |", "|---|---|"]
+    for key, name in _OFFLINE_ROWS:
+        if key in figures:
+            lines.append(f"| {name} | {_pct(figures[key])} |")
+    return [*lines, ""]
+
+
+def loop_section(result: dict, classifier: str, baseline: str | None = None) -> list[str]:
+    rows = result["classifiers"].get(classifier)
+    if rows is None:
+        raise ValueError(f"the in-loop figures hold no classifier {classifier!r} (they hold "
+                         f"{sorted(result['classifiers'])})")
+    crowd = result.get("num_pedestrians") or "the scenario's"
+    lines = ["### In the loop", "",
+             f"`proxemo-sim eval-perception --env {result['env']}` with {crowd} pedestrians, "
+             f"{result['episodes']} episodes from seed {result['seed']} (seeds not used in training), "
+             f"robot: {result['policy']}. One sample per ready track and classifier run; 95% Wilson intervals.", "",
+             "| camera | windows | emotion % | view group % |", "|---|---|---|---|"]
+    for variant, r in rows.items():
+        lines.append(f"| {variant} | {r['emotion']['n']} | {_ci(r['emotion'])} | {_ci(r['view_group'])} |")
+    old = result["classifiers"].get(baseline) if baseline else None
+    if old is not None and "camera" in old:
+        lines += ["", f"The previous weights (`{baseline}`) on the same windows of the robot's camera: emotion "
+                      f"{_ci(old['camera']['emotion'])}, view group {_ci(old['camera']['view_group'])}."]
+    camera = rows.get("camera")
+    if camera is not None:
+        lines += ["", "The robot's camera (`camera`) by distance and by true view group:", "",
+                  "| | windows | emotion % | view group % |", "|---|---|---|---|"]
+        for label, r in camera["by_distance"].items():
+            lines.append(f"| {label} | {r['emotion']['n']} | {_ci(r['emotion'])} | {_ci(r['view_group'])} |")
+        for label, r in camera["by_view_group"].items():
+            lines.append(f"| view group {label} | {r['emotion']['n']} | {_ci(r['emotion'])} | "
+                         f"{_ci(r['view_group'])} |")
+    return [*lines, ""]
+
+
+def write_card(model_dir: str | Path, name: str, offline: list[tuple[str, str]], loop: str | None,
+               reproduce: str, notes: str = "", classifier: str | None = None, baseline: str | None = None) -> Path:
+    """MODEL_CARD.md in ``model_dir``: ``offline`` is a list of (title, eval-proxemo JSON), ``loop`` an
+    eval-perception JSON (or None) in which the model is named ``classifier`` (default ``name``) and the
+    weights it replaces ``baseline``; ``reproduce`` the command that rebuilds it all."""
+    model_dir = Path(model_dir)
+    config = read_json(model_dir / "config.json")
+    train = config.get("train", {})
+    kind = config["model"]
+    augment = train.get("augment_config", {})
+    camera_aug = bool(augment.get("camera_noise") or augment.get("dropout_max") or augment.get("occlusion_prob"))
+    lines = [f"# proxemo {name}: {_TITLES.get(kind, kind)}", "",
+             f"Parameters: {config.get('n_parameters', 'n/a'):,}. Input: 75-frame, 16-joint camera-frame windows "
+             f"(x right, y up, z forward), read as `{config.get('input')}`; output: softmax over 4 emotions "
+             "(happy, sad, angry, neutral) x 4 view groups. "
+             f"Load with `proxemo_sim.proxemo.load_classifier(\"{name}\")`.", "",
+             "## Data", "",
+             f"- Synthetic gaits: `{train.get('data')}`, gaits fingerprint "
+             f"`{config.get('data_sha256', 'not recorded')}`, "
+             f"made by the generator with source fingerprint `{config.get('generator', 'not recorded')}` "
+             "(`proxemo_sim.gait.dataset.generator_fingerprint`). Split by gait identity (seed "
+             f"{train.get('seed')}, fractions {train.get('split')}); keys in split.json.",
+             ]
+    if train.get("loop_data"):
+        lines.append(f"- Windows of the robot's camera: `{train['loop_data']}` (`proxemo-sim harvest-windows`), "
+                     f"{100 * train.get('loop_share', 0):.0f}% of each batch, drawn with the four emotions equally "
+                     "likely; labels are the tracked person's emotion and view group at the classifier run.")
+    lines += ["- Augmentation: speed / frame-rate jitter, bone lengths, camera tilt, joint offsets and noise"
+              + ("; the camera's keypoint and depth noise at 1-8 m, joint misses and hidden body parts, filled "
+                 "as in the loop" if camera_aug else "") + ".", "",
+              "## Training", "",
+              f"Adam, lr {train.get('lr')}, batch {train.get('batch_size')}, {100 * train.get('lr_decay', 0):.0f}% lr "
+              f"decay every {train.get('decay_every')} epochs of {train.get('samples_per_epoch')} views, grad clip "
+              f"{train.get('grad_clip')}. Stopped by {config.get('stopped')} after {config.get('global_step'):,} steps "
+              f"({config.get('samples_seen'):,} samples, {config.get('train_seconds', 0) / 60:.1f} min of compute; "
+              f"{config.get('machine')}). git {config.get('git_revision')}.", "",
+              "## Figures", ""]
+    for title, path in offline:
+        lines += offline_section(title, read_json(path))
+    if loop:
+        lines += loop_section(read_json(loop), classifier or name, baseline)
+    lines += ["## Reproduce", "", f"`{reproduce}` rebuilds the data, the weights and every table of this card.", ""]
+    if notes:
+        lines += ["## Limits", "", notes, ""]
+    out = model_dir / "MODEL_CARD.md"
+    atomic_write_text(out, "\n".join(lines))
+    return out

@@ -1,0 +1,79 @@
+#!/usr/bin/env bash
+# Rebuild the shipped classifiers' data, weights and model cards from scratch (docs/proxemo.md).
+#
+#   bash scripts/reproduce_proxemo.sh [STAGE ...]     stages: data train eval cards (default: all, in order)
+#
+# Everything goes under $OUT (default runs/reproduce); the cards are written into the model folders
+# there. To ship, copy runs/reproduce/models/<name> to policies/proxemo/<name>. On the 2-core development
+# machine: data ~6 min, train ~25 min (fast) + ~60 min (lstm), eval ~15 min.
+# Every step is seeded: the same commands give the same data and, on the same machine and thread count,
+# the same weights. The shipped weights stopped on a time limit part-way through their last epoch (their
+# config.json says where); these runs stop at the next whole epoch, so figures agree within about a point.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+PS=${PROXEMO_SIM:-.venv/bin/proxemo-sim}
+OUT=${OUT:-runs/reproduce}
+FAST_EPOCHS=${FAST_EPOCHS:-50}
+LSTM_EPOCHS=${LSTM_EPOCHS:-34}
+stages=("$@")
+[ ${#stages[@]} -eq 0 ] && stages=(data train eval cards)
+mkdir -p "$OUT/models" "$OUT/eval"
+
+data() {
+  # The synthetic gaits of the cards, and a fresh set from another seed for the offline check.
+  $PS gaits make --per-emotion 300 --seed 7 --frames 100 --out "$OUT/gaits_300" --overwrite
+  $PS gaits make --per-emotion 40 --seed 55123 --frames 100 --out "$OUT/gaits_fresh" --overwrite
+  # Windows of the robot's camera: training seeds from 10000, validation from 50000; evaluation uses 100-105.
+  $PS harvest-windows --episodes 30 --seed 10000 --out "$OUT/loop_train.npz" --no-progress
+  $PS harvest-windows --episodes 3 --seed 50000 --out "$OUT/loop_val.npz" --no-progress
+}
+
+train() {
+  local common=(--data "$OUT/gaits_300" --samples-per-epoch 16000 --camera-augment
+                --loop-data "$OUT/loop_train.npz" --loop-val-data "$OUT/loop_val.npz" --no-progress)
+  local resume_fast=() resume_lstm=()
+  [ -f "$OUT/models/fast/checkpoint.json" ] && resume_fast=(--resume)
+  [ -f "$OUT/models/lstm/checkpoint.json" ] && resume_lstm=(--resume)
+  $PS train-proxemo --model fast --input root_relative --model-kwargs '{"per_group": 16}' --out "$OUT/models/fast" \
+    --lr 0.002 --decay-every 15 --loop-share 0.75 --epochs "$FAST_EPOCHS" "${common[@]}" "${resume_fast[@]}"
+  $PS train-proxemo --model lstm --out "$OUT/models/lstm" --lr 0.001 --grad-clip 1 --decay-every 4 --loop-share 0.5 \
+    --epochs "$LSTM_EPOCHS" "${common[@]}" "${resume_lstm[@]}"
+}
+
+eval_models() {
+  for m in fast lstm; do
+    $PS eval-proxemo --model "$OUT/models/$m" --data "$OUT/gaits_300" --max-samples 1000 --seed 0 \
+      --json "$OUT/eval/${m}_offline.json" --no-progress
+    $PS eval-proxemo --model "$OUT/models/$m" --data "$OUT/gaits_fresh" --split all --max-samples 1000 --seed 0 \
+      --json "$OUT/eval/${m}_fresh.json" --no-progress
+  done
+  $PS eval-perception --env proxemo_sim/SocialNav-v2 --num-pedestrians 10 --episodes 6 --seed 100 --max-steps 300 \
+    --classifier "$OUT/models/fast" "$OUT/models/lstm" fast_v1 lstm_v1 --json "$OUT/eval/loop_socialnav10.json" \
+    --no-progress
+}
+
+cards() {
+  .venv/bin/python - "$OUT" <<'EOF'
+import sys
+from proxemo_sim.proxemo.model_card import write_card
+out = sys.argv[1]
+for name in ("fast", "lstm"):
+    card = write_card(f"{out}/models/{name}", name,
+                      [("Held-out gaits of the training data (the split's test part, unseen angles and distances)",
+                        f"{out}/eval/{name}_offline.json"),
+                       ("Fresh gaits (another generator seed, all views)", f"{out}/eval/{name}_fresh.json")],
+                      f"{out}/eval/loop_socialnav10.json", "bash scripts/reproduce_proxemo.sh",
+                      classifier=f"{out}/models/{name}", baseline=f"{name}_v1")
+    print("wrote", card)
+EOF
+}
+
+for stage in "${stages[@]}"; do
+  case "$stage" in
+    data) data ;;
+    train) train ;;
+    eval) eval_models ;;
+    cards) cards ;;
+    *) echo "reproduce_proxemo.sh: unknown stage '$stage' (expected data, train, eval, cards)" >&2; exit 2 ;;
+  esac
+done
