@@ -24,8 +24,8 @@ class Args:
 
     path: Path | None = None
     """BVH file to classify (required unless --smoke)"""
-    model: str = "lstm"
-    """shipped model name (lstm, fast, full) or a model folder from train-proxemo; lstm reads real walks best"""
+    model: str = "lstm_v1"
+    """shipped model name (lstm_v1, lstm, fast, full) or a train-proxemo folder; lstm_v1 reads real walks best"""
     camera_yaw: float = 0.0
     """degrees from the walker's heading, counter-clockwise (0: seen from the front)"""
     camera_distance: float = 3.0

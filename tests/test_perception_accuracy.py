@@ -61,13 +61,19 @@ def test_variants_add_one_imperfection_each():
 
 def test_cli_writes_figures_and_refuses_bad_input(tmp_path, capsys):
     from proxemo_sim.cli import main
+    from proxemo_sim.gait.dataset import synthesize_gaits, write_emotion_gait
 
+    gaits, params = synthesize_gaits(2, seed=3, n_frames=80)
+    write_emotion_gait(tmp_path / "gaits", gaits, params)
     out = tmp_path / "loop.json"
     assert main(["eval-perception", "--env", ENV, "--episodes", "1", "--max-steps", "20", "--num-pedestrians", "3",
-                 "--classifier", "fast", "--variants", "camera", "--json", str(out), "--no-progress"]) == 0
+                 "--classifier", "fast", "--variants", "camera", "--offline-data", str(tmp_path / "gaits"),
+                 "--json", str(out), "--no-progress"]) == 0
     result = json.loads(out.read_text())
     assert result["env"] == ENV and "camera" in result["classifiers"]["fast"]
-    assert "emotion % [95% CI]" in capsys.readouterr().out
+    assert 0 <= result["offline"]["fast"]["emotion_accuracy"] <= 1
+    text = capsys.readouterr().out
+    assert "emotion % [95% CI]" in text and "offline, on" in text
     assert main(["eval-perception", "--variants", "blurry", "--episodes", "1", "--no-progress"]) == 2
     assert "unknown camera variant" in capsys.readouterr().err
 

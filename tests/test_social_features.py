@@ -3,6 +3,7 @@
 import math
 
 import numpy as np
+import pytest
 
 from proxemo_sim.envs.social_features import true_social_state
 from proxemo_sim.gait.skeleton import EMOTIONS
@@ -13,8 +14,9 @@ from proxemo_sim.sim.scenario import load_scenario, with_pedestrian_count
 from proxemo_sim.sim.world import PEDESTRIAN_RADIUS, World
 
 
-def test_truth_matches_view_angle_view_group_and_the_footprint():
-    world = World(with_pedestrian_count(load_scenario("social_nav"), 10))
+@pytest.mark.parametrize("from_heading", [True, False])
+def test_truth_matches_view_angle_view_group_and_the_footprint(from_heading):
+    world = World(with_pedestrian_count(load_scenario("social_nav"), 10), view_from_heading=from_heading)
     rng = np.random.default_rng(4)
     world.reset(rng)
     for _ in range(30):
@@ -24,8 +26,8 @@ def test_truth_matches_view_angle_view_group_and_the_footprint():
         cam = world.data.site_xpos[world.robot.camera_site][:2]
         x, y, yaw = world.robot.pose2d(world.data)
         for i in range(len(pos)):
-            walk = vel[i] if np.hypot(*vel[i]) > 0.05 else np.array([math.cos(world.gait.heading[i]),
-                                                                       math.sin(world.gait.heading[i])])
+            facing = np.array([math.cos(world.gait.heading[i]), math.sin(world.gait.heading[i])])
+            walk = vel[i] if (np.hypot(*vel[i]) > 0.05 and not from_heading) else facing
             g = view_group(view_angle(walk, pos[i], cam))
             assert truth["view_groups"][i] == g
             c = max(VIEW_GROUP_WEIGHTS[g] * COMFORT_CONSTANTS[EMOTIONS[world.pedestrians.emotions[i]]],

@@ -296,3 +296,17 @@ def test_costmap_polygon_is_clipped_to_the_arena():
     area = 0.5 * abs(np.dot(x, np.roll(y, 1)) - np.dot(y, np.roll(x, 1)))
     np.testing.assert_allclose(area, 8.0 * 8.0)  # x from -2 to 6, y from -4 to 4
     assert len(clip_to_rect(square + (20.0, 0.0), (-6.0, -4.0, 6.0, 4.0))) == 0
+
+
+def test_demo_writes_an_animation(tmp_path, capsys):
+    from PIL import Image
+
+    gif = tmp_path / "anim" / "episode.gif"
+    assert main(["demo", "--policy", "greedy", "--seed", "1", "--max-steps", "3", "--out", str(tmp_path / "d.rrd"),
+                 "--gif", str(gif)]) == 0
+    assert f"animation: {gif}" in capsys.readouterr().out
+    with Image.open(gif) as image:
+        assert image.n_frames == 4 and image.size == (2 * 480, 360)  # reset + 3 steps; top-down | robot camera
+    assert main(["demo", "--policy", "greedy", "--max-steps", "2", "--out", str(tmp_path / "e.rrd"),
+                 "--gif", str(tmp_path / "e.mp4")]) == 2
+    assert ".gif" in capsys.readouterr().err and not (tmp_path / "e.rrd").exists()

@@ -22,8 +22,9 @@ _SCENES = {
 # (SocialNavEnv's version history).
 VERSIONS = {
     "v0": {"physics_timestep": 0.005, "wheel_armature": 0.001, "classifier_weights": "v0", "loop_to_start": False,
-           "emotion_fusion": "last", "whole_bodies": False},
-    "v1": {"classifier_weights": "v1", "loop_to_start": False, "emotion_fusion": "last", "whole_bodies": False},
+           "emotion_fusion": "last", "whole_bodies": False, "view_from_heading": False},
+    "v1": {"classifier_weights": "v1", "loop_to_start": False, "emotion_fusion": "last", "whole_bodies": False,
+           "view_from_heading": False},
     "v2": {},
 }
 LATEST_VERSION = "v2"

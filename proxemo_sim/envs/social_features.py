@@ -36,8 +36,9 @@ def true_social_state(world: World, pose: tuple[float, float, float] | None = No
     """Per pedestrian (true index): view group from the robot's camera, comfort radius, clearance.
 
     The view group is :func:`proxemo_sim.gait.views.view_group` of
-    :func:`~proxemo_sim.gait.views.view_angle` between the walking direction (the heading when
-    nearly still) and the direction to the camera (``tests/test_social_features.py`` checks the two
+    :func:`~proxemo_sim.gait.views.view_angle` between the way the person faces and the direction to
+    the camera: their body's heading (``World.view_from_heading``, v2), or, in v0 and v1, their
+    crowd velocity (the heading when nearly still) (``tests/test_social_features.py`` checks the two
     agree). Clearance is the gap between the robot's footprint rectangle (the manual's outer size)
     and the person's body circle (radius ``PEDESTRIAN_RADIUS``, the crowd model's 0.25 m); it is 0 or
     less only in, or very near, contact. The robot intrudes when its footprint reaches within the
@@ -53,17 +54,17 @@ def true_social_state(world: World, pose: tuple[float, float, float] | None = No
         _social_kernel(pos, world.crowd.velocities, np.ascontiguousarray(world.gait.heading, dtype=np.float64),
                        world.pedestrians.emotions, float(cam[0]), float(cam[1]), x, y, yaw, _C, _V,
                        FIXED_INNER_SPACE, jackal.FOOTPRINT_HALF_LENGTH, jackal.FOOTPRINT_HALF_WIDTH,
-                       PEDESTRIAN_RADIUS, groups, comfort, clearance, intrusion)
+                       PEDESTRIAN_RADIUS, world.view_from_heading, groups, comfort, clearance, intrusion)
     return {"view_groups": groups, "comfort": comfort, "clearance": clearance, "intrusion": intrusion}
 
 
 @numba.njit(cache=True)
 def _social_kernel(pos, vel, heading, emotions, cam_x, cam_y, x, y, yaw, comfort_constants, view_weights,
-                   r_fixed, half_length, half_width, body_radius, groups, comfort, clearance, intrusion):
+                   r_fixed, half_length, half_width, body_radius, use_heading, groups, comfort, clearance, intrusion):
     c, s = math.cos(yaw), math.sin(yaw)
     for i in range(pos.shape[0]):
         wx, wy = vel[i, 0], vel[i, 1]
-        if math.sqrt(wx * wx + wy * wy) <= 0.05:
+        if use_heading or math.sqrt(wx * wx + wy * wy) <= 0.05:
             wx, wy = math.cos(heading[i]), math.sin(heading[i])
         tx, ty = cam_x - pos[i, 0], cam_y - pos[i, 1]
         angle = math.degrees(math.atan2(tx * wy - ty * wx, tx * wx + ty * wy)) % 360.0
@@ -87,7 +88,7 @@ class StepTruth:
         self.world = world
         self._cam = (world.data.site_xpos, int(world.robot.camera_site))
         self._constants = (_C, _V, FIXED_INNER_SPACE, jackal.FOOTPRINT_HALF_LENGTH, jackal.FOOTPRINT_HALF_WIDTH,
-                           PEDESTRIAN_RADIUS)
+                           PEDESTRIAN_RADIUS, bool(world.view_from_heading))
         self.n = 0
         self._people: tuple = ()
         self._gait = None
@@ -115,15 +116,15 @@ class StepTruth:
 
 @numba.njit(cache=True)
 def _step_truth_kernel(pos, vel, heading, emotions, site_xpos, cam_site, x, y, yaw, v, yaw_rate, goal_x, goal_y,
-                       comfort_constants, view_weights, r_fixed, half_length, half_width, body_radius, positions, reals,
-                       ints, intrusion, robot_block):
+                       comfort_constants, view_weights, r_fixed, half_length, half_width, body_radius, use_heading,
+                       positions, reals, ints, intrusion, robot_block):
     for i in range(pos.shape[0]):
         positions[i, 0], positions[i, 1] = pos[i, 0], pos[i, 1]
         ints[1, i] = emotions[i]
         ints[2, i] = -1
     _social_kernel(positions, vel, heading, emotions, site_xpos[cam_site, 0], site_xpos[cam_site, 1], x, y, yaw,
-                   comfort_constants, view_weights, r_fixed, half_length, half_width, body_radius, ints[0], reals[0],
-                   reals[1], intrusion)
+                   comfort_constants, view_weights, r_fixed, half_length, half_width, body_radius, use_heading, ints[0],
+                   reals[0], reals[1], intrusion)
     robot_block[0], robot_block[1], robot_block[2], robot_block[3] = x, y, yaw, v
     robot_block[4], robot_block[5], robot_block[6] = yaw_rate, goal_x, goal_y
     return reals[1].min()

@@ -139,6 +139,7 @@ class SocialNavEnv(gym.Env, EzPickle):
     | loop_to_start       | True           | looping groups walk back to their start (v0/v1: False)    |
     | emotion_fusion      | "track"        | a track's emotion from all its windows, or the "last" one (v0/v1) |
     | whole_bodies        | True           | pedestrians with chest, hips and feet on the floor (v0/v1: False) |
+    | view_from_heading   | True           | true view group from the body's heading (v0/v1: velocity) |
     | perception          | None           | None: run when an observation needs it; True: always      |
     | max_tracked         | 8              | rows K of the ``pedestrians`` observation                 |
     | costmap_size / costmap_resolution | 10.0 / 0.05 | m                                          |
@@ -157,7 +158,10 @@ class SocialNavEnv(gym.Env, EzPickle):
       (``classifier_weights="v2"``), and a track's emotion sums the evidence of all its windows
       (``emotion_fusion="track"``; its view group is the last window's): ``docs/proxemo.md``. Pedestrians
       have whole bodies (``whole_bodies``): a chest and hips (zero-length capsules before) and shins
-      down to the floor; the lidar, the camera's occlusion and the contacts see them.
+      down to the floor; the lidar, the camera's occlusion and the contacts see them. A person's true
+      view group (``info["true_view_groups"]``, the true comfort space) follows the way their body
+      faces (``view_from_heading``) instead of their crowd velocity, which disagreed with it in 16% of
+      the classifier's windows.
       Spaces, rewards and scenarios are unchanged.
     - v1: the physics steps at 10 ms instead of 5 ms, half the substeps per control step (about
       1.4x faster), with the wheels' reflected motor inertia (0.02 kg m^2, was 0.001) that keeps
@@ -203,6 +207,7 @@ class SocialNavEnv(gym.Env, EzPickle):
         loop_to_start: bool = True,
         emotion_fusion: str = "track",
         whole_bodies: bool = True,
+        view_from_heading: bool = True,
         perception: bool | None = None,
         max_tracked: int = 8,
         costmap_size: float = 10.0,
@@ -252,7 +257,7 @@ class SocialNavEnv(gym.Env, EzPickle):
         self.world = World(self.scenario, self.lidar_config,
                            timestep=physics_timestep, wheel_armature=wheel_armature, limits=limits,
                            render_size=(render_width, render_height), loop_to_start=loop_to_start,
-                           whole_bodies=whole_bodies)
+                           whole_bodies=whole_bodies, view_from_heading=view_from_heading)
         self.control_period = float(control_period)
         self.max_linear_speed = float(max_linear_speed)
         self.max_angular_speed = float(max_angular_speed)
@@ -272,7 +277,8 @@ class SocialNavEnv(gym.Env, EzPickle):
                              f"got {classifier_weights!r}")
         if emotion_fusion not in ("last", "track"):
             raise ValueError(f"emotion_fusion must be 'last' or 'track', got {emotion_fusion!r}")
-        for name, value in (("loop_to_start", loop_to_start), ("whole_bodies", whole_bodies)):
+        for name, value in (("loop_to_start", loop_to_start), ("whole_bodies", whole_bodies),
+                            ("view_from_heading", view_from_heading)):
             if not isinstance(value, bool):
                 raise ValueError(f"{name} must be True or False, got {value!r}")
         if isinstance(max_tracked, bool) or not isinstance(max_tracked, int) or not 1 <= max_tracked <= 256:

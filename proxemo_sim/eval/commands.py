@@ -40,6 +40,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     ep.add_argument("--policy", default="stand",
                     help="what drives the robot: stand (zero action) or a policy of proxemo-sim eval")
     ep.add_argument("--max-steps", type=int, default=None, help="steps per episode (default: the time limit)")
+    ep.add_argument("--offline-data", metavar="DIR", default=None,
+                    help="also score each classifier offline on this gaits folder (all gaits, 1000 random views, "
+                         "seed 0; e.g. fresh gaits of `gaits make`), printed beside the in-loop figures")
     ep.add_argument("--json", metavar="OUT", help="write the figures here")
     ep.add_argument("--no-progress", action="store_true", help="no progress bar")
     ep.set_defaults(func=_eval_perception)
@@ -96,13 +99,26 @@ def _eval_perception(args: argparse.Namespace) -> int:
     print(f"{args.env}, {args.episodes} episodes from seed {args.seed}, robot: {args.policy}; "
           "accuracy over classified windows (one per ready track and classifier run)")
     print(format_table(summary))
+    offline = {}
+    if args.offline_data:
+        from proxemo_sim.proxemo.classifier import resolve_model_dir
+        from proxemo_sim.proxemo.evaluate import evaluate
+
+        print(f"offline, on {args.offline_data} (all gaits, 1000 random views, seed 0):")
+        for name in args.classifier:
+            figures, _ = evaluate(resolve_model_dir(name), args.offline_data, split="all", max_samples=1000,
+                                  seed=0, progress=False)
+            offline[name] = {k: figures[k] for k in ("emotion_accuracy", "view_group_accuracy", "mean_accuracy",
+                                                     "n_samples", "data_sha256")}
+            print(f"  {name[-16:]:<16} emotion {100 * figures['emotion_accuracy']:5.1f} %   view group "
+                  f"{100 * figures['view_group_accuracy']:5.1f} %")
     if not records.variant:
         print("no track held a full 75-frame window: run longer episodes (--max-steps) or more of them")
     if args.json:
         from proxemo_sim.provenance import write_command_provenance
 
         result = {"env": args.env, "episodes": args.episodes, "seed": args.seed, "policy": args.policy,
-                  "num_pedestrians": args.num_pedestrians, "classifiers": summary}
+                  "num_pedestrians": args.num_pedestrians, "classifiers": summary, "offline": offline}
         atomic_write_text(args.json, json.dumps(result, indent=2, allow_nan=True) + "\n")
         record = write_command_provenance(args.json, args, seeds=[args.seed + i for i in range(args.episodes)])
         print(f"wrote {args.json} and {record}")

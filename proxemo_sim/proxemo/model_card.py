@@ -68,8 +68,46 @@ def loop_section(result: dict, classifier: str, baseline: str | None = None) -> 
     return [*lines, ""]
 
 
+def real_walks(model: str, files: list[str | Path], yaws: tuple[float, ...] = (0.0, 90.0, 180.0, 270.0)) -> dict:
+    """``classify`` on real (neutral) walks from several camera yaws: how many views are read neutral and
+    get the view group right. Walks shorter than a window are skipped."""
+    from proxemo_sim.gait.views import view_group
+
+    from .classifier import load_classifier
+    from .classify import classify_walk, load_walk
+
+    clf = load_classifier(model)
+    counts: dict[str, int] = {}
+    views = right = 0
+    for path in files:
+        try:
+            walk = load_walk(Path(path))
+            results = [classify_walk(clf, walk, camera_yaw_deg=yaw) for yaw in yaws]
+        except ValueError:  # shorter than one window
+            continue
+        for yaw, result in zip(yaws, results, strict=True):
+            counts[result["emotion"]] = counts.get(result["emotion"], 0) + 1
+            right += int(result["view_group"] == int(view_group(-yaw)) + 1)  # a camera at +yaw sees angle -yaw
+            views += 1
+    return {"views": views, "emotions": counts, "view_group_right": right}
+
+
+def real_walks_section(result: dict) -> list[str]:
+    n = result["views"]
+    if not n:
+        return []
+    neutral = result["emotions"].get("neutral", 0)
+    return ["### Real motion capture (a sanity check, not a benchmark)", "",
+            f"The CMU neutral walks of `shared/data/mocap/` that hold a full window, seen by `classify` from camera "
+            f"yaws 0, 90, 180 and 270 deg ({n} views): read neutral in {neutral} of {n} "
+            f"({', '.join(f'{k} {v}' for k, v in sorted(result['emotions'].items()))}); view group right in "
+            f"{result['view_group_right']} of {n}. Four people walking neutrally say nothing about happy, sad or "
+            "angry.", ""]
+
+
 def write_card(model_dir: str | Path, name: str, offline: list[tuple[str, str]], loop: str | None,
-               reproduce: str, notes: str = "", classifier: str | None = None, baseline: str | None = None) -> Path:
+               reproduce: str, notes: str = "", classifier: str | None = None, baseline: str | None = None,
+               walks: dict | None = None) -> Path:
     """MODEL_CARD.md in ``model_dir``: ``offline`` is a list of (title, eval-proxemo JSON), ``loop`` an
     eval-perception JSON (or None) in which the model is named ``classifier`` (default ``name``) and the
     weights it replaces ``baseline``; ``reproduce`` the command that rebuilds it all."""
@@ -109,6 +147,8 @@ def write_card(model_dir: str | Path, name: str, offline: list[tuple[str, str]],
         lines += offline_section(title, read_json(path))
     if loop:
         lines += loop_section(read_json(loop), classifier or name, baseline)
+    if walks:
+        lines += real_walks_section(walks)
     lines += ["## Reproduce", "", f"`{reproduce}` rebuilds the data, the weights and every table of this card.", ""]
     if notes:
         lines += ["## Limits", "", notes, ""]

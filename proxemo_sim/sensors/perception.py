@@ -279,16 +279,20 @@ class Perception:
         return (world - position) @ world_to_camera_matrix(yaw).T
 
     def true_view_groups(self) -> np.ndarray:
-        """(N,) view group of each pedestrian seen from the camera, from its walking direction (its
-        facing, from the hips, when it stands still)."""
+        """(N,) view group of each pedestrian seen from the camera: from the body's heading where the world
+        says so (v2), else from the walking direction (the hips' facing when standing still)."""
         joints = self.world.pedestrians.joints
         if len(joints) == 0:
             return np.zeros(0, dtype=np.int64)
-        walk = np.array(self.world.pedestrian_velocities(), dtype=float).reshape(-1, 2)
-        hips = joints[:, JOINT_INDEX["l_hip"], :2] - joints[:, JOINT_INDEX["r_hip"], :2]
-        facing = np.stack([hips[:, 1], -hips[:, 0]], axis=1)  # the left-hip vector turned -90 deg
-        still = np.linalg.norm(walk, axis=1) < 1e-3
-        walk[still] = facing[still]
+        if getattr(self.world, "view_from_heading", False):  # the body's heading (v2)
+            heading = np.asarray(self.world.gait.heading, dtype=float)
+            walk = np.stack([np.cos(heading), np.sin(heading)], axis=1)
+        else:  # the crowd velocity, the hips' facing when still (v0, v1)
+            walk = np.array(self.world.pedestrian_velocities(), dtype=float).reshape(-1, 2)
+            hips = joints[:, JOINT_INDEX["l_hip"], :2] - joints[:, JOINT_INDEX["r_hip"], :2]
+            facing = np.stack([hips[:, 1], -hips[:, 0]], axis=1)  # the left-hip vector turned -90 deg
+            still = np.linalg.norm(walk, axis=1) < 1e-3
+            walk[still] = facing[still]
         cam_xy = self.world.data.cam_xpos[self.camera.camera, :2]
         return np.asarray(view_group(view_angle(walk, joints[:, 0, :2], cam_xy)), dtype=np.int64).reshape(-1)
 

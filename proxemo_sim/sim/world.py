@@ -105,16 +105,20 @@ class World:
                  wheel_armature: float = WHEEL_ARMATURE, gait_rate: float = 30.0,
                  limits: jackal.JackalLimits | None = None, crowd_config: SocialForceConfig | None = None,
                  render_size: tuple[int, int] = (640, 480), loop_to_start: bool = True,
-                 whole_bodies: bool = True):
+                 whole_bodies: bool = True, view_from_heading: bool = True):
         """``loop_to_start``: a looping group walks its route back to where each person started (True),
         or, as before version 2, only between its waypoints and goal, so that a group without waypoints
         stops at its goal for good (False; v0 and v1 environments). ``whole_bodies``: pedestrians have a
         chest, hips and shins down to the floor (True), or the capsules of v0 and v1, where the chest
         and hip capsules had zero length and the shins ended at the ankle
-        (:meth:`~proxemo_sim.sim.pedestrians.PedestrianBodies.set_bodies`)."""
+        (:meth:`~proxemo_sim.sim.pedestrians.PedestrianBodies.set_bodies`). ``view_from_heading``: a person's
+        view group (the truth the classifier is scored on, and the comfort space's) follows the way their
+        body faces, the gait's heading (True), or their crowd velocity, which swerves with every push of
+        the social forces (False; v0 and v1)."""
         self.scenario = scenario
         self.loop_to_start = bool(loop_to_start)
         self.whole_bodies = bool(whole_bodies)
+        self.view_from_heading = bool(view_from_heading)
         self.n_pedestrians = scenario.n_pedestrians if max_pedestrians is None else max_pedestrians
         if self.n_pedestrians < 0:
             raise ValueError(f"max_pedestrians must be >= 0, got {max_pedestrians!r}")
