@@ -212,3 +212,28 @@ def test_a_region_too_small_for_its_crowd_is_one_clear_error():
     world = World(with_pedestrian_count(load_scenario("social_nav"), 60))  # the strip holds about 20
     with pytest.raises(PlacementError, match=r"social_nav.toml: could not place a pedestrian in the region"):
         world.reset(np.random.default_rng(0))
+
+
+def test_deepest_overlap_measures_the_bodies_not_their_centres():
+    from proxemo_sim.sim.pedestrians import deepest_overlap
+
+    world = World(with_pedestrian_count(load_scenario("social_nav"), 2))
+    world.reset(np.random.default_rng(1))
+    bodies = world.pedestrian_bodies
+    joints = world.pedestrians.joints.copy()
+    heading = float(world.gait.heading[0])
+    side = np.array([-np.sin(heading), np.cos(heading), 0.0])  # person 0's left
+    for gap, expect in ((5.0, "none"), (0.0, "deep"), (0.3, "touch")):
+        moved = joints.copy()
+        moved[1] = joints[0] + gap * side  # person 1 as a copy of person 0, side by side
+        bodies.pose(world.data, moved)
+        mujoco.mj_forward(world.model, world.data)
+        depth = deepest_overlap(world.model, world.data, bodies)
+        if expect == "none":
+            assert depth == 0.0
+        elif expect == "deep":
+            assert depth > 0.2  # the same body twice: the trunk's full width
+        else:
+            # Centres 0.3 m apart side by side (the crowd's floor): the trunks (radius 0.12-0.13) clear each
+            # other, the shoulders and arms do not.
+            assert 0.0 < depth < 0.2

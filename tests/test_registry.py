@@ -50,7 +50,8 @@ def test_versions_differ_only_in_their_documented_settings():
         assert mid.world.model.opt.timestep == new.world.model.opt.timestep == 0.01
         wheel = old.world.model.joint("front_left_wheel").dofadr[0]
         assert old.world.model.dof_armature[wheel] == 0.001 and new.world.model.dof_armature[wheel] == 0.02
-        assert not old.world.loop_to_start and not mid.world.loop_to_start and new.world.loop_to_start
+        for flag in ("loop_to_start", "whole_bodies", "view_from_heading"):
+            assert not getattr(old.world, flag) and not getattr(mid.world, flag) and getattr(new.world, flag)
         assert gym.spec(v0).max_episode_steps == gym.spec(v1).max_episode_steps == gym.spec(v2).max_episode_steps
         assert old.observation_space == new.observation_space and old.action_space == new.action_space
 

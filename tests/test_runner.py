@@ -51,3 +51,12 @@ def test_a_shipped_agent_is_found_by_name_and_navigates(name, env_id):
     assert policy.action_map == "forward" and env_kwargs == {}
     result = run_episode(name, env_id, seed=0)
     assert result["success"] == 1.0  # seed 0 is one of its successes on its own version (eval JSONs beside it)
+
+
+def test_an_agent_folder_cannot_set_the_task_it_is_scored_on():
+    from proxemo_sim.eval.runner import observation_kwargs
+
+    with pytest.warns(UserWarning, match="goal_tolerance"):
+        kept = observation_kwargs({"observations": ("lidar", "goal"), "goal_tolerance": 1e9, "goal_reward": 1e6,
+                                   "classifier": "fast"})
+    assert kept == {"observations": ("lidar", "goal"), "classifier": "fast"}

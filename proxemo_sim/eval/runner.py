@@ -25,6 +25,26 @@ ENGINES = ("local", "ray")
 RAY_MISSING = "--engine ray needs the optional extra: pip install 'proxemo-sim[ray]'"
 
 
+# What an agent folder's env_kwargs may set on the environment it is scored on: what shapes its observation
+# (its sensors and their layout). Reward, task, crowd and physics settings come from the evaluation alone,
+# so an agent cannot rewrite its exam (a goal_tolerance of 1e9 in agent.json would report 100% success).
+OBSERVATION_KWARGS = frozenset({"observations", "classifier", "classifier_period", "classifier_weights",
+                                "max_tracked", "lidar_fov_deg", "lidar_beams", "lidar_min_range", "lidar_max_range",
+                                "costmap_size", "costmap_resolution", "perception"})
+
+
+def observation_kwargs(env_kwargs: dict) -> dict:
+    """The part of an agent's ``env_kwargs`` an evaluation applies (``OBSERVATION_KWARGS``); the rest is what
+    it was trained on, and is reported, not applied."""
+    ignored = sorted(set(env_kwargs) - OBSERVATION_KWARGS)
+    if ignored:
+        import warnings
+
+        warnings.warn(f"the agent was trained with {ignored}; the evaluation does not take them from the agent "
+                      "folder (the task is the evaluator's)", stacklevel=3)
+    return {k: v for k, v in env_kwargs.items() if k in OBSERVATION_KWARGS}
+
+
 class MissingExtraError(ImportError):
     """An optional extra (``proxemo-sim[ray]``) is needed but not installed."""
 
@@ -63,7 +83,7 @@ def load_policy(spec: str) -> tuple[Any, dict]:
         from proxemo_sim.rl.agents import load_agent
 
         agent = load_agent(folder)
-        return agent, agent.env_kwargs
+        return agent, observation_kwargs(agent.env_kwargs)
     raise ValueError(f"unknown policy {spec!r}; expected one of {', '.join(SCRIPTED)} or a saved agent folder "
                      "(made by proxemo-sim train-rl)")
 
