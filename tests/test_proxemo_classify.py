@@ -176,3 +176,14 @@ def test_leading_reference_pose_is_trimmed(gaits):
     joints = np.concatenate([tpose, walk])
     assert len(trim_start_transient(joints)) == len(walk)
     assert len(trim_start_transient(walk)) == len(walk)
+
+
+def test_a_small_file_with_a_long_frame_time_is_refused_before_resampling(tmp_path):
+    from proxemo_sim.proxemo.classify import load_walk
+
+    rng = np.random.default_rng(0)
+    walk = rng.normal(size=(4000, 16, 3))
+    walk[:, 3, 1] += 2.0  # the head above the feet
+    np.save(tmp_path / "slow.npy", walk)
+    with pytest.raises(ValueError, match="at most 100000 are made"):
+        load_walk(tmp_path / "slow.npy", fps=1.0)  # 4000 s: 120,000 frames at 30 fps

@@ -449,14 +449,24 @@ def _detect_units(joints16: np.ndarray, source: str) -> str:
     return min(UNIT_SCALES, key=lambda u: abs(np.log(leg * UNIT_SCALES[u] / TYPICAL_LEG_M)))
 
 
-def resample(joints: np.ndarray, fps: float, target_fps: float) -> np.ndarray:
-    """Linear resampling of (T, ...) frames from fps to target_fps over the same time span."""
+MAX_RESAMPLED_FRAMES = 100_000
+"""Most frames a resampling may make (about 55 minutes at 30 fps): a few kilobytes of file with a long frame
+time would otherwise ask for gigabytes."""
+
+
+def resample(joints: np.ndarray, fps: float, target_fps: float,
+             max_frames: int = MAX_RESAMPLED_FRAMES) -> np.ndarray:
+    """Linear resampling of (T, ...) frames from fps to target_fps over the same time span; refused, before
+    anything is allocated, when it would make more than ``max_frames`` frames."""
     if not (target_fps > 0 and np.isfinite(target_fps)):
         raise ValueError(f"target fps must be a positive number, got {target_fps}")
     t = len(joints)
     if t < 2 or target_fps == fps:
         return joints.copy()
     n_out = int(np.floor((t - 1) / fps * target_fps + 1e-9)) + 1
+    if n_out > max_frames:
+        raise ValueError(f"{t} frames at {fps:g} fps span {(t - 1) / fps:.0f} s, {n_out} frames at {target_fps:g} fps; "
+                         f"at most {max_frames} are made (check the file's frame time or --fps)")
     pos = np.arange(n_out) * (fps / target_fps)
     lo = np.minimum(np.floor(pos).astype(int), t - 2)
     w = (pos - lo).reshape((-1,) + (1,) * (joints.ndim - 1))
