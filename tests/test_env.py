@@ -153,6 +153,9 @@ def test_a_blown_up_simulation_ends_the_episode_with_a_flag_and_reset_is_clean(t
     ({"max_tracked": 10**7, "observations": ("lidar", "pedestrians")}, "max_tracked must be an integer in"),
     ({"render_width": 10**6}, "render_width must be an integer from 16 to 8192"),
     ({"costmap_resolution": 1e-6, "observations": ("lidar", "costmap")}, "cells a side"),
+    ({"control_period": 1e6, "physics_timestep": 1.0}, "physics_timestep must be from 0.0001 to 0.02"),
+    ({"physics_timestep": 1e-7}, "physics_timestep must be from 0.0001 to 0.02"),
+    ({"control_period": 5.0}, "control_period must be at most 1.0"),
 ])
 def test_huge_sizes_are_refused_before_anything_is_allocated(kwargs, message):
     # Agent folders and configs hand these arguments in from files: bounded, not just positive.

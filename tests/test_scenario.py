@@ -75,3 +75,11 @@ def test_unknown_scenario_names_list_the_shipped_ones():
         load_scenario("nowhere")
     with pytest.raises(ScenarioError, match="does not exist"):
         load_scenario("/no/such/file.toml")
+
+
+def test_a_file_cannot_ask_for_more_than_256_pedestrians_in_all(tmp_path):
+    group = GOOD[GOOD.index("[[pedestrians]]"):].replace("count = 3", "count = 64")
+    text = GOOD[:GOOD.index("[[pedestrians]]")] + group * 5  # 5 groups of 64: each allowed, 320 in all
+    with pytest.raises(ScenarioError, match="5 groups of 320 people in all; at most 256"):
+        load_scenario(_write(tmp_path, text))
+    assert load_scenario(_write(tmp_path, GOOD[:GOOD.index("[[pedestrians]]")] + group * 4)).n_pedestrians == 256

@@ -19,6 +19,9 @@ from proxemo_sim.sim.world import World
 
 RENDER_CAMERAS = ("top_down", "robot_camera")
 OBSERVATION_KEYS = ("lidar", "goal", "velocity", "costmap", "pedestrians")
+# Bounds of the work per step: at most MAX_CONTROL_PERIOD / MIN_PHYSICS_TIMESTEP = 10,000 MuJoCo steps a
+# control step (the Jackal's contacts are stable up to 10 ms, the v1 default).
+MIN_PHYSICS_TIMESTEP, MAX_PHYSICS_TIMESTEP, MAX_CONTROL_PERIOD = 1e-4, 0.02, 1.0
 CLASSIFIERS = ("fast", "full", "lstm", "oracle", "none")
 # classifier_weights -> the shipped model folder (policies/proxemo/) each classifier name loads; a
 # version keeps the weights its results were measured with.
@@ -122,8 +125,8 @@ class SocialNavEnv(gym.Env, EzPickle):
     | render_camera       | "top_down"     | "top_down" or "robot_camera"                              |
     | render_width/height | 640 / 480      | pixels                                                    |
     | num_pedestrians     | None           | crowd size, spread over the scenario's groups (None: as in the file) |
-    | control_period      | 0.1            | s per ``step``                                            |
-    | physics_timestep    | 0.01           | s per MuJoCo step (v0: 0.005)                             |
+    | control_period      | 0.1            | s per ``step`` (at most 1)                                |
+    | physics_timestep    | 0.01           | s per MuJoCo step, 1e-4 to 0.02 (v0: 0.005)               |
     | wheel_armature      | 0.02           | kg m^2, motor inertia reflected to each wheel (v0: 0.001) |
     | lidar_fov_deg       | 270            | degrees swept by the scan                                 |
     | lidar_beams         | 720            | beams per scan                                            |
@@ -236,6 +239,12 @@ class SocialNavEnv(gym.Env, EzPickle):
                 raise ValueError(f"{name} must be a positive number, got {value!r}")
         if physics_timestep > control_period:
             raise ValueError(f"physics_timestep ({physics_timestep}) must not exceed control_period ({control_period})")
+        # Work per step is bounded: a long control period or a tiny physics step would make one step take minutes.
+        if not (MIN_PHYSICS_TIMESTEP <= physics_timestep <= MAX_PHYSICS_TIMESTEP):
+            raise ValueError(f"physics_timestep must be from {MIN_PHYSICS_TIMESTEP} to {MAX_PHYSICS_TIMESTEP} s, "
+                             f"got {physics_timestep!r}")
+        if control_period > MAX_CONTROL_PERIOD:
+            raise ValueError(f"control_period must be at most {MAX_CONTROL_PERIOD} s, got {control_period!r}")
         for name, value in (("progress_weight", progress_weight), ("goal_reward", goal_reward),
                             ("collision_reward", collision_reward), ("time_reward", time_reward)):
             if not (isinstance(value, (int, float)) and math.isfinite(value)):

@@ -315,6 +315,10 @@ def parse_scenario(data: dict, path: Path) -> Scenario:
                 raise r.fail(f"{where}{key}", f"region centred at {list(region.center)} with size "
                              f"{list(region.size)} is not inside the arena of size {list(arena.size)}")
         groups.append(group)
+    total = sum(g.count for g in groups)
+    if total > MAX_PEDESTRIANS:
+        raise r.fail("pedestrians", f"{len(groups)} groups of {total} people in all; at most {MAX_PEDESTRIANS} "
+                     "pedestrians in a scenario")
 
     return Scenario(name=name, description=description, path=path, arena=arena, robot=robot,
                     pedestrians=tuple(groups))
@@ -357,7 +361,7 @@ def load_scenario(name_or_path: str | Path) -> Scenario:
     return parse_scenario(data, path)
 
 
-MAX_PEDESTRIANS = 256  # a crowd size bound for arguments (each group in a file: at most 64)
+MAX_PEDESTRIANS = 256  # the crowd size bound, for arguments and for a file's groups together (each at most 64)
 
 
 def with_pedestrian_count(scenario: Scenario, count: int) -> Scenario:
