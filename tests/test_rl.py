@@ -45,6 +45,15 @@ def test_the_agent_loads_predicts_and_evaluates(ppo_run):
     assert result["seed"] == 1 and result["path_length"] >= 0
 
 
+def test_an_existing_agent_is_not_overwritten(ppo_run, capsys):
+    from proxemo_sim.cli import main as cli
+
+    before = (ppo_run / "policy.safetensors").read_bytes()
+    assert cli(["train-rl", "--algo", "ppo", "--out", str(ppo_run), *SHORT]) == 2
+    assert "already holds an agent" in capsys.readouterr().err
+    assert (ppo_run / "policy.safetensors").read_bytes() == before
+
+
 def test_same_seed_same_weights(ppo_run, tmp_path):
     again = tmp_path / "again"
     assert main(["train-rl", "--algo", "ppo", "--out", str(again), *SHORT]) == 0

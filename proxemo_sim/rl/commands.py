@@ -15,6 +15,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     tr.add_argument("--env", default=d.env, help="environment id")
     tr.add_argument("--timesteps", type=int, default=d.timesteps, help="environment steps in total")
     tr.add_argument("--out", required=True, help="run folder (agent, config, evaluations)")
+    tr.add_argument("--overwrite", action="store_true", help="replace an agent already in --out")
     tr.add_argument("--n-envs", type=int, default=d.n_envs)
     tr.add_argument("--vec-env", choices=("dummy", "subproc"), default=d.vec_env,
                     help="dummy: all envs in this process; subproc: one worker process per env")
@@ -44,7 +45,8 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _train(args: argparse.Namespace) -> int:
     from proxemo_sim.rl.train import RLTrainConfig, train
 
-    cfg = RLTrainConfig(algo=args.algo, env=args.env, timesteps=args.timesteps, out=args.out, n_envs=args.n_envs,
+    cfg = RLTrainConfig(algo=args.algo, env=args.env, timesteps=args.timesteps, out=args.out, overwrite=args.overwrite,
+                        n_envs=args.n_envs,
                         vec_env=args.vec_env, seed=args.seed, features=args.features,
                         learning_rate=args.learning_rate, gamma=args.gamma,
                         n_steps=args.n_steps, batch_size=args.batch_size, net_arch=list(args.net_arch),

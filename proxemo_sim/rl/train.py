@@ -35,6 +35,7 @@ class RLTrainConfig:
     env: str = DEFAULT_ENV  # environment id
     timesteps: int = 100_000  # environment steps in total, over all envs
     out: str = "runs/rl"  # run folder
+    overwrite: bool = False  # replace an agent already in ``out``
     n_envs: int = 1  # parallel environments
     vec_env: str = "dummy"  # dummy (one process; on 2 cores it is as fast) | subproc (a worker process per env)
     seed: int = 0  # seeds the env resets, the policy's initial weights and SB3's sampling
@@ -155,6 +156,11 @@ def train(cfg: RLTrainConfig) -> dict:
             raise ValueError("--tensorboard needs the tensorboard package: pip install tensorboard") from None
         tensorboard_dir = str(Path(cfg.out) / "tensorboard")
     out = Path(cfg.out)
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out} is a file; expected a run folder")
+    if (out / "agent.json").exists() and not cfg.overwrite:
+        raise ValueError(f"{out} already holds an agent (agent.json); pass --overwrite to replace it or choose "
+                         "another --out folder")
     out.mkdir(parents=True, exist_ok=True)
     env_kwargs = dict(FEATURES[cfg.features])
     from functools import partial
