@@ -48,14 +48,18 @@ def loop_section(result: dict, classifier: str, baseline: str | None = None) -> 
     lines = ["### In the loop", "",
              f"`proxemo-sim eval-perception --env {result['env']}` with {crowd} pedestrians, "
              f"{result['episodes']} episodes from seed {result['seed']} (seeds not used in training), "
-             f"robot: {result['policy']}. One sample per ready track and classifier run; 95% Wilson intervals.", "",
-             "| camera | windows | emotion % | view group % |", "|---|---|---|---|"]
+             f"robot: {result['policy']}. One sample per ready track and classifier run; 95% Wilson intervals "
+             "(windows of one person are correlated: intervals over people would be wider). *Window*: each window "
+             "alone; *track*: the track's evidence so far, what v2's perception reports (`emotion_fusion`).", "",
+             "| camera | windows | emotion %, window | emotion %, track | view group % |", "|---|---|---|---|---|"]
     for variant, r in rows.items():
-        lines.append(f"| {variant} | {r['emotion']['n']} | {_ci(r['emotion'])} | {_ci(r['view_group'])} |")
+        lines.append(f"| {variant} | {r['emotion']['n']} | {_ci(r['emotion'])} | {_ci(r['emotion_track'])} | "
+                     f"{_ci(r['view_group'])} |")
     old = result["classifiers"].get(baseline) if baseline else None
     if old is not None and "camera" in old:
         lines += ["", f"The previous weights (`{baseline}`) on the same windows of the robot's camera: emotion "
-                      f"{_ci(old['camera']['emotion'])}, view group {_ci(old['camera']['view_group'])}."]
+                      f"{_ci(old['camera']['emotion'])} (track {_ci(old['camera']['emotion_track'])}), view group "
+                      f"{_ci(old['camera']['view_group'])}."]
     camera = rows.get("camera")
     if camera is not None:
         lines += ["", "The robot's camera (`camera`) by distance and by true view group:", "",
@@ -139,7 +143,7 @@ def write_card(model_dir: str | Path, name: str, offline: list[tuple[str, str]],
               "## Training", "",
               f"Adam, lr {train.get('lr')}, batch {train.get('batch_size')}, {100 * train.get('lr_decay', 0):.0f}% lr "
               f"decay every {train.get('decay_every')} epochs of {train.get('samples_per_epoch')} views, grad clip "
-              f"{train.get('grad_clip')}. Stopped by {config.get('stopped')} after {config.get('global_step'):,} steps "
+              f"{train.get('grad_clip')}. Stopped ({config.get('stopped')}) after {config.get('global_step'):,} steps "
               f"({config.get('samples_seen'):,} samples, {config.get('train_seconds', 0) / 60:.1f} min of compute; "
               f"{config.get('machine')}). git {config.get('git_revision')}.", "",
               "## Figures", ""]
