@@ -58,13 +58,16 @@ import glob, sys
 from proxemo_sim.proxemo.model_card import real_walks, write_card
 out = sys.argv[1]
 bvh = sorted(glob.glob("../shared/data/mocap/*.bvh"))  # real neutral walks, where the checkout has them
+LIMITS = ("Trained and tested on the project's gait generator and simulator only: its accuracy on real people "
+          "walking happily, sadly or angrily is unknown, and the loop windows teach it this simulator's crowd. "
+          "The in-loop figures are for one scenario with the robot standing (docs/proxemo.md, "In the loop").")
 for name in ("fast", "lstm"):
     card = write_card(f"{out}/models/{name}", name,
                       [("Held-out gaits of the training data (the split's test part, unseen angles and distances)",
                         f"{out}/eval/{name}_offline.json"),
                        ("Fresh gaits (another generator seed, all views)", f"{out}/eval/{name}_fresh.json")],
                       f"{out}/eval/loop_socialnav10.json", "bash scripts/reproduce_proxemo.sh",
-                      classifier=f"{out}/models/{name}", baseline=f"{name}_v1",
+                      classifier=f"{out}/models/{name}", baseline=f"{name}_v1", notes=LIMITS,
                       walks=real_walks(f"{out}/models/{name}", bvh) if bvh else None)
     print("wrote", card)
 EOF
