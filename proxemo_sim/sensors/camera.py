@@ -47,6 +47,7 @@ import numpy as np
 from proxemo_sim.gait.skeleton import BONES, JOINT_INDEX, N_JOINTS
 from proxemo_sim.sensors.lidar import _BOX, _CAPSULE, _CYLINDER, _SPHERE, _ray_box, _ray_round, _ray_sphere
 from proxemo_sim.sim.arena import GROUP_ARENA, OBSTACLE_PREFIX, WALL_PREFIX
+from proxemo_sim.sim.geometry import segment_distance2
 from proxemo_sim.sim.pedestrians import PedestrianBodies
 
 _PARENT = np.array([p for p, _ in BONES], dtype=np.int64)
@@ -203,34 +204,6 @@ def world_to_robot_xy(points_xy: np.ndarray, base_pose: np.ndarray) -> np.ndarra
 # The visibility pass
 # ---------------------------------------------------------------------------------------------
 @numba.njit(cache=True)
-def _segment_distance2(px, py, pz, ux, uy, uz, qx, qy, qz, vx, vy, vz):
-    """Squared distance between segments p + s u and q + t v, s, t in [0, 1]."""
-    rx, ry, rz = px - qx, py - qy, pz - qz
-    a = ux * ux + uy * uy + uz * uz
-    e = vx * vx + vy * vy + vz * vz
-    f = vx * rx + vy * ry + vz * rz
-    c = ux * rx + uy * ry + uz * rz
-    b = ux * vx + uy * vy + uz * vz
-    if e <= 1e-12:  # the second segment is a point
-        t = 0.0
-        s = min(max(-c / a, 0.0), 1.0)
-    else:
-        den = a * e - b * b
-        s = min(max((b * f - c * e) / den, 0.0), 1.0) if den > 1e-12 else 0.0
-        t = (b * s + f) / e
-        if t < 0.0:
-            t = 0.0
-            s = min(max(-c / a, 0.0), 1.0)
-        elif t > 1.0:
-            t = 1.0
-            s = min(max((b - c) / a, 0.0), 1.0)
-    dx = rx + s * ux - t * vx
-    dy = ry + s * uy - t * vy
-    dz = rz + s * uz - t * vz
-    return dx * dx + dy * dy + dz * dz
-
-
-@numba.njit(cache=True)
 def _visibility(joints, origin, rot, fx, fy, cx, cy, width, height, zmin, zmax, radii, half, head_offset,
                 extension, parent, child, head, neck,
                 a_pos, a_mat, a_size, a_type, a_rbound, occlude, cam, visible):
@@ -314,7 +287,7 @@ def _visibility(joints, origin, rot, fx, fy, cx, cy, width, height, zmin, zmax, 
                     qx = 0.5 * (joints[q, a0, 0] + joints[q, a1, 0]) + (shift - scale) * vx
                     qy = 0.5 * (joints[q, a0, 1] + joints[q, a1, 1]) + (shift - scale) * vy
                     qz = 0.5 * (joints[q, a0, 2] + joints[q, a1, 2]) + (shift - scale) * vz
-                    d2 = _segment_distance2(ox, oy, oz, ux, uy, uz, qx, qy, qz,
+                    d2 = segment_distance2(ox, oy, oz, ux, uy, uz, qx, qy, qz,
                                             2 * scale * vx, 2 * scale * vy, 2 * scale * vz)
                     if d2 < r * r:
                         blocked = True

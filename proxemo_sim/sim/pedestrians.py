@@ -19,6 +19,7 @@ import numpy as np
 
 from proxemo_sim.gait.skeleton import BONES, JOINT_INDEX, BodyShape
 from proxemo_sim.sim.arena import N_BONES, PEDESTRIAN_PREFIX
+from proxemo_sim.sim.geometry import segment_distance2
 
 _PARENT = np.array([p for p, _ in BONES])
 _CHILD = np.array([c for _, c in BONES])
@@ -199,36 +200,8 @@ def _deepest_overlap(pos, mat, radius, half):
                 ax, ay, az = mat[p, a, 2] * half[p, a], mat[p, a, 5] * half[p, a], mat[p, a, 8] * half[p, a]
                 for b in range(k):
                     bx, by, bz = mat[q, b, 2] * half[q, b], mat[q, b, 5] * half[q, b], mat[q, b, 8] * half[q, b]
-                    d = math.sqrt(_segment_gap2(pos[p, a, 0] - ax, pos[p, a, 1] - ay, pos[p, a, 2] - az,
+                    d = math.sqrt(segment_distance2(pos[p, a, 0] - ax, pos[p, a, 1] - ay, pos[p, a, 2] - az,
                                                 2 * ax, 2 * ay, 2 * az, pos[q, b, 0] - bx, pos[q, b, 1] - by,
                                                 pos[q, b, 2] - bz, 2 * bx, 2 * by, 2 * bz))
                     worst = max(worst, radius[p, a] + radius[q, b] - d)
     return worst
-
-
-@numba.njit(cache=True)
-def _segment_gap2(px, py, pz, ux, uy, uz, qx, qy, qz, vx, vy, vz):
-    """Squared distance between segments p + s u and q + t v (s, t in [0, 1]); either may be a point."""
-    rx, ry, rz = px - qx, py - qy, pz - qz
-    a = ux * ux + uy * uy + uz * uz
-    e = vx * vx + vy * vy + vz * vz
-    f = vx * rx + vy * ry + vz * rz
-    if a <= 1e-12 and e <= 1e-12:
-        s = t = 0.0
-    elif a <= 1e-12:
-        s, t = 0.0, min(max(f / e, 0.0), 1.0)
-    else:
-        c = ux * rx + uy * ry + uz * rz
-        if e <= 1e-12:
-            t, s = 0.0, min(max(-c / a, 0.0), 1.0)
-        else:
-            b = ux * vx + uy * vy + uz * vz
-            den = a * e - b * b
-            s = min(max((b * f - c * e) / den, 0.0), 1.0) if den > 1e-12 else 0.0
-            t = (b * s + f) / e
-            if t < 0.0:
-                t, s = 0.0, min(max(-c / a, 0.0), 1.0)
-            elif t > 1.0:
-                t, s = 1.0, min(max((b - c) / a, 0.0), 1.0)
-    dx, dy, dz = rx + s * ux - t * vx, ry + s * uy - t * vy, rz + s * uz - t * vz
-    return dx * dx + dy * dy + dz * dz
