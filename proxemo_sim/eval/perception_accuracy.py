@@ -92,7 +92,9 @@ class LoopRecords:
         return cls(*([] for _ in range(11)))
 
     def arrays(self) -> dict[str, np.ndarray]:
-        return {k: np.asarray(v) for k, v in self.__dict__.items()}
+        """The columns as arrays, typed even when empty (names str, measures float, the rest int)."""
+        kinds = {"variant": str, "classifier": str, "time": float, "distance": float, "missing": float}
+        return {k: np.asarray(v, dtype=kinds.get(k, np.int64)) for k, v in self.__dict__.items()}
 
 
 def collect(env_id: str, episodes: int, seed: int = 0, classifiers: tuple[str, ...] = ("fast",),
@@ -232,15 +234,12 @@ def _rate(hits: np.ndarray) -> dict:
 def summarise(records: LoopRecords, classifiers: tuple[str, ...] = (), variants: tuple[str, ...] = ()) -> dict:
     """{classifier: {variant: {emotion, view_group, by_distance, by_view_group, emotion_confusion}}}, for
     the classifiers and variants in the records plus those named (with n = 0 where nothing was classified)."""
-    a = {k: np.asarray(v, dtype=object if k in ("variant", "classifier") else None) for k, v in
-         records.__dict__.items()}
+    a = records.arrays()
     out: dict = {}
     for cname in dict.fromkeys([*classifiers, *records.classifier]):
         out[cname] = {}
         for variant in dict.fromkeys([*variants, *records.variant]):
             m = (a["classifier"] == cname) & (a["variant"] == variant)
-            if not len(m):
-                m = np.zeros(0, bool)
             emo_hit = a["pred_emotion"][m] == a["true_emotion"][m]
             track_hit = a["track_emotion"][m] == a["true_emotion"][m]
             view_hit = a["pred_view"][m] == a["true_view"][m]
@@ -255,7 +254,7 @@ def summarise(records: LoopRecords, classifiers: tuple[str, ...] = (), variants:
                                     "view_group": _rate(view_hit[view == g])} for g in range(4)}
             conf = np.zeros((len(EMOTIONS), len(EMOTIONS)), dtype=int)
             if m.any():
-                np.add.at(conf, (a["true_emotion"][m].astype(int), a["pred_emotion"][m].astype(int)), 1)
+                np.add.at(conf, (a["true_emotion"][m], a["pred_emotion"][m]), 1)
             out[cname][variant] = {"emotion": _rate(emo_hit), "emotion_track": _rate(track_hit),
                                    "view_group": _rate(view_hit),
                                    "mean_missing": float(a["missing"][m].mean()) if m.any() else float("nan"),

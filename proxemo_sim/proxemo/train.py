@@ -30,6 +30,7 @@ from proxemo_sim.provenance import git_revision
 
 from .augment import augment, camera_imperfections
 from .checkpoint import CONFIG_FILE, check_tensors, save_model, save_tensors, write_json
+from .classifier import fill_missing
 from .config import AugmentConfig, TrainConfig
 from .embedding import embed_for
 from .evaluate import predict_dataset, view_groups_of
@@ -117,8 +118,6 @@ def _loop_order(labels: np.ndarray, n: int, rng: np.random.Generator) -> np.ndar
 
 
 def _loop_batch(loop: dict, idx: np.ndarray, window: int, n_groups: int) -> tuple[np.ndarray, torch.Tensor]:
-    from .classifier import fill_missing
-
     joints = loop["windows"][idx, -window:].astype(np.float32)
     joints, _ = fill_missing(joints)
     target = torch.as_tensor(loop["emotion"][idx] * n_groups + loop["view_group"][idx])
@@ -297,8 +296,6 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
             if cfg.augment:
                 joints = augment(joints, cfg.window, gen, augment_cfg)
                 if camera_aug:
-                    from .classifier import fill_missing
-
                     joints = torch.as_tensor(fill_missing(camera_imperfections(joints, gen, augment_cfg)
                                                           .numpy())[0], dtype=torch.float32)
             view = view_groups_of(batch["angle"].numpy(), cfg.n_groups)

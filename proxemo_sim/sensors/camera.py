@@ -48,7 +48,7 @@ from proxemo_sim.gait.skeleton import BONES, JOINT_INDEX, N_JOINTS
 from proxemo_sim.sensors.lidar import _BOX, _CAPSULE, _CYLINDER, _SPHERE, _ray_box, _ray_round, _ray_sphere
 from proxemo_sim.sim.arena import GROUP_ARENA, OBSTACLE_PREFIX, WALL_PREFIX
 from proxemo_sim.sim.geometry import segment_distance2
-from proxemo_sim.sim.pedestrians import PedestrianBodies
+from proxemo_sim.sim.pedestrians import SHIN_BONES, PedestrianBodies
 
 _PARENT = np.array([p for p, _ in BONES], dtype=np.int64)
 _CHILD = np.array([c for _, c in BONES], dtype=np.int64)
@@ -473,12 +473,7 @@ class SkeletonCamera:
 
     def _extension(self, n: int) -> np.ndarray:
         """(n, 15) how far each bone's capsule reaches beyond its child joint (PedestrianBodies.shin_extension)."""
-        from proxemo_sim.sim.pedestrians import _SHIN
-
-        shin = getattr(self.bodies, "shin_extension", None)
-        if shin is None:
-            return np.zeros((n, len(_SHIN)))
-        return np.ascontiguousarray(shin[:n, None] * _SHIN[None, :])
+        return self.bodies.shin_extension[:n, None] * SHIN_BONES
 
     def _head_offset(self, n: int) -> np.ndarray:
         offset = getattr(self.bodies, "head_offset", None)  # set per person by PedestrianBodies.set_bodies

@@ -284,7 +284,7 @@ class Perception:
         joints = self.world.pedestrians.joints
         if len(joints) == 0:
             return np.zeros(0, dtype=np.int64)
-        if getattr(self.world, "view_from_heading", False):  # the body's heading (v2)
+        if self.world.view_from_heading:  # the body's heading (v2)
             heading = np.asarray(self.world.gait.heading, dtype=float)
             walk = np.stack([np.cos(heading), np.sin(heading)], axis=1)
         else:  # the crowd velocity, the hips' facing when still (v0, v1)

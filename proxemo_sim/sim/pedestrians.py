@@ -25,7 +25,7 @@ _PARENT = np.array([p for p, _ in BONES])
 _CHILD = np.array([c for _, c in BONES])
 _HEAD = JOINT_INDEX["head"]
 _NECK_BONE = [c for _, c in BONES].index(_HEAD)  # the bone that ends at the head joint
-_SHIN = np.array([float(c in (JOINT_INDEX["l_foot"], JOINT_INDEX["r_foot"])) for _, c in BONES])  # knee -> ankle
+SHIN_BONES = np.array([float(c in (JOINT_INDEX["l_foot"], JOINT_INDEX["r_foot"])) for _, c in BONES])  # knee -> ankle
 PARK_DEPTH = -50.0  # m: z of parked bodies
 
 
@@ -76,7 +76,7 @@ class PedestrianBodies:
         m = self.model
         for i, body in enumerate(bodies):
             extension = body.ankle_height if whole else 0.0
-            half = 0.5 * (body.bone_lengths() + extension * _SHIN)
+            half = 0.5 * (body.bone_lengths() + extension * SHIN_BONES)
             radii = body.limb_radii()
             bone_geoms = self.geoms[i, :N_BONES]
             # A capsule's half-length excludes its round ends: shorten by the radius so limbs meet
@@ -153,7 +153,7 @@ def pose_person(p, joints, head_offset, shin_extension, geoms, mocap, geom_pos, 
         length = max(np.sqrt(ux * ux + uy * uy + uz * uz), 1e-9)
         ux, uy, uz = ux / length, uy / length, uz / length
         g = geoms[p, b]
-        shift = 0.5 * shin_extension[p] * _SHIN[b]
+        shift = 0.5 * shin_extension[p] * SHIN_BONES[b]
         geom_pos[g, 0] = 0.5 * (joints[pa, 0] + joints[ch, 0]) + shift * ux - ox
         geom_pos[g, 1] = 0.5 * (joints[pa, 1] + joints[ch, 1]) + shift * uy - oy
         geom_pos[g, 2] = 0.5 * (joints[pa, 2] + joints[ch, 2]) + shift * uz

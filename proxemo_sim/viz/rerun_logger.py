@@ -68,6 +68,7 @@ HIT_COLORS: dict[HitKind, tuple[int, int, int]] = {
 }
 """Colour of a lidar point by what its beam hit (beams that hit nothing are not drawn)."""
 
+_HEAD_JOINT = JOINT_NAMES.index("head")  # where a person's label sits
 ARENA_COLOR = (110, 110, 120)
 GOAL_COLOR = (40, 220, 90)
 CHOSEN_COLOR = (40, 230, 90)
@@ -384,12 +385,11 @@ class EpisodeRecorder:
                 circle = _circle(positions[i], float(comfort[i]), 0.015, cfg.circle_segments)
                 # Skeleton and comfort circle in one call (one row per step), in the true emotion's colour; one
                 # label per person, on the head.
-                head = np.zeros(len(JOINT_NAMES), dtype=object)
-                head[:] = ""
-                head[JOINT_NAMES.index("head")] = label
+                labels = [""] * len(JOINT_NAMES)
+                labels[_HEAD_JOINT] = label
                 rec.log(f"world/pedestrians/{i}",
                         rr.Points3D(joints[i], class_ids=emotion, keypoint_ids=np.arange(len(JOINT_NAMES)), radii=0.03,
-                                    labels=head.tolist(), show_labels=True),
+                                    labels=labels, show_labels=True),
                         rr.LineStrips3D([circle], colors=EMOTION_COLORS[EMOTIONS[emotion]], radii=0.01,
                                         show_labels=False))
 
