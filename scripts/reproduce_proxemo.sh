@@ -15,6 +15,7 @@ PS=${PROXEMO_SIM:-.venv/bin/proxemo-sim}
 OUT=${OUT:-runs/reproduce}
 FAST_EPOCHS=${FAST_EPOCHS:-50}
 LSTM_EPOCHS=${LSTM_EPOCHS:-34}
+LOOP_EPISODES=${LOOP_EPISODES:-90}  # training episodes of the robot camera per scenario and robot behaviour
 stages=("$@")
 [ ${#stages[@]} -eq 0 ] && stages=(data train eval cards)
 mkdir -p "$OUT/models" "$OUT/eval"
@@ -24,7 +25,7 @@ data() {
   $PS gaits make --per-emotion 300 --seed 7 --frames 100 --out "$OUT/gaits_300" --overwrite
   $PS gaits make --per-emotion 40 --seed 55123 --frames 100 --out "$OUT/gaits_fresh" --overwrite
   # Windows of the robot's camera: training seeds from 10000, validation from 50000; evaluation uses 100-105.
-  $PS harvest-windows --episodes 30 --seed 10000 --out "$OUT/loop_train.npz" --no-progress
+  $PS harvest-windows --episodes "$LOOP_EPISODES" --seed 10000 --out "$OUT/loop_train.npz" --no-progress
   $PS harvest-windows --episodes 3 --seed 50000 --out "$OUT/loop_val.npz" --no-progress
 }
 

@@ -66,8 +66,9 @@ def test_the_10_ms_step_tracks_without_chatter(command):
 def test_commands_are_clipped_to_the_limits_and_rate_limited():
     drive = jackal.SkidSteerDrive()
     assert drive.clip_target(5.0, -9.0) == pytest.approx([2.0, -4.0])
-    applied = drive.advance(np.array([2.0, 4.0]), 0.005)
-    assert applied == pytest.approx([20.0 * 0.005, 25.0 * 0.005])
+    drive.ready(drive.clip(2.0, 4.0), 0.005)
+    jackal.drive_law(drive.record, 0.0)  # one substep: the command moves by the acceleration limits only
+    assert drive.command == pytest.approx([20.0 * 0.005, 25.0 * 0.005])
     log = _run((5.0, 0.0), seconds=2.0)
     assert log[-1, 4] <= 2.0 + 1e-3
 

@@ -148,10 +148,10 @@ def test_bodies_have_no_zero_sized_part_and_planted_feet_stand_on_the_floor(whol
 
 
 def test_pedestrians_near_the_robot_are_posed_every_physics_step(monkeypatch):
-    # The Python substep loop, observable call by call; tests/test_native_step.py shows the
+    # The Python reference step, observable call by call; tests/test_control_step.py shows the
     # compiled loop reaches the same states.
     world = World(with_pedestrian_count(load_scenario("social_nav"), 2))
-    world.native_step = False
+    world.step_impl = "python"
     world.reset(np.random.default_rng(3))
     calls = []
     real_pose = world.pedestrian_bodies.pose

@@ -13,7 +13,7 @@ instrumented run of the same episodes splits the step into stages (time spent in
 stage's function, per env step, averaged over the steps since the classifier runs only every
 fifth step) and reports each stage's share of the instrumented step. Without a camera the world
 runs the crowd, gaits and physics as one compiled call; the instrumented run makes them separate
-calls (``World.fused_step = False``, the same computations) so that each can be timed.
+calls (``World.step_impl = "staged"``: its hooks one by one, the same computations) so that each can be timed.
 
 ``raw_us`` is what the same scene costs in MuJoCo alone: ``mj_step`` for one control step's
 substeps (one call, no Python in between) plus one lidar scan, on the model as compiled (every
@@ -118,7 +118,7 @@ def _instrument(env) -> StageClock:
 
     clock = StageClock()
     world = env.world
-    world.fused_step = False  # the crowd, gait and physics as separate calls, to time each
+    world.step_impl = "staged"  # the crowd, gait and physics as separate calls, to time each
     clock.wrap(world, "step", "world_step")  # physics + pedestrians
     clock.wrap(world, "advance_pedestrians", "pedestrians")
     clock.wrap(world.lidar, "scan", "lidar")

@@ -82,7 +82,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import asdict, dataclass, fields, replace
+from typing import NamedTuple
 
+import numba
 import numpy as np
 from numba import njit
 
@@ -816,12 +818,11 @@ class CrowdGait:
                              f"and {velocities.shape}")
         return self._run_kernel(float(dt), positions, velocities, advance=True)
 
-    def kernel_step_args(self) -> tuple:
-        """The per-person arrays :func:`_crowd_kernel` steps (const, coef, same_angle, fk, noise,
-        state, feet, flags), for a caller that runs the kernel inside a compiled loop (the World's
-        control step). Valid for this generator's lifetime."""
-        return (self._const, self._coef, self._same_angle, self._fk, self._noise, self._state, self._feet,
-                self._flags)
+    def bundle(self) -> GaitBundle:
+        """The per-person arrays :func:`advance_gaits` steps, for a caller that runs it inside a compiled
+        loop (the World's control step). Valid for this generator's lifetime."""
+        return GaitBundle(self._const, self._coef, self._same_angle, self._fk, self._noise, self._state, self._feet,
+                          self._flags)
 
     def _run_kernel(self, dt: float, positions: np.ndarray, velocities: np.ndarray,
                     advance: bool) -> np.ndarray:
@@ -830,6 +831,27 @@ class CrowdGait:
                              self._noise, self._state, self._feet, self._flags, joints, advance):
             raise ValueError("positions or velocities contain NaN or infinite values")
         return joints
+
+
+class GaitBundle(NamedTuple):
+    """A crowd's gaits, by name: what :func:`_crowd_kernel` reads and steps, one row per person."""
+
+    const: np.ndarray  # (N_CONST, N) per-person gait constants, rows C_* (stride, duty, bounce, ...)
+    coef: np.ndarray  # (2 N_FK, N_BASIS, N) angle coefficients of each bone on the basis B_*
+    same_angle: np.ndarray  # (2 N_FK,) the first row with the same coefficients (computed once)
+    fk: np.ndarray  # (3, 3, N_FK, N) bone templates of each body
+    noise: np.ndarray  # (2, channels, sinusoids, N) noise frequencies and phases
+    state: np.ndarray  # (N_STATE, N) rows S_*: phase, heading, speed, time, x, y
+    feet: np.ndarray  # (N_FEET, 2, N) the feet's planted points and directions
+    flags: np.ndarray  # (2, 2, N) stance and early-lift flags of each foot
+
+
+@numba.njit(cache=True)
+def advance_gaits(gait, dt, positions, velocities, joints, advance):
+    """The crowd's gait hook: every person's gait over ``dt`` s to ground roots ``positions`` (N, 2)
+    moving at ``velocities``; the (N, 16, 3) world joints into ``joints``. False if an input is not finite."""
+    return _crowd_kernel(dt, positions, velocities, gait.const, gait.coef, gait.same_angle, gait.fk, gait.noise,
+                         gait.state, gait.feet, gait.flags, joints, advance)
 
 
 def _check_array(name: str, value: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:

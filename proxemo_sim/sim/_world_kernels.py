@@ -9,26 +9,6 @@ import numpy as np
 
 
 @numba.njit(cache=True)
-def cull(joints, n, robot_x, robot_y, range_sq, cull_far, contype, conaffinity, body_ids, body_contype,
-         body_conaffinity, near):
-    """Mark pedestrians whose root is within the range (``near[:n]``); give far ones (and unused
-    slots) collision bitmasks 0, near ones their own. Returns whether anyone is near."""
-    anyone = False
-    for i in range(body_ids.size):
-        close = False
-        if i < n:
-            dx = joints[i, 0, 0] - robot_x
-            dy = joints[i, 0, 1] - robot_y
-            close = dx * dx + dy * dy < range_sq
-            near[i] = close
-            anyone |= close
-        keep = close or (i < n and not cull_far)
-        body_contype[body_ids[i]] = contype[i] if keep else 0
-        body_conaffinity[body_ids[i]] = conaffinity[i] if keep else 0
-    return anyone
-
-
-@numba.njit(cache=True)
 def robot_touch(pairs, ncon, is_robot, floor, owner, is_wall):
     """First contact of a robot geom with something other than the floor or the robot:
     (0 none, 1 pedestrian, 2 wall, 3 obstacle; pedestrian index or -1). A pedestrian contact

@@ -87,7 +87,9 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
+from typing import NamedTuple
 
+import numba
 import numpy as np
 
 from proxemo_sim.sim import _crowd_kernels as kernels
@@ -220,6 +222,7 @@ class SocialForceCrowd:
         self._n = 0
         self._ready = False
         self._cached_h: float | None = None
+        self._bundle: CrowdBundle | None = None
 
     # ------------------------------------------------------------------ set-up
 
@@ -389,6 +392,7 @@ class SocialForceCrowd:
         buf = np.concatenate(self._waypoints) if self._waypoints else np.zeros(0, dtype=np.complex128)
         self._waypoint_buf = buf.astype(np.complex128)
         self._kernel_args = (*self._kernel_args[:4], self._waypoint_buf)
+        self._bundle = None
         self._step_kernel = kernels.entry_point(kernels.step, *self._kernel_args, 0.0, 0.0, 0.0, 0.0, 1)
 
     def invalid_starts(self, positions: np.ndarray) -> np.ndarray:
@@ -556,15 +560,17 @@ class SocialForceCrowd:
         self._step_kernel(*self._kernel_args, rx, ry, vx, vy, self._substeps)
         return self._pos_view, self._vel_view
 
-    def kernel_step_args(self, dt: float, robot_radius: float) -> tuple:
-        """The step kernel's arguments but the robot's state, for a caller that runs
-        ``_crowd_kernels.step`` itself inside a compiled loop (the World's control step): readies
-        the step length and robot radius as :meth:`step` does, and returns (buffers..., substeps).
-        Valid until the next call or reset; the caller checks its own inputs."""
+    def bundle(self, dt: float, robot_radius: float) -> CrowdBundle:
+        """The crowd's state for :func:`crowd_step` inside a compiled loop (the World's control step):
+        readies the step length and robot radius as :meth:`step` does. Valid until the next call or
+        reset; the caller checks its own inputs."""
         if not self._ready:
             self._require_ready()
         self._ready_step(dt, float(robot_radius))
-        return (*self._kernel_args, self._substeps)
+        bundle = self._bundle
+        if bundle is None or bundle.waypoints is not self._waypoint_buf or bundle.substeps != self._substeps:
+            bundle = self._bundle = CrowdBundle(*self._kernel_args, self._substeps)
+        return bundle
 
     def _ready_step(self, dt: float, robot_radius: float) -> None:
         """Substep constants for calls of length ``dt`` and the robot's radius in the potentials,
@@ -595,3 +601,34 @@ class SocialForceCrowd:
         rot = np.array([[cy, -sy], [sy, cy]])
         corners = local @ rot.T + c
         return np.stack([corners, np.roll(corners, -1, axis=0)], axis=1)
+
+
+class CrowdBundle(NamedTuple):
+    """The social force model's state, by name: its packed buffers (``_crowd_kernels`` names their blocks)."""
+
+    cbuf: np.ndarray  # complex blocks: positions (anchor), velocities, forces, ...
+    fbuf: np.ndarray  # float blocks
+    ibuf: np.ndarray  # int blocks, and the offsets of every block
+    reached: np.ndarray  # (N,) bool: at the final goal
+    waypoints: np.ndarray  # every route's points, concatenated (complex)
+    substeps: int  # model substeps per control step
+
+
+@numba.njit(cache=True)
+def crowd_positions(crowd, positions, velocities):
+    """The crowd's (N, 2) positions and velocities now, copied out of its buffers."""
+    anchor = kernels._zb(crowd.cbuf, crowd.ibuf, kernels.Z_ANCHOR)
+    vel = kernels._zb(crowd.cbuf, crowd.ibuf, kernels.Z_VEL)
+    for i in range(positions.shape[0]):
+        positions[i, 0], positions[i, 1] = anchor[i].real, anchor[i].imag
+        velocities[i, 0], velocities[i, 1] = vel[i].real, vel[i].imag
+
+
+@numba.njit(cache=True)
+def crowd_step(crowd, robot_x, robot_y, robot_vx, robot_vy, positions, velocities):
+    """The crowd's hook before each control step: the social forces over one step (:meth:`SocialForceCrowd.step`)
+    seeing the robot at (``robot_x``, ``robot_y``) moving at (``robot_vx``, ``robot_vy``); the new positions
+    and velocities into ``positions`` and ``velocities`` (N, 2)."""
+    kernels.step(crowd.cbuf, crowd.fbuf, crowd.ibuf, crowd.reached, crowd.waypoints, robot_x, robot_y, robot_vx,
+                 robot_vy, crowd.substeps)
+    crowd_positions(crowd, positions, velocities)

@@ -12,8 +12,10 @@ from __future__ import annotations
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import mujoco
+import numba
 import numpy as np
 
 from proxemo_sim import paths
@@ -67,6 +69,40 @@ def scene_xml_path() -> str:
     return str(paths.asset("jackal", "scene.xml"))
 
 
+# The drive's one record (a numpy structured array of length 1, which numba reads field by field): the
+# controller's constants for one physics timestep, this control step's target, and the rate-limited
+# command and gyro-loop integral it carries from substep to substep.
+DRIVE_RECORD = np.dtype([
+    ("half_separation", np.float64),  # m, half the effective wheel separation
+    ("inv_wheel_radius", np.float64),  # 1/m
+    ("max_dv", np.float64),  # m/s per substep (linear acceleration limit x timestep)
+    ("max_dw", np.float64),  # rad/s per substep
+    ("kp", np.float64), ("ki", np.float64),  # gyro yaw-rate loop gains
+    ("boost_limit", np.float64),  # rad/s, cap on the loop's correction
+    ("integral_bound", np.float64),  # rad, anti wind-up: boost_limit / ki (0 without an integral)
+    ("timestep", np.float64),  # s, the physics timestep the constants are for
+    ("target_v", np.float64), ("target_omega", np.float64),  # this control step's clipped (v, omega)
+    ("v", np.float64), ("omega", np.float64),  # the rate-limited command applied now
+    ("yaw_integral", np.float64),  # the gyro loop's integral
+])
+
+
+@numba.njit(cache=True)
+def drive_law(drive, yaw_rate):
+    """One physics substep of the drive, the only place its law is written: the applied command moves
+    toward the target within the acceleration limits, the gyro PI loop corrects omega from the measured
+    ``yaw_rate`` (rad/s), and each side's wheels get ``(v -+ omega * W / 2) / r``. Updates ``drive``
+    (a ``DRIVE_RECORD`` array) in place; returns the (left, right) wheel speeds in rad/s."""
+    d = drive[0]
+    d.v += min(max(d.target_v - d.v, -d.max_dv), d.max_dv)
+    d.omega += min(max(d.target_omega - d.omega, -d.max_dw), d.max_dw)
+    error = d.omega - yaw_rate
+    if d.ki > 0:
+        d.yaw_integral = min(max(d.yaw_integral + error * d.timestep, -d.integral_bound), d.integral_bound)
+    omega = d.omega + min(max(d.kp * error + d.ki * d.yaw_integral, -d.boost_limit), d.boost_limit)
+    return (d.v - omega * d.half_separation) * d.inv_wheel_radius, (d.v + omega * d.half_separation) * d.inv_wheel_radius
+
+
 class SkidSteerDrive:
     """Rate-limits a (v, omega) command and converts it into wheel-speed targets (rad/s).
 
@@ -74,61 +110,98 @@ class SkidSteerDrive:
     slip more than rubber on concrete does, so the open-loop kinematics reach only about 45% of the
     commanded yaw rate in place (measured; see ``assets/jackal/README.md``). The drive therefore closes
     a PI loop on the IMU gyro's yaw rate, as a robot fusing its gyro into odometry would; set
-    ``yaw_kp = yaw_ki = 0`` for the bare kinematics.
+    ``yaw_kp = yaw_ki = 0`` for the bare kinematics. Its state and constants live in one
+    ``DRIVE_RECORD`` (``record``), stepped by :func:`drive_law`.
     """
 
     def __init__(self, limits: JackalLimits | None = None):
+        self.record = np.zeros(1, DRIVE_RECORD)
         self.limits = limits or JackalLimits()
-        # The rate-limited command currently applied (v, omega), as plain floats: this runs every
-        # physics substep, where numpy's per-call overhead would cost more than the arithmetic.
-        self.v = 0.0
-        self.omega = 0.0
-        self._yaw_integral = 0.0
+
+    @property
+    def limits(self) -> JackalLimits:
+        return self._limits
+
+    @limits.setter
+    def limits(self, limits: JackalLimits) -> None:
+        self._limits = limits
+        self.set_timestep(float(self.record[0]["timestep"]))
+
+    def set_timestep(self, dt: float) -> None:
+        """The per-substep constants for a physics timestep of ``dt`` s (0: not yet known)."""
+        lim, r = self._limits, self.record[0]
+        ki, cap = lim.yaw_ki, lim.yaw_boost_limit
+        r["half_separation"] = 0.5 * lim.effective_separation
+        r["inv_wheel_radius"] = 1.0 / lim.wheel_radius
+        r["max_dv"], r["max_dw"] = lim.max_linear_accel * dt, lim.max_angular_accel * dt
+        r["kp"], r["ki"], r["boost_limit"] = lim.yaw_kp, ki, cap
+        r["integral_bound"] = cap / ki if ki > 0 else 0.0
+        r["timestep"] = dt
+
+    def ready(self, target: tuple[float, float], dt: float) -> None:
+        """Load a clipped (v, omega) ``target`` for substeps of ``dt`` s."""
+        r = self.record[0]
+        if dt != r["timestep"]:
+            self.set_timestep(dt)
+        r["target_v"], r["target_omega"] = target
+
+    @property
+    def v(self) -> float:
+        return float(self.record[0]["v"])
+
+    @property
+    def omega(self) -> float:
+        return float(self.record[0]["omega"])
+
+    @property
+    def yaw_integral(self) -> float:
+        return float(self.record[0]["yaw_integral"])
 
     @property
     def command(self) -> np.ndarray:
         return np.array([self.v, self.omega])
 
     def reset(self) -> None:
-        self.v = self.omega = self._yaw_integral = 0.0
+        r = self.record[0]
+        r["v"] = r["omega"] = r["yaw_integral"] = 0.0
 
     def clip_target(self, v: float, omega: float) -> np.ndarray:
         return np.array(self.clip(v, omega))
 
     def clip(self, v: float, omega: float) -> tuple[float, float]:
         """(v, omega) within the speed limits, as floats."""
-        lim = self.limits
+        lim = self._limits
         return (min(max(float(v), -lim.max_linear_speed), lim.max_linear_speed),
                 min(max(float(omega), -lim.max_angular_speed), lim.max_angular_speed))
 
-    def advance(self, target: np.ndarray, dt: float) -> np.ndarray:
-        """Move the applied command toward ``target`` within the acceleration limits over ``dt``."""
-        lim = self.limits
-        dv, dw = lim.max_linear_accel * dt, lim.max_angular_accel * dt
-        self.v += min(max(float(target[0]) - self.v, -dv), dv)
-        self.omega += min(max(float(target[1]) - self.omega, -dw), dw)
-        return self.command
-
-    def yaw_corrected(self, measured_yaw_rate: float, dt: float) -> np.ndarray:
-        """The applied command with omega corrected by the gyro loop over ``dt``."""
-        return np.array([self.v, self._corrected_omega(float(measured_yaw_rate), dt)])
-
-    def _corrected_omega(self, measured_yaw_rate: float, dt: float) -> float:
-        lim = self.limits
-        error = self.omega - measured_yaw_rate
-        cap = lim.yaw_boost_limit
-        if lim.yaw_ki > 0:
-            # Clamp the integral so it can never ask for more than the cap (anti wind-up).
-            bound = cap / lim.yaw_ki
-            self._yaw_integral = min(max(self._yaw_integral + error * dt, -bound), bound)
-        boost = min(max(lim.yaw_kp * error + lim.yaw_ki * self._yaw_integral, -cap), cap)
-        return self.omega + boost
-
     def wheel_speeds(self, command: np.ndarray | None = None) -> np.ndarray:
-        """Wheel angular speeds (rad/s) in WHEEL_NAMES order for a (v, omega) command."""
+        """Wheel angular speeds (rad/s) in WHEEL_NAMES order for a (v, omega) command, without the gyro
+        loop (the kinematics alone)."""
         v, omega = (self.v, self.omega) if command is None else command
-        half = 0.5 * self.limits.effective_separation
-        return (v - WHEEL_SIDE * omega * half) / self.limits.wheel_radius
+        half = 0.5 * self._limits.effective_separation
+        return (v - WHEEL_SIDE * omega * half) / self._limits.wheel_radius
+
+
+class JackalBundle(NamedTuple):
+    """What the compiled step reads and writes of the Jackal, by name (built once per model and data)."""
+
+    ctrl: np.ndarray  # data.ctrl
+    qpos: np.ndarray  # data.qpos
+    qvel: np.ndarray  # data.qvel
+    wheels: np.ndarray  # (4,) actuator ids in WHEEL_NAMES order: front left, front right, rear left, rear right
+    qpos_adr: int  # the free joint's first qpos (x)
+    qvel_adr: int  # its first dof (vx); + 5 is the yaw rate
+    drive: np.ndarray  # the SkidSteerDrive's DRIVE_RECORD
+
+
+@numba.njit(cache=True)
+def drive_substep(robot):
+    """The Jackal's hook before each physics substep: the drive law on the gyro's yaw rate, into the wheels."""
+    left, right = drive_law(robot.drive, robot.qvel[robot.qvel_adr + 5])
+    robot.ctrl[robot.wheels[0]] = left
+    robot.ctrl[robot.wheels[2]] = left
+    robot.ctrl[robot.wheels[1]] = right
+    robot.ctrl[robot.wheels[3]] = right
 
 
 class JackalHandles:
@@ -181,6 +254,10 @@ class JackalHandles:
         # The free joint's angular velocity is in the body frame; its z is the yaw rate on flat ground.
         return np.array([c * vx + s * vy, -s * vx + c * vy, wz])
 
+    def bundle(self, data: mujoco.MjData, drive: SkidSteerDrive) -> JackalBundle:
+        return JackalBundle(data.ctrl, data.qpos, data.qvel, np.asarray(self.actuators, np.int64), int(self.qpos_adr),
+                            int(self.qvel_adr), drive.record)
+
     def set_pose2d(self, model: mujoco.MjModel, data: mujoco.MjData, x: float, y: float, yaw: float) -> None:
         a = self.qpos_adr
         data.qpos[a:a + 3] = (x, y, 0.0635)
@@ -190,35 +267,13 @@ class JackalHandles:
 
 def drive_substeps(model: mujoco.MjModel, data: mujoco.MjData, robot: JackalHandles, drive: SkidSteerDrive,
                    target: np.ndarray, n_substeps: int, before_step: Callable[[int], None] | None = None) -> None:
-    """Step the physics ``n_substeps`` times, driving the wheels toward the (v, omega) ``target``.
-
-    ``before_step(k)``, if given, runs before substep k (1-based), e.g. to move other bodies.
-
-    The same arithmetic as :meth:`SkidSteerDrive.advance` and ``yaw_corrected``, inlined on local
-    floats: at 20 substeps per control step the method calls cost more than the physics.
-    """
-    dt = model.opt.timestep
-    lim = drive.limits
-    fl, fr, rl, rr = (int(a) for a in robot.actuators)  # WHEEL_NAMES order: left, right, left, right
-    yaw_rate = robot.qvel_adr + 5
-    half = 0.5 * lim.effective_separation
-    inv_r = 1.0 / lim.wheel_radius
-    dv, dw = lim.max_linear_accel * dt, lim.max_angular_accel * dt
-    tv, tw = float(target[0]), float(target[1])
-    kp, ki, cap = lim.yaw_kp, lim.yaw_ki, lim.yaw_boost_limit
-    bound = cap / ki if ki > 0 else 0.0
-    v, w, integral = drive.v, drive.omega, drive._yaw_integral
-    ctrl, qvel = data.ctrl, data.qvel
+    """Step the physics ``n_substeps`` times from Python, driving the wheels toward the (v, omega)
+    ``target`` with :func:`drive_law`; ``before_step(k)``, if given, runs before substep k (1-based),
+    e.g. to move other bodies. The reference for the compiled substep loop (``sim/step.py``)."""
+    drive.ready((float(target[0]), float(target[1])), model.opt.timestep)
+    bundle = robot.bundle(data, drive)
     for k in range(1, n_substeps + 1):
         if before_step is not None:
             before_step(k)
-        v += min(max(tv - v, -dv), dv)
-        w += min(max(tw - w, -dw), dw)
-        error = w - qvel[yaw_rate]
-        if ki > 0:
-            integral = min(max(integral + error * dt, -bound), bound)
-        omega = w + min(max(kp * error + ki * integral, -cap), cap)
-        ctrl[fl] = ctrl[rl] = (v - omega * half) * inv_r
-        ctrl[fr] = ctrl[rr] = (v + omega * half) * inv_r
+        drive_substep(bundle)
         mujoco.mj_step(model, data)
-    drive.v, drive.omega, drive._yaw_integral = v, w, integral

@@ -12,6 +12,7 @@ with). Unused pedestrian slots are parked below the floor, where nothing can see
 from __future__ import annotations
 
 import math
+from typing import NamedTuple
 
 import mujoco
 import numba
@@ -58,6 +59,18 @@ class PedestrianBodies:
         self._mocap_arrays = ()
         self.head_offset = np.zeros(p)  # m beyond the head joint (skull base) along neck -> head
         self.shin_extension = np.zeros(p)  # m the shin capsules reach beyond the ankle joint (whole bodies)
+        # The compiled collision masks, which culling (cull_far) switches off and restore_masks puts back.
+        self.contype = model.body_contype[self.body_ids].copy()
+        self.conaffinity = model.body_conaffinity[self.body_ids].copy()
+
+    def bundle(self, data: mujoco.MjData, contact_range: float, cull_far: bool) -> BodiesBundle:
+        """The arrays the compiled hooks pose and cull, for this model and ``data``, with the active
+        count of now (build again after :meth:`set_bodies`)."""
+        m = self.model
+        return BodiesBundle(self.head_offset, self.shin_extension, self.geoms, self.mocap, self.active, m.geom_pos,
+                            m.geom_quat, data.mocap_pos, data.mocap_quat, PARK_DEPTH, self.body_ids, self.contype,
+                            self.conaffinity, m.body_contype, m.body_conaffinity, float(contact_range) ** 2,
+                            bool(cull_far), np.zeros(self.capacity, bool))
 
     def geom_owner(self) -> dict[int, int]:
         """Map geom id -> pedestrian index, for contact and sensor classification."""
@@ -105,6 +118,80 @@ class PedestrianBodies:
         if not _pose_kernel(joints, self.head_offset, self.shin_extension, self.geoms, self.mocap, n, self._geom_pos,
                             self._geom_quat, *self._mocap_arrays, PARK_DEPTH):
             raise ValueError("pedestrian joints contain NaN or inf")
+
+
+class BodiesBundle(NamedTuple):
+    """What the compiled hooks read and write of the pedestrians' bodies, by name."""
+
+    head_offset: np.ndarray  # (P,) m
+    shin_extension: np.ndarray  # (P,) m
+    geoms: np.ndarray  # (P, 16) geom ids: 15 bones, then the head
+    mocap: np.ndarray  # (P,) mocap ids
+    n_active: int  # the episode's pedestrians (the other slots are parked)
+    geom_pos: np.ndarray  # model.geom_pos
+    geom_quat: np.ndarray  # model.geom_quat
+    mocap_pos: np.ndarray  # data.mocap_pos
+    mocap_quat: np.ndarray  # data.mocap_quat
+    park_depth: float  # m
+    body_ids: np.ndarray  # (P,) body ids
+    contype: np.ndarray  # (P,) compiled collision masks
+    conaffinity: np.ndarray
+    body_contype: np.ndarray  # model.body_contype (switched by culling)
+    body_conaffinity: np.ndarray  # model.body_conaffinity
+    contact_range_sq: float  # m^2: pedestrians nearer the robot than this stay in collision detection
+    cull_far: bool  # whether the far ones leave it during a control step
+    near: np.ndarray  # (P,) bool, written by cull_far: who is within the contact range
+
+
+@numba.njit(cache=True)
+def pose_all(bodies, joints):
+    """Pose the active pedestrians from ``joints`` (n_active, 16, 3); park the other slots. False, writing
+    nothing, if a joint is not finite."""
+    return _pose_kernel(joints, bodies.head_offset, bodies.shin_extension, bodies.geoms, bodies.mocap,
+                        bodies.n_active, bodies.geom_pos, bodies.geom_quat, bodies.mocap_pos, bodies.mocap_quat,
+                        bodies.park_depth)
+
+
+@numba.njit(cache=True)
+def pose_near(bodies, near, previous, final, frac, scratch):
+    """The crowd's hook before each physics substep: pedestrians ``near`` (indices) posed with their
+    joints a fraction ``frac`` of the way from ``previous`` to ``final``; ``scratch``: (16, 3)."""
+    for i in range(near.size):
+        p = near[i]
+        for j in range(scratch.shape[0]):
+            for c in range(3):
+                scratch[j, c] = previous[p, j, c] + frac * (final[p, j, c] - previous[p, j, c])
+        pose_person(p, scratch, bodies.head_offset, bodies.shin_extension, bodies.geoms, bodies.mocap,
+                    bodies.geom_pos, bodies.geom_quat, bodies.mocap_pos, bodies.mocap_quat)
+
+
+@numba.njit(cache=True)
+def cull_far(bodies, joints, robot_x, robot_y):
+    """Mark who is near the robot (``bodies.near``, from their roots in ``joints``); with ``cull_far``,
+    take the others (and unused slots) out of MuJoCo's broadphase (collision masks 0). Returns whether
+    anyone is near. A pedestrian beyond the contact range cannot touch the robot within a control step."""
+    anyone = False
+    n = bodies.n_active
+    for i in range(bodies.body_ids.size):
+        close = False
+        if i < n:
+            dx = joints[i, 0, 0] - robot_x
+            dy = joints[i, 0, 1] - robot_y
+            close = dx * dx + dy * dy < bodies.contact_range_sq
+            anyone |= close
+        bodies.near[i] = close
+        keep = close or (i < n and not bodies.cull_far)
+        bodies.body_contype[bodies.body_ids[i]] = bodies.contype[i] if keep else 0
+        bodies.body_conaffinity[bodies.body_ids[i]] = bodies.conaffinity[i] if keep else 0
+    return anyone
+
+
+@numba.njit(cache=True)
+def restore_masks(bodies):
+    """Every pedestrian back in collision detection (after a control step's substeps)."""
+    for i in range(bodies.body_ids.size):
+        bodies.body_contype[bodies.body_ids[i]] = bodies.contype[i]
+        bodies.body_conaffinity[bodies.body_ids[i]] = bodies.conaffinity[i]
 
 
 @numba.njit(cache=True)

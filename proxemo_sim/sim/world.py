@@ -18,10 +18,11 @@ import numpy as np
 from proxemo_sim.gait.generator import CrowdGait, sample_gait_params
 from proxemo_sim.gait.skeleton import EMOTIONS, sample_body
 from proxemo_sim.sensors.lidar import Lidar, LidarConfig, LidarScan
-from proxemo_sim.sim import _world_kernels, jackal, native_step
+from proxemo_sim.sim import _world_kernels, jackal
+from proxemo_sim.sim import step as sim_step
 from proxemo_sim.sim.arena import PHYSICS_TIMESTEP, WALL_PREFIX, WHEEL_ARMATURE, SceneOptions, build_model
 from proxemo_sim.sim.crowd import SocialForceConfig, SocialForceCrowd
-from proxemo_sim.sim.pedestrians import PARK_DEPTH, PedestrianBodies
+from proxemo_sim.sim.pedestrians import PedestrianBodies, cull_far, restore_masks
 from proxemo_sim.sim.scenario import Scenario
 
 # Pedestrians' body radius as an agent for the robot's clearance (shoulder half-width).
@@ -34,8 +35,8 @@ _BAD_STATE_WARNINGS = [int(w) for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco
 
 _CONTACT_KINDS = {1: "pedestrian", 2: "wall", 3: "obstacle"}
 _STEP_ERRORS = {
-    native_step.STEP_CROWD_NOT_FINITE: "positions or velocities contain NaN or infinite values",
-    native_step.STEP_JOINTS_NOT_FINITE: "pedestrian joints contain NaN or inf",
+    sim_step.STEP_CROWD_NOT_FINITE: "positions or velocities contain NaN or infinite values",
+    sim_step.STEP_JOINTS_NOT_FINITE: "pedestrian joints contain NaN or inf",
 }
 
 
@@ -157,8 +158,6 @@ class World:
                              self.robot.qpos_adr, self.robot.qvel_adr)
         self._after_contacts = (self._robot_geom, self.floor_geom, self._geom_owner, self._wall_geom,
                                 self.robot_state, self._touch)
-        self.substep_loop = (native_step.SubstepLoop(self.model, self.data, self.robot, self.drive,
-                                                     self.pedestrian_bodies) if native_step.available() else None)
         if not (math.isfinite(gait_rate) and gait_rate > 0):
             raise ValueError(f"gait_rate must be a positive number of frames per second, got {gait_rate!r}")
         self.gait_rate = float(gait_rate)
@@ -172,17 +171,15 @@ class World:
         # moves things and calls mj_forward. Contacts are the same either way (a test compares
         # whole episodes); the broadphase costs about 5 us less per physics step at 10 pedestrians.
         self.cull_far_pedestrians = True
-        # The substeps run in one compiled loop where MuJoCo's library allows (sim/native_step.py);
-        # False: the Python loop (the reference the compiled one is tested against).
-        self.native_step = native_step.available()
-        # With no camera, the crowd, the gaits, the posing and the substeps run as one compiled call
-        # (_control_step); False: as separate calls, each of which can be timed (the bench's stages).
-        self.fused_step = True
-        self._ped_body_ids = self.pedestrian_bodies.body_ids
-        self._ped_contype = self.model.body_contype[self._ped_body_ids].copy()
-        self._ped_conaffinity = self.model.body_conaffinity[self._ped_body_ids].copy()
+        # How a control step runs (sim/step.py): "compiled" (one call), "staged" (its hooks one by one,
+        # to time them) or "python" (the reference, substeps in Python). The same states either way.
+        self.step_impl = "compiled" if sim_step.available() else "python"
+        self._physics = sim_step.physics_bundle(self.model, self.data) if sim_step.available() else None
+        self._robot_bundle = self.robot.bundle(self.data, self.drive)
+        self._step_key: tuple | None = None  # what the bundles below were built for
+        self._step_entry = None  # control_step compiled for the bundles' types (sim_step.control_step_entry)
+        self._bodies_bundle = self._gait_bundle = self._buffers = None
         self._frames_start, self._frames_step = 0.0, 0.0
-        self._step_args: tuple | None = None
         self._opt = self.model.opt  # a live view (each model.opt access builds a new one)
         # Skeleton frames of the last step, at the gait rate (what a 30 Hz camera sees): (F, N, 16, 3)
         # and their simulation times.
@@ -289,12 +286,25 @@ class World:
             state.joints = np.zeros((0, 16, 3))
         self.pedestrians = state
         self.pedestrian_bodies.pose(d, state.joints)
-        self._step_args = None  # the compiled control step's arguments belong to this episode's crowd
+        self._step_key = None  # the step's bundles belong to this episode's crowd and bodies
         self.joint_frames = state.joints[None].copy()
         self._frames_start, self._frames_step = float(d.time), 0.0
         mujoco.mj_forward(m, d)
 
     # ------------------------------------------------------------------------------------------
+    @property
+    def step_impl(self) -> str:
+        return self._step_impl
+
+    @step_impl.setter
+    def step_impl(self, value: str) -> None:
+        if value not in sim_step.STEP_IMPLS:
+            raise ValueError(f"step_impl must be one of {sim_step.STEP_IMPLS}, got {value!r}")
+        if value != "python" and not sim_step.available():
+            raise ValueError(f"step_impl {value!r} needs MuJoCo's shared library, which was not found "
+                             "(or PROXEMO_SIM_NATIVE_STEP=0); use 'python'")
+        self._step_impl = value
+
     def step(self, command: np.ndarray, duration: float) -> None:
         """Drive with the (v, omega) target for ``duration`` s: the pedestrians advance (see
         :meth:`advance_pedestrians`), then the physics runs in substeps of the model's timestep.
@@ -302,23 +312,75 @@ class World:
         Pedestrians near the robot (within ``contact_range``) are posed at every physics substep,
         their joints interpolated between the two control steps, so that contacts see limbs move
         continuously; the others are posed once per control step, where only the sensors see them.
+        The composition is ``sim/step.py``'s; ``step_impl`` picks how it runs.
         """
-        m, d = self.model, self.data
-        if self.fused_step and self.native_step and self.gait is not None and not self.camera_frames:
-            self._control_step(command, duration)
-            return
-        target = self.drive.clip_target(float(command[0]), float(command[1]))
-        n_sub = max(1, int(round(duration / m.opt.timestep)))
+        target = self.drive.clip(command[0], command[1])
+        key = (duration, self._opt.timestep, self.contact_range, self.cull_far_pedestrians, self.camera_frames,
+               self.gait_rate)
+        if key != self._step_key:
+            self._build_bundles(key)
+        if self._step_impl == "compiled" and self.gait is not None:
+            self._compiled_step(duration, target)
+        else:
+            self.drive.ready(target, key[1])
+            self._reference_step(duration, target)
+        self.n_substeps = self._buffers.n_substeps
+
+    def _build_bundles(self, key: tuple) -> None:
+        """The bundles of this episode, step length, physics timestep and culling settings (``key``)."""
+        duration = key[0]
+        if not (duration > 0 and math.isfinite(duration)):
+            raise ValueError(f"dt must be a positive number of seconds, got {duration!r}")
+        n = len(self.pedestrians.joints) if self.gait is not None else 0
+        n_frames = max(1, int(round(duration * self.gait_rate))) if self.camera_frames else 1
+        self._buffers = sim_step.StepBuffers(float(duration), max(1, int(round(duration / key[1]))), n_frames,
+                                             np.empty((n, 2)), np.empty((n, 2)), np.empty((n, 2)),
+                                             np.empty((16, 3)), True)
+        self._bodies_bundle = self.pedestrian_bodies.bundle(self.data, self.contact_range, self.cull_far_pedestrians)
+        self._gait_bundle = self.gait.bundle() if self.gait is not None else None
+        self.drive.set_timestep(key[1])
+        self._step_key = key
+
+    def _compiled_step(self, duration: float, target: tuple[float, float]) -> None:
+        """:meth:`step` as one compiled call (``sim_step.control_step``)."""
+        buffers = self._buffers
+        previous = self.pedestrians.joints
+        if not previous.flags.c_contiguous:  # the compiled entry's types (a copy never happens in practice)
+            previous = np.ascontiguousarray(previous)
+        frames = np.empty((buffers.n_frames, *previous.shape))
+        start = float(self.data.time)
+        args = (self._physics, self._robot_bundle, self.crowd.bundle(duration, jackal.FOOTPRINT_RADIUS),
+                self._gait_bundle, self._bodies_bundle, buffers, previous, frames, *target)
+        if self._step_entry is None:
+            self._step_entry = sim_step.control_step_entry(*args)
+        code = self._step_entry(*args)
+        if code == sim_step.STEP_ROBOT_NOT_FINITE:
+            a, b = self.robot.qpos_adr, self.robot.qvel_adr
+            raise ValueError(f"robot state must be finite (a physics fault: reset()), got pos {self._qpos[a:a + 2]}, "
+                             f"vel {self._qvel[b:b + 2]}")
+        if code != sim_step.STEP_OK:
+            raise ValueError(_STEP_ERRORS[code])
+        self.joint_frames = frames
+        self._frames_start, self._frames_step = start, duration / buffers.n_frames
+        self.pedestrians.joints = frames[-1]
+
+    def _reference_step(self, duration: float, target: tuple[float, float]) -> None:
+        """:meth:`step` as the same hooks called one by one from Python ("staged"; also without
+        pedestrians), with the substeps in a Python loop ("python", the reference)."""
+        m, d, bodies, n_sub = self.model, self.data, self._bodies_bundle, self._buffers.n_substeps
         previous = self.pedestrians.joints
         try:  # the collision masks come back whatever fails (as in the compiled control step)
-            near = self._cull_collisions(previous)
+            a = self.robot.qpos_adr
+            cull_far(bodies, previous, float(self._qpos[a]), float(self._qpos[a + 1]))
+            near = np.flatnonzero(bodies.near)
             self.advance_pedestrians(duration)
             final = self.pedestrians.joints
-            if self.native_step:
-                self.substep_loop.run(target, n_sub, np.flatnonzero(near), previous, final)
+            if self._step_impl != "python":
+                sim_step.substeps(self._physics, self._robot_bundle, bodies, n_sub, near, previous, final,
+                                  self._buffers.scratch)
             else:
                 before_step = None
-                if near.any():
+                if near.size:
                     # Only the near ones move between control steps; the others stay at ``final``.
                     joints = final.copy()
 
@@ -328,68 +390,7 @@ class World:
 
                 jackal.drive_substeps(m, d, self.robot, self.drive, target, n_sub, before_step)
         finally:
-            self._restore_collisions()
-        self.n_substeps = n_sub
-
-    def _control_step(self, command: np.ndarray, duration: float) -> None:
-        """:meth:`step` as one compiled call (``native_step.control_step``): the same crowd, gait,
-        posing, culling and substeps, with the arguments gathered once per episode and step length.
-        Used when nothing needs the gait frames in between (no camera)."""
-        target = self.drive.clip(command[0], command[1])
-        key = (duration, self._opt.timestep, self.contact_range, self.cull_far_pedestrians)
-        if self._step_args is None or self._step_args[0] != key:
-            self._gather_step_args(key)
-        _, n_sub, gait_args, pose_args, cull_args = self._step_args
-        crowd_args = self.crowd.kernel_step_args(duration, jackal.FOOTPRINT_RADIUS)
-        previous = self.pedestrians.joints
-        joints = np.empty_like(previous)
-        start = float(self.data.time)
-        code = self.substep_loop.control_step(target, n_sub, crowd_args, gait_args, pose_args, cull_args, previous,
-                                              joints)
-        if code == native_step.STEP_ROBOT_NOT_FINITE:
-            a, b = self.robot.qpos_adr, self.robot.qvel_adr
-            raise ValueError(f"robot state must be finite (a physics fault: reset()), got pos {self._qpos[a:a + 2]}, "
-                             f"vel {self._qvel[b:b + 2]}")
-        if code != native_step.STEP_OK:
-            raise ValueError(_STEP_ERRORS[code])
-        self.joint_frames = joints[None]
-        self._frames_start, self._frames_step = start, duration
-        self.pedestrians.joints = joints
-        self.n_substeps = n_sub
-
-    def _gather_step_args(self, key: tuple) -> None:
-        """The compiled control step's arguments for this episode, step length, physics timestep and
-        culling settings (``key``)."""
-        duration = key[0]
-        if not (duration > 0 and math.isfinite(duration)):
-            raise ValueError(f"dt must be a positive number of seconds, got {duration!r}")
-        m, d, bodies = self.model, self.data, self.pedestrian_bodies
-        n = bodies.active
-        n_sub = max(1, int(round(duration / key[1])))
-        # advance=True comes from here, not as a constant in the kernel: numba would type that as a literal
-        # and compile the gait kernel a second time.
-        gait_args = (float(duration), *self.gait.kernel_step_args(), np.empty((n, 2)), np.empty((n, 2)), True)
-        pose_args = (bodies.head_offset, bodies.shin_extension, bodies.geoms, bodies.mocap, n, m.geom_pos, m.geom_quat,
-                     d.mocap_pos, d.mocap_quat, PARK_DEPTH)
-        cull_args = (self.contact_range**2, self.cull_far_pedestrians, self._ped_contype, self._ped_conaffinity,
-                     self._ped_body_ids, m.body_contype, m.body_conaffinity, np.zeros(n, bool))
-        self._step_args = (key, n_sub, gait_args, pose_args, cull_args)
-
-    def _cull_collisions(self, joints: np.ndarray) -> np.ndarray:
-        """Take pedestrians beyond ``contact_range`` out of collision detection, put near ones back;
-        returns who is near (bool per pedestrian)."""
-        n = len(joints) if self.gait is not None else 0
-        near = np.zeros(n, bool)
-        a = self.robot.qpos_adr
-        qpos = self.data.qpos
-        _world_kernels.cull(joints, n, float(qpos[a]), float(qpos[a + 1]), self.contact_range**2,
-                            self.cull_far_pedestrians, self._ped_contype, self._ped_conaffinity, self._ped_body_ids,
-                            self.model.body_contype, self.model.body_conaffinity, near)
-        return near
-
-    def _restore_collisions(self) -> None:
-        self.model.body_contype[self._ped_body_ids] = self._ped_contype
-        self.model.body_conaffinity[self._ped_body_ids] = self._ped_conaffinity
+            restore_masks(bodies)
 
     def advance_pedestrians(self, duration: float) -> None:
         """The crowd moves once over ``duration``; the gaits follow; the bodies are posed.

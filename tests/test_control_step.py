@@ -1,5 +1,5 @@
-"""The compiled control step (sim/native_step.py: crowd, gaits, posing, culling and substeps in one
-call) reaches exactly the states of the Python path."""
+"""The compiled control step (sim/step.py: crowd, gaits, posing, culling and substeps in one call)
+reaches exactly the states of its hooks called one by one ("staged") and of the Python reference."""
 
 import sys
 
@@ -7,7 +7,7 @@ import mujoco
 import numpy as np
 import pytest
 
-from proxemo_sim.sim import native_step
+from proxemo_sim.sim import step as sim_step
 from proxemo_sim.sim.scenario import load_scenario, with_pedestrian_count
 from proxemo_sim.sim.world import World
 
@@ -15,13 +15,14 @@ from proxemo_sim.sim.world import World
 def test_the_compiled_loop_is_used_on_linux():
     if not sys.platform.startswith("linux"):
         pytest.skip("MuJoCo's library is looked up as libmujoco.so* here")
-    assert native_step.available()
-    assert World(with_pedestrian_count(load_scenario("social_nav"), 1)).native_step
+    assert sim_step.available()
+    assert World(with_pedestrian_count(load_scenario("social_nav"), 1)).step_impl == "compiled"
 
 
-def _trajectory(native: bool, seed: int) -> list[np.ndarray]:
+def _trajectory(impl: str, seed: int, camera: bool = False) -> list[np.ndarray]:
     world = World(with_pedestrian_count(load_scenario("social_nav"), 6))
-    world.native_step = native
+    world.step_impl = impl
+    world.camera_frames = camera
     rng = np.random.default_rng(seed)
     world.reset(rng)
     # Park the robot right beside a walker so that limbs are posed substep by substep.
@@ -36,24 +37,27 @@ def _trajectory(native: bool, seed: int) -> list[np.ndarray]:
         states.append(np.concatenate([d.qpos, d.qvel, d.ctrl, d.sensordata, world.model.geom_pos.ravel(),
                                       d.mocap_pos.ravel(), world.pedestrians.joints.ravel(),
                                       world.crowd.positions.ravel(), world.crowd.velocities.ravel(),
-                                      [world.drive.v, world.drive.omega, world.drive._yaw_integral]]))
+                                      [world.drive.v, world.drive.omega, world.drive.yaw_integral],
+                                      world.joint_frames.ravel()]))
     return states, touched
 
 
-@pytest.mark.skipif(not native_step.available(), reason="MuJoCo's shared library not found")
-@pytest.mark.parametrize("seed", [0, 1])
-def test_compiled_and_python_loops_agree_bit_for_bit(seed):
-    native, touched = _trajectory(True, seed)
-    python, touched_python = _trajectory(False, seed)
-    assert touched == touched_python
-    assert all(np.array_equal(a, b) for a, b in zip(native, python, strict=True))
+@pytest.mark.skipif(not sim_step.available(), reason="MuJoCo's shared library not found")
+@pytest.mark.parametrize("seed,camera", [(0, False), (1, False), (0, True)])
+def test_compiled_staged_and_python_steps_agree_bit_for_bit(seed, camera):
+    compiled, touched = _trajectory("compiled", seed, camera)
+    assert touched  # the robot beside a walker: limbs posed substep by substep did touch it
+    for impl in ("staged", "python"):
+        other, touched_other = _trajectory(impl, seed, camera)
+        assert touched == touched_other
+        assert all(np.array_equal(a, b) for a, b in zip(compiled, other, strict=True)), impl
 
 
-def _env_episode(native: bool) -> list:
+def _env_episode(impl: str, env_id: str = "proxemo_sim/SocialNav-v1", **kwargs) -> list:
     import gymnasium as gym
 
-    env = gym.make("proxemo_sim/SocialNav-v1", num_pedestrians=8).unwrapped
-    env.world.native_step = native
+    env = gym.make(env_id, num_pedestrians=8, **kwargs).unwrapped
+    env.world.step_impl = impl
     obs, info = env.reset(seed=4)
     rng = np.random.default_rng(4)
     steps = [(obs, info)]
@@ -75,16 +79,25 @@ def _same(a, b) -> bool:
     return a == b or (a != a and b != b)
 
 
-@pytest.mark.skipif(not native_step.available(), reason="MuJoCo's shared library not found")
+@pytest.mark.skipif(not sim_step.available(), reason="MuJoCo's shared library not found")
 def test_env_episodes_are_the_same_on_the_compiled_and_python_paths():
-    assert _same(_env_episode(True), _env_episode(False))
+    assert _same(_env_episode("compiled"), _env_episode("python"))
+    # With the camera (its 30 Hz gait frames come out of the compiled step too).
+    kwargs = {"env_id": "proxemo_sim/SocialNav-v2", "observations": ("lidar", "goal", "velocity", "pedestrians")}
+    assert _same(_env_episode("compiled", **kwargs), _env_episode("python", **kwargs))
 
 
-@pytest.mark.skipif(not native_step.available(), reason="MuJoCo's shared library not found")
+def test_step_impl_is_checked():
+    world = World(with_pedestrian_count(load_scenario("social_nav"), 1))
+    with pytest.raises(ValueError, match="step_impl must be one of"):
+        world.step_impl = "fast"
+
+
+@pytest.mark.skipif(not sim_step.available(), reason="MuJoCo's shared library not found")
 def test_sensors_are_switched_off_only_inside_the_step():
     world = World(with_pedestrian_count(load_scenario("social_nav"), 2))
-    assert world.substep_loop.sensors_at_last_substep
-    view = native_step.disable_flags_view(world.model)
+    assert sim_step.physics_bundle(world.model, world.data).skip_bits != 0  # sensors at the last substep only
+    view = sim_step.disable_flags_view(world.model)
     world.model.opt.disableflags = world.model.opt.disableflags | int(mujoco.mjtDisableBit.mjDSBL_WARMSTART)
     assert view[0] == world.model.opt.disableflags  # a live view of the option
     before = int(world.model.opt.disableflags)
