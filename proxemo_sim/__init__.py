@@ -12,9 +12,11 @@ import sys as _sys
 # Off-screen rendering needs a GL backend chosen before mujoco is first imported; EGL works headless.
 _os.environ.setdefault("MUJOCO_GL", "egl")
 
+from proxemo_sim import _moved
 from proxemo_sim.envs.registration import register_envs as _register_envs
 
 _register_envs()
+_moved.install()
 
 
 def _torch_on_one_thread_after_fork() -> None:

@@ -5,7 +5,7 @@ import gymnasium as gym
 import numpy as np
 
 import proxemo_sim  # noqa: F401
-from proxemo_sim.nav.policies import env_kwargs_for, make_policy
+from proxemo_sim.policies.scripted import env_kwargs_for, make_policy
 
 SEEDS = range(20)
 

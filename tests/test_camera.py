@@ -216,7 +216,7 @@ def test_observe_rejects_bad_joints():
 
 
 def test_the_benchmark_scene_has_ten_pedestrians_in_view_and_run_reports_every_figure():
-    from proxemo_sim.sensors import benchmarks
+    from proxemo_sim.perception import benchmarks
 
     world, joints = benchmarks._crowd_in_view()
     frame = _camera(world).observe(world.data, joints, None)

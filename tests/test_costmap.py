@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-from proxemo_sim.nav.benchmarks import default_angles, legs, room_segments, synthetic_scan
-from proxemo_sim.nav.costmap import LIDAR_OFFSET, CostmapConfig, build_costmap
-from proxemo_sim.nav.proxemics import FIXED_INNER_SPACE, comfort_space, inflation_radius
+from proxemo_sim.fusion.costmap import LIDAR_OFFSET, CostmapConfig, build_costmap
+from proxemo_sim.fusion.proxemics import FIXED_INNER_SPACE, comfort_space, inflation_radius
+from proxemo_sim.policies.benchmarks import default_angles, legs, room_segments, synthetic_scan
 
 FOOT = math.hypot(0.254, 0.215)
 RES = 0.05

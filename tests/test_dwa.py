@@ -5,11 +5,11 @@ import math
 import numpy as np
 import pytest
 
-from proxemo_sim.nav import benchmarks
-from proxemo_sim.nav.benchmarks import default_angles, legs, room_segments, synthetic_scan
-from proxemo_sim.nav.costmap import LIDAR_OFFSET, CostmapConfig, build_costmap
-from proxemo_sim.nav.dwa import DWAConfig, DWAPlanner, rollout
-from proxemo_sim.nav.policies import (
+from proxemo_sim.fusion.costmap import LIDAR_OFFSET, CostmapConfig, build_costmap
+from proxemo_sim.policies import benchmarks
+from proxemo_sim.policies.benchmarks import default_angles, legs, room_segments, synthetic_scan
+from proxemo_sim.policies.dwa import DWAConfig, DWAPlanner, rollout
+from proxemo_sim.policies.scripted import (
     PEDESTRIAN_FIELDS,
     POLICY_NAMES,
     DWAPolicy,

@@ -6,7 +6,7 @@ import pytest
 
 import proxemo_sim  # noqa: F401
 from proxemo_sim.envs.social_nav import SocialNavEnv
-from proxemo_sim.nav.greedy import GreedyGoalPolicy
+from proxemo_sim.policies.greedy import GreedyGoalPolicy
 
 ENV_ID = "proxemo_sim/SocialNav-v1"
 

@@ -163,7 +163,7 @@ def test_synthesized_gaits_follow_the_layout_and_are_reproducible():
 
 
 def run_make(argv):
-    from proxemo_sim.gait import commands
+    from proxemo_sim.cli import gait as commands
 
     parser = argparse.ArgumentParser()
     commands.register(parser.add_subparsers(dest="command"))
@@ -291,7 +291,7 @@ def test_cli_entry_point(tmp_path, monkeypatch, capsys):
     # Through proxemo_sim.cli.main (with only this module's commands registered): errors are one line.
     from proxemo_sim import cli
 
-    monkeypatch.setattr(cli, "COMMAND_MODULES", ("proxemo_sim.gait.commands",))
+    monkeypatch.setattr(cli, "COMMAND_MODULES", ("proxemo_sim.cli.gait",))
     out = tmp_path / "ds"
     make = ["gaits", "make", "--per-emotion", "1", "--seed", "1"]
     assert cli.main([*make, "--out", str(out), "--frames", "5"]) == 0

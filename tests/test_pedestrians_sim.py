@@ -5,7 +5,7 @@ import numpy as np
 import pytest
 
 from proxemo_sim.gait.skeleton import JOINT_INDEX
-from proxemo_sim.sensors.lidar import HitKind
+from proxemo_sim.sensors.lidar import HitKind, Lidar
 from proxemo_sim.sim.scenario import load_scenario, with_pedestrian_count
 from proxemo_sim.sim.world import World, clearance_to_arena
 
@@ -14,6 +14,7 @@ from proxemo_sim.sim.world import World, clearance_to_arena
 def minute_of_crowd():
     world = World(with_pedestrian_count(load_scenario("social_nav"), 10))
     world.camera_frames = True
+    lidar = Lidar(world.model, world.robot.lidar_site)
     rng = np.random.default_rng(0)
     world.reset(rng)
     # Park the robot in a corner, out of the way, so the crowd walks freely.
@@ -27,7 +28,7 @@ def minute_of_crowd():
         diff = p[:, None] - p[None]
         dist = np.hypot(diff[..., 0], diff[..., 1]) + np.eye(len(p)) * 1e9
         min_pair.append(dist.min())
-        scan = world.scan(None)
+        scan = lidar.scan(world.data, None)
         leg_hits += int(np.sum(scan.hit_kind == HitKind.PEDESTRIAN))
         warnings += sum(w.number for w in world.data.warning)
         finite &= bool(np.all(np.isfinite(world.data.qpos)) and np.all(np.isfinite(world.pedestrians.joints)))

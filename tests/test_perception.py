@@ -7,9 +7,9 @@ import numpy as np
 import pytest
 import torch
 
+from proxemo_sim.perception.pipeline import Perception, PerceptionConfig
+from proxemo_sim.perception.tracking import TrackerConfig
 from proxemo_sim.sensors.lidar import HitKind
-from proxemo_sim.sensors.perception import Perception, PerceptionConfig
-from proxemo_sim.sensors.tracking import TrackerConfig
 from proxemo_sim.sim.scenario import load_scenario, with_pedestrian_count
 from proxemo_sim.sim.world import World
 
@@ -50,7 +50,7 @@ def _walk(world, perception, starts, velocity, seconds, rng=None, every=3, true_
         joints = _stand(world, base, starts + velocity * t, headings)
         perception.camera_frame(world.data, joints, rng, t)
         if k % every == 0:
-            out.append((t, perception.update(world.scan(None), t, true_view=true_view)))
+            out.append((t, perception.update(perception.lidar.scan(world.data, None), t, true_view=true_view)))
     return out
 
 
@@ -152,7 +152,7 @@ def test_the_classifier_runs_once_per_period_on_all_ready_tracks():
 
 
 def test_windows_are_oldest_first_and_frames_fall_on_the_camera_grid():
-    from proxemo_sim.sensors.tracking import Track
+    from proxemo_sim.perception.tracking import Track
 
     track = Track(0, 0, np.full((4, 16, 3), np.nan))
     for k in range(6):
@@ -176,7 +176,7 @@ def _crowd_run(config, seed=0, steps=45, classifier=None):
         for k in range(3):  # the step's end pose stands in for the camera's three frames
             perception.camera_frame(world.data, world.pedestrians.joints, rng, t + (k + 1) / RATE)
         t += 0.1
-        scan = world.scan(rng)
+        scan = perception.lidar.scan(world.data, rng)
         log.append((scan, perception.update(scan, t)))
     return log
 
@@ -251,7 +251,7 @@ def test_update_rejects_a_foreign_scan_and_a_wrong_true_view():
     world = _world(1)
     perception = Perception(world, PerceptionConfig(classifier="oracle", period=0.1))
     _walk(world, perception, [(0.0, 0.0)], [(0.0, 0.2)], 0.1)
-    scan = world.scan(None)
+    scan = perception.lidar.scan(world.data, None)
     short = type(scan)(scan.ranges[:100], scan.hit_kind[:100], scan.hit_id[:100], scan.origin, scan.rotation)
     with pytest.raises(ValueError, match="beams"):
         perception.update(short, 0.2)

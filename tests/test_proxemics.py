@@ -3,8 +3,7 @@
 import numpy as np
 import pytest
 
-from proxemo_sim.nav.benchmarks import default_angles, legs, synthetic_scan
-from proxemo_sim.nav.proxemics import (
+from proxemo_sim.fusion.proxemics import (
     COMFORT_CONSTANTS,
     FIXED_INNER_SPACE,
     VIEW_GROUP_WEIGHTS,
@@ -12,6 +11,7 @@ from proxemo_sim.nav.proxemics import (
     inflation_radius,
     inflation_radius_from_spread,
 )
+from proxemo_sim.policies.benchmarks import default_angles, legs, synthetic_scan
 
 HAPPY, SAD, ANGRY, NEUTRAL = range(4)
 

@@ -9,13 +9,13 @@ import numpy as np
 import pytest
 import torch
 
+from proxemo_sim.cli import proxemo as proxemo_commands
 from proxemo_sim.gait.bvh import save_bvh
 from proxemo_sim.gait.dataset import synthesize_gaits, write_emotion_gait
 from proxemo_sim.gait.skeleton import EMOTIONS
 from proxemo_sim.gait.views import yup_to_zup
 from proxemo_sim.paths import policy_dir
 from proxemo_sim.proxemo import EmotionClassifier, build_model, fill_missing, load_classifier
-from proxemo_sim.proxemo import commands as proxemo_commands
 from proxemo_sim.proxemo.checkpoint import load_model, save_model
 from proxemo_sim.proxemo.classify import camera_windows, classify_walk, load_walk
 
@@ -37,7 +37,7 @@ def _run(argv: list[str]) -> int:
 def test_commands_are_registered():
     from proxemo_sim import cli
 
-    assert "proxemo_sim.proxemo.commands" in cli.COMMAND_MODULES
+    assert "proxemo_sim.cli.proxemo" in cli.COMMAND_MODULES
 
 
 def test_fill_missing_interpolates_in_time():

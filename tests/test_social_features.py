@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 
 from proxemo_sim.envs.social_features import true_social_state
+from proxemo_sim.fusion.proxemics import COMFORT_CONSTANTS, FIXED_INNER_SPACE, VIEW_GROUP_WEIGHTS
 from proxemo_sim.gait.skeleton import EMOTIONS
 from proxemo_sim.gait.views import view_angle, view_group
-from proxemo_sim.nav.proxemics import COMFORT_CONSTANTS, FIXED_INNER_SPACE, VIEW_GROUP_WEIGHTS
 from proxemo_sim.sim import jackal
 from proxemo_sim.sim.scenario import load_scenario, with_pedestrian_count
 from proxemo_sim.sim.world import PEDESTRIAN_RADIUS, World

@@ -109,7 +109,7 @@ def test_contents_match_the_episode(dwa_recording):
     env = gym.make(ENV)
     env.reset(seed=3)
     emotions = env.unwrapped.world.pedestrians.emotions.copy()
-    scan0 = env.unwrapped._last_scan
+    scan0 = env.unwrapped.last_scan
     env.close()
 
     # Pedestrians: 16 keypoints, class = true emotion, one label.

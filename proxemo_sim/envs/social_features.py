@@ -14,20 +14,19 @@ import math
 import numba
 import numpy as np
 
-from proxemo_sim.gait.skeleton import EMOTIONS
-from proxemo_sim.nav.policies import PEDESTRIAN_FIELDS
-from proxemo_sim.nav.proxemics import (
-    COMFORT_CONSTANTS,
+from proxemo_sim.envs.observations import PEDESTRIAN_FIELDS
+from proxemo_sim.fusion.proxemics import (
+    COMFORT_BY_EMOTION,
     FIXED_INNER_SPACE,
-    VIEW_GROUP_WEIGHTS,
+    VIEW_WEIGHTS,
     comfort_space,
     inflation_radius_from_spread,
 )
+from proxemo_sim.gait.views import view_angle_of, view_group_of
 from proxemo_sim.sim import jackal
 from proxemo_sim.sim.world import PEDESTRIAN_RADIUS, World
 
-_C = np.array([COMFORT_CONSTANTS[e] for e in EMOTIONS])
-_V = np.array(VIEW_GROUP_WEIGHTS)
+_C, _V = COMFORT_BY_EMOTION, VIEW_WEIGHTS
 
 
 
@@ -51,7 +50,7 @@ def true_social_state(world: World, pose: tuple[float, float, float] | None = No
     if n:
         x, y, yaw = world.robot.pose2d(world.data) if pose is None else pose
         cam = world.data.site_xpos[world.robot.camera_site]
-        _social_kernel(pos, world.crowd.velocities, np.ascontiguousarray(world.gait.heading, dtype=np.float64),
+        _social_kernel(pos, world.pedestrian_velocities(), world.pedestrian_headings(),
                        world.pedestrians.emotions, float(cam[0]), float(cam[1]), x, y, yaw, _C, _V,
                        FIXED_INNER_SPACE, jackal.FOOTPRINT_HALF_LENGTH, jackal.FOOTPRINT_HALF_WIDTH,
                        PEDESTRIAN_RADIUS, world.view_from_heading, groups, comfort, clearance, intrusion)
@@ -67,10 +66,7 @@ def _social_kernel(pos, vel, heading, emotions, cam_x, cam_y, x, y, yaw, comfort
         if use_heading or math.sqrt(wx * wx + wy * wy) <= 0.05:
             wx, wy = math.cos(heading[i]), math.sin(heading[i])
         tx, ty = cam_x - pos[i, 0], cam_y - pos[i, 1]
-        angle = math.degrees(math.atan2(tx * wy - ty * wx, tx * wx + ty * wy)) % 360.0
-        if angle >= 360.0:
-            angle = 0.0
-        g = int(math.floor(((angle + 45.0) % 360.0) / 90.0)) % 4
+        g = view_group_of(view_angle_of(tx, ty, wx, wy), 4)
         groups[i] = g
         comfort[i] = max(view_weights[g] * comfort_constants[emotions[i]], r_fixed)
         dx, dy = pos[i, 0] - x, pos[i, 1] - y
@@ -147,7 +143,7 @@ def estimate_comfort(probs: np.ndarray | None) -> float:
 def pedestrian_table(estimates: list, max_tracked: int) -> np.ndarray:
     """The (K, 17) ``pedestrians`` observation from perception estimates, nearest first, zero-padded.
 
-    Columns: ``PEDESTRIAN_FIELDS`` (defined with the policies that read them)."""
+    Columns: ``PEDESTRIAN_FIELDS`` (``envs/observations.py``)."""
     table = np.zeros((max_tracked, len(PEDESTRIAN_FIELDS)), np.float32)
     table[:, 13:15] = -1.0
     order = sorted(estimates, key=lambda e: math.hypot(*e.position))[:max_tracked]

@@ -10,26 +10,22 @@ import numpy as np
 from gymnasium import spaces
 from gymnasium.utils import EzPickle
 
+from proxemo_sim.envs.config import (  # noqa: F401  (names re-exported from here as before)
+    CLASSIFIER_WEIGHTS,
+    CLASSIFIERS,
+    MAX_CONTROL_PERIOD,
+    MAX_PHYSICS_TIMESTEP,
+    MIN_PHYSICS_TIMESTEP,
+    RENDER_CAMERAS,
+    SocialNavConfig,
+)
+from proxemo_sim.envs.observations import OBSERVATION_KEYS, PEDESTRIAN_FIELDS  # noqa: F401
 from proxemo_sim.envs.social_features import StepTruth
-from proxemo_sim.sensors.lidar import LidarConfig
+from proxemo_sim.sensors.lidar import Lidar, LidarConfig
 from proxemo_sim.sim import jackal
 from proxemo_sim.sim.arena import PHYSICS_TIMESTEP, WHEEL_ARMATURE
 from proxemo_sim.sim.scenario import Scenario, load_scenario, with_pedestrian_count
 from proxemo_sim.sim.world import World
-
-RENDER_CAMERAS = ("top_down", "robot_camera")
-OBSERVATION_KEYS = ("lidar", "goal", "velocity", "costmap", "pedestrians")
-# Bounds of the work per step: at most MAX_CONTROL_PERIOD / MIN_PHYSICS_TIMESTEP = 10,000 MuJoCo steps a
-# control step (the Jackal's contacts are stable up to 10 ms, the v1 default).
-MIN_PHYSICS_TIMESTEP, MAX_PHYSICS_TIMESTEP, MAX_CONTROL_PERIOD = 1e-4, 0.02, 1.0
-CLASSIFIERS = ("fast", "full", "lstm", "oracle", "none")
-# classifier_weights -> the shipped model folder (policies/proxemo/) each classifier name loads; a
-# version keeps the weights its results were measured with.
-CLASSIFIER_WEIGHTS = {
-    "v0": {"fast": "fast_v0", "lstm": "lstm_v1"},
-    "v1": {"fast": "fast_v1", "lstm": "lstm_v1"},
-    "v2": {"fast": "fast", "lstm": "lstm"},
-}
 
 
 class SocialNavEnv(gym.Env, EzPickle):
@@ -68,7 +64,7 @@ class SocialNavEnv(gym.Env, EzPickle):
     |            |                |           | 254 lethal (for the robot's centre), decaying band, 0 free |
 
     Observations are chosen with ``observations`` (default ``("lidar", "goal", "velocity")``).
-    ``pedestrians`` columns (``proxemo_sim.envs.social_features.PEDESTRIAN_FIELDS``): x, y, vx, vy;
+    ``pedestrians`` columns (``proxemo_sim.envs.observations.PEDESTRIAN_FIELDS``): x, y, vx, vy;
     the classifier's emotion marginals p_happy, p_sad, p_angry, p_neutral and view-group marginals
     g0..g3 (all 0 before the first classification or with ``classifier="none"``); comfort (the
     comfort radius c the robot believes, m; 0.30 without emotions); beam_start, beam_end (the lidar
@@ -228,92 +224,44 @@ class SocialNavEnv(gym.Env, EzPickle):
             accepted = [p for p in inspect.signature(SocialNavEnv.__init__).parameters if p not in ("self", "unknown")]
             raise TypeError(f"SocialNavEnv got unknown argument(s) {', '.join(sorted(unknown))}; "
                             f"accepted arguments: {', '.join(accepted)}")
-        if render_mode not in (None, "rgb_array"):
-            raise ValueError(f"render_mode must be None or 'rgb_array', got {render_mode!r}")
-        if render_camera not in RENDER_CAMERAS:
-            raise ValueError(f"render_camera must be one of {RENDER_CAMERAS}, got {render_camera!r}")
-        for name, value in (("control_period", control_period), ("physics_timestep", physics_timestep),
-                            ("wheel_armature", wheel_armature),
-                            ("max_linear_speed", max_linear_speed), ("max_angular_speed", max_angular_speed)):
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
-                raise ValueError(f"{name} must be a positive number, got {value!r}")
-        if physics_timestep > control_period:
-            raise ValueError(f"physics_timestep ({physics_timestep}) must not exceed control_period ({control_period})")
-        # Work per step is bounded: a long control period or a tiny physics step would make one step take minutes.
-        if not (MIN_PHYSICS_TIMESTEP <= physics_timestep <= MAX_PHYSICS_TIMESTEP):
-            raise ValueError(f"physics_timestep must be from {MIN_PHYSICS_TIMESTEP} to {MAX_PHYSICS_TIMESTEP} s, "
-                             f"got {physics_timestep!r}")
-        if control_period > MAX_CONTROL_PERIOD:
-            raise ValueError(f"control_period must be at most {MAX_CONTROL_PERIOD} s, got {control_period!r}")
-        for name, value in (("progress_weight", progress_weight), ("goal_reward", goal_reward),
-                            ("collision_reward", collision_reward), ("time_reward", time_reward)):
-            if not (isinstance(value, (int, float)) and math.isfinite(value)):
-                raise ValueError(f"{name} must be a finite number, got {value!r}")
-        for name, value in (("render_width", render_width), ("render_height", render_height)):
-            if isinstance(value, bool) or not isinstance(value, int) or not 16 <= value <= 8192:
-                raise ValueError(f"{name} must be an integer from 16 to 8192 pixels, got {value!r}")
-
+        fields = SocialNavConfig.__dataclass_fields__
+        self.config = cfg = SocialNavConfig(**{k: v for k, v in arguments.items() if k in fields})
+        observations = cfg.observations
         self.scenario = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
         if num_pedestrians is not None:
             self.scenario = with_pedestrian_count(self.scenario, num_pedestrians)
         limits = jackal.JackalLimits()
-        if max_linear_speed > limits.max_linear_speed or max_angular_speed > limits.max_angular_speed:
-            raise ValueError(f"max_linear_speed / max_angular_speed may not exceed the Jackal's limits "
-                             f"({limits.max_linear_speed} m/s, {limits.max_angular_speed} rad/s), got "
-                             f"{max_linear_speed}, {max_angular_speed}")
         self.lidar_config = LidarConfig(fov_deg=lidar_fov_deg, n_beams=lidar_beams, min_range=lidar_min_range,
                                         max_range=lidar_max_range, noise_std=lidar_noise_std)
-        self.world = World(self.scenario, self.lidar_config,
-                           timestep=physics_timestep, wheel_armature=wheel_armature, limits=limits,
+        self.world = World(self.scenario, timestep=physics_timestep, wheel_armature=wheel_armature, limits=limits,
                            render_size=(render_width, render_height), loop_to_start=loop_to_start,
                            whole_bodies=whole_bodies, view_from_heading=view_from_heading)
+        self.lidar = Lidar(self.world.model, self.world.robot.lidar_site, self.lidar_config)
         self.control_period = float(control_period)
         self.max_linear_speed = float(max_linear_speed)
         self.max_angular_speed = float(max_angular_speed)
         self.goal_tolerance = float(self.scenario.robot.goal_tolerance if goal_tolerance is None else goal_tolerance)
-        if not (math.isfinite(self.goal_tolerance) and self.goal_tolerance > 0):
-            raise ValueError(f"goal_tolerance must be a positive number, got {goal_tolerance!r}")
-        self.reward_weights = {"progress": float(progress_weight), "goal": float(goal_reward),
-                               "collision": float(collision_reward), "time": float(time_reward)}
-        observations = tuple(observations)
-        bad = [k for k in observations if k not in OBSERVATION_KEYS]
-        if bad or len(set(observations)) != len(observations) or not observations:
-            raise ValueError(f"observations must be distinct names from {OBSERVATION_KEYS}, got {observations!r}")
-        if classifier not in CLASSIFIERS:
-            raise ValueError(f"classifier must be one of {CLASSIFIERS}, got {classifier!r}")
-        if classifier_weights not in CLASSIFIER_WEIGHTS:
-            raise ValueError(f"classifier_weights must be one of {tuple(CLASSIFIER_WEIGHTS)}, "
-                             f"got {classifier_weights!r}")
-        if emotion_fusion not in ("last", "track"):
-            raise ValueError(f"emotion_fusion must be 'last' or 'track', got {emotion_fusion!r}")
-        for name, value in (("loop_to_start", loop_to_start), ("whole_bodies", whole_bodies),
-                            ("view_from_heading", view_from_heading)):
-            if not isinstance(value, bool):
-                raise ValueError(f"{name} must be True or False, got {value!r}")
-        if isinstance(max_tracked, bool) or not isinstance(max_tracked, int) or not 1 <= max_tracked <= 256:
-            raise ValueError(f"max_tracked must be an integer in [1, 256], got {max_tracked!r}")
+        self.reward_weights = cfg.reward_weights
         self.observation_keys = observations
         self.classifier_name = classifier
         self.max_tracked = max_tracked
         # Perception (camera, tracks, classifier, lidar association) costs time: it runs only when an
         # observation needs it, unless asked for explicitly (for info["predicted_emotions"]).
-        needs = "pedestrians" in observations or "costmap" in observations
-        self.perception_enabled = needs if perception is None else bool(perception)
-        if needs and perception is False:
-            raise ValueError("the 'pedestrians' and 'costmap' observations need perception; drop perception=False")
+        self.perception_enabled = cfg.needs_perception if perception is None else bool(perception)
         self.perception = None
         if self.perception_enabled:
-            from proxemo_sim.sensors.perception import Perception, PerceptionConfig
+            from proxemo_sim.perception.pipeline import Perception, PerceptionConfig
 
             self.world.camera_frames = True
             # Each version keeps the weights it was measured with (CLASSIFIER_WEIGHTS).
             model = CLASSIFIER_WEIGHTS[classifier_weights].get(classifier, classifier)
             self.perception = Perception(self.world, PerceptionConfig(classifier=model, period=classifier_period,
                                                                       max_tracks=max_tracked,
-                                                                      emotion_fusion=emotion_fusion))
+                                                                      emotion_fusion=emotion_fusion),
+                                         lidar=self.lidar)
         self.costmap_config = None
         if "costmap" in observations:
-            from proxemo_sim.nav.costmap import CostmapConfig
+            from proxemo_sim.fusion.costmap import CostmapConfig
 
             self.costmap_config = CostmapConfig(size=costmap_size, resolution=costmap_resolution)
         self.render_mode = render_mode
@@ -333,7 +281,6 @@ class SocialNavEnv(gym.Env, EzPickle):
                                    dtype=np.float32),
         }
         if "pedestrians" in observations:
-            from proxemo_sim.envs.social_features import PEDESTRIAN_FIELDS
 
             all_spaces["pedestrians"] = spaces.Box(-1e3, 1e3, shape=(max_tracked, len(PEDESTRIAN_FIELDS)),
                                                    dtype=np.float32)
@@ -344,10 +291,12 @@ class SocialNavEnv(gym.Env, EzPickle):
         # Bounds of the goal and velocity boxes, as floats for clamping (the bearing is already in [-pi, pi]).
         self._goal_high = float(all_spaces["goal"].high[0])
         self._speed_high, self._yaw_rate_high = (float(v) for v in all_spaces["velocity"].high)
-        self.lidar = self.world.lidar
         self._default_observations = observations == ("lidar", "goal", "velocity")
         self._truth = StepTruth(self.world)
         self._goal = [0.0, 0.0]
+        # What the last step sensed, for loggers and viewers: the scan (LidarScan), perception's estimates
+        # (a list of PedestrianEstimate) and the costmap (None without the costmap observation).
+        self.last_scan = None
         self.estimates: list = []
         self.costmap = None
         self._prev_distance = 0.0
@@ -375,7 +324,7 @@ class SocialNavEnv(gym.Env, EzPickle):
     def _observation(self) -> dict[str, np.ndarray]:
         world = self.world
         scan = self.lidar.scan(world.data, self.np_random)
-        self._last_scan = scan
+        self.last_scan = scan
         self.estimates = []
         if self.perception is not None:
             for frame_time, joints in zip(world.frame_times, world.joint_frames, strict=True):
@@ -396,7 +345,7 @@ class SocialNavEnv(gym.Env, EzPickle):
             obs["pedestrians"] = pedestrian_table(self.estimates, self.max_tracked)
         if self.costmap_config is not None:
             from proxemo_sim.envs.social_features import proxemic_humans
-            from proxemo_sim.nav.costmap import build_costmap
+            from proxemo_sim.fusion.costmap import build_costmap
 
             humans = proxemic_humans(self.estimates, use_emotions=self.classifier_name != "none")
             self.costmap = build_costmap(scan.ranges, self.lidar.angles, humans, self.costmap_config,
@@ -477,20 +426,25 @@ class SocialNavEnv(gym.Env, EzPickle):
             collided = touching
             distance = self._distance
         reached = (not fault) and distance <= self.goal_tolerance
-        w = self.reward_weights
-        progress = w["progress"] * (self._prev_distance - distance)
-        goal = w["goal"] if reached else 0.0
-        collision = w["collision"] if collided else 0.0
-        time_term = w["time"]
+        terms = self.reward_terms(distance, reached, collided)
         self._prev_distance = distance
-        reward = float(sum((progress, goal, collision, time_term)))
+        reward = float(sum(terms.values()))
         terminated = bool(reached or collided or fault)
         info = self._info() if not fault else {"sim_time": float(self.world.data.time)}
         info.update(is_success=bool(reached), collision=bool(collided), collided_with=kind,
-                    physics_fault=bool(fault),
-                    reward_terms={"progress": progress, "goal": goal, "collision": collision, "time": time_term},
-                    reward_progress=progress, reward_goal=goal, reward_collision=collision, reward_time=time_term)
+                    physics_fault=bool(fault), reward_terms=terms,
+                    **{f"reward_{name}": value for name, value in terms.items()})
         return obs, reward, terminated, False, info
+
+    def reward_terms(self, distance: float, reached: bool, collided: bool) -> dict[str, float]:
+        """This step's reward as named terms (their sum is the reward; ``info["reward_terms"]``): progress
+        toward the goal (``distance``, m, now against the last step's), the goal bonus, the collision
+        penalty and the time penalty, each scaled by its weight (``reward_weights``)."""
+        w = self.reward_weights
+        return {"progress": w["progress"] * (self._prev_distance - distance),
+                "goal": w["goal"] if reached else 0.0,
+                "collision": w["collision"] if collided else 0.0,
+                "time": w["time"]}
 
     # ------------------------------------------------------------------------------------------
     def render(self):

@@ -7,7 +7,7 @@ interpolation, windows with missing frames. This module measures the classifier 
 
 One run drives an environment (the robot standing still, or any policy ``proxemo-sim eval``
 knows) and attaches several **camera variants** to the same world: each is a
-:class:`~proxemo_sim.sensors.perception.Perception` of its own (its own camera settings, tracker and
+:class:`~proxemo_sim.perception.pipeline.Perception` of its own (its own camera settings, tracker and
 noise generator) fed the same pedestrian frames, so every variant sees the same walkers at the same
 moments. ``perfect`` sees every joint exactly; each of the next variants adds one imperfection of
 the real camera alone; ``camera`` is the environment's camera with everything on. At every
@@ -27,8 +27,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 
 from proxemo_sim.gait.skeleton import EMOTIONS
+from proxemo_sim.perception.tracking import TrackerConfig
 from proxemo_sim.sensors.camera import CameraConfig
-from proxemo_sim.sensors.tracking import TrackerConfig
 
 DISTANCE_BINS = (0.0, 2.0, 4.0, 6.0, math.inf)  # m, camera to the person's centre
 
@@ -104,9 +104,9 @@ def collect(env_id: str, episodes: int, seed: int = 0, classifiers: tuple[str, .
     classifier on every variant's windows. ``policy``: ``stand`` (zero action) or a policy name or agent
     folder of ``proxemo-sim eval``; ``max_steps`` caps each episode (default: the registry's limit).
     ``classifiers``: shipped names or model folders."""
+    from proxemo_sim.perception.pipeline import fuse_emotion
+    from proxemo_sim.perception.tracking import Track
     from proxemo_sim.proxemo.classifier import load_classifier
-    from proxemo_sim.sensors.perception import fuse_emotion
-    from proxemo_sim.sensors.tracking import Track
 
     models = {name: load_classifier(name) for name in classifiers}
     records = LoopRecords.empty()
@@ -149,7 +149,7 @@ def drive(env_id: str, episodes: int, on_run, seed: int = 0, variants: tuple[str
 
     import proxemo_sim  # noqa: F401  (registers the environments)
     from proxemo_sim.eval.runner import load_policy
-    from proxemo_sim.sensors.perception import Perception, PerceptionConfig
+    from proxemo_sim.perception.pipeline import Perception, PerceptionConfig
 
     table = camera_variants()
     unknown = [v for v in variants if v not in table]
@@ -178,7 +178,7 @@ def drive(env_id: str, episodes: int, on_run, seed: int = 0, variants: tuple[str
                 camera, tracker, frame = table[name]
                 cfg = PerceptionConfig(classifier="recorder", camera=camera, tracker=tracker, window_frame=frame,
                                        period=base.perception.config.period, max_tracks=64)
-                probes[name] = (Perception(world, cfg, classifier=_Recorder()),
+                probes[name] = (Perception(world, cfg, classifier=_Recorder(), lidar=base.lidar),
                                 np.random.default_rng([seed + ep, k, 7919]))
             state, start = None, True
             for _step in range(limit):
@@ -189,7 +189,7 @@ def drive(env_id: str, episodes: int, on_run, seed: int = 0, variants: tuple[str
                 start = False
                 obs, _, terminated, truncated, _ = env.step(action)
                 bar.update(1)
-                _observe(world, probes, ep, on_run)
+                _observe(world, base.lidar, probes, ep, on_run)
                 if terminated or truncated:
                     break
         bar.close()
@@ -197,9 +197,9 @@ def drive(env_id: str, episodes: int, on_run, seed: int = 0, variants: tuple[str
         env.close()
 
 
-def _observe(world, probes: dict, episode: int, on_run) -> None:
+def _observe(world, lidar, probes: dict, episode: int, on_run) -> None:
     """Feed this step's frames to every variant and hand on the windows of those that classified."""
-    scan = world.scan(None)
+    scan = lidar.scan(world.data, None)
     now = float(world.data.time)
     truth_view = None
     emotions = np.asarray(world.pedestrians.emotions)

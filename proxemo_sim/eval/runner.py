@@ -68,11 +68,11 @@ def load_policy(spec: str) -> tuple[Any, dict]:
     import proxemo_sim  # noqa: F401  (registers the environments)
 
     if spec == "greedy":
-        from proxemo_sim.nav.greedy import GreedyGoalPolicy
+        from proxemo_sim.policies.greedy import GreedyGoalPolicy
 
         return GreedyGoalPolicy(), {}
     if spec.startswith("dwa"):
-        from proxemo_sim.nav.policies import POLICY_NAMES, env_kwargs_for, make_policy
+        from proxemo_sim.policies.scripted import POLICY_NAMES, env_kwargs_for, make_policy
 
         if spec not in POLICY_NAMES:
             raise ValueError(f"unknown policy {spec!r}; expected one of {', '.join(SCRIPTED)} or a saved agent "

@@ -20,6 +20,9 @@ group index 0 = front [-45, 45), 1 = [45, 135), 2 = back [135, 225), 3 = [225, 3
 
 from __future__ import annotations
 
+import math
+
+import numba
 import numpy as np
 
 YUP_TO_WORLD = np.array([[0.0, 0.0, 1.0], [1.0, 0.0, 0.0], [0.0, 1.0, 0.0]])
@@ -62,6 +65,22 @@ def view_angle(walk_dir_xy, ped_xy, cam_xy) -> float | np.ndarray:
     # mod can return exactly 360.0 for tiny negative angles; fold that back to 0.
     angle = np.where(angle >= 360.0, 0.0, angle)
     return float(angle) if np.ndim(angle) == 0 else angle
+
+
+@numba.njit(cache=True)
+def view_angle_of(to_cam_x, to_cam_y, walk_x, walk_y):
+    """:func:`view_angle` for one person inside compiled code: degrees in [0, 360) from the vector to the
+    camera (``to_cam``) to the walking direction (``walk``), the same arithmetic; no checks."""
+    cross = to_cam_x * walk_y - to_cam_y * walk_x
+    angle = math.degrees(math.atan2(cross, to_cam_x * walk_x + to_cam_y * walk_y)) % 360.0
+    return 0.0 if angle >= 360.0 else angle
+
+
+@numba.njit(cache=True)
+def view_group_of(angle_deg, n_groups):
+    """:func:`view_group` of one angle inside compiled code (the same centred bins and arithmetic)."""
+    width = 360.0 / n_groups
+    return int(math.floor(((angle_deg + width / 2) % 360.0) / width)) % n_groups
 
 
 def view_group(angle_deg, n_groups: int = N_VIEW_GROUPS) -> int | np.ndarray:

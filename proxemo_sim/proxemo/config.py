@@ -7,7 +7,7 @@ from dataclasses import dataclass, field
 
 from proxemo_sim.gait.skeleton import EMOTIONS
 
-_MODEL_KINDS = ("full", "fast", "lstm")
+MODEL_KINDS = ("full", "fast", "lstm")  # the network kinds (proxemo_sim.proxemo.network.build_model)
 # What a model reads ("input" in its config.json): the released min-max image, joints relative to each
 # frame's root, or joints relative to the window's mean root (the walker's travel kept).
 MINMAX, ROOT_RELATIVE, WINDOW_RELATIVE = "minmax", "root_relative", "window_relative"
@@ -77,8 +77,8 @@ class TrainConfig:
         return self.input or DEFAULT_INPUT[self.model]
 
     def validate(self) -> None:
-        if self.model not in _MODEL_KINDS:
-            raise ValueError(f"--model must be one of {_MODEL_KINDS}, got {self.model!r}")
+        if self.model not in MODEL_KINDS:
+            raise ValueError(f"--model must be one of {MODEL_KINDS}, got {self.model!r}")
         if self.input and self.input not in INPUTS[self.model]:
             raise ValueError(f"--input: the {self.model} model reads one of {INPUTS[self.model]}, got {self.input!r}")
         if self.n_groups not in (4, 6, 8):

@@ -15,6 +15,7 @@ import torch
 
 from proxemo_sim.files import atomic_write_text, read_json
 from proxemo_sim.gait.skeleton import EMOTIONS
+from proxemo_sim.gait.views import view_group
 
 from .checkpoint import load_model
 from .embedding import embed_for
@@ -22,10 +23,8 @@ from .metrics import score, score_by
 
 
 def view_groups_of(angles_deg: np.ndarray, n_groups: int) -> np.ndarray:
-    """View group of each view angle for ``n_groups`` centred bins (4 groups: gait.views.view_group)."""
-    width = 360.0 / n_groups
-    return (np.floor(np.mod(np.asarray(angles_deg, dtype=float) + width / 2, 360.0) / width).astype(np.int64)
-            % n_groups)
+    """View group of each view angle for ``n_groups`` centred bins (``gait.views.view_group``)."""
+    return np.asarray(view_group(np.asarray(angles_deg, dtype=float), n_groups), dtype=np.int64)
 
 
 def predict_dataset(model: torch.nn.Module, kind: str, n_groups: int, dataset, indices: np.ndarray,

@@ -12,6 +12,8 @@ from torch import nn
 
 from proxemo_sim.gait.skeleton import EMOTIONS, N_JOINTS
 
+from .config import MODEL_KINDS
+
 N_EMOTIONS = len(EMOTIONS)
 FULL_INPUT_SIZE = 244
 FAST_STEP = 3   # the real-time variant keeps every third frame (10 of the camera's 30 fps)
@@ -152,7 +154,6 @@ def init_released(model: nn.Module) -> None:
             nn.init.zeros_(m.bias)
 
 
-MODEL_KINDS = ("full", "fast", "lstm")
 
 
 def build_model(kind: str, n_groups: int = 4, **kwargs: float | int) -> nn.Module:

@@ -100,7 +100,8 @@ def drive_law(drive, yaw_rate):
     if d.ki > 0:
         d.yaw_integral = min(max(d.yaw_integral + error * d.timestep, -d.integral_bound), d.integral_bound)
     omega = d.omega + min(max(d.kp * error + d.ki * d.yaw_integral, -d.boost_limit), d.boost_limit)
-    return (d.v - omega * d.half_separation) * d.inv_wheel_radius, (d.v + omega * d.half_separation) * d.inv_wheel_radius
+    half, inv_r = d.half_separation, d.inv_wheel_radius
+    return (d.v - omega * half) * inv_r, (d.v + omega * half) * inv_r
 
 
 class SkidSteerDrive:

@@ -1,4 +1,4 @@
-"""The simulated world of one scenario: the compiled scene, the Jackal, the crowd and the lidar.
+"""The simulated world of one scenario: the compiled scene, the Jackal, the crowd and their step.
 
 Roles follow dm_control: the Jackal and the pedestrians are entities, the scenario's room is the
 arena, and navigation (rewards, observations, episode ends) is the task, which lives in
@@ -15,20 +15,24 @@ from dataclasses import dataclass, field
 import mujoco
 import numpy as np
 
-from proxemo_sim.gait.generator import CrowdGait, sample_gait_params
-from proxemo_sim.gait.skeleton import EMOTIONS, sample_body
-from proxemo_sim.sensors.lidar import Lidar, LidarConfig, LidarScan
+from proxemo_sim.gait.generator import CrowdGait
 from proxemo_sim.sim import _world_kernels, jackal
 from proxemo_sim.sim import step as sim_step
 from proxemo_sim.sim.arena import PHYSICS_TIMESTEP, WALL_PREFIX, WHEEL_ARMATURE, SceneOptions, build_model
 from proxemo_sim.sim.crowd import SocialForceConfig, SocialForceCrowd
 from proxemo_sim.sim.pedestrians import PedestrianBodies, cull_far, restore_masks
+from proxemo_sim.sim.placement import (  # noqa: F401  (arena_geometry, clearance_to_arena, PlacementError: as before)
+    Placement,
+    PlacementError,
+    arena_geometry,
+    clearance_to_arena,
+    place_crowd,
+    place_robot,
+)
 from proxemo_sim.sim.scenario import Scenario
 
 # Pedestrians' body radius as an agent for the robot's clearance (shoulder half-width).
 PEDESTRIAN_RADIUS = 0.25
-_MAX_TRIES = 200
-_GROUP_ATTEMPTS = 20
 _BAD_STATE_WARNINGS = [int(w) for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
                                          mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADCTRL)]
 
@@ -38,10 +42,6 @@ _STEP_ERRORS = {
     sim_step.STEP_CROWD_NOT_FINITE: "positions or velocities contain NaN or infinite values",
     sim_step.STEP_JOINTS_NOT_FINITE: "pedestrian joints contain NaN or inf",
 }
-
-
-class PlacementError(RuntimeError):
-    """The scenario's regions leave no room to place the robot or a pedestrian."""
 
 
 @dataclass
@@ -54,55 +54,10 @@ class PedestrianState:
     joints: np.ndarray = field(default_factory=lambda: np.zeros((0, 16, 3)))  # world, z up
 
 
-def arena_geometry(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
-    """Walls and boxes as 2D outline segments (M, 2, 2); cylinders as (K, 3) x, y, radius."""
-    segments = []
-    for wall in scenario.arena.outer_walls() + scenario.arena.walls:
-        (x0, y0), (x1, y1) = wall.start, wall.end
-        length = math.hypot(x1 - x0, y1 - y0)
-        segments.append(SocialForceCrowd.box_segments(
-            np.array([(x0 + x1) / 2, (y0 + y1) / 2]), np.array([length, wall.thickness]),
-            math.atan2(y1 - y0, x1 - x0)))
-    for box in scenario.arena.boxes:
-        segments.append(SocialForceCrowd.box_segments(np.array(box.center), np.array(box.size[:2]), box.yaw))
-    seg = np.concatenate(segments) if segments else np.zeros((0, 2, 2))
-    circles = np.array([[c.center[0], c.center[1], c.radius] for c in scenario.arena.cylinders]).reshape(-1, 3)
-    return seg, circles
-
-
-def clearance_to_arena(points: np.ndarray, segments: np.ndarray, circles: np.ndarray) -> np.ndarray:
-    """Distance from each point (P, 2) to the nearest wall/box outline or cylinder surface."""
-    points = np.atleast_2d(points)
-    best = np.full(len(points), np.inf)
-    if len(segments):
-        a, b = segments[:, 0], segments[:, 1]
-        ab = b - a
-        t = np.clip(np.einsum("pmk,mk->pm", points[:, None] - a, ab) / np.einsum("mk,mk->m", ab, ab), 0, 1)
-        closest = a + t[..., None] * ab
-        best = np.minimum(best, np.linalg.norm(points[:, None] - closest, axis=-1).min(axis=1))
-    if len(circles):
-        d = np.linalg.norm(points[:, None] - circles[:, :2], axis=-1) - circles[:, 2]
-        best = np.minimum(best, d.min(axis=1))
-    return best
-
-
-def _hex_candidates(region, step: float) -> np.ndarray:
-    """Points of a hexagonal grid with spacing ``step`` covering the box ``region``."""
-    half = 0.5 * np.asarray(region.size, dtype=float)
-    low, high = np.asarray(region.center, dtype=float) - half, np.asarray(region.center, dtype=float) + half
-    points = []
-    dy = step * math.sqrt(3.0) / 2.0
-    for row, y in enumerate(np.arange(low[1], high[1] + 1e-9, dy)):
-        for x in np.arange(low[0] + (step / 2 if row % 2 else 0.0), high[0] + 1e-9, step):
-            points.append((x, y))
-    return np.array(points).reshape(-1, 2)
-
-
 class World:
     """One scenario's scene and everything that moves in it."""
 
-    def __init__(self, scenario: Scenario, lidar_config: LidarConfig | None = None,
-                 max_pedestrians: int | None = None, timestep: float = PHYSICS_TIMESTEP,
+    def __init__(self, scenario: Scenario, max_pedestrians: int | None = None, timestep: float = PHYSICS_TIMESTEP,
                  wheel_armature: float = WHEEL_ARMATURE, gait_rate: float = 30.0,
                  limits: jackal.JackalLimits | None = None, crowd_config: SocialForceConfig | None = None,
                  render_size: tuple[int, int] = (640, 480), loop_to_start: bool = True,
@@ -130,11 +85,9 @@ class World:
         self.data = mujoco.MjData(self.model)
         self.robot = jackal.JackalHandles(self.model)
         self.drive = jackal.SkidSteerDrive(limits)
-        self.lidar = Lidar(self.model, self.robot.lidar_site, lidar_config)
         self.pedestrian_bodies = PedestrianBodies(self.model)
         self.segments, self.circles = arena_geometry(scenario)
-        self._box_table = np.array([[b.center[0], b.center[1], math.cos(b.yaw), math.sin(b.yaw), b.size[0] / 2,
-                                     b.size[1] / 2] for b in scenario.arena.boxes], dtype=float).reshape(-1, 6)
+        self.placement = Placement(scenario, self.segments, self.circles)
         self.crowd = SocialForceCrowd(crowd_config or SocialForceConfig(), self.segments, self.circles)
         self.gait: CrowdGait | None = None
         self.pedestrians = PedestrianState()
@@ -186,87 +139,19 @@ class World:
         self.joint_frames = np.zeros((0, 0, 16, 3))
 
     # ------------------------------------------------------------------------------------------
-    def _sample_free(self, region, rng: np.random.Generator, clearance: float,
-                     others: list[np.ndarray], spacing: float, what: str) -> np.ndarray:
-        pts = np.array(others, dtype=float).reshape(-1, 2)
-
-        def free(p: np.ndarray) -> bool:
-            return _world_kernels.point_is_free(float(p[0]), float(p[1]), self.segments, self.circles,
-                                                self._box_table, clearance, pts, len(pts), spacing)
-
-        for _ in range(_MAX_TRIES):
-            p = region.sample(rng)
-            if free(p):
-                return p
-        # Random draws jam in a crowded region before it is full (10 people in SocialNav's 8 x 0.8 m
-        # strip failed about one reset in 130, found by the 10^6-step soak): try every point of a
-        # fine hexagonal grid (a third of the spacing), in random order.
-        grid = _hex_candidates(region, max(spacing / 3.0, 0.05))
-        for p in grid[rng.permutation(len(grid))]:
-            if free(p):
-                return p
-        raise PlacementError(f"{self.scenario.path}: could not place {what} in the region centred at "
-                             f"{list(region.center)} with size {list(region.size)} after {_MAX_TRIES} tries; "
-                             "make the region larger or clear of obstacles")
-
     def reset(self, rng: np.random.Generator) -> None:
         """Start an episode: robot at a random start pose facing roughly along its start yaw range,
         a goal, and the crowd with emotions, bodies and gaits drawn from ``rng``."""
         m, d = self.model, self.data
         mujoco.mj_resetDataKeyframe(m, d, mujoco.mj_name2id(m, mujoco.mjtObj.mjOBJ_KEY, "home"))
         self._bad_counts[:] = self._warning_number[self._bad_warnings]
-        task = self.scenario.robot
-        start = self._sample_free(task.start, rng, jackal.FOOTPRINT_RADIUS + 0.05, [], 0.0, "the robot")
-        for _ in range(_MAX_TRIES):
-            goal = self._sample_free(task.goal, rng, 0.3, [], 0.0, "the goal")
-            if np.hypot(*(goal - start)) >= task.min_goal_distance:
-                break
-        else:
-            raise PlacementError(f"{self.scenario.path}: no goal at least robot.min_goal_distance = "
-                                 f"{task.min_goal_distance} m from the start after {_MAX_TRIES} tries")
-        yaw = task.start.sample_yaw(rng)
+        start, goal, yaw = place_robot(self.placement, rng)
         self.robot.set_pose2d(m, d, start[0], start[1], yaw)
         self.goal = goal
         self.drive.reset()
-
-        # Pedestrians: group by group, each with a body, an emotion and a gait of its own.
-        positions, waypoints, aware, loops, emotions, bodies, params = [], [], [], [], [], [], []
-        placed = [start]
-        lists = (positions, waypoints, aware, loops, emotions, bodies, params)
-        for group in self.scenario.pedestrians:
-            weights = np.array([group.emotions[e] for e in EMOTIONS])
-            # A crowded start region can jam (random draws leave no gap wide enough before it is
-            # full): place the whole group again from scratch, a few times, before giving up.
-            for attempt in range(_GROUP_ATTEMPTS):
-                marks, placed_mark = [len(x) for x in lists], len(placed)
-                try:
-                    for _ in range(group.count):
-                        if len(positions) >= self.n_pedestrians:
-                            break
-                        p = self._sample_free(group.start, rng, 0.4, placed, 0.7, "a pedestrian")
-                        placed.append(p)
-                        g = self._sample_free(group.goal, rng, 0.4, [], 0.0, "a pedestrian goal")
-                        emotion = int(rng.choice(len(EMOTIONS), p=weights))
-                        body = sample_body(rng)
-                        positions.append(p)
-                        route = [*group.waypoints, g]
-                        if group.loop and self.loop_to_start:
-                            # The start is the route's first point: reached at once, it is where the
-                            # ping-pong turns back.
-                            route = [p, *route]
-                        waypoints.append(np.array(route, dtype=float).reshape(-1, 2))
-                        aware.append(bool(rng.random() < group.aware_of_robot))
-                        loops.append(group.loop)
-                        emotions.append(emotion)
-                        bodies.append(body)
-                        params.append(sample_gait_params(EMOTIONS[emotion], rng, body))
-                    break
-                except PlacementError:
-                    if attempt == _GROUP_ATTEMPTS - 1:
-                        raise
-                    for x, mark in zip(lists, marks, strict=True):
-                        del x[mark:]
-                    del placed[placed_mark:]
+        crowd = place_crowd(self.placement, rng, start, self.n_pedestrians, self.loop_to_start)
+        positions, waypoints, aware, loops, emotions, bodies, params = (
+            crowd.positions, crowd.waypoints, crowd.aware, crowd.loops, crowd.emotions, crowd.bodies, crowd.params)
         n = len(positions)
         state = PedestrianState(emotions=np.array(emotions, np.int64), aware=np.array(aware, bool),
                                 desired_speed=np.array([p.speed for p in params]))
@@ -424,9 +309,6 @@ class World:
         """Simulation times of ``joint_frames`` (the end of each gait frame of the last step)."""
         return self._frames_start + self._frames_step * np.arange(1, len(self.joint_frames) + 1)
 
-    def scan(self, rng: np.random.Generator | None) -> LidarScan:
-        return self.lidar.scan(self.data, rng)
-
     # ------------------------------------------------------------------------------------------
     def robot_contacts(self) -> tuple[bool, str | None, int]:
         """Whether the robot touches anything but the floor: (touching, kind, pedestrian id or -1)."""
@@ -455,6 +337,12 @@ class World:
         if self.gait is None:
             return np.zeros((0, 2))
         return np.array(self.crowd.positions)
+
+    def pedestrian_headings(self) -> np.ndarray:
+        """(N,) rad: the way each person's body faces (their gait's heading; the crowd velocity swerves)."""
+        if self.gait is None:
+            return np.zeros(0)
+        return np.array(self.gait.heading, dtype=np.float64)
 
     def pedestrian_velocities(self) -> np.ndarray:
         if self.gait is None:

@@ -24,8 +24,8 @@ APPLICATION_ID = "proxemo_sim"
 
 
 def default_policy() -> str:
-    """``dwa-proxemo`` when the planners are installed (``proxemo_sim.nav.policies``), else ``greedy``."""
-    return "dwa-proxemo" if importlib.util.find_spec("proxemo_sim.nav.policies") is not None else "greedy"
+    """``dwa-proxemo`` when the planners are installed (``proxemo_sim.policies.scripted``), else ``greedy``."""
+    return "dwa-proxemo" if importlib.util.find_spec("proxemo_sim.policies.scripted") is not None else "greedy"
 
 
 def check_env_id(env_id: str) -> None:

@@ -244,7 +244,7 @@ class EpisodeRecorder:
         world, data = env.world, env.world.data
         body = world.robot.body
         p_body, r_body = data.xpos[body].copy(), data.xmat[body].reshape(3, 3).copy()
-        scan = env._last_scan
+        scan = env.last_scan
         rec.log("world/robot/lidar", rr.Transform3D(translation=r_body.T @ (scan.origin - p_body),
                                                     mat3x3=r_body.T @ scan.rotation), static=True)
         cam = world.robot.camera
@@ -361,7 +361,7 @@ class EpisodeRecorder:
             rec.log("scalars/clearance", rr.Scalars(clearance))
 
         if cfg.lidar:
-            scan = env._last_scan
+            scan = env.last_scan
             hit = np.asarray(scan.hit_kind)
             seen = hit != HitKind.NOTHING
             angles = np.asarray(env.lidar.angles)[seen]

@@ -29,8 +29,10 @@ VIEW_GROUP_WEIGHTS: tuple[float, float, float, float] = (1.0, 0.5, 0.0, 0.5)
 FIXED_INNER_SPACE: float = 0.30
 """r_fixed, metres: the least inflation any pedestrian gets."""
 
-_C = np.array([COMFORT_CONSTANTS[e] for e in EMOTIONS])
-_V = np.array(VIEW_GROUP_WEIGHTS)
+COMFORT_BY_EMOTION = np.array([COMFORT_CONSTANTS[e] for e in EMOTIONS])
+"""The comfort constants as an array in EMOTIONS order (for compiled code and batches)."""
+VIEW_WEIGHTS = np.array(VIEW_GROUP_WEIGHTS)
+_C, _V = COMFORT_BY_EMOTION, VIEW_WEIGHTS
 
 
 def comfort_space(probs: np.ndarray) -> np.ndarray:

@@ -8,7 +8,7 @@ obstacle point, or a pedestrian inside their comfort space. So
   radius ``footprint_radius``;
 - a person's lidar points are dilated by a disc of radius ``r_eff + footprint_radius``: the
   Minkowski sum of the person's points with their comfort disc ``r_eff``
-  (:mod:`proxemo_sim.nav.proxemics`), grown by the footprint like every obstacle;
+  (:mod:`proxemo_sim.fusion.proxemics`), grown by the footprint like every obstacle;
 - optionally, for a walking person, the segment their comfort space sweeps along a predicted walk
   (a capsule of the same radius from the centroid of their points; see ``build_costmap``).
 

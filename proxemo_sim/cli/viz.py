@@ -9,7 +9,7 @@ from proxemo_sim.envs.registration import DEFAULT_ENV
 
 
 def register(sub: argparse._SubParsersAction) -> None:
-    from proxemo_sim.envs.commands import DEMO_POLICY
+    from proxemo_sim.cli.envs import DEMO_POLICY
 
     rec = sub.add_parser("record", help="record episodes of a policy to .rrd files (one per episode)")
     rec.add_argument("--env", default=DEFAULT_ENV, help="environment id")

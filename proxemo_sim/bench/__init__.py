@@ -2,7 +2,7 @@
 
 Every figure is the median of many repetitions on one core (torch on one thread); the machine is
 noisy, so compare figures from one run (ratios), not across runs. The pipeline's figures and how
-its stages are split: :mod:`proxemo_sim.envs.pipeline_bench`. The stages' own benchmarks
+its stages are split: :mod:`proxemo_sim.bench.pipeline`. The stages' own benchmarks
 (``EXTRA_BENCHMARKS``) time pieces in isolation.
 """
 
@@ -22,22 +22,22 @@ EXTRA_BENCHMARKS = (
     "proxemo_sim.gait.benchmarks",
     "proxemo_sim.sim.crowd_benchmarks",
     "proxemo_sim.proxemo.benchmarks",
-    "proxemo_sim.sensors.benchmarks",
-    "proxemo_sim.nav.benchmarks",
+    "proxemo_sim.perception.benchmarks",
+    "proxemo_sim.policies.benchmarks",
 )
 
 
 def run_bench(scenario: str = "social_nav", steps: int = 1000, pedestrians: int | list[int] = (5, 10),
               json_path: str | None = None, quick: bool = False, vector: bool = True,
               full: bool = True) -> dict:
-    """Time the pipeline (see :mod:`proxemo_sim.envs.pipeline_bench`) at each crowd size, then the
+    """Time the pipeline (see :mod:`proxemo_sim.bench.pipeline`) at each crowd size, then the
     stages' own benchmarks. Top-level figures are the default configuration at the last crowd size;
     ``crowd_<n>`` holds every figure per size (``lidar``: the registered default observation,
     ``full``: camera, ProxEmo, tracking, costmap on)."""
     import mujoco
     import torch
 
-    from proxemo_sim.envs import pipeline_bench
+    from proxemo_sim.bench import pipeline as pipeline_bench
     from proxemo_sim.envs.social_nav import SocialNavEnv
 
     sizes = [pedestrians] if isinstance(pedestrians, int) else list(pedestrians)
@@ -68,7 +68,7 @@ def run_bench(scenario: str = "social_nav", steps: int = 1000, pedestrians: int 
         "scenario_file": str(env.scenario.path),
         "pedestrians": env.scenario.n_pedestrians,
         "lidar_beams": env.lidar_config.n_beams,
-        "lidar_geoms": int(world.lidar.geoms.size),
+        "lidar_geoms": int(env.lidar.geoms.size),
         "timed_steps": top["timed_steps"],
         "env_step_us": top["env_step_us"],
         "steps_per_s": top["steps_per_s"],
@@ -77,7 +77,7 @@ def run_bench(scenario: str = "social_nav", steps: int = 1000, pedestrians: int 
         "physics_substeps": top["physics_substeps"],
         "pedestrians_us": top["pedestrians_us"],
         "lidar_us": top["lidar_us"],
-        "lidar_mj_multiray_us": median_us(lambda: world.lidar.scan_multiray(world.data), max(10, repeats // 3)),
+        "lidar_mj_multiray_us": median_us(lambda: env.lidar.scan_multiray(world.data), max(10, repeats // 3)),
         "raw_us": top["raw_us"],
         "overhead_ratio": top["overhead_ratio"],
         "physics_timestep": world.model.opt.timestep,

@@ -1,6 +1,6 @@
 """The ``proxemo-sim`` command line.
 
-Each stage of the pipeline keeps its own commands in a ``commands`` module that exposes
+Every command lives in this package, one module per stage of the pipeline, each exposing
 ``register(subparsers)``; every parser it adds sets ``func`` to a callable taking the parsed
 arguments and returning an exit code. Heavy imports happen inside those callables, so
 ``proxemo-sim --help`` stays fast.
@@ -14,14 +14,14 @@ import sys
 
 # Modules that contribute sub-commands, in the order they appear in --help.
 COMMAND_MODULES = (
-    "proxemo_sim.envs.commands",
-    "proxemo_sim.envs.soak",
-    "proxemo_sim.eval.commands",
-    "proxemo_sim.eval.report",
-    "proxemo_sim.gait.commands",
-    "proxemo_sim.proxemo.commands",
-    "proxemo_sim.rl.commands",
-    "proxemo_sim.viz.commands",
+    "proxemo_sim.cli.envs",
+    "proxemo_sim.cli.soak",
+    "proxemo_sim.cli.eval",
+    "proxemo_sim.cli.report",
+    "proxemo_sim.cli.gait",
+    "proxemo_sim.cli.proxemo",
+    "proxemo_sim.cli.rl",
+    "proxemo_sim.cli.viz",
 )
 
 

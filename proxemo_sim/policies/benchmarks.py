@@ -10,8 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from proxemo_sim.nav.costmap import LIDAR_OFFSET, CostmapConfig, build_costmap
-from proxemo_sim.nav.dwa import DWAConfig, DWAPlanner
+from proxemo_sim.fusion.costmap import LIDAR_OFFSET, CostmapConfig, build_costmap
+from proxemo_sim.policies.dwa import DWAConfig, DWAPlanner
 from proxemo_sim.timing import median_us
 
 LEG_RADIUS = 0.07  # m

@@ -87,7 +87,7 @@ def _timed(env, steps: int, warmup: int) -> dict:
 def _drive(env, steps: int, warmup: int, clock: StageClock | None = None) -> tuple[list[float], int]:
     """Steps of a greedy goal-seeker (reset on episode end, seeds 0, 1, ...); wall time of each
     ``env.step`` after the warm-up. A ``clock`` counts only the timed steps (not warm-up, not resets)."""
-    from proxemo_sim.nav.greedy import GreedyGoalPolicy
+    from proxemo_sim.policies.greedy import GreedyGoalPolicy
 
     policy = GreedyGoalPolicy()
     seed = 0
@@ -114,14 +114,14 @@ def _drive(env, steps: int, warmup: int, clock: StageClock | None = None) -> tup
 
 
 def _instrument(env) -> StageClock:
-    import proxemo_sim.nav.costmap as costmap_module
+    import proxemo_sim.fusion.costmap as costmap_module
 
     clock = StageClock()
     world = env.world
     world.step_impl = "staged"  # the crowd, gait and physics as separate calls, to time each
     clock.wrap(world, "step", "world_step")  # physics + pedestrians
     clock.wrap(world, "advance_pedestrians", "pedestrians")
-    clock.wrap(world.lidar, "scan", "lidar")
+    clock.wrap(env.lidar, "scan", "lidar")
     clock.wrap(env, "_info", "info")
     if env.perception is not None:
         clock.wrap(env.perception, "camera_frame", "camera")
@@ -171,7 +171,7 @@ def raw_cost_us(env, repeats: int) -> dict[str, float]:
 
     copy_us = median_us(lambda: mujoco.mj_copyData(scratch, m, d), repeats)
     physics_us = max(median_us(physics, repeats) - copy_us, 0.0)
-    lidar_us = median_us(lambda: world.lidar.scan(d), repeats)
+    lidar_us = median_us(lambda: env.lidar.scan(d), repeats)
     return {"raw_physics_us": physics_us, "raw_lidar_us": lidar_us, "raw_us": physics_us + lidar_us,
             "physics_substeps": n_sub}
 

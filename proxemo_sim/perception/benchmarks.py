@@ -46,7 +46,7 @@ def _crowd_in_view(n: int = 10):
 
 
 def run(quick: bool = False) -> dict[str, float]:
-    from proxemo_sim.sensors.perception import Perception, PerceptionConfig
+    from proxemo_sim.perception.pipeline import Perception, PerceptionConfig
 
     repeats = 50 if quick else 2000
     world, joints = _crowd_in_view()
@@ -69,7 +69,7 @@ def run(quick: bool = False) -> dict[str, float]:
         tracker.update(frame, rng)
 
     results["tracker_us"] = median_us(track, repeats)
-    scan = world.scan(rng)
+    scan = perception.lidar.scan(world.data, rng)
     perception.update(scan, frame.time)
     results["perception_update_us"] = median_us(lambda: perception.update(scan, frame.time), repeats)
     return results

@@ -9,7 +9,7 @@ from pathlib import Path
 from proxemo_sim.envs.registration import DEFAULT_ENV
 
 # The demo drives with the proxemic planner once the planners exist; the greedy controller before.
-DEMO_POLICY = "dwa-proxemo" if importlib.util.find_spec("proxemo_sim.nav.policies") is not None else "greedy"
+DEMO_POLICY = "dwa-proxemo" if importlib.util.find_spec("proxemo_sim.policies.scripted") is not None else "greedy"
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -8,7 +8,7 @@
 | ``dwa-oracle``  | as dwa-proxemo, but the env runs ``classifier="oracle"``: true emotion and view, one-hot |
 
 For the last three, a person's inflation radius is ``r_eff = max(c - dh_spread, 0.30)``
-(:func:`proxemo_sim.nav.proxemics.inflation_radius_from_spread`). ``fixed_comfort = 1.0 m`` is about
+(:func:`proxemo_sim.fusion.proxemics.inflation_radius_from_spread`). ``fixed_comfort = 1.0 m`` is about
 the mean of the four comfort constants (0.986 m), i.e. what ProxEmo gives a front-facing walker of
 unknown emotion, and inside Hall's personal zone (0.45-1.2 m).
 
@@ -39,13 +39,11 @@ import math
 
 import numpy as np
 
-from proxemo_sim.nav.costmap import Costmap, CostmapConfig, build_costmap, scan_points
-from proxemo_sim.nav.dwa import DWAConfig, DWAPlanner, PlanInfo
-from proxemo_sim.nav.proxemics import FIXED_INNER_SPACE, comfort_space, inflation_radius_from_spread
+from proxemo_sim.envs.observations import PEDESTRIAN_FIELDS
+from proxemo_sim.fusion.costmap import Costmap, CostmapConfig, build_costmap, scan_points
+from proxemo_sim.fusion.proxemics import FIXED_INNER_SPACE, comfort_space, inflation_radius_from_spread
+from proxemo_sim.policies.dwa import DWAConfig, DWAPlanner, PlanInfo
 
-PEDESTRIAN_FIELDS = ("x", "y", "vx", "vy", "p_happy", "p_sad", "p_angry", "p_neutral", "g0", "g1", "g2", "g3",
-                     "comfort", "beam_start", "beam_end", "dh_spread", "valid")
-"""Columns of the env's ``pedestrians`` observation (K, 17), robot frame, one row per tracked person."""
 _COL = {name: i for i, name in enumerate(PEDESTRIAN_FIELDS)}
 _EMOTION_COLS = slice(_COL["p_happy"], _COL["p_neutral"] + 1)
 _GROUP_COLS = slice(_COL["g0"], _COL["g3"] + 1)

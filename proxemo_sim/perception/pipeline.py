@@ -36,14 +36,15 @@ import numpy as np
 
 from proxemo_sim.gait.skeleton import EMOTIONS, JOINT_INDEX
 from proxemo_sim.gait.views import N_VIEW_GROUPS, view_angle, view_group, world_to_camera_matrix
+from proxemo_sim.perception.tracking import Track, Tracker, TrackerConfig
+from proxemo_sim.proxemo.config import MODEL_KINDS
 from proxemo_sim.sensors.camera import CameraConfig, CameraFrame, SkeletonCamera, world_to_robot_xy
-from proxemo_sim.sensors.lidar import HitKind, LidarScan
-from proxemo_sim.sensors.tracking import Track, Tracker, TrackerConfig
+from proxemo_sim.sensors.lidar import HitKind, Lidar, LidarScan
 
 if TYPE_CHECKING:
     from proxemo_sim.sim.world import World
 
-CLASSIFIER_MODES = ("fast", "full", "oracle", "none")
+CLASSIFIER_MODES = (*MODEL_KINDS, "oracle", "none")  # a shipped network, the truth, or no classifier
 EMOTION_FUSIONS = ("last", "track")
 ASSOCIATION_MODES = ("camera", "oracle")
 WINDOW_FRAMES = ("centred", "camera")
@@ -139,9 +140,11 @@ class ClassifierRun:
 class Perception:
     """Camera, tracker, classifier and lidar association for one :class:`~proxemo_sim.sim.world.World`."""
 
-    def __init__(self, world: World, config: PerceptionConfig | None = None, classifier=None):
+    def __init__(self, world: World, config: PerceptionConfig | None = None, classifier=None,
+                 lidar: Lidar | None = None):
         """``classifier``: an object with ``predict_proba`` to use instead of loading ``config.classifier``
-        (tests, or a model already in memory)."""
+        (tests, or a model already in memory). ``lidar``: the robot's lidar whose scans :meth:`update`
+        gets (the env's); by default one with ``LidarConfig()`` on the world's model."""
         self.world = world
         self.config = cfg = config or PerceptionConfig()
         self.camera = SkeletonCamera(world.model, world.robot.camera, cfg.camera, base_body=world.robot.body,
@@ -161,7 +164,8 @@ class Perception:
                 raise ValueError(f"the classifier takes {window}-frame windows but "
                                  f"PerceptionConfig.window is {cfg.window}")
         self.classifier = classifier
-        angles = world.lidar.angles
+        self.lidar = lidar if lidar is not None else Lidar(world.model, world.robot.lidar_site)
+        angles = self.lidar.angles
         self._lidar_angles = angles
         self._lidar_a0 = float(angles[0])
         self._lidar_da = float(angles[1] - angles[0]) if len(angles) > 1 else 1.0
@@ -285,7 +289,7 @@ class Perception:
         if len(joints) == 0:
             return np.zeros(0, dtype=np.int64)
         if self.world.view_from_heading:  # the body's heading (v2)
-            heading = np.asarray(self.world.gait.heading, dtype=float)
+            heading = self.world.pedestrian_headings()
             walk = np.stack([np.cos(heading), np.sin(heading)], axis=1)
         else:  # the crowd velocity, the hips' facing when still (v0, v1)
             walk = np.array(self.world.pedestrian_velocities(), dtype=float).reshape(-1, 2)
@@ -315,7 +319,7 @@ class Perception:
             return []
         if len(scan.ranges) != len(self._lidar_cos):
             raise ValueError(f"the scan has {len(scan.ranges)} beams but the world's lidar has "
-                             f"{len(self._lidar_cos)}; pass scans of world.lidar")
+                             f"{len(self._lidar_cos)}; pass scans of Perception.lidar")
         # Into the scan frame, in its plane: R^T (p - origin) with p at the scan's height.
         rot = scan.rotation
         rel = centres - scan.origin[:2]

@@ -33,7 +33,7 @@ from dataclasses import dataclass, fields
 import numba
 import numpy as np
 
-from proxemo_sim.nav.costmap import Costmap
+from proxemo_sim.fusion.costmap import Costmap
 
 
 @dataclass(frozen=True)
