@@ -45,7 +45,7 @@ import numba
 import numpy as np
 
 from proxemo_sim.gait.skeleton import BONES, JOINT_INDEX, N_JOINTS
-from proxemo_sim.sensors.lidar import _BOX, _CAPSULE, _CYLINDER, _SPHERE, _ray_box, _ray_round, _ray_sphere
+from proxemo_sim.sensors.raycast import BOX, CAPSULE, CYLINDER, SPHERE, ray_geom
 from proxemo_sim.sim.arena import GROUP_ARENA, OBSTACLE_PREFIX, WALL_PREFIX
 from proxemo_sim.sim.geometry import segment_distance2
 from proxemo_sim.sim.pedestrians import SHIN_BONES, PedestrianBodies
@@ -327,13 +327,7 @@ def _visibility(joints, origin, rot, fx, fy, cx, cy, width, height, zmin, zmax, 
                 ldx = dx * R[0] + dy * R[3] + dz * R[6]
                 ldy = dx * R[1] + dy * R[4] + dz * R[7]
                 ldz = dx * R[2] + dy * R[5] + dz * R[8]
-                gt = a_type[g]
-                if gt == _BOX:
-                    t = _ray_box(lx, ly, lz, ldx, ldy, ldz, a_size[g, 0], a_size[g, 1], a_size[g, 2])
-                elif gt == _SPHERE:
-                    t = _ray_sphere(lx, ly, lz, ldx, ldy, ldz, a_size[g, 0])
-                else:
-                    t = _ray_round(lx, ly, lz, ldx, ldy, ldz, a_size[g, 0], a_size[g, 1], gt == _CYLINDER)
+                t = ray_geom(a_type[g], lx, ly, lz, ldx, ldy, ldz, a_size[g])
                 if t < length:
                     visible[p, j] = False
                     break
@@ -413,7 +407,7 @@ class SkeletonCamera:
             if not (name.startswith(WALL_PREFIX) or name.startswith(OBSTACLE_PREFIX)):
                 continue
             gtype = int(model.geom_type[g])
-            if gtype not in (_BOX, _CYLINDER, _CAPSULE, _SPHERE):
+            if gtype not in (BOX, CYLINDER, CAPSULE, SPHERE):
                 raise ValueError(f"camera: geom {name!r} has type {mujoco.mjtGeom(gtype).name}, which the "
                                  "occlusion test cannot intersect; use box, cylinder, capsule or sphere")
             keep.append(g)

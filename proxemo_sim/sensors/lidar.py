@@ -22,6 +22,7 @@ import mujoco
 import numba
 import numpy as np
 
+from proxemo_sim.sensors.raycast import BOX, CAPSULE, CYLINDER, PLANE, SPHERE, ray_geom
 from proxemo_sim.sim.arena import (
     GROUP_ARENA,
     GROUP_PEDESTRIAN,
@@ -86,69 +87,6 @@ class LidarScan:
 
 
 _INF = np.inf
-# mjtGeom values as plain ints (the pybind enum does not compare equal to numpy integers).
-_PLANE = int(mujoco.mjtGeom.mjGEOM_PLANE)
-_SPHERE = int(mujoco.mjtGeom.mjGEOM_SPHERE)
-_CAPSULE = int(mujoco.mjtGeom.mjGEOM_CAPSULE)
-_CYLINDER = int(mujoco.mjtGeom.mjGEOM_CYLINDER)
-_BOX = int(mujoco.mjtGeom.mjGEOM_BOX)
-
-
-@numba.njit(cache=True)
-def _ray_box(ox, oy, oz, dx, dy, dz, sx, sy, sz):
-    """Entry distance of a ray (geom frame, unit direction) into a box of half-sizes s; inf if none."""
-    tmin, tmax = 0.0, np.inf
-    for o, d, h in ((ox, dx, sx), (oy, dy, sy), (oz, dz, sz)):
-        if abs(d) < 1e-12:
-            if o < -h or o > h:
-                return np.inf
-        else:
-            t1, t2 = (-h - o) / d, (h - o) / d
-            if t1 > t2:
-                t1, t2 = t2, t1
-            tmin = max(tmin, t1)
-            tmax = min(tmax, t2)
-            if tmax < tmin:
-                return np.inf
-    return tmin
-
-
-@numba.njit(cache=True)
-def _ray_sphere(ox, oy, oz, dx, dy, dz, r):
-    b = ox * dx + oy * dy + oz * dz
-    disc = b * b - (ox * ox + oy * oy + oz * oz - r * r)
-    if disc < 0:
-        return np.inf
-    t = -b - np.sqrt(disc)
-    return t if t >= 0 else np.inf
-
-
-@numba.njit(cache=True)
-def _ray_round(ox, oy, oz, dx, dy, dz, r, h, flat):
-    """Entry distance into a z-aligned capsule (flat=False) or cylinder (flat=True)."""
-    best = np.inf
-    a = dx * dx + dy * dy
-    if a > 1e-12:
-        b = ox * dx + oy * dy
-        disc = b * b - a * (ox * ox + oy * oy - r * r)
-        if disc >= 0:
-            t = (-b - np.sqrt(disc)) / a
-            if t >= 0 and abs(oz + t * dz) <= h:
-                best = t
-    for sign in (-1.0, 1.0):
-        if flat:
-            if abs(dz) > 1e-12:
-                t = (sign * h - oz) / dz
-                x, y = ox + t * dx, oy + t * dy
-                if t >= 0 and x * x + y * y <= r * r and t < best:
-                    best = t
-        else:
-            t = _ray_sphere(ox, oy, oz - sign * h, dx, dy, dz, r)
-            if t < best:
-                best = t
-    return best
-
-
 @numba.njit(cache=True)
 def _wrap(a):
     return (a + np.pi) % (2 * np.pi) - np.pi
@@ -195,7 +133,7 @@ def _cast(origin, rot, geom_xpos, geom_xmat, geom_size, geoms, types, kinds, hit
         full = False
         lo = 0.0
         hi = 0.0
-        if gt == _BOX:  # box: the angular hull of its eight corners
+        if gt == BOX:  # box: the angular hull of its eight corners
             zmin, zmax = np.inf, -np.inf
             bearing = np.arctan2(sy_, sx_)
             dlo, dhi = np.inf, -np.inf
@@ -222,7 +160,7 @@ def _cast(origin, rot, geom_xpos, geom_xmat, geom_size, geoms, types, kinds, hit
             lo, hi = bearing + dlo, bearing + dhi
         else:  # sphere, capsule, cylinder: the axis segment widened by the radius
             r = size[g, 0]
-            h = 0.0 if gt == _SPHERE else size[g, 1]
+            h = 0.0 if gt == SPHERE else size[g, 1]
             for e in range(2):
                 sgn = 1.0 if e == 0 else -1.0
                 qx, qy, qz = cx + sgn * h * R[0, 2], cy + sgn * h * R[1, 2], cz + sgn * h * R[2, 2]
@@ -269,12 +207,7 @@ def _cast(origin, rot, geom_xpos, geom_xmat, geom_size, geoms, types, kinds, hit
                 dx = cos_a[i] * ux_ + sin_a[i] * vx_
                 dy = cos_a[i] * uy_ + sin_a[i] * vy_
                 dz = cos_a[i] * uz_ + sin_a[i] * vz_
-                if gt == _BOX:
-                    t = _ray_box(ox, oy, oz, dx, dy, dz, size[g, 0], size[g, 1], size[g, 2])
-                elif gt == _SPHERE:
-                    t = _ray_sphere(ox, oy, oz, dx, dy, dz, size[g, 0])
-                else:
-                    t = _ray_round(ox, oy, oz, dx, dy, dz, size[g, 0], size[g, 1], gt == _CYLINDER)
+                t = ray_geom(gt, ox, oy, oz, dx, dy, dz, size[g])
                 if t < best[i]:
                     best[i] = t
                     winner[i] = row
@@ -337,10 +270,10 @@ class Lidar:
         for g in candidates:
             name = mujoco.mj_id2name(model, mujoco.mjtObj.mjOBJ_GEOM, int(g)) or ""
             gtype = int(model.geom_type[g])
-            if gtype == _PLANE:
+            if gtype == PLANE:
                 floors.append(int(g))
                 continue
-            if gtype not in (_BOX, _CYLINDER, _CAPSULE, _SPHERE):
+            if gtype not in (BOX, CYLINDER, CAPSULE, SPHERE):
                 raise ValueError(f"lidar: geom {name!r} has type {mujoco.mjtGeom(gtype).name}, which this "
                                  "lidar cannot intersect; use box, cylinder, capsule or sphere, or move it "
                                  "out of the lidar's geom groups")
