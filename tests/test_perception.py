@@ -258,3 +258,88 @@ def test_update_rejects_a_foreign_scan_and_a_wrong_true_view():
     _walk(world, perception, [(0.0, 0.0)], [(0.0, 0.2)], 2.6)
     with pytest.raises(ValueError, match="true_view"):
         perception.update(scan, 3.0, true_view=np.zeros(3, dtype=int))
+
+
+def _frame(time, people):
+    """A CameraFrame (camera at the origin looking along x) with one detection per (index, camera-frame
+    centre) in ``people``."""
+    from proxemo_sim.sensors.camera import CameraFrame
+
+    index = np.array([i for i, _ in people], dtype=np.int64)
+    joints = np.array([np.tile(np.asarray(c, float), (16, 1)) for _, c in people]).reshape(-1, 16, 3)
+    return CameraFrame(time, index, joints, np.ones(joints.shape[:2], bool), np.zeros(3), 0.0, np.eye(3),
+                       np.zeros(3))
+
+
+def test_re_identification_gives_a_returning_person_their_track_back():
+    from proxemo_sim.perception.tracking import Tracker
+
+    def run(reid_seconds, gap_frames, rng=None, miss=0.1):
+        tracker = Tracker(TrackerConfig(max_missed=2, reid_seconds=reid_seconds, reid_miss_prob=miss), window=5)
+        t = 0.0
+        for _ in range(4):
+            t += 1 / 30
+            tracker.update(_frame(t, [(7, (0.0, 1.0, 3.0))]), rng)
+        first = tracker.tracks[0]
+        first.emotion_log_sum, first.n_runs = np.log(np.full(4, 0.25)), 3
+        for _ in range(gap_frames):  # out of view
+            t += 1 / 30
+            tracker.update(_frame(t, []), rng)
+        assert not tracker.tracks
+        t += 1 / 30
+        return first, tracker.update(_frame(t, [(7, (0.0, 1.0, 3.0))]), rng)[0], tracker
+
+    first, back, tracker = run(reid_seconds=2.0, gap_frames=30)  # 1 s away: re-identified
+    assert back.track_id == first.track_id and back.n_runs == 3 and tracker.n_reids == 1
+    assert back.n_frames == 1  # a fresh window: the frames in between are gone
+    first, back, _ = run(reid_seconds=0.5, gap_frames=30)  # remembered for less than the gap
+    assert back.track_id != first.track_id and back.n_runs == 0
+    first, back, _ = run(reid_seconds=0.0, gap_frames=30)  # off (v0-v3)
+    assert back.track_id != first.track_id
+    first, back, _ = run(reid_seconds=2.0, gap_frames=30, rng=np.random.default_rng(0), miss=1.0)  # always misses
+    assert back.track_id != first.track_id
+
+
+def test_the_tracked_walking_direction_says_the_view_group():
+    from proxemo_sim.perception.pipeline import motion_view_likelihood, with_view_prior
+    from proxemo_sim.perception.tracking import Track
+
+    camera = np.array([0.0, 0.0])
+    track = Track(0, 0, np.zeros((1, 16, 3)), world_position=np.array([4.0, 0.0]))
+    from proxemo_sim.gait.views import view_angle, view_group
+
+    seen = set()
+    for velocity, group in (((-1.2, 0.0), 0), ((1.2, 0.0), 2), ((0.0, 1.2), None), ((0.0, -1.2), None)):
+        track.world_velocity = np.array(velocity)
+        like = motion_view_likelihood(track, camera)
+        truth = view_group(view_angle(velocity, track.world_position, camera))  # the definition of a view group
+        assert like.argmax() == truth and like.sum() == pytest.approx(1.0)
+        assert group is None or truth == group  # toward the camera: front; away: back
+        seen.add(truth)
+    assert seen == {0, 1, 2, 3}
+    track.world_velocity = np.array([0.1, 0.0])  # standing: no evidence
+    assert np.allclose(motion_view_likelihood(track, camera), 0.25)
+    table = np.full((4, 4), 1 / 16)
+    fused = with_view_prior(table, np.array([0.7, 0.1, 0.1, 0.1]))
+    assert fused.sum() == pytest.approx(1.0) and np.allclose(fused.sum(axis=1), 0.25)  # emotion untouched
+    assert fused.sum(axis=0).argmax() == 0
+
+
+def test_view_fusion_reaches_the_tracks_only_when_asked():
+    world = _world(1)
+
+    class Flat:
+        window = 75
+
+        def predict_proba(self, joints):  # no view preference at all
+            return np.full((len(joints), 4, 4), 1 / 16)
+
+    tables = {}
+    for fusion in ("classifier", "motion"):
+        perception = Perception(world, PerceptionConfig(classifier="fast", view_fusion=fusion), classifier=Flat())
+        _walk(world, perception, [[2.0, 0.5]], [[-1.0, 0.0]], 3.0)  # toward the camera: view group 0
+        tables[fusion] = perception.tracker.tracks[0].emotion_probs
+    assert np.allclose(tables["classifier"].sum(axis=0), 0.25)
+    assert tables["motion"].sum(axis=0).argmax() == 0 and tables["motion"].sum(axis=0).max() > 0.5
+    with pytest.raises(ValueError, match="view_fusion"):
+        PerceptionConfig(view_fusion="guess")

@@ -50,6 +50,26 @@ def test_collection_is_deterministic():
         np.testing.assert_array_equal(a[key], b[key])
 
 
+def test_a_variant_sees_the_same_noise_whichever_others_run(records):
+    alone = collect(ENV, 1, seed=100, classifiers=("fast",), variants=("camera",), max_steps=80,
+                    env_kwargs={"num_pedestrians": 6}).arrays()
+    together = records.arrays()
+    m = together["variant"] == "camera"
+    for key in ("true_emotion", "pred_emotion", "pred_view", "motion_view", "track_emotion", "missing"):
+        np.testing.assert_array_equal(alone[key], together[key][m])
+
+
+def test_intervals_over_episodes_are_wider_than_over_windows():
+    from proxemo_sim.eval.perception_accuracy import _rate
+
+    # Two episodes, one all right and one all wrong: the windows look precise, the episodes do not.
+    hits = np.array([True] * 50 + [False] * 50)
+    rate = _rate(hits, np.repeat([0, 1], 50))
+    (wl, wh), (el, eh) = rate["ci95"], rate["ci95_episodes"]
+    assert wl > 0.35 and wh < 0.65 and el == 0.0 and eh == 1.0
+    assert np.isnan(_rate(hits, np.zeros(100, int))["ci95_episodes"]).all()  # one episode: no interval
+
+
 def test_variants_add_one_imperfection_each():
     table = camera_variants()
     perfect = table["perfect"][0]

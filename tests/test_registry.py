@@ -42,10 +42,14 @@ def test_checkers_and_a_random_rollout(env_id):
 def test_versions_differ_only_in_their_documented_settings():
     from proxemo_sim.envs.registration import DEFAULT_ENV, latest_ids
 
-    assert DEFAULT_ENV == "proxemo_sim/SocialNav-v2" and DEFAULT_ENV in latest_ids()
-    for v2 in latest_ids():
-        v0, v1 = v2.replace("-v2", "-v0"), v2.replace("-v2", "-v1")
+    assert DEFAULT_ENV == "proxemo_sim/SocialNav-v3" and DEFAULT_ENV in latest_ids()
+    for v3 in latest_ids():
+        v0, v1, v2 = (v3.replace("-v3", f"-v{k}") for k in range(3))
         old, mid, new = gym.make(v0).unwrapped, gym.make(v1).unwrapped, gym.make(v2).unwrapped
+        newest = gym.make(v3).unwrapped
+        assert [e.config.view_fusion for e in (old, mid, new, newest)] == ["classifier"] * 3 + ["motion"]
+        assert gym.spec(v3).max_episode_steps == gym.spec(v2).max_episode_steps
+        assert newest.observation_space == new.observation_space
         assert old.world.model.opt.timestep == 0.005
         assert mid.world.model.opt.timestep == new.world.model.opt.timestep == 0.01
         wheel = old.world.model.joint("front_left_wheel").dofadr[0]

@@ -25,6 +25,7 @@ def test_eval_twice_gives_identical_figures(tmp_path):
 
 def test_an_eval_record_holds_the_arguments_that_run_it_again(tmp_path):
     from proxemo_sim.cli import build_parser
+    from proxemo_sim.envs.registration import DEFAULT_ENV
     from proxemo_sim.provenance import provenance_path, write_command_provenance
 
     parser = build_parser()
@@ -34,7 +35,7 @@ def test_an_eval_record_holds_the_arguments_that_run_it_again(tmp_path):
     assert path == provenance_path(tmp_path / "eval.json")
     record = json.loads(path.read_text())
     assert record["command"] == "eval" and record["seeds"] == [4, 5, 6]
-    assert record["config"]["episodes"] == 3 and record["config"]["env"] == "proxemo_sim/SocialNav-v2"
+    assert record["config"]["episodes"] == 3 and record["config"]["env"] == DEFAULT_ENV
     assert record["git_revision"] and record["packages"]["gymnasium"]
     again = parser.parse_args(record["argv"])
     assert {k: v for k, v in vars(again).items() if k != "func"} == {k: v for k, v in vars(args).items() if k != "func"}

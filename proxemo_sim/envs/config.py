@@ -8,6 +8,7 @@ from dataclasses import dataclass
 
 from proxemo_sim.envs.observations import OBSERVATION_KEYS
 from proxemo_sim.perception.pipeline import CLASSIFIER_MODES as CLASSIFIERS
+from proxemo_sim.perception.pipeline import VIEW_FUSIONS
 from proxemo_sim.sim.arena import PHYSICS_TIMESTEP, WHEEL_ARMATURE
 from proxemo_sim.sim.jackal import JackalLimits
 from proxemo_sim.sim.scenario import Scenario
@@ -56,6 +57,7 @@ class SocialNavConfig:
     classifier_weights: str = "v2"
     loop_to_start: bool = True
     emotion_fusion: str = "track"
+    view_fusion: str = "motion"
     whole_bodies: bool = True
     view_from_heading: bool = True
     perception: bool | None = None
@@ -107,6 +109,8 @@ class SocialNavConfig:
                              f"got {self.classifier_weights!r}")
         if self.emotion_fusion not in ("last", "track"):
             raise ValueError(f"emotion_fusion must be 'last' or 'track', got {self.emotion_fusion!r}")
+        if self.view_fusion not in VIEW_FUSIONS:
+            raise ValueError(f"view_fusion must be one of {VIEW_FUSIONS}, got {self.view_fusion!r}")
         for name, value in (("loop_to_start", self.loop_to_start), ("whole_bodies", self.whole_bodies),
                             ("view_from_heading", self.view_from_heading)):
             if not isinstance(value, bool):

@@ -20,14 +20,16 @@ _SCENES = {
 # min-max image; v1 steps at 10 ms and its classifier reads root-relative joints; v2's crowd loops back
 # to its starts, its classifiers are retrained on the camera's windows and its pedestrians have whole bodies
 # (SocialNavEnv's version history).
+_BEFORE_V3 = {"view_fusion": "classifier"}
 VERSIONS = {
     "v0": {"physics_timestep": 0.005, "wheel_armature": 0.001, "classifier_weights": "v0", "loop_to_start": False,
-           "emotion_fusion": "last", "whole_bodies": False, "view_from_heading": False},
+           "emotion_fusion": "last", "whole_bodies": False, "view_from_heading": False, **_BEFORE_V3},
     "v1": {"classifier_weights": "v1", "loop_to_start": False, "emotion_fusion": "last", "whole_bodies": False,
-           "view_from_heading": False},
-    "v2": {},
+           "view_from_heading": False, **_BEFORE_V3},
+    "v2": {"classifier_weights": "v2", **_BEFORE_V3},
+    "v3": {},
 }
-LATEST_VERSION = "v2"
+LATEST_VERSION = "v3"
 # id -> (entry point, kwargs, max_episode_steps)
 ENVIRONMENTS = {
     f"proxemo_sim/{name}-{version}": (_ENTRY, {"scenario": stem, **settings}, max_steps)

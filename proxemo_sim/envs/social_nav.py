@@ -1,4 +1,4 @@
-"""``proxemo_sim/SocialNav-v2``: drive a Clearpath Jackal to a goal through a crowd."""
+"""``proxemo_sim/SocialNav-v3``: drive a Clearpath Jackal to a goal through a crowd."""
 
 from __future__ import annotations
 
@@ -26,6 +26,9 @@ from proxemo_sim.sim import jackal
 from proxemo_sim.sim.arena import PHYSICS_TIMESTEP, WHEEL_ARMATURE
 from proxemo_sim.sim.scenario import Scenario, load_scenario, with_pedestrian_count
 from proxemo_sim.sim.world import World
+
+# info["reward_<name>"] for each term of SocialNavEnv.reward_terms
+_REWARD_INFO_KEYS = tuple((name, f"reward_{name}") for name in ("progress", "goal", "collision", "time"))
 
 
 class SocialNavEnv(gym.Env, EzPickle):
@@ -110,7 +113,7 @@ class SocialNavEnv(gym.Env, EzPickle):
     ``terminated`` when the robot is within ``goal_tolerance`` of the goal (``info["is_success"]``
     is then True), when it touches anything but the floor (``info["collision"]``), or when the
     physics goes unstable (``info["physics_fault"]``; the next reset is clean). Truncation comes from
-    the registered time limit (``max_episode_steps``, 600 steps = 60 s for ``SocialNav-v2``).
+    the registered time limit (``max_episode_steps``, 600 steps = 60 s for ``SocialNav-v3``).
 
     ## Arguments
 
@@ -137,6 +140,7 @@ class SocialNavEnv(gym.Env, EzPickle):
     | classifier_weights  | "v2"           | weights of "fast" / "lstm": v2, v1, v0 (``CLASSIFIER_WEIGHTS``) |
     | loop_to_start       | True           | looping groups walk back to their start (v0/v1: False)    |
     | emotion_fusion      | "track"        | a track's emotion from all its windows, or the "last" one (v0/v1) |
+    | view_fusion         | "motion"       | view group from classifier and walk, or "classifier" alone (v0-v2) |
     | whole_bodies        | True           | pedestrians with chest, hips and feet on the floor (v0/v1: False) |
     | view_from_heading   | True           | true view group from the body's heading (v0/v1: velocity) |
     | perception          | None           | None: run when an observation needs it; True: always      |
@@ -150,6 +154,10 @@ class SocialNavEnv(gym.Env, EzPickle):
 
     ## Version history
 
+    - v3: a track's view group combines the classifier's view marginal with the likelihood of the
+      direction the person walks (``view_fusion="motion"``; ``perception.pipeline.motion_view_likelihood``):
+      on SocialNav with 10 pedestrians (30 episodes, robot standing) the fast classifier's view group in the
+      loop goes from 79% to 85%, the LSTM's from 88% to 89% (``docs/proxemo.md``). Everything else as v2.
     - v2: looping pedestrians walk back to where they started (``loop_to_start``); in v0 and v1 a
       looping group without waypoints stopped at its goal for good, so after about 10 s most of the
       crowd stood still and the camera saw no gait. The real-time classifier and the LSTM load
@@ -205,6 +213,7 @@ class SocialNavEnv(gym.Env, EzPickle):
         classifier_weights: str = "v2",
         loop_to_start: bool = True,
         emotion_fusion: str = "track",
+        view_fusion: str = "motion",
         whole_bodies: bool = True,
         view_from_heading: bool = True,
         perception: bool | None = None,
@@ -255,9 +264,9 @@ class SocialNavEnv(gym.Env, EzPickle):
             self.world.camera_frames = True
             # Each version keeps the weights it was measured with (CLASSIFIER_WEIGHTS).
             model = CLASSIFIER_WEIGHTS[classifier_weights].get(classifier, classifier)
-            self.perception = Perception(self.world, PerceptionConfig(classifier=model, period=classifier_period,
-                                                                      max_tracks=max_tracked,
-                                                                      emotion_fusion=emotion_fusion),
+            config = PerceptionConfig(classifier=model, period=classifier_period, max_tracks=max_tracked,
+                                      emotion_fusion=emotion_fusion, view_fusion=view_fusion)
+            self.perception = Perception(self.world, config,
                                          lidar=self.lidar)
         self.costmap_config = None
         if "costmap" in observations:
@@ -433,7 +442,7 @@ class SocialNavEnv(gym.Env, EzPickle):
         info = self._info() if not fault else {"sim_time": float(self.world.data.time)}
         info.update(is_success=bool(reached), collision=bool(collided), collided_with=kind,
                     physics_fault=bool(fault), reward_terms=terms,
-                    **{f"reward_{name}": value for name, value in terms.items()})
+                    **{key: terms[name] for name, key in _REWARD_INFO_KEYS})
         return obs, reward, terminated, False, info
 
     def reward_terms(self, distance: float, reached: bool, collided: bool) -> dict[str, float]:

@@ -39,11 +39,12 @@ def _perfect() -> CameraConfig:
                         occlusion=False, view_limits=False)
 
 
-def camera_variants() -> dict[str, tuple[CameraConfig, TrackerConfig, str]]:
+def camera_variants(tracker: TrackerConfig | None = None) -> dict[str, tuple[CameraConfig, TrackerConfig, str]]:
     """name -> (camera, tracker, window frame). The first is the perfect camera, the middle ones add one
-    imperfection each, ``camera`` is the environment's; the last two add what the environment's does not."""
+    imperfection each, ``camera`` is the environment's; the last two add what the environment's does not.
+    ``tracker``: the environment's tracker settings (re-identification), which every variant keeps."""
     real, perfect = CameraConfig(), _perfect()
-    tracker = TrackerConfig()
+    tracker = tracker or TrackerConfig()
     return {
         "perfect": (perfect, tracker, "centred"),
         "field_of_view": (replace(perfect, view_limits=True), tracker, "centred"),
@@ -54,7 +55,7 @@ def camera_variants() -> dict[str, tuple[CameraConfig, TrackerConfig, str]]:
                                 depth_noise_floor=real.depth_noise_floor), tracker, "centred"),
         "camera": (real, tracker, "centred"),
         "camera_raw_frame": (real, tracker, "camera"),
-        "camera_tracker_errors": (real, TrackerConfig(drop_prob=0.002, id_switch_prob=0.01), "centred"),
+        "camera_tracker_errors": (real, replace(tracker, drop_prob=0.002, id_switch_prob=0.01), "centred"),
     }
 
 
@@ -86,10 +87,11 @@ class LoopRecords:
     pred_emotion: list[int]  # this window's prediction
     pred_view: list[int]
     track_emotion: list[int]  # the track's emotion over every window so far (perception's "track" fusion)
+    motion_view: list[int]  # the view marginal times the tracked motion's likelihood (perception's "motion")
 
     @classmethod
     def empty(cls) -> LoopRecords:
-        return cls(*([] for _ in range(11)))
+        return cls(*([] for _ in range(12)))
 
     def arrays(self) -> dict[str, np.ndarray]:
         """The columns as arrays, typed even when empty (names str, measures float, the rest int)."""
@@ -117,6 +119,7 @@ def collect(env_id: str, episodes: int, seed: int = 0, classifiers: tuple[str, .
             probs = model.predict_proba(windows)
             pred_e = probs.sum(axis=2).argmax(axis=1)
             pred_v = probs.sum(axis=1).argmax(axis=1)
+            records.motion_view.extend((probs.sum(axis=1) * truth["motion_view"]).argmax(axis=1).tolist())
             fused = []
             for p, track_id in zip(probs, truth["track"].tolist(), strict=True):
                 state = evidence.setdefault((variant, cname, episode, track_id), Track(track_id, -1, np.zeros(0)))
@@ -151,10 +154,9 @@ def drive(env_id: str, episodes: int, on_run, seed: int = 0, variants: tuple[str
     from proxemo_sim.eval.runner import load_policy
     from proxemo_sim.perception.pipeline import Perception, PerceptionConfig
 
-    table = camera_variants()
-    unknown = [v for v in variants if v not in table]
+    unknown = [v for v in variants if v not in VARIANTS]
     if unknown:
-        raise ValueError(f"unknown camera variant(s) {unknown}; expected names from {list(table)}")
+        raise ValueError(f"unknown camera variant(s) {unknown}; expected names from {list(VARIANTS)}")
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"episodes must be a positive integer, got {episodes!r}")
     if policy == "stand":
@@ -166,6 +168,7 @@ def drive(env_id: str, episodes: int, on_run, seed: int = 0, variants: tuple[str
     env = gym.make(env_id, **kwargs)
     try:
         base = env.unwrapped
+        table = camera_variants(base.perception.config.tracker)
         world = base.world
         limit = max_steps or (env.spec.max_episode_steps if env.spec else None) or 600
         from tqdm import tqdm
@@ -174,7 +177,8 @@ def drive(env_id: str, episodes: int, on_run, seed: int = 0, variants: tuple[str
         for ep in range(episodes):
             obs, _ = env.reset(seed=seed + ep)
             probes = {}
-            for k, name in enumerate(variants):
+            for name in variants:
+                k = VARIANTS.index(name)  # each variant's noise is its own, whichever others run beside it
                 camera, tracker, frame = table[name]
                 cfg = PerceptionConfig(classifier="recorder", camera=camera, tracker=tracker, window_frame=frame,
                                        period=base.perception.config.period, max_tracks=64)
@@ -218,17 +222,35 @@ def _observe(world, lidar, probes: dict, episode: int, on_run) -> None:
         truth = {"emotion": emotions[people].astype(np.int64), "view_group": truth_view[people],
                  "track": np.array([t.track_id for t in run.tracks], dtype=np.int64),
                  "distance": np.linalg.norm(positions[people, :2] - cam_xy, axis=1),
-                 "missing": np.isnan(run.windows).mean(axis=(1, 2, 3))}
+                 "missing": np.isnan(run.windows).mean(axis=(1, 2, 3)), "motion_view": run.motion_views}
         on_run(name, episode, now, run.windows, truth)
 
 
-def _rate(hits: np.ndarray) -> dict:
+def _rate(hits: np.ndarray, episodes: np.ndarray | None = None) -> dict:
+    """Accuracy with a 95% Wilson interval over windows and, given each window's episode, a 95% bootstrap
+    interval over episodes (windows of one person and episode are far from independent: this one is the
+    honest one)."""
     from proxemo_sim.eval.metrics import wilson_interval
 
     n = int(hits.size)
     k = int(hits.sum())
     low, high = wilson_interval(k, n) if n else (float("nan"), float("nan"))
-    return {"accuracy": k / n if n else float("nan"), "ci95": [low, high], "n": n}
+    out = {"accuracy": k / n if n else float("nan"), "ci95": [low, high], "n": n}
+    if episodes is not None:
+        out["ci95_episodes"] = _episode_bootstrap(hits, episodes)
+    return out
+
+
+def _episode_bootstrap(hits: np.ndarray, episodes: np.ndarray, draws: int = 2000) -> list[float]:
+    """2.5th and 97.5th percentiles of the accuracy over episodes resampled with replacement (seeded)."""
+    ids = np.unique(episodes)
+    if ids.size < 2:
+        return [float("nan"), float("nan")]
+    k = np.array([hits[episodes == e].sum() for e in ids], dtype=float)
+    n = np.array([(episodes == e).sum() for e in ids], dtype=float)
+    pick = np.random.default_rng(0).integers(0, ids.size, (draws, ids.size))
+    rates = k[pick].sum(axis=1) / np.maximum(n[pick].sum(axis=1), 1.0)
+    return [float(np.percentile(rates, 2.5)), float(np.percentile(rates, 97.5))]
 
 
 def summarise(records: LoopRecords, classifiers: tuple[str, ...] = (), variants: tuple[str, ...] = ()) -> dict:
@@ -243,20 +265,23 @@ def summarise(records: LoopRecords, classifiers: tuple[str, ...] = (), variants:
             emo_hit = a["pred_emotion"][m] == a["true_emotion"][m]
             track_hit = a["track_emotion"][m] == a["true_emotion"][m]
             view_hit = a["pred_view"][m] == a["true_view"][m]
+            motion_hit = a["motion_view"][m] == a["true_view"][m]
             dist, view = a["distance"][m], a["true_view"][m]
             by_distance = {}
             for lo, hi in zip(DISTANCE_BINS[:-1], DISTANCE_BINS[1:], strict=True):
                 sel = (dist >= lo) & (dist < hi)
                 label = f"{lo:g}-{hi:g} m" if math.isfinite(hi) else f">={lo:g} m"
                 by_distance[label] = {"emotion": _rate(emo_hit[sel]), "emotion_track": _rate(track_hit[sel]),
-                                      "view_group": _rate(view_hit[sel])}
+                                      "view_group": _rate(view_hit[sel]), "view_group_motion": _rate(motion_hit[sel])}
             by_view = {str(g + 1): {"emotion": _rate(emo_hit[view == g]), "emotion_track": _rate(track_hit[view == g]),
-                                    "view_group": _rate(view_hit[view == g])} for g in range(4)}
+                                    "view_group": _rate(view_hit[view == g]),
+                                    "view_group_motion": _rate(motion_hit[view == g])} for g in range(4)}
             conf = np.zeros((len(EMOTIONS), len(EMOTIONS)), dtype=int)
             if m.any():
                 np.add.at(conf, (a["true_emotion"][m], a["pred_emotion"][m]), 1)
-            out[cname][variant] = {"emotion": _rate(emo_hit), "emotion_track": _rate(track_hit),
-                                   "view_group": _rate(view_hit),
+            ep = a["episode"][m]
+            out[cname][variant] = {"emotion": _rate(emo_hit, ep), "emotion_track": _rate(track_hit, ep),
+                                   "view_group": _rate(view_hit, ep), "view_group_motion": _rate(motion_hit, ep),
                                    "mean_missing": float(a["missing"][m].mean()) if m.any() else float("nan"),
                                    "by_distance": by_distance, "by_view_group": by_view,
                                    "emotion_confusion": conf.tolist()}
@@ -266,15 +291,18 @@ def summarise(records: LoopRecords, classifiers: tuple[str, ...] = (), variants:
 def format_table(summary: dict) -> str:
     """Plain-text table: one row per classifier and variant."""
     def cell(rate: dict) -> str:
-        return f"{100 * rate['accuracy']:5.1f} [{100 * rate['ci95'][0]:4.1f}, {100 * rate['ci95'][1]:4.1f}]"
+        low, high = rate.get("ci95_episodes", rate["ci95"])
+        return f"{100 * rate['accuracy']:5.1f} [{100 * low:4.1f}, {100 * high:4.1f}]"
 
-    lines = ["emotion: each window alone; track: the track's evidence so far (what v2's perception reports)",
+    lines = ["emotion: each window alone; track: the track's evidence so far (what v2's perception reports); "
+             "view +motion: with the tracked walking direction (v3); [95% interval over episodes, bootstrap]",
              f"{'classifier':<16} {'camera variant':<22} {'windows':>7}  {'emotion % [95% CI]':<19} "
-             f"{'track emotion %':<19} {'view group %':<19} {'missing %':>9}"]
+             f"{'track emotion %':<19} {'view group %':<19} {'view +motion %':<19} {'missing %':>9}"]
     for cname, rows in summary.items():
         for variant, r in rows.items():
             lines.append(f"{cname[-16:]:<16} {variant:<22} {r['emotion']['n']:>7}  {cell(r['emotion'])}  "
-                         f"{cell(r['emotion_track'])}  {cell(r['view_group'])}  {100 * r['mean_missing']:8.1f}")
+                         f"{cell(r['emotion_track'])}  {cell(r['view_group'])}  {cell(r['view_group_motion'])}  "
+                         f"{100 * r['mean_missing']:8.1f}")
     return "\n".join(lines)
 
 

@@ -35,7 +35,7 @@ import numba
 import numpy as np
 
 from proxemo_sim.gait.skeleton import EMOTIONS, JOINT_INDEX
-from proxemo_sim.gait.views import N_VIEW_GROUPS, view_angle, view_group, world_to_camera_matrix
+from proxemo_sim.gait.views import N_VIEW_GROUPS, view_angle, view_angle_of, view_group, world_to_camera_matrix
 from proxemo_sim.perception.tracking import Track, Tracker, TrackerConfig
 from proxemo_sim.proxemo.config import MODEL_KINDS
 from proxemo_sim.sensors.camera import CameraConfig, CameraFrame, SkeletonCamera, world_to_robot_xy
@@ -46,6 +46,11 @@ if TYPE_CHECKING:
 
 CLASSIFIER_MODES = (*MODEL_KINDS, "oracle", "none")  # a shipped network, the truth, or no classifier
 EMOTION_FUSIONS = ("last", "track")
+VIEW_FUSIONS = ("classifier", "motion")
+# A walker's tracked motion as evidence of their view group (view_fusion="motion"): a von Mises likelihood
+# of the bins' centres around the view angle of the tracked velocity, when they walk at least this fast.
+MOTION_VIEW_KAPPA = 4.0
+MOTION_VIEW_MIN_SPEED = 0.3  # m/s
 ASSOCIATION_MODES = ("camera", "oracle")
 WINDOW_FRAMES = ("centred", "camera")
 _EMPTY_BEAMS = np.zeros(0, dtype=np.int64)
@@ -67,8 +72,13 @@ class PerceptionConfig:
     # "last": a track's table is its last classifier run's (v0, v1); "track": its emotion is the evidence
     # of every run on the track (the mean log emotion marginal), its view group the last run's (v2).
     emotion_fusion: str = "last"
+    # "classifier": a track's view group is the classifier's alone (v0-v2); "motion": the classifier's view
+    # marginal times the likelihood of the track's walking direction (motion_view_likelihood; v3).
+    view_fusion: str = "classifier"
 
     def __post_init__(self) -> None:
+        if self.view_fusion not in VIEW_FUSIONS:
+            raise ValueError(f"PerceptionConfig.view_fusion must be one of {VIEW_FUSIONS}, got {self.view_fusion!r}")
         if not isinstance(self.classifier, str) or not self.classifier:
             raise ValueError(f"PerceptionConfig.classifier must be one of {CLASSIFIER_MODES} or a model "
                              f"folder, got {self.classifier!r}")
@@ -109,6 +119,28 @@ class PedestrianEstimate:
     classified_at: float | None = None  # s, time of the classifier run that gave emotion_probs
 
 
+def motion_view_likelihood(track: Track, camera_xy: np.ndarray, n_groups: int = N_VIEW_GROUPS) -> np.ndarray:
+    """(G,) how well each view group fits the way the track walks, seen from the camera at ``camera_xy``
+    (world): exp(kappa cos(centre_g - angle)), normalised, with ``angle`` the view angle of the tracked
+    ground velocity; uniform when the person walks slower than ``MOTION_VIEW_MIN_SPEED`` or stands on the
+    camera. The body faces where it walks, most of the time; the classifier reads the posture."""
+    vx, vy = float(track.world_velocity[0]), float(track.world_velocity[1])
+    px, py = float(track.world_position[0]), float(track.world_position[1])
+    tx, ty = float(camera_xy[0]) - px, float(camera_xy[1]) - py
+    if math.hypot(vx, vy) < MOTION_VIEW_MIN_SPEED or math.hypot(tx, ty) < 1e-6:
+        return np.full(n_groups, 1.0 / n_groups)
+    angle = view_angle_of(tx, ty, vx, vy)
+    centres = np.arange(n_groups) * (2.0 * math.pi / n_groups)
+    like = np.exp(MOTION_VIEW_KAPPA * np.cos(centres - math.radians(angle)))
+    return like / like.sum()
+
+
+def with_view_prior(table: np.ndarray, prior: np.ndarray) -> np.ndarray:
+    """A (4, G) table whose view marginal is multiplied by ``prior`` (G,), renormalised."""
+    out = np.asarray(table) * prior[None, :]
+    return out / out.sum()
+
+
 def fuse_emotion(track: Track, probs: np.ndarray) -> np.ndarray:
     """The track's (4, G) table after one more classifier run ``probs``: a person's emotion does not change
     while they walk, so its marginal is the normalised geometric mean of every run's emotion marginal on
@@ -135,6 +167,7 @@ class ClassifierRun:
     tracks: tuple[Track, ...]  # the classified tracks, in batch order
     windows: np.ndarray  # (B, W, 16, 3) the classifier's input, NaN where missing
     probs: np.ndarray  # (B, 4, G) its output
+    motion_views: np.ndarray  # (B, G) each track's motion_view_likelihood at the run
 
 
 class Perception:
@@ -264,10 +297,15 @@ class Perception:
                 batch = np.stack([self.centred_window(t) for t in ready])
             probs = self.classifier.predict_proba(batch)
             fuse = self.config.emotion_fusion == "track"
-            for track, p in zip(ready, probs, strict=True):
-                track.emotion_probs = fuse_emotion(track, p) if fuse else p
+            camera_xy = (self.last_frame.position if self.last_frame is not None
+                         else self.camera.pose(self.world.data)[0])[:2]
+            priors = np.stack([motion_view_likelihood(t, camera_xy, probs.shape[2]) for t in ready])
+            by_motion = self.config.view_fusion == "motion"
+            for track, p, prior in zip(ready, probs, priors, strict=True):
+                table = fuse_emotion(track, p) if fuse else p
+                track.emotion_probs = with_view_prior(table, prior) if by_motion else table
                 track.classified_at = sim_time
-            self.last_run = ClassifierRun(sim_time, tuple(ready), batch, np.asarray(probs))
+            self.last_run = ClassifierRun(sim_time, tuple(ready), batch, np.asarray(probs), priors)
         self.n_classifier_runs += 1
 
     def centred_window(self, track: Track) -> np.ndarray:

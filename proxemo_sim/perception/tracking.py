@@ -11,6 +11,11 @@ generator passed in:
   follow are the other person's (what a switch does to a real gait window);
 * **short occlusions**: a person not seen in a frame keeps the track for ``max_missed`` frames
   (the window gets an all-NaN frame, so time stays uniform); after that the track ends.
+* **re-identification** (``reid_seconds`` > 0, v3): a track that ended (or was dropped) is remembered
+  for ``reid_seconds``; when its person is detected again in that time, the new track takes back the
+  old id and its emotion evidence (a fresh window: the frames in between are gone), as an appearance
+  re-identifier lets a pose tracker do. Each such re-identification fails with ``reid_miss_prob``
+  (drawn from the generator; none without one), and the person then starts a new track.
 
 Positions are tracked in the world (the robot's odometry is taken as known) and reported in the
 robot frame; the velocity is the pedestrian's ground velocity, a least-squares slope of the last
@@ -36,9 +41,14 @@ class TrackerConfig:
     switch_distance: float = 1.0  # m: tracks closer than this can switch
     max_missed: int = 15  # frames without a detection before a track ends (0.5 s at 30 Hz)
     velocity_frames: int = 15  # detections in the velocity fit (0.5 s at 30 Hz)
+    reid_seconds: float = 0.0  # s an ended track can be re-identified (0: never; v0-v2)
+    reid_miss_prob: float = 0.1  # per re-identification: it fails and the person starts a new track
 
     def __post_init__(self) -> None:
-        for name in ("drop_prob", "id_switch_prob"):
+        if not (isinstance(self.reid_seconds, (int, float)) and np.isfinite(self.reid_seconds)
+                and 0 <= self.reid_seconds <= 600):
+            raise ValueError(f"TrackerConfig.reid_seconds must be from 0 to 600 s, got {self.reid_seconds!r}")
+        for name in ("drop_prob", "id_switch_prob", "reid_miss_prob"):
             value = getattr(self, name)
             if not (0 <= value <= 1):
                 raise ValueError(f"TrackerConfig.{name} must be a probability in [0, 1], got {value!r}")
@@ -124,6 +134,8 @@ class Tracker:
 
     def reset(self) -> None:
         self.tracks: list[Track] = []  # alive tracks, in id order
+        self.lost: dict[int, tuple[Track, float]] = {}  # person -> (ended track, when), for re-identification
+        self.n_reids = 0
         self._next_id = 0
         self.n_drops = 0
         self.n_switches = 0
@@ -144,6 +156,10 @@ class Tracker:
         if rng is not None and cfg.drop_prob > 0 and tracks:
             keep = rng.random(len(tracks)) >= cfg.drop_prob
             self.n_drops += int(len(tracks) - keep.sum())
+            if cfg.reid_seconds > 0:
+                for t, k in zip(tracks, keep, strict=True):
+                    if not k:
+                        self.lost[t.true_index] = (t, frame.time)
             tracks = [t for t, k in zip(tracks, keep, strict=True) if k]
         if rng is not None and cfg.id_switch_prob > 0 and len(tracks) > 1:
             self._switch(tracks, rng)
@@ -157,6 +173,8 @@ class Tracker:
             track = by_person.get(index)
             if track is None:
                 track = self._new_track(index)
+                if cfg.reid_seconds > 0:
+                    self._reidentify(track, frame.time, rng)
                 tracks.append(track)
             track.push(frame.joints[row], joints_world[row])
             track.missed = 0
@@ -176,6 +194,8 @@ class Tracker:
                 track.push(None)
                 track.missed += 1
                 if track.missed > cfg.max_missed:
+                    if cfg.reid_seconds > 0:
+                        self.lost[track.true_index] = (track, frame.time)
                     continue
             (px, py), (vx, vy) = track.world_position - (bx, by), track.world_velocity
             track.position = np.array([c * px + sn * py, -sn * px + c * py])
@@ -183,7 +203,23 @@ class Tracker:
             alive.append(track)
         alive.sort(key=lambda t: t.track_id)
         self.tracks = alive
+        if self.lost:
+            self.lost = {k: v for k, v in self.lost.items() if frame.time - v[1] <= cfg.reid_seconds}
         return alive
+
+    def _reidentify(self, track: Track, now: float, rng: np.random.Generator | None) -> None:
+        """Give a new ``track`` the id and emotion evidence of its person's ended track, if one ended within
+        ``reid_seconds`` and the re-identification does not miss."""
+        old = self.lost.pop(track.true_index, None)
+        if old is None or now - old[1] > self.config.reid_seconds:
+            return
+        if rng is not None and rng.random() < self.config.reid_miss_prob:
+            return
+        previous = old[0]
+        track.track_id = previous.track_id
+        track.emotion_log_sum, track.n_runs = previous.emotion_log_sum, previous.n_runs
+        track.emotion_probs, track.classified_at = previous.emotion_probs, previous.classified_at
+        self.n_reids += 1
 
     def _switch(self, tracks: list[Track], rng: np.random.Generator) -> None:
         """Swap the people of nearby pairs, each track at most once per frame."""
