@@ -1,5 +1,7 @@
 """The Gymnasium environment: API checks, determinism, bad input, rewards, episode ends, rendering."""
 
+import math
+
 import gymnasium as gym
 import numpy as np
 import pytest
@@ -76,7 +78,7 @@ def test_reward_is_the_sum_of_named_terms():
     obs, _ = env.reset(seed=2)
     for _ in range(5):
         obs, reward, *_, info = env.step(np.array([0.3, 0.0]))
-        assert set(info["reward_terms"]) == {"progress", "goal", "collision", "time"}
+        assert set(info["reward_terms"]) == {"progress", "goal", "collision", "time", "comfort", "discomfort"}
         assert reward == pytest.approx(sum(info["reward_terms"].values()))
         assert info["reward_progress"] == info["reward_terms"]["progress"]
 
@@ -161,3 +163,70 @@ def test_huge_sizes_are_refused_before_anything_is_allocated(kwargs, message):
     # Agent folders and configs hand these arguments in from files: bounded, not just positive.
     with pytest.raises(ValueError, match=message):
         gym.make("proxemo_sim/SocialNav-v1", **kwargs)
+
+
+def test_v3_reward_has_social_terms_that_sum_to_the_reward_and_turn_off():
+    import math
+
+    from proxemo_sim.sim.world import PEDESTRIAN_RADIUS
+
+    env = gym.make("proxemo_sim/SocialNav-v3", num_pedestrians=10)
+    env.reset(seed=3)
+    seen_comfort = False
+    for _ in range(120):
+        _, reward, terminated, truncated, info = env.step(np.array([1.0, 0.0], np.float32))
+        terms = info["reward_terms"]
+        assert set(terms) == {"progress", "goal", "collision", "time", "comfort", "discomfort"}
+        assert reward == pytest.approx(sum(terms.values()))
+        depth = np.maximum(info["true_comfort"] - (info["clearances"] + PEDESTRIAN_RADIUS), 0.0).sum()
+        assert terms["comfort"] == pytest.approx(-1.0 * depth) and info["reward_comfort"] == terms["comfort"]
+        gap = max(0.2 - info["pedestrian_clearance"], 0.0) if math.isfinite(info["pedestrian_clearance"]) else 0.0
+        assert terms["discomfort"] == pytest.approx(-0.5 * gap * 0.1)
+        seen_comfort |= terms["comfort"] < 0
+        if terminated or truncated:
+            env.reset(seed=4)
+    assert seen_comfort  # driving straight through the hall enters someone's space
+    off = gym.make("proxemo_sim/SocialNav-v3", num_pedestrians=4, comfort_reward=0.0, discomfort_reward=0.0)
+    off.reset(seed=0)
+    assert set(off.step(np.zeros(2, np.float32))[4]["reward_terms"]) == {"progress", "goal", "collision", "time"}
+    old = gym.make("proxemo_sim/SocialNav-v2", num_pedestrians=4)
+    old.reset(seed=0)
+    info = old.step(np.zeros(2, np.float32))[4]
+    assert set(info["reward_terms"]) == {"progress", "goal", "collision", "time"} and "collision_cause" not in info
+    with pytest.raises(ValueError, match="comfort_reward"):
+        gym.make("proxemo_sim/SocialNav-v3", comfort_reward=float("nan"))
+    with pytest.raises(ValueError, match="discomfort_distance"):
+        gym.make("proxemo_sim/SocialNav-v3", discomfort_distance=-1.0)
+
+
+def test_a_contact_is_the_robots_doing_only_when_it_moved_toward_the_person():
+    env = gym.make("proxemo_sim/SocialNav-v3", num_pedestrians=3).unwrapped
+    env.reset(seed=0)
+    px, py = env.world.crowd.positions[0]
+    env.world.robot_state[:2] = (px - 0.5, py)  # the person 0.5 m east of the robot
+    assert env.collision_cause("pedestrian", 0, 0.0, (1.0, 0.0, 0.0)) == "robot"  # driving east, at them
+    assert env.collision_cause("pedestrian", 0, 0.0, (0.05, 0.0, 0.0)) == "pedestrian"  # creeping
+    assert env.collision_cause("pedestrian", 0, 0.0, (-1.0, 0.0, 0.0)) == "pedestrian"  # backing away
+    assert env.collision_cause("pedestrian", 0, math.pi / 2, (1.0, 0.0, 0.0)) == "pedestrian"  # driving north
+    assert env.collision_cause("pedestrian", 0, math.pi / 2, (0.0, -1.0, 0.0)) == "robot"  # sliding east
+    assert env.collision_cause("wall", -1, 0.0, (0.0, 0.0, 0.0)) == "robot"
+
+
+def test_collision_rates_are_split_by_cause():
+    from proxemo_sim.eval.metrics import EpisodeLog, aggregate
+
+    episodes = []
+    for cause in ("robot", "pedestrian", "pedestrian", None):
+        log = EpisodeLog(dt=0.1)
+        info = {"robot_pose": np.zeros(3), "goal_position": np.ones(2)}
+        log.start(info)
+        log.step({**info, "collision": cause is not None, "collision_cause": cause}, True, False)
+        episodes.append(log.metrics())
+    assert [e["collision_robot"] for e in episodes] == [1.0, 0.0, 0.0, 0.0]
+    figures = aggregate(episodes)
+    assert figures["collision_robot_rate"]["mean"] == 0.25 and figures["collision_pedestrian_rate"]["mean"] == 0.5
+    unknown = EpisodeLog(dt=0.1)
+    unknown.start(info)
+    unknown.step({**info, "collision": True}, True, False)  # v0-v2: no attribution
+    assert np.isnan(unknown.metrics()["collision_robot"])
+    assert "collision_robot_rate" not in aggregate([unknown.metrics()])

@@ -51,6 +51,10 @@ class SocialNavConfig:
     goal_reward: float = 10.0
     collision_reward: float = -10.0
     time_reward: float = -0.01
+    comfort_reward: float = -1.0
+    discomfort_reward: float = -0.5
+    discomfort_distance: float = 0.2
+    attribute_collisions: bool = True
     observations: tuple[str, ...] = ("lidar", "goal", "velocity")
     classifier: str = "fast"
     classifier_period: float = 0.5
@@ -88,12 +92,18 @@ class SocialNavConfig:
         if self.control_period > MAX_CONTROL_PERIOD:
             raise ValueError(f"control_period must be at most {MAX_CONTROL_PERIOD} s, got {self.control_period!r}")
         for name, value in (("progress_weight", self.progress_weight), ("goal_reward", self.goal_reward),
-                            ("collision_reward", self.collision_reward), ("time_reward", self.time_reward)):
+                            ("collision_reward", self.collision_reward), ("time_reward", self.time_reward),
+                            ("comfort_reward", self.comfort_reward), ("discomfort_reward", self.discomfort_reward)):
             if not (isinstance(value, (int, float)) and math.isfinite(value)):
                 raise ValueError(f"{name} must be a finite number, got {value!r}")
         for name, value in (("render_width", self.render_width), ("render_height", self.render_height)):
             if isinstance(value, bool) or not isinstance(value, int) or not 16 <= value <= 8192:
                 raise ValueError(f"{name} must be an integer from 16 to 8192 pixels, got {value!r}")
+        if isinstance(self.discomfort_distance, bool) or not (
+                isinstance(self.discomfort_distance, (int, float)) and 0 <= self.discomfort_distance <= 5):
+            raise ValueError(f"discomfort_distance must be from 0 to 5 m, got {self.discomfort_distance!r}")
+        if not isinstance(self.attribute_collisions, bool):
+            raise ValueError(f"attribute_collisions must be True or False, got {self.attribute_collisions!r}")
         tolerance = self.goal_tolerance  # None: the scenario's
         if tolerance is not None and not (isinstance(tolerance, (int, float)) and math.isfinite(tolerance)
                                           and tolerance > 0):
@@ -134,5 +144,10 @@ class SocialNavConfig:
     @property
     def reward_weights(self) -> dict[str, float]:
         """The reward's named terms' weights (``SocialNavEnv.reward_terms``)."""
-        return {"progress": float(self.progress_weight), "goal": float(self.goal_reward),
-                "collision": float(self.collision_reward), "time": float(self.time_reward)}
+        weights = {"progress": float(self.progress_weight), "goal": float(self.goal_reward),
+                   "collision": float(self.collision_reward), "time": float(self.time_reward)}
+        # The social terms are reported only where they are on (a weight of 0 turns one off; v0-v2).
+        for name, value in (("comfort", self.comfort_reward), ("discomfort", self.discomfort_reward)):
+            if value != 0:
+                weights[name] = float(value)
+        return weights

@@ -20,7 +20,8 @@ _SCENES = {
 # min-max image; v1 steps at 10 ms and its classifier reads root-relative joints; v2's crowd loops back
 # to its starts, its classifiers are retrained on the camera's windows and its pedestrians have whole bodies
 # (SocialNavEnv's version history).
-_BEFORE_V3 = {"view_fusion": "classifier"}
+_BEFORE_V3 = {"view_fusion": "classifier", "comfort_reward": 0.0, "discomfort_reward": 0.0,
+              "attribute_collisions": False}
 VERSIONS = {
     "v0": {"physics_timestep": 0.005, "wheel_armature": 0.001, "classifier_weights": "v0", "loop_to_start": False,
            "emotion_fusion": "last", "whole_bodies": False, "view_from_heading": False, **_BEFORE_V3},

@@ -25,10 +25,14 @@ from proxemo_sim.sensors.lidar import Lidar, LidarConfig
 from proxemo_sim.sim import jackal
 from proxemo_sim.sim.arena import PHYSICS_TIMESTEP, WHEEL_ARMATURE
 from proxemo_sim.sim.scenario import Scenario, load_scenario, with_pedestrian_count
-from proxemo_sim.sim.world import World
+from proxemo_sim.sim.world import PEDESTRIAN_RADIUS, World
 
 # info["reward_<name>"] for each term of SocialNavEnv.reward_terms
-_REWARD_INFO_KEYS = tuple((name, f"reward_{name}") for name in ("progress", "goal", "collision", "time"))
+_REWARD_INFO_KEYS = {name: f"reward_{name}" for name in ("progress", "goal", "collision", "time", "comfort",
+                                                          "discomfort")}
+# A contact with a person is the robot's doing when it moved toward them faster than this (SEAN 2.0's
+# robot-on-person against person-on-robot; below it the person walked into a stopped or retreating robot).
+ROBOT_CAUSED_SPEED = 0.1  # m/s
 
 
 class SocialNavEnv(gym.Env, EzPickle):
@@ -87,6 +91,16 @@ class SocialNavEnv(gym.Env, EzPickle):
     | goal        | ``goal_reward`` on the step the goal is reached                     |
     | collision   | ``collision_reward`` on the step the robot touches anything but the floor |
     | time        | ``time_reward`` every step                                          |
+    | comfort     | ``comfort_reward`` x summed depth (m) of the footprint in each true comfort space (v3) |
+    | discomfort  | ``discomfort_reward`` x (``discomfort_distance`` - nearest clearance, m, where > 0) x step s (v3) |
+
+    The social terms (v3) ask for what the paper's comfort space means: ``comfort`` grows with how far the robot
+    is inside a person's *true* comfort space (emotion and view group; the observation stays what the robot
+    perceives); ``discomfort`` is CrowdNav's (0.2 m, factor 0.5) so that results compare with CrowdNav-style
+    rewards. Defaults: -1 per metre of depth per step is about ten steps of the time penalty per 10 cm, enough
+    that a detour (which costs only time, since progress is net distance) pays before the robot cuts through
+    someone's space, and small against the goal bonus (10). A weight of 0 turns a term off and drops it from
+    ``reward_terms`` (v0-v2).
 
     ## Starting state
 
@@ -99,6 +113,8 @@ class SocialNavEnv(gym.Env, EzPickle):
     ## Info
 
     Every step: ``is_success``, ``collision``, ``collided_with`` (wall, obstacle, pedestrian),
+    ``collision_cause`` (v3: "robot" when the robot moved into what it touched, faster than 0.1 m/s toward a
+    person as the step began, "pedestrian" when a person walked into it; None without a contact),
     ``physics_fault``, ``reward_terms``, ``robot_pose`` (x, y, yaw), ``robot_velocity``,
     ``goal_position``, ``distance_to_goal``, ``sim_time``, ``pedestrian_positions``; per
     pedestrian (true index): ``clearances`` (robot footprint rectangle to body circle, m),
@@ -134,6 +150,9 @@ class SocialNavEnv(gym.Env, EzPickle):
     | max_linear_speed, max_angular_speed | 2.0, 4.0 | action scale, m/s and rad/s                      |
     | goal_tolerance      | None           | m; None: the scenario's ``robot.goal_tolerance`` (0.3)    |
     | progress_weight, goal_reward, collision_reward, time_reward | 1.0, 10.0, -10.0, -0.01 | reward terms |
+    | comfort_reward, discomfort_reward | -1.0, -0.5 | social reward terms (v0-v2: 0, off)          |
+    | discomfort_distance | 0.2            | m, CrowdNav's discomfort distance                         |
+    | attribute_collisions | True          | ``info["collision_cause"]`` (v0-v2: False)                |
     | observations        | lidar, goal, velocity | which observations, from ``OBSERVATION_KEYS``      |
     | classifier          | "fast"         | fast, full, lstm, oracle, none (perception only)          |
     | classifier_period   | 0.5            | s between classifier runs                                 |
@@ -157,7 +176,9 @@ class SocialNavEnv(gym.Env, EzPickle):
     - v3: a track's view group combines the classifier's view marginal with the likelihood of the
       direction the person walks (``view_fusion="motion"``; ``perception.pipeline.motion_view_likelihood``):
       on SocialNav with 10 pedestrians (30 episodes, robot standing) the fast classifier's view group in the
-      loop goes from 79% to 85%, the LSTM's from 88% to 89% (``docs/proxemo.md``). Everything else as v2.
+      loop goes from 79% to 85%, the LSTM's from 88% to 89% (``docs/proxemo.md``). The reward gains the
+      social terms ``comfort`` and ``discomfort``, and contacts are attributed (``info["collision_cause"]``).
+      Spaces and scenarios as v2.
     - v2: looping pedestrians walk back to where they started (``loop_to_start``); in v0 and v1 a
       looping group without waypoints stopped at its goal for good, so after about 10 s most of the
       crowd stood still and the camera saw no gait. The real-time classifier and the LSTM load
@@ -207,6 +228,10 @@ class SocialNavEnv(gym.Env, EzPickle):
         goal_reward: float = 10.0,
         collision_reward: float = -10.0,
         time_reward: float = -0.01,
+        comfort_reward: float = -1.0,
+        discomfort_reward: float = -0.5,
+        discomfort_distance: float = 0.2,
+        attribute_collisions: bool = True,
         observations: tuple[str, ...] = ("lidar", "goal", "velocity"),
         classifier: str = "fast",
         classifier_period: float = 0.5,
@@ -419,10 +444,11 @@ class SocialNavEnv(gym.Env, EzPickle):
         if not (math.isfinite(v) and math.isfinite(w)):
             raise ValueError(f"action must be finite (v, omega in [-1, 1]), got {action!r}")
         command = (min(max(v, -1.0), 1.0) * self.max_linear_speed, min(max(w, -1.0), 1.0) * self.max_angular_speed)
+        moving = (self._pose[2], self._velocity)  # before the step: a contact's impulse changes the velocity
         self.world.step(command, self.control_period)
         self._steps += 1
 
-        fault, touching, kind, _ = self.world.after_step()
+        fault, touching, kind, who = self.world.after_step()
         self._read_pose()
         if fault:
             # Keep the observation inside its space; the episode ends and reset() starts clean.
@@ -435,25 +461,58 @@ class SocialNavEnv(gym.Env, EzPickle):
             collided = touching
             distance = self._distance
         reached = (not fault) and distance <= self.goal_tolerance
-        terms = self.reward_terms(distance, reached, collided)
+        info = self._info() if not fault else {"sim_time": float(self.world.data.time)}
+        terms = self.reward_terms(distance, reached, collided, info)
         self._prev_distance = distance
         reward = float(sum(terms.values()))
         terminated = bool(reached or collided or fault)
-        info = self._info() if not fault else {"sim_time": float(self.world.data.time)}
         info.update(is_success=bool(reached), collision=bool(collided), collided_with=kind,
                     physics_fault=bool(fault), reward_terms=terms,
-                    **{key: terms[name] for name, key in _REWARD_INFO_KEYS})
+                    **{_REWARD_INFO_KEYS[name]: value for name, value in terms.items()})
+        if self.config.attribute_collisions:
+            info["collision_cause"] = self.collision_cause(kind, who, *moving) if collided else None
         return obs, reward, terminated, False, info
 
-    def reward_terms(self, distance: float, reached: bool, collided: bool) -> dict[str, float]:
+    def reward_terms(self, distance: float, reached: bool, collided: bool, info: dict) -> dict[str, float]:
         """This step's reward as named terms (their sum is the reward; ``info["reward_terms"]``): progress
         toward the goal (``distance``, m, now against the last step's), the goal bonus, the collision
-        penalty and the time penalty, each scaled by its weight (``reward_weights``)."""
+        penalty, the time penalty and, where their weights are not 0 (v3), the social terms, from this
+        step's ``info``: ``comfort``, the depth (m) of the robot's footprint inside each person's true
+        comfort space, summed over people; ``discomfort``, CrowdNav's, ``discomfort_distance`` minus the
+        nearest clearance (m) where positive, times the step's seconds. Each is scaled by its weight
+        (``reward_weights``)."""
         w = self.reward_weights
-        return {"progress": w["progress"] * (self._prev_distance - distance),
-                "goal": w["goal"] if reached else 0.0,
-                "collision": w["collision"] if collided else 0.0,
-                "time": w["time"]}
+        terms = {"progress": w["progress"] * (self._prev_distance - distance),
+                 "goal": w["goal"] if reached else 0.0,
+                 "collision": w["collision"] if collided else 0.0,
+                 "time": w["time"]}
+        if "comfort" in w:
+            clearance = info.get("clearances", ())
+            depth = (np.maximum(info["true_comfort"] - (clearance + PEDESTRIAN_RADIUS), 0.0).sum()
+                     if len(clearance) else 0.0)
+            terms["comfort"] = w["comfort"] * float(depth)
+        if "discomfort" in w:
+            nearest = info.get("pedestrian_clearance", math.inf)
+            terms["discomfort"] = w["discomfort"] * max(self.config.discomfort_distance - nearest, 0.0) * \
+                self.control_period
+        return terms
+
+    def collision_cause(self, kind: str | None, who: int, yaw: float, velocity: tuple[float, float, float]) -> str:
+        """Who caused this step's contact: "robot" (walls and obstacles; a person the robot was moving toward
+        faster than ``ROBOT_CAUSED_SPEED`` when the step began, ``yaw`` and body ``velocity`` (v, v lateral,
+        yaw rate) then) or "pedestrian" (they walked into a robot standing still or moving away)."""
+        if kind != "pedestrian" or who < 0:
+            return "robot"
+        x, y = self.world.robot_state[:2].tolist()
+        v, v_lateral = velocity[0], velocity[1]
+        px, py = self.world.crowd.positions[who]
+        dx, dy = px - x, py - y
+        norm = math.hypot(dx, dy)
+        if norm < 1e-9:
+            return "robot"
+        c, s = math.cos(yaw), math.sin(yaw)
+        toward = ((c * v - s * v_lateral) * dx + (s * v + c * v_lateral) * dy) / norm
+        return "robot" if toward > ROBOT_CAUSED_SPEED else "pedestrian"
 
     # ------------------------------------------------------------------------------------------
     def render(self):

@@ -7,6 +7,7 @@ episodes into means (or rates) with 95% confidence intervals.
 | metric | definition | source |
 |---|---|---|
 | success / collision / timeout | how the episode ended: goal, first contact, time limit | CrowdNav |
+| collision_robot / _pedestrian | whose doing the ending contact was (v3's info collision_cause) | SEAN 2.0 |
 | nav_time | seconds to the goal, successful episodes only | CrowdNav |
 | path_length | metres driven (sum of the robot's displacements) | SocNavBench |
 | path_irregularity | mean absolute angle between the robot's heading and the direction to the goal, rad | SocNavBench |
@@ -39,6 +40,7 @@ PERSONAL_SPACE = 0.45  # m, Hall's intimate zone, SocNavGym
 STILL_SPEED = 0.05  # m/s
 
 OUTCOMES = ("success", "collision", "timeout")
+CAUSES = ("collision_robot", "collision_pedestrian")  # the collision rate split by who caused the contact
 
 
 @dataclass
@@ -53,6 +55,7 @@ class EpisodeLog:
     intrusion: list[np.ndarray] = field(default_factory=list)
     emotions: np.ndarray | None = None
     outcome: str = "timeout"
+    cause: str | None = None  # "robot" | "pedestrian" for a collision whose env attributes it
     steps: int = 0
 
     def start(self, info: dict) -> None:
@@ -80,6 +83,7 @@ class EpisodeLog:
                 self.outcome = "success"
             elif info.get("collision") or info.get("physics_fault"):
                 self.outcome = "collision"
+                self.cause = info.get("collision_cause")
             else:
                 self.outcome = "timeout"
 
@@ -93,6 +97,9 @@ class EpisodeLog:
             "success": float(self.outcome == "success"),
             "collision": float(self.outcome == "collision"),
             "timeout": float(self.outcome == "timeout"),
+            # Unknown where the env does not attribute contacts (v0-v2); a physics fault is nobody's.
+            "collision_robot": self._caused("robot"),
+            "collision_pedestrian": self._caused("pedestrian"),
             "nav_time": self.steps * self.dt if self.outcome == "success" else math.nan,
             "path_length": float(dist.sum()),
             "path_irregularity": float(heading_err.mean()) if heading_err.size else math.nan,
@@ -122,6 +129,12 @@ class EpisodeLog:
             runs = [length for p in range(sub.shape[1]) for length in _run_lengths(sub[:, p])]
             out[f"comfort_intrusion_duration_{name}"] = float(np.mean(runs) * self.dt) if runs else 0.0
         return out
+
+
+    def _caused(self, who: str) -> float:
+        if self.outcome != "collision":
+            return 0.0
+        return math.nan if self.cause is None else float(self.cause == who)
 
 
 def _run_lengths(flags: np.ndarray) -> list[int]:
@@ -166,7 +179,12 @@ def aggregate(episodes: list[dict[str, float]]) -> dict:
         k = sum(e[name] for e in episodes)
         low, high = wilson_interval(k, n)
         out[f"{name}_rate"] = {"mean": k / n, "ci95": [low, high], "n": n}
-    keys = [k for k in episodes[0] if k not in OUTCOMES]
+    for name in CAUSES:
+        values = np.array([e.get(name, math.nan) for e in episodes], dtype=float)
+        if np.isfinite(values).all():
+            low, high = wilson_interval(values.sum(), n)
+            out[f"{name}_rate"] = {"mean": float(values.sum()) / n, "ci95": [low, high], "n": n}
+    keys = [k for k in episodes[0] if k not in OUTCOMES and k not in CAUSES]
     for key in keys:
         mean, low, high, m = mean_interval(np.array([e[key] for e in episodes]))
         out[key] = {"mean": mean, "ci95": [low, high], "n": m}

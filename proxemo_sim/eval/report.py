@@ -22,6 +22,8 @@ DEFAULT_POLICIES = ("dwa", "dwa-fixed", "dwa-proxemo", "dwa-oracle", "ppo_social
 COLUMNS = (
     ("success_rate", "success", "{:.2f}"),
     ("collision_rate", "collision", "{:.2f}"),
+    ("collision_robot_rate", "robot-caused", "{:.2f}"),
+    ("collision_pedestrian_rate", "person-caused", "{:.2f}"),
     ("timeout_rate", "timeout", "{:.2f}"),
     ("nav_time", "nav time (s)", "{:.1f}"),
     ("path_length", "path (m)", "{:.1f}"),
