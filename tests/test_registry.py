@@ -12,8 +12,9 @@ IDS = sorted(k for k in gym.registry if k.startswith("proxemo_sim/"))
 def test_every_scenario_file_is_registered():
     from proxemo_sim.sim.scenario import available_scenarios
 
-    registered = {gym.spec(i).kwargs["scenario"] for i in IDS}
+    registered = {gym.spec(i).kwargs["scenario"] for i in IDS if isinstance(gym.spec(i).kwargs["scenario"], str)}
     assert registered == set(available_scenarios())
+    assert set(gym.spec("proxemo_sim/Mixed-v3").kwargs["scenario"]) == registered  # the mixture holds them all
 
 
 @pytest.mark.parametrize("env_id", IDS)
@@ -86,3 +87,19 @@ def test_v2_crowd_walks_back_to_its_start():
                 late.append(np.linalg.norm(np.asarray(world.pedestrian_velocities()), axis=1))
         speeds[version] = float(np.median(late))
     assert speeds["v1"] < 0.2 < 0.8 < speeds["v2"]
+
+
+def test_mixed_draws_a_scenario_per_episode_from_the_seed():
+    env = gym.make("proxemo_sim/Mixed-v3")
+    drawn = []
+    for seed in range(12):
+        obs, info = env.reset(seed=seed)
+        assert env.observation_space.contains(obs)
+        obs, _, _, _, info = env.step(env.action_space.sample())
+        assert env.observation_space.contains(obs)
+        drawn.append(info["scenario"])
+    assert len(set(drawn)) >= 4  # several scenes in 12 draws
+    again = gym.make("proxemo_sim/Mixed-v3")
+    assert [again.reset(seed=s)[1]["scenario"] for s in range(12)] == drawn
+    with pytest.raises(ValueError, match="scenario must be"):
+        gym.make("proxemo_sim/SocialNav-v3", scenario=[])

@@ -30,7 +30,7 @@ CLASSIFIER_WEIGHTS = {
 class SocialNavConfig:
     """Every argument of :class:`~proxemo_sim.envs.social_nav.SocialNavEnv`, validated."""
 
-    scenario: str | Scenario = "social_nav"
+    scenario: str | Scenario | tuple = "social_nav"  # a name, a TOML path, a Scenario, or a list to draw from
     render_mode: str | None = None
     render_camera: str = "top_down"
     render_width: int = 640
@@ -72,6 +72,14 @@ class SocialNavConfig:
     def __post_init__(self) -> None:
         # Frozen: normalise through object.__setattr__.
         object.__setattr__(self, "observations", tuple(self.observations))
+        if isinstance(self.scenario, (list, tuple)):
+            object.__setattr__(self, "scenario", tuple(self.scenario))
+            if not self.scenario or not all(isinstance(s, (str, Scenario)) for s in self.scenario):
+                raise ValueError(f"scenario must be a name, a TOML path, a Scenario or a non-empty list of them, "
+                                 f"got {self.scenario!r}")
+        elif not isinstance(self.scenario, (str, Scenario)):
+            raise ValueError(f"scenario must be a name, a TOML path, a Scenario or a non-empty list of them, "
+                             f"got {self.scenario!r}")
         if self.render_mode not in (None, "rgb_array"):
             raise ValueError(f"render_mode must be None or 'rgb_array', got {self.render_mode!r}")
         if self.render_camera not in RENDER_CAMERAS:

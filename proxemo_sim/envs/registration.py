@@ -5,7 +5,7 @@ from __future__ import annotations
 import gymnasium as gym
 
 _ENTRY = "proxemo_sim.envs.social_nav:SocialNavEnv"
-# name -> (scenario file stem, max_episode_steps)
+# name -> (scenario file stem, max_episode_steps); Mixed (from v3) draws one of the others at each reset
 _SCENES = {
     "SocialNav": ("social_nav", 600),
     "Plaza": ("plaza", 400),
@@ -36,6 +36,9 @@ ENVIRONMENTS = {
     f"proxemo_sim/{name}-{version}": (_ENTRY, {"scenario": stem, **settings}, max_steps)
     for version, settings in VERSIONS.items() for name, (stem, max_steps) in _SCENES.items()
 }
+MIXED = tuple(stem for stem, _ in _SCENES.values())
+ENVIRONMENTS["proxemo_sim/Mixed-v3"] = (_ENTRY, {"scenario": list(MIXED), **VERSIONS["v3"]},
+                                        max(steps for _, steps in _SCENES.values()))
 
 DEFAULT_ENV = f"proxemo_sim/SocialNav-{LATEST_VERSION}"
 

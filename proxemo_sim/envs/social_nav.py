@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import Any
 
 import gymnasium as gym
@@ -26,6 +27,19 @@ from proxemo_sim.sim import jackal
 from proxemo_sim.sim.arena import PHYSICS_TIMESTEP, WHEEL_ARMATURE
 from proxemo_sim.sim.scenario import Scenario, load_scenario, with_pedestrian_count
 from proxemo_sim.sim.world import PEDESTRIAN_RADIUS, World
+
+
+@dataclass
+class _Scene:
+    """One scenario's compiled world and what senses it (a mixture env holds several)."""
+
+    scenario: Scenario
+    world: World
+    lidar: Lidar
+    perception: Any  # Perception | None
+    truth: StepTruth
+    goal_tolerance: float
+
 
 # info["reward_<name>"] for each term of SocialNavEnv.reward_terms
 _REWARD_INFO_KEYS = {name: f"reward_{name}" for name in ("progress", "goal", "collision", "time", "comfort",
@@ -261,20 +275,17 @@ class SocialNavEnv(gym.Env, EzPickle):
         fields = SocialNavConfig.__dataclass_fields__
         self.config = cfg = SocialNavConfig(**{k: v for k, v in arguments.items() if k in fields})
         observations = cfg.observations
-        self.scenario = scenario if isinstance(scenario, Scenario) else load_scenario(scenario)
+        # One scenario, or a list drawn from at each reset (each with its own compiled scene and sensors).
+        names = list(scenario) if isinstance(scenario, (list, tuple)) else [scenario]
+        scenarios = [s if isinstance(s, Scenario) else load_scenario(s) for s in names]
         if num_pedestrians is not None:
-            self.scenario = with_pedestrian_count(self.scenario, num_pedestrians)
+            scenarios = [with_pedestrian_count(s, num_pedestrians) for s in scenarios]
         limits = jackal.JackalLimits()
         self.lidar_config = LidarConfig(fov_deg=lidar_fov_deg, n_beams=lidar_beams, min_range=lidar_min_range,
                                         max_range=lidar_max_range, noise_std=lidar_noise_std)
-        self.world = World(self.scenario, timestep=physics_timestep, wheel_armature=wheel_armature, limits=limits,
-                           render_size=(render_width, render_height), loop_to_start=loop_to_start,
-                           whole_bodies=whole_bodies, view_from_heading=view_from_heading)
-        self.lidar = Lidar(self.world.model, self.world.robot.lidar_site, self.lidar_config)
         self.control_period = float(control_period)
         self.max_linear_speed = float(max_linear_speed)
         self.max_angular_speed = float(max_angular_speed)
-        self.goal_tolerance = float(self.scenario.robot.goal_tolerance if goal_tolerance is None else goal_tolerance)
         self.reward_weights = cfg.reward_weights
         self.observation_keys = observations
         self.classifier_name = classifier
@@ -282,17 +293,8 @@ class SocialNavEnv(gym.Env, EzPickle):
         # Perception (camera, tracks, classifier, lidar association) costs time: it runs only when an
         # observation needs it, unless asked for explicitly (for info["predicted_emotions"]).
         self.perception_enabled = cfg.needs_perception if perception is None else bool(perception)
-        self.perception = None
-        if self.perception_enabled:
-            from proxemo_sim.perception.pipeline import Perception, PerceptionConfig
-
-            self.world.camera_frames = True
-            # Each version keeps the weights it was measured with (CLASSIFIER_WEIGHTS).
-            model = CLASSIFIER_WEIGHTS[classifier_weights].get(classifier, classifier)
-            config = PerceptionConfig(classifier=model, period=classifier_period, max_tracks=max_tracked,
-                                      emotion_fusion=emotion_fusion, view_fusion=view_fusion)
-            self.perception = Perception(self.world, config,
-                                         lidar=self.lidar)
+        self.scenes = [self._build_scene(sc, limits) for sc in scenarios]
+        self._use_scene(self.scenes[0])
         self.costmap_config = None
         if "costmap" in observations:
             from proxemo_sim.fusion.costmap import CostmapConfig
@@ -304,7 +306,7 @@ class SocialNavEnv(gym.Env, EzPickle):
         self._renderer = None
 
         self.action_space = spaces.Box(-1.0, 1.0, shape=(2,), dtype=np.float32)
-        arena_diag = float(math.hypot(*self.scenario.arena.size))
+        arena_diag = max(float(math.hypot(*sc.arena.size)) for sc in scenarios)  # one space for every scene
         all_spaces = {
             "lidar": spaces.Box(0.0, self.lidar_config.max_range, shape=(self.lidar_config.n_beams,),
                                 dtype=np.float32),
@@ -326,7 +328,6 @@ class SocialNavEnv(gym.Env, EzPickle):
         self._goal_high = float(all_spaces["goal"].high[0])
         self._speed_high, self._yaw_rate_high = (float(v) for v in all_spaces["velocity"].high)
         self._default_observations = observations == ("lidar", "goal", "velocity")
-        self._truth = StepTruth(self.world)
         self._goal = [0.0, 0.0]
         # What the last step sensed, for loggers and viewers: the scan (LidarScan), perception's estimates
         # (a list of PedestrianEstimate) and the costmap (None without the costmap observation).
@@ -335,6 +336,34 @@ class SocialNavEnv(gym.Env, EzPickle):
         self.costmap = None
         self._prev_distance = 0.0
         self._steps = 0
+
+    def _build_scene(self, scenario: Scenario, limits: jackal.JackalLimits) -> _Scene:
+        """The world, lidar, perception and ground truth of one scenario."""
+        cfg = self.config
+        world = World(scenario, timestep=cfg.physics_timestep, wheel_armature=cfg.wheel_armature, limits=limits,
+                      render_size=(cfg.render_width, cfg.render_height), loop_to_start=cfg.loop_to_start,
+                      whole_bodies=cfg.whole_bodies, view_from_heading=cfg.view_from_heading)
+        lidar = Lidar(world.model, world.robot.lidar_site, self.lidar_config)
+        perception = None
+        if self.perception_enabled:
+            from proxemo_sim.perception.pipeline import Perception, PerceptionConfig
+
+            world.camera_frames = True
+            # Each version keeps the weights it was measured with (CLASSIFIER_WEIGHTS).
+            model = CLASSIFIER_WEIGHTS[cfg.classifier_weights].get(cfg.classifier, cfg.classifier)
+            config = PerceptionConfig(classifier=model, period=cfg.classifier_period, max_tracks=cfg.max_tracked,
+                                      emotion_fusion=cfg.emotion_fusion, view_fusion=cfg.view_fusion)
+            perception = Perception(world, config, lidar=lidar)
+        tolerance = float(scenario.robot.goal_tolerance if cfg.goal_tolerance is None else cfg.goal_tolerance)
+        return _Scene(scenario, world, lidar, perception, StepTruth(world), tolerance)
+
+    def _use_scene(self, scene: _Scene) -> None:
+        if getattr(self, "world", None) is not scene.world and getattr(self, "_renderer", None) is not None:
+            self._renderer.close()  # a renderer belongs to one compiled model
+            self._renderer = None
+        self.scene = scene
+        self.scenario, self.world, self.lidar = scene.scenario, scene.world, scene.lidar
+        self.perception, self._truth, self.goal_tolerance = scene.perception, scene.truth, scene.goal_tolerance
 
     def __getstate__(self) -> dict[str, Any]:
         return {**EzPickle.__getstate__(self), "spec": self.spec}
@@ -419,10 +448,13 @@ class SocialNavEnv(gym.Env, EzPickle):
             "predicted_emotions": predicted,
             "predicted_confidence": confidence,
             "tracked": len(self.estimates),
+            **({"scenario": self.scenario.name} if len(self.scenes) > 1 else {}),
         }
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
         super().reset(seed=seed)
+        if len(self.scenes) > 1:  # a mixture: this episode's scenario, from the seeded generator
+            self._use_scene(self.scenes[int(self.np_random.integers(len(self.scenes)))])
         self.world.reset(self.np_random)
         self._truth.reset()
         if self.perception is not None:
