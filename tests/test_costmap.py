@@ -204,3 +204,48 @@ def test_sweep_adds_the_capsule_of_the_centroid():
     np.testing.assert_array_equal(still.grid == 254, static.grid == 254)
     outside = static.clearance > -0.1
     np.testing.assert_allclose(still.clearance[outside], static.clearance[outside], atol=0.005)
+
+
+def test_a_graded_comfort_space_is_a_cost_toward_the_person_lethal_only_at_the_body():
+    from proxemo_sim.policies.benchmarks import default_angles, legs, synthetic_scan
+
+    angles = default_angles()
+    ranges, hit = synthetic_scan(angles, legs(3.0, 0.0, np.pi))
+    person = [(np.flatnonzero(hit >= 0), 0.9)]
+    lethal = build_costmap(ranges, angles, person, CostmapConfig())
+    graded = build_costmap(ranges, angles, person, CostmapConfig(comfort="graded"))
+    centre = graded.half_cells
+    row = centre  # the line from the robot to the person, x forward
+    cols = centre + np.round(np.arange(1.2, 2.9, 0.05) / 0.05).astype(int)  # 1.2 m .. 2.85 m ahead
+    # The paper's dilation: lethal out to r_eff + footprint (0.9 + 0.33 m from the legs at ~2.9 m).
+    assert (lethal.grid[row, cols[cols * 0.05 - centre * 0.05 > 1.75]] == 254).all()
+    costs = graded.grid[row, cols].astype(int)
+    x = (cols - centre) * 0.05
+    core = x > 2.9 - 0.30 - 0.333 - 0.1  # within the hard radius and footprint of the front leg
+    assert (costs[core] >= 253).any() and (costs[~core] < 253).all()
+    soft = (~core) & (x > 1.75)
+    assert (costs[soft] > 0).all() and (np.diff(costs[soft]) >= 0).all()  # grows toward the person
+    assert (graded.grid >= 253).sum() < (lethal.grid >= 253).sum()
+    with pytest.raises(ValueError, match="comfort"):
+        CostmapConfig(comfort="soft")
+
+
+def test_the_social_planner_passes_a_person_in_a_narrow_corridor_instead_of_freezing():
+    from proxemo_sim.policies.benchmarks import default_angles, legs, synthetic_scan
+    from proxemo_sim.policies.dwa import DWAPlanner
+
+    angles = default_angles()
+    walls = np.array([[-2.0, -0.55, 12.0, -0.55], [-2.0, 1.45, 12.0, 1.45]])  # a 2 m corridor
+    ranges, hit = synthetic_scan(angles, legs(2.5, 1.0, np.pi), walls)  # someone by the left wall, facing us
+    person = [(np.flatnonzero(hit >= 0), 0.9)]
+    speeds = {}
+    for comfort in ("lethal", "graded"):
+        costmap = build_costmap(ranges, angles, person, CostmapConfig(comfort=comfort))
+        planner = DWAPlanner()
+        velocity = np.array([0.5, 0.0])
+        for _ in range(5):  # settle from a walking start
+            command, _ = planner.plan(costmap, np.array([8.0, 0.0]), velocity)
+            velocity = command
+        speeds[comfort] = float(command[0])
+    assert speeds["lethal"] < 0.2  # the comfort space (0.9 m) closes the corridor: it crawls, turning away
+    assert speeds["graded"] > 0.3  # it goes on, past the person, 0.9 m from their legs

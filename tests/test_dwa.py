@@ -276,10 +276,13 @@ def test_walking_people_get_a_predicted_sweep():
     peds[0, 2:4] = [0.05, 0.0]  # standing still (below min_walking_speed)
     assert len(make_policy("dwa-proxemo").humans(ranges, angles, peds)[0]) == 2
     peds[0, 2:4] = [-1.2, 0.0]
-    policy = make_policy("dwa-proxemo")
-    policy.predict({**obs, "pedestrians": peds})
     ahead = np.array([3.0 - 1.8 - 0.9, 0.0])  # in front of where the walker will be in 1.5 s
-    assert policy.last_costmap.cost_at(ahead) == 254
+    lethal = make_policy("dwa-proxemo", costmap=CostmapConfig())  # the paper's dilation
+    lethal.predict({**obs, "pedestrians": peds})
+    assert lethal.last_costmap.cost_at(ahead) == 254
+    policy = make_policy("dwa-proxemo")  # graded: the sweep is a cost, not a wall
+    policy.predict({**obs, "pedestrians": peds})
+    assert 0 < policy.last_costmap.cost_at(ahead) < 253
 
 
 def test_outer_product_of_marginals_and_unclassified_people():
@@ -306,8 +309,8 @@ def test_predict_single_and_batched():
     action, state = policy.predict(obs)
     assert action.shape == (2,) and action.dtype == np.float32 and state is None
     assert np.all(np.abs(action) <= 1)
-    probe = np.array([3.0 - 0.07 - 0.9, 0.0])  # 0.9 m in front of the legs
-    assert policy.last_costmap.cost_at(probe) == 254
+    probe = np.array([3.0 - 0.07 - 0.9, 0.0])  # 0.9 m in front of the legs: inside the angry comfort space
+    assert 0 < policy.last_costmap.cost_at(probe) < 253  # a cost there (graded), lethal only nearer
     assert policy.last_plan is not None and np.all(policy.last_costmap.cost_at(policy.last_plan.trajectory) < 253)
     plain = make_policy("dwa")
     plain.predict(obs)

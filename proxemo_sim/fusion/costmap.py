@@ -12,6 +12,13 @@ obstacle point, or a pedestrian inside their comfort space. So
 - optionally, for a walking person, the segment their comfort space sweeps along a predicted walk
   (a capsule of the same radius from the centroid of their points; see ``build_costmap``).
 
+With ``comfort="graded"`` a person's comfort space is a cost, not a wall: only their body plus a margin
+(``hard_radius``, 0.30 m, the nav stack's inflation radius) is lethal; inside the comfort disc (and the swept
+capsule) the cost grows with the depth, ``252 min(1, depth / comfort_depth)``, up to the lethal core. A
+planner then passes a person at the largest distance the room allows instead of stopping where a comfort
+space closes a corridor (the paper's lethal dilation, ``comfort="lethal"``, the default and the env's
+``costmap`` observation).
+
 Cost levels (uint8), from the signed clearance ``E`` of a cell centre (metres to the nearest
 lethal boundary, negative inside):
 
@@ -60,8 +67,17 @@ class CostmapConfig:
     decay: float = 10.0  # 1/m, exponential fall-off of the band's cost
     lethal: int = 254
     inscribed: int = 253
+    comfort: str = "lethal"  # a person's comfort space: "lethal" (the paper's dilation) or "graded" (a cost)
+    hard_radius: float = 0.30  # m, graded: the lethal part around a person's points (body and margin)
+    comfort_depth: float = 0.6  # m, graded: depth into a comfort space at which its cost reaches 252
 
     def __post_init__(self) -> None:
+        if self.comfort not in ("lethal", "graded"):
+            raise ValueError(f"CostmapConfig.comfort must be 'lethal' or 'graded', got {self.comfort!r}")
+        for name in ("hard_radius", "comfort_depth"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"CostmapConfig.{name} must be a positive number of metres, got {value!r}")
         for name in ("size", "resolution", "footprint_radius", "inflation_radius", "inscribed_margin", "decay"):
             value = getattr(self, name)
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
@@ -288,7 +304,9 @@ def build_costmap(ranges: np.ndarray, angles: np.ndarray, humans: Sequence[tuple
     side = 2 * h + 1
     field = np.full((side, side), cap, dtype=np.float32)
 
+    graded = cfg.comfort == "graded"
     radius = np.full(n, cfg.footprint_radius)
+    soft = np.zeros(n, dtype=np.float64)  # graded: the comfort disc's radius around each person point
     group = np.zeros(n, dtype=np.int32)  # 0: ordinary obstacle points, k + 1: person k
     capsules = []  # (row, col, sweep rows, sweep cols, radius) of walking people
     for k, item in enumerate(humans):
@@ -302,7 +320,8 @@ def build_costmap(ranges: np.ndarray, angles: np.ndarray, humans: Sequence[tuple
             raise ValueError(f"humans[{k}]: beam indices must lie in [0, {n}), got {beams.min()}..{beams.max()}")
         if not (math.isfinite(r_eff) and r_eff >= 0):
             raise ValueError(f"humans[{k}]: r_eff must be a finite number >= 0 (metres), got {item[1]!r}")
-        radius[beams] = r_eff + cfg.footprint_radius
+        radius[beams] = (min(cfg.hard_radius, r_eff) if graded else r_eff) + cfg.footprint_radius
+        soft[beams] = r_eff + cfg.footprint_radius
         group[beams] = k + 1
         if len(item) == 3:
             sweep = np.asarray(item[2], dtype=np.float64)
@@ -313,13 +332,33 @@ def build_costmap(ranges: np.ndarray, angles: np.ndarray, humans: Sequence[tuple
                 centre = np.floor(pts.mean(axis=0) / res + 0.5).astype(np.int64) + h  # (col, row) cell
                 move = np.floor(sweep / res + 0.5).astype(np.int64)  # rounded to whole cells
                 capsules.append((centre[1], centre[0], move[1], move[0], r_eff + cfg.footprint_radius))
+    # Graded: the swept capsules and the comfort discs go into a field of their own, which sets costs only.
+    comfort_field = np.full((side, side), cap, dtype=np.float32) if graded and humans else None
     if capsules:
         c = np.array(capsules)
-        _stamp_capsules(field, c[:, 0].astype(np.int64), c[:, 1].astype(np.int64), c[:, 2].astype(np.int64),
-                        c[:, 3].astype(np.int64), c[:, 4].astype(np.float32), np.float32(cap), np.float32(res))
+        _stamp_capsules(field if comfort_field is None else comfort_field, c[:, 0].astype(np.int64),
+                        c[:, 1].astype(np.int64), c[:, 2].astype(np.int64), c[:, 3].astype(np.int64),
+                        c[:, 4].astype(np.float32), np.float32(cap), np.float32(res))
     _stamp_discs(field, xy[:, 0], xy[:, 1], has_return, radius.astype(np.float32), group, len(humans) + 1,
                  np.float32(cap), np.float32(res), h)
     grid = np.empty((side, side), dtype=np.uint8)
     _costs_from_clearance(field, grid, np.float32(cfg.inscribed_margin), np.float32(cfg.inflation_radius),
                           np.float32(cfg.decay), np.uint8(cfg.lethal), np.uint8(cfg.inscribed))
+    if comfort_field is not None:
+        people = group > 0
+        _stamp_discs(comfort_field, xy[:, 0], xy[:, 1], has_return & people, soft.astype(np.float32), group,
+                     len(humans) + 1, np.float32(cap), np.float32(res), h)
+        _comfort_costs(comfort_field, grid, np.float32(cfg.comfort_depth), np.uint8(cfg.inscribed))
     return Costmap(grid=grid, clearance=field, resolution=res, size=side * res, clearance_cap=cap)
+
+
+@numba.njit(cache=True)
+def _comfort_costs(comfort_field, grid, depth_scale, inscribed):
+    """grid = max(grid, 252 min(1, depth / depth_scale)) inside the comfort spaces (field < 0), lethal and
+    inscribed cells untouched."""
+    top = inscribed - 1
+    for i in range(grid.shape[0]):
+        for j in range(grid.shape[1]):
+            e = comfort_field[i, j]
+            if e < 0.0 and grid[i, j] < top:
+                grid[i, j] = max(grid[i, j], max(1, min(top, int(round(top * (-e) / depth_scale)))))

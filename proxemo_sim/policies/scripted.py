@@ -74,7 +74,10 @@ class DWAPolicy:
                              f"{lidar_max_range}, {lidar_fov_deg}")
         self.mode = mode
         self.planner = DWAPlanner(config)
-        self.costmap_config = CostmapConfig() if costmap is None else costmap
+        # A person's comfort space is a cost that grows toward them, lethal only at the body and a margin
+        # (CostmapConfig.comfort="graded"): in a corridor the planner passes as wide as the room allows
+        # instead of freezing where a comfort space closes it (docs/results/README.md).
+        self.costmap_config = CostmapConfig(comfort="graded") if costmap is None else costmap
         self.fixed_comfort = float(fixed_comfort)
         self.max_linear_speed = float(max_linear_speed)
         self.max_angular_speed = float(max_angular_speed)
