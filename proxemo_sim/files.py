@@ -82,3 +82,17 @@ def read_safetensors(path: str | Path) -> dict:
         return load_file(str(path))
     except (SafetensorError, OSError, ValueError, TypeError, RuntimeError) as exc:
         raise ValueError(f"{path}: not a readable safetensors file ({first_line(exc)})") from None
+
+
+def check_output_path(path: str | Path, option: str, is_file: bool | None) -> None:
+    """Fail early, before any work, on an output path that cannot be written: one under an existing file
+    (a "folder" that is a file), or, for a file (``is_file`` True), an existing folder, for a folder (False) an
+    existing file (None: either). ``option`` names the argument."""
+    p = Path(path)
+    for parent in p.parents:
+        if parent.exists() and not parent.is_dir():
+            raise ValueError(f"{option} {path}: {parent} is a file, not a folder")
+    if is_file is True and p.is_dir():
+        raise ValueError(f"{option} {path}: is a folder; expected a file name")
+    if is_file is False and p.exists() and not p.is_dir():
+        raise ValueError(f"{option} {path}: is a file; expected a folder")

@@ -54,3 +54,53 @@ def test_written_files_get_the_usual_permissions(tmp_path):
     umask = os.umask(0)
     os.umask(umask)
     assert stat.S_IMODE((tmp_path / "out.json").stat().st_mode) == 0o666 & ~umask
+
+
+def _bad_invocations(tmp_path):
+    """Per subcommand, arguments a user can get wrong; each must end in one line on stderr and exit 2."""
+    a_file = tmp_path / "a_file"
+    a_file.write_text("not a folder\n")
+    garbage = tmp_path / "garbage.bvh"
+    garbage.write_text("HIERARCHY\nnonsense\n")
+    under = str(a_file / "x")
+    return {
+        "demo": [["--env", "proxemo_sim/Nowhere-v3"], ["--out", under + ".rrd"], ["--policy", "teleport"]],
+        "bench": [["--json", str(tmp_path)], ["--steps", "-3"], ["--scenario", "no_such_room"]],
+        "soak": [["--steps", "0"], ["--json", str(tmp_path)], ["--env", "proxemo_sim/Nowhere-v3"]],
+        "eval": [["--policy", "teleport"], ["--episodes", "0"], ["--json", under + ".json"],
+                 ["--env", "proxemo_sim/Nowhere-v3"]],
+        "eval-perception": [["--classifier", "no_such_model"], ["--variants", "xray"], ["--episodes", "0"]],
+        "harvest-windows": [["--out", str(tmp_path / "w.txt")], ["--out", under + ".npz"]],
+        "report": [["--policies", "teleport", "--episodes", "1"], ["--out", under]],
+        "gaits": [["make", "--per-emotion", "1", "--seed", "0", "--out", under],
+                  ["make", "--per-emotion", "-1", "--seed", "0", "--out", str(tmp_path / "g")]],
+        "train-proxemo": [["--data", str(tmp_path / "missing"), "--out", str(tmp_path / "m")],
+                          ["--data", str(tmp_path), "--out", under]],
+        "eval-proxemo": [["--model", "no_such_model", "--data", str(tmp_path)]],
+        "classify": [[str(tmp_path / "missing.bvh")], [str(garbage)], [str(a_file)]],
+        "train-rl": [["--timesteps", "0", "--out", str(tmp_path / "r")], ["--out", under],
+                     ["--env", "proxemo_sim/Nowhere-v3", "--out", str(tmp_path / "r2")]],
+        "record": [["--out-dir", under], ["--policy", "teleport", "--out-dir", str(tmp_path / "rec")]],
+    }
+
+
+def test_no_user_error_ends_in_a_traceback(tmp_path, capsys):
+    """Every subcommand, given arguments a user can get wrong, prints one line and exits 2 (issue 21)."""
+    import pytest
+
+    from proxemo_sim.cli import build_parser, main
+
+    cases = _bad_invocations(tmp_path)
+    commands = set(build_parser()._subparsers._group_actions[0].choices)
+    assert commands == set(cases), f"cases missing for {sorted(commands - set(cases))}"
+    for command, invocations in cases.items():
+        for extra in invocations:
+            argv = [command, *extra]
+            try:
+                code = main(argv)
+            except SystemExit as exc:  # argparse's own errors
+                code = exc.code
+            err = capsys.readouterr().err.strip().splitlines()
+            assert code == 2, (argv, code, err[-3:])
+            assert err and "Traceback" not in "\n".join(err), (argv, err[-5:])
+            assert err[-1].startswith(("proxemo-sim", "usage:")) or "error" in err[-1], (argv, err[-1])

@@ -150,8 +150,8 @@ def test_a_blown_up_simulation_ends_the_episode_with_a_flag_and_reset_is_clean(t
 
 
 @pytest.mark.parametrize("kwargs, message", [
-    ({"lidar_beams": 10**9}, "n_beams must be an integer in"),
-    ({"num_pedestrians": 10**6}, "pedestrian count must be an integer in"),
+    ({"lidar_beams": 10**9}, "lidar_beams must be an integer in"),
+    ({"num_pedestrians": 10**6}, "num_pedestrians must be an integer in"),
     ({"max_tracked": 10**7, "observations": ("lidar", "pedestrians")}, "max_tracked must be an integer in"),
     ({"render_width": 10**6}, "render_width must be an integer from 16 to 8192"),
     ({"costmap_resolution": 1e-6, "observations": ("lidar", "costmap")}, "cells a side"),

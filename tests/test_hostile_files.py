@@ -846,6 +846,8 @@ def check_agent_folder(folder: Path) -> None:
                      "policy_kwargs": {"net_arch": [10 ** 7]}}).encode())
 @example(json.dumps({"algo": "sac", "env_id": "proxemo_sim/SocialNav-v1", "env_kwargs": {},
                      "policy_kwargs": AGENT_POLICY}).encode())
+@example(json.dumps({"algo": "ppo", "env_id": "proxemo_sim/SocialNav-v1", "env_kwargs": {"lidar_beams": 100_000},
+                     "policy_kwargs": {"net_arch": [4096] * 8}}).encode())  # 350 bytes asking for ~13 GB
 @example(json.dumps({"algo": "ppo", "env_id": "proxemo_sim/SocialNav-v1", "env_kwargs": {},
                      "policy_kwargs": {**AGENT_POLICY, "activation_fn": "os.system"}}).encode())
 def test_agent_json(agent_dir, data):

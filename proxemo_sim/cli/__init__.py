@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import importlib
 import sys
+from os import PathLike
 
 # Modules that contribute sub-commands, in the order they appear in --help.
 COMMAND_MODULES = (
@@ -44,6 +45,22 @@ def build_parser() -> argparse.ArgumentParser:
     return parser
 
 
+# Output options every command may have: (attribute, option, a file (True) or a folder (None: either)).
+OUTPUT_OPTIONS = (("json", "--json", True), ("png", "--png", True), ("out", "--out", None),
+                  ("out_dir", "--out-dir", False))
+
+
+def check_outputs(args: argparse.Namespace) -> None:
+    """Output paths that cannot be written fail before the work starts (not after it, losing it)."""
+    from proxemo_sim.files import check_output_path
+
+    for attribute, option, is_file in OUTPUT_OPTIONS:
+        value = getattr(args, attribute, None)
+        if isinstance(value, bool) or not isinstance(value, (str, PathLike)) or not str(value):
+            continue  # unset, or a flag of that name
+        check_output_path(value, option, is_file)  # --out: a file for some commands, a folder for others
+
+
 def main(argv: list[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
@@ -51,8 +68,12 @@ def main(argv: list[str] | None = None) -> int:
         parser.print_help()
         return 2
     try:
+        check_outputs(args)
         return int(args.func(args) or 0)
     except (CliError, FileNotFoundError, ValueError) as exc:
+        print(f"proxemo-sim {args.command}: error: {exc}", file=sys.stderr)
+        return 2
+    except OSError as exc:  # a path the system refuses, a full disk: one line, nothing half-written left
         print(f"proxemo-sim {args.command}: error: {exc}", file=sys.stderr)
         return 2
 

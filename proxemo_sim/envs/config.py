@@ -112,6 +112,7 @@ class SocialNavConfig:
             raise ValueError(f"discomfort_distance must be from 0 to 5 m, got {self.discomfort_distance!r}")
         if not isinstance(self.attribute_collisions, bool):
             raise ValueError(f"attribute_collisions must be True or False, got {self.attribute_collisions!r}")
+        self._check_sensors()
         tolerance = self.goal_tolerance  # None: the scenario's
         if tolerance is not None and not (isinstance(tolerance, (int, float)) and math.isfinite(tolerance)
                                           and tolerance > 0):
@@ -143,6 +144,38 @@ class SocialNavConfig:
                              f"{self.max_linear_speed}, {self.max_angular_speed}")
         if self.needs_perception and self.perception is False:
             raise ValueError("the 'pedestrians' and 'costmap' observations need perception; drop perception=False")
+
+    def _check_sensors(self) -> None:
+        """The lidar's, the crowd size's and the costmap's arguments, under the env's names (their own config
+        classes check them again under theirs)."""
+        from proxemo_sim.sensors.lidar import MAX_BEAMS
+        from proxemo_sim.sim.scenario import MAX_PEDESTRIANS
+
+        def number(name: str, low: float, high: float, integer: bool = False, low_open: bool = False) -> None:
+            value = getattr(self, name)
+            kind = int if integer else (int, float)
+            ok = not isinstance(value, bool) and isinstance(value, kind) and math.isfinite(value)
+            if not ok or not ((low < value) if low_open else (low <= value)) or value > high:
+                what = "an integer" if integer else "a number"
+                bound = f"({low}, {high}]" if low_open else f"[{low}, {high}]"
+                raise ValueError(f"{name} must be {what} in {bound}, got {value!r}")
+
+        number("lidar_beams", 1, MAX_BEAMS, integer=True)
+        number("lidar_fov_deg", 0, 360, low_open=True)
+        number("lidar_min_range", 0, 1e3)
+        number("lidar_max_range", 0, 1e3, low_open=True)
+        if self.lidar_min_range >= self.lidar_max_range:
+            raise ValueError(f"lidar_min_range ({self.lidar_min_range}) must be below lidar_max_range "
+                             f"({self.lidar_max_range})")
+        number("lidar_noise_std", 0, 10)
+        if self.num_pedestrians is not None:
+            number("num_pedestrians", 0, MAX_PEDESTRIANS, integer=True)
+        number("classifier_period", 0, 60, low_open=True)
+        number("costmap_size", 0, 100, low_open=True)
+        number("costmap_resolution", 0, 1, low_open=True)
+        if self.costmap_size / self.costmap_resolution > 4096:
+            raise ValueError(f"costmap_size / costmap_resolution must be at most 4096 cells a side, got "
+                             f"{self.costmap_size} / {self.costmap_resolution}")
 
     @property
     def needs_perception(self) -> bool:

@@ -79,6 +79,7 @@ class SavedAgent:
                              f"({first_line(exc)})") from None
         try:
             policy_kwargs = policy_kwargs_from_json(description["policy_kwargs"])
+            _check_network_size(file, env.observation_space, description["policy_kwargs"])
             self.model = algorithm_class(self.algo)("MultiInputPolicy", env, policy_kwargs=policy_kwargs,
                                                      device="cpu", verbose=0)
         except (TypeError, ValueError) as exc:
@@ -96,6 +97,28 @@ class SavedAgent:
         action, state = self.model.predict(observation, state=state, episode_start=episode_start,
                                            deterministic=deterministic)
         return map_action(self.action_map, action), state
+
+
+MAX_POLICY_WEIGHTS = 20_000_000  # 80 MB of float32: far above any agent here (the shipped ones: ~0.1 M)
+
+
+def _check_network_size(file: Path, observation_space, policy_kwargs: dict) -> None:
+    """Refuse, before allocating it, a network whose layers would hold more than ``MAX_POLICY_WEIGHTS`` weights,
+    counting the flattened observation as the first layer's input (an upper bound for every extractor)."""
+    import numpy as np
+
+    width = sum(int(np.prod(space.shape)) for space in observation_space.spaces.values())
+    arch = policy_kwargs.get("net_arch", [64, 64])
+    stacks = list(arch.values()) if isinstance(arch, dict) else [arch, arch]  # actor and critic
+    total = 0
+    for layers in stacks:
+        previous = width
+        for units in layers:
+            total += previous * int(units)
+            previous = int(units)
+    if total > MAX_POLICY_WEIGHTS:
+        raise ValueError(f"{file}: the policy would hold about {total:,} weights (observation of {width} values, "
+                         f"layers {arch}); at most {MAX_POLICY_WEIGHTS:,} are loaded")
 
 
 def _is_json_argument(value) -> bool:
