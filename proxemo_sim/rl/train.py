@@ -107,12 +107,18 @@ def snapshot_callback(out: Path, save):
     (ties go to the later one), into ``out/best``: long runs keep their best policy if stopped."""
     from stable_baselines3.common.callbacks import BaseCallback
 
+    started = time.perf_counter()
+
     class Snapshot(BaseCallback):
         best = -1.0
 
         def _on_step(self) -> bool:
             successes = self.parent.evaluations_successes[-1] if self.parent.evaluations_successes else []
             rate = float(sum(successes) / len(successes)) if successes else 0.0
+            elapsed = time.perf_counter() - started
+            # One line per evaluation, progress bar or not: how far, how fast (steps/s, evaluation included).
+            print(f"train-rl: {self.num_timesteps:,} steps in {elapsed:.0f} s ({self.num_timesteps / elapsed:.0f} "
+                  f"steps/s), evaluation success {rate:.2f} over {len(successes)} episodes", flush=True)
             extra = {"snapshot_timesteps": int(self.num_timesteps), "snapshot_success_rate": rate}
             save(self.model, out / "latest", extra)
             if rate >= self.best:
