@@ -222,7 +222,9 @@ def _observe(world, lidar, probes: dict, episode: int, on_run) -> None:
         truth = {"emotion": emotions[people].astype(np.int64), "view_group": truth_view[people],
                  "track": np.array([t.track_id for t in run.tracks], dtype=np.int64),
                  "distance": np.linalg.norm(positions[people, :2] - cam_xy, axis=1),
-                 "missing": np.isnan(run.windows).mean(axis=(1, 2, 3)), "motion_view": run.motion_views}
+                 "missing": np.isnan(run.windows).mean(axis=(1, 2, 3)),
+                 "motion_view": run.motion_views if run.motion_views is not None
+                 else perception.motion_views(list(run.tracks), run.probs.shape[2])}
         on_run(name, episode, now, run.windows, truth)
 
 

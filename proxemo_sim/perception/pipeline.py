@@ -167,7 +167,7 @@ class ClassifierRun:
     tracks: tuple[Track, ...]  # the classified tracks, in batch order
     windows: np.ndarray  # (B, W, 16, 3) the classifier's input, NaN where missing
     probs: np.ndarray  # (B, 4, G) its output
-    motion_views: np.ndarray  # (B, G) each track's motion_view_likelihood at the run
+    motion_views: np.ndarray | None  # (B, G) each track's motion_view_likelihood at the run (view_fusion "motion")
 
 
 class Perception:
@@ -297,16 +297,19 @@ class Perception:
                 batch = np.stack([self.centred_window(t) for t in ready])
             probs = self.classifier.predict_proba(batch)
             fuse = self.config.emotion_fusion == "track"
-            camera_xy = (self.last_frame.position if self.last_frame is not None
-                         else self.camera.pose(self.world.data)[0])[:2]
-            priors = np.stack([motion_view_likelihood(t, camera_xy, probs.shape[2]) for t in ready])
-            by_motion = self.config.view_fusion == "motion"
-            for track, p, prior in zip(ready, probs, priors, strict=True):
+            priors = self.motion_views(ready, probs.shape[2]) if self.config.view_fusion == "motion" else None
+            for k, (track, p) in enumerate(zip(ready, probs, strict=True)):
                 table = fuse_emotion(track, p) if fuse else p
-                track.emotion_probs = with_view_prior(table, prior) if by_motion else table
+                track.emotion_probs = table if priors is None else with_view_prior(table, priors[k])
                 track.classified_at = sim_time
             self.last_run = ClassifierRun(sim_time, tuple(ready), batch, np.asarray(probs), priors)
         self.n_classifier_runs += 1
+
+    def motion_views(self, tracks: list[Track], n_groups: int = N_VIEW_GROUPS) -> np.ndarray:
+        """(B, G) each track's :func:`motion_view_likelihood`, seen from the camera's last frame."""
+        camera_xy = (self.last_frame.position if self.last_frame is not None
+                     else self.camera.pose(self.world.data)[0])[:2]
+        return np.stack([motion_view_likelihood(t, camera_xy, n_groups) for t in tracks])
 
     def centred_window(self, track: Track) -> np.ndarray:
         """The track's window seen by a level camera at the camera's current position, looking at the

@@ -327,7 +327,7 @@ def _visibility(joints, origin, rot, fx, fy, cx, cy, width, height, zmin, zmax, 
                 ldx = dx * R[0] + dy * R[3] + dz * R[6]
                 ldy = dx * R[1] + dy * R[4] + dz * R[7]
                 ldz = dx * R[2] + dy * R[5] + dz * R[8]
-                t = ray_geom(a_type[g], lx, ly, lz, ldx, ldy, ldz, a_size[g])
+                t = ray_geom(a_type[g], lx, ly, lz, ldx, ldy, ldz, a_size[g, 0], a_size[g, 1], a_size[g, 2])
                 if t < length:
                     visible[p, j] = False
                     break

@@ -22,7 +22,7 @@ import mujoco
 import numba
 import numpy as np
 
-from proxemo_sim.sensors.raycast import BOX, CAPSULE, CYLINDER, PLANE, SPHERE, ray_geom
+from proxemo_sim.sensors.raycast import BOX, CAPSULE, CYLINDER, PLANE, SPHERE, ray_box, ray_round, ray_sphere
 from proxemo_sim.sim.arena import (
     GROUP_ARENA,
     GROUP_PEDESTRIAN,
@@ -203,11 +203,18 @@ def _cast(origin, rot, geom_xpos, geom_xmat, geom_size, geoms, types, kinds, hit
                 off = (shift - 1) * 2 * np.pi
                 i0 = max(int(np.ceil((lo + off - a0) / da - 1e-9)), 0)
                 i1 = min(int(np.floor((hi + off - a0) / da + 1e-9)), n - 1)
+            s0, s1, s2 = size[g, 0], size[g, 1], size[g, 2]
             for i in range(i0, i1 + 1):
                 dx = cos_a[i] * ux_ + sin_a[i] * vx_
                 dy = cos_a[i] * uy_ + sin_a[i] * vy_
                 dz = cos_a[i] * uz_ + sin_a[i] * vz_
-                t = ray_geom(gt, ox, oy, oz, dx, dy, dz, size[g])
+                # The dispatch of raycast.ray_geom, written out: a call per beam cost 20% of the scan.
+                if gt == BOX:
+                    t = ray_box(ox, oy, oz, dx, dy, dz, s0, s1, s2)
+                elif gt == SPHERE:
+                    t = ray_sphere(ox, oy, oz, dx, dy, dz, s0)
+                else:
+                    t = ray_round(ox, oy, oz, dx, dy, dz, s0, s1, gt == CYLINDER)
                 if t < best[i]:
                     best[i] = t
                     winner[i] = row

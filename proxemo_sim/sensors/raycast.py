@@ -76,11 +76,11 @@ def ray_round(ox, oy, oz, dx, dy, dz, r, h, flat):
 
 
 @numba.njit(cache=True)
-def ray_geom(geom_type, ox, oy, oz, dx, dy, dz, size):
-    """Entry distance into a box, sphere, capsule or cylinder of MuJoCo ``size`` (half-sizes; radius and
-    half-length)."""
+def ray_geom(geom_type, ox, oy, oz, dx, dy, dz, s0, s1, s2):
+    """Entry distance into a box, sphere, capsule or cylinder of MuJoCo size (s0, s1, s2): half-sizes, or
+    radius and half-length. Scalars, not a size row: this runs per beam, where a slice costs more."""
     if geom_type == BOX:
-        return ray_box(ox, oy, oz, dx, dy, dz, size[0], size[1], size[2])
+        return ray_box(ox, oy, oz, dx, dy, dz, s0, s1, s2)
     if geom_type == SPHERE:
-        return ray_sphere(ox, oy, oz, dx, dy, dz, size[0])
-    return ray_round(ox, oy, oz, dx, dy, dz, size[0], size[1], geom_type == CYLINDER)
+        return ray_sphere(ox, oy, oz, dx, dy, dz, s0)
+    return ray_round(ox, oy, oz, dx, dy, dz, s0, s1, geom_type == CYLINDER)
