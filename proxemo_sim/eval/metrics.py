@@ -40,6 +40,25 @@ PERSONAL_SPACE = 0.45  # m, Hall's intimate zone, SocNavGym
 STILL_SPEED = 0.05  # m/s
 
 OUTCOMES = ("success", "collision", "timeout")
+# What each per-episode figure means, for people reading a printout: (unit, one line). The table above has more.
+DESCRIPTIONS = {
+    "collision_robot": ("0/1", "the episode ended with the robot moving into something"),
+    "collision_pedestrian": ("0/1", "the episode ended with a person walking into the robot"),
+    "nav_time": ("s", "time to the goal (successful episodes)"),
+    "path_length": ("m", "distance driven"),
+    "path_irregularity": ("rad", "mean angle between heading and the direction to the goal"),
+    "min_clearance": ("m", "closest the robot's footprint came to a person's body circle"),
+    "danger_rate": ("share", f"of steps with someone closer than {DANGER_DISTANCE} m"),
+    "personal_space_compliance": ("share", f"of steps with nobody within {PERSONAL_SPACE} m"),
+    "time_not_moving": ("share", f"of steps slower than {STILL_SPEED} m/s"),
+    "jerk": ("m/s^3", "mean jerk of the robot's path (smoothness; lower is smoother)"),
+    "comfort_intrusion_rate": ("share", "of steps inside someone's true comfort space (emotion and view)"),
+}
+for _emotion in EMOTIONS:
+    _article = "an" if _emotion[0] in "aeiou" else "a"
+    DESCRIPTIONS[f"comfort_intrusion_rate_{_emotion}"] = ("share", f"of steps in {_article} {_emotion} person's space")
+    DESCRIPTIONS[f"comfort_intrusion_duration_{_emotion}"] = ("s", "mean length of those intrusions")
+
 CAUSES = ("collision_robot", "collision_pedestrian")  # the collision rate split by who caused the contact
 
 

@@ -149,11 +149,14 @@ def format_metrics(result: dict[str, Any]) -> str:
              f"steps ({result['sim_time']:.1f} s simulated), return {result['return']:.2f}"]
     skip = {"outcome", "steps", "sim_time", "seed", "policy", "env", "return", "collided_with",
             "success", "collision", "timeout"}
+    from proxemo_sim.eval.metrics import DESCRIPTIONS
+
     for key, value in result.items():
         if key in skip:
             continue
         text = "n/a" if isinstance(value, float) and math.isnan(value) else f"{value:.3f}"
-        lines.append(f"  {key:<36} {text}")
+        unit, meaning = DESCRIPTIONS.get(key, ("", ""))
+        lines.append(f"  {key:<36} {text:>8} {unit:<6} {meaning}".rstrip())
     return "\n".join(lines)
 
 
