@@ -180,6 +180,19 @@ class SocialNavEnv(gym.Env, EzPickle):
     | max_tracked         | 8              | rows K of the ``pedestrians`` observation                 |
     | costmap_size / costmap_resolution | 10.0 / 0.05 | m                                          |
 
+    ## What each observation costs
+
+    | observations          | stages that run each step                                        | x lidar |
+    |-----------------------|------------------------------------------------------------------|---------|
+    | lidar, goal, velocity | physics, crowd, gaits (one frame), lidar, ground truth           | 1       |
+    | + pedestrians         | + gaits at 30 Hz, camera, tracking, ProxEmo (0.5 s), association | 5.9     |
+    | + costmap             | + the proxemic costmap                                           | 9.7     |
+
+    (SocialNav-v3, 10 pedestrians, robot standing so that everyone stays in view, medians of 300 steps on the
+    2-core development machine with a training run on the other core, session 6: 585 us lidar-only.)
+    ``perception=True`` runs the middle row's stages without the pedestrians observation (for
+    ``info["predicted_emotions"]``).
+
     ## Pickling
 
     An environment pickles by its constructor arguments: unpickling builds a fresh one, which must be
