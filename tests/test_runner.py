@@ -60,3 +60,32 @@ def test_an_agent_folder_cannot_set_the_task_it_is_scored_on():
         kept = observation_kwargs({"observations": ("lidar", "goal"), "goal_tolerance": 1e9, "goal_reward": 1e6,
                                    "classifier": "fast"})
     assert kept == {"observations": ("lidar", "goal"), "classifier": "fast"}
+
+
+def test_an_interrupted_eval_keeps_its_episodes_and_resumes_to_the_same_figures(tmp_path, monkeypatch):
+    import json
+
+    import pytest
+
+    from proxemo_sim.eval import runner
+
+    env, journal = "proxemo_sim/SocialNav-v3", tmp_path / "eval.json.episodes.jsonl"
+    clean = runner.evaluate("greedy", env, 3, seed=40, progress=False)
+    real, calls = runner.run_episode, []
+
+    def flaky(*args, **kwargs):
+        calls.append(args[2])
+        if len(calls) == 3:
+            raise KeyboardInterrupt  # Ctrl-C during the third episode
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(runner, "run_episode", flaky)
+    with pytest.raises(KeyboardInterrupt):
+        runner.evaluate("greedy", env, 3, seed=40, progress=False, journal=journal)
+    assert len(journal.read_text().splitlines()) == 2  # two finished episodes kept
+    monkeypatch.setattr(runner, "run_episode", real)
+    again = runner.evaluate("greedy", env, 3, seed=40, progress=False, journal=journal, resume=True)
+    assert json.dumps(again["per_episode"]) == json.dumps(clean["per_episode"])
+    assert again["success_rate"] == clean["success_rate"]
+    with pytest.raises(ValueError, match="another run"):
+        runner.evaluate("dwa", env, 3, seed=40, progress=False, journal=journal, resume=True)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+from pathlib import Path
 
 from proxemo_sim.envs.registration import DEFAULT_ENV
 
@@ -22,6 +23,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                     "named by RAY_ADDRESS; needs the extra proxemo-sim[ray])")
     ev.add_argument("--workers", type=int, metavar="N",
                     help="CPUs of a local Ray (default: all cores); unused with RAY_ADDRESS or --engine local")
+    ev.add_argument("--resume", action="store_true",
+                    help="keep the episodes an interrupted run with the same --json finished (JSON.episodes.jsonl) "
+                         "and run only the rest")
     ev.add_argument("--no-progress", action="store_true", help="no progress bar")
     ev.set_defaults(func=_eval)
 
@@ -64,9 +68,12 @@ def _eval(args: argparse.Namespace) -> int:
     from proxemo_sim.eval.runner import MissingExtraError, evaluate
     from proxemo_sim.files import atomic_write_text
 
+    if args.resume and not args.json:
+        raise CliError("--resume needs --json: the finished episodes are kept beside that file")
+    journal = f"{args.json}.episodes.jsonl" if args.json else None
     try:
         result = evaluate(args.policy, args.env, args.episodes, seed=args.seed, engine=args.engine,
-                          progress=not args.no_progress, workers=args.workers)
+                          progress=not args.no_progress, workers=args.workers, journal=journal, resume=args.resume)
     except (MissingExtraError, ConnectionError) as exc:
         raise CliError(str(exc)) from exc
     for key, value in result.items():
@@ -78,6 +85,7 @@ def _eval(args: argparse.Namespace) -> int:
 
         atomic_write_text(args.json, json.dumps(result, indent=2, allow_nan=True) + "\n")
         record = write_command_provenance(args.json, args, seeds=[args.seed + i for i in range(args.episodes)])
+        Path(journal).unlink(missing_ok=True)  # the episodes are in the JSON now
         print(f"wrote {args.json} and {record}")
     return 0
 

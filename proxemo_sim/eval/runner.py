@@ -120,11 +120,15 @@ def run_episode(policy_spec: str, env_id: str, seed: int, env_kwargs: dict | Non
 
 
 def evaluate(policy_spec: str, env_id: str, episodes: int, seed: int = 0, engine: str = "local",
-             env_kwargs: dict | None = None, progress: bool = True, workers: int | None = None) -> dict:
+             env_kwargs: dict | None = None, progress: bool = True, workers: int | None = None,
+             journal: str | Path | None = None, resume: bool = False) -> dict:
     """Run ``episodes`` seeded episodes and aggregate them; ``engine`` is ``local`` or ``ray``.
 
     ``workers`` caps the CPUs of a Ray started here (default: all cores); it is not used by the
-    local engine nor when joining the cluster named by ``RAY_ADDRESS``.
+    local engine nor when joining the cluster named by ``RAY_ADDRESS``. ``journal``: a JSON-lines file that
+    gets each finished episode as it ends (the local engine; Ray's at the end), so an interrupted run keeps
+    them; with ``resume`` the episodes already there are kept and not run again (episodes are independent
+    given their seeds, so the figures are those of an uninterrupted run).
     """
     if isinstance(episodes, bool) or not isinstance(episodes, int) or episodes < 1:
         raise ValueError(f"episodes must be a positive integer, got {episodes!r}")
@@ -140,21 +144,68 @@ def evaluate(policy_spec: str, env_id: str, episodes: int, seed: int = 0, engine
             raise ValueError(f"unknown environment {env_id!r}; expected one of {known}")
     seeds = [seed + i for i in range(episodes)]
     desc = f"{policy_spec} on {env_id}"
-    if engine == "local":
+    done = _read_journal(journal, policy_spec, env_id, seeds) if (journal is not None and resume) else {}
+    if journal is not None and not resume:
+        Path(journal).unlink(missing_ok=True)
+    results = [done[s] for s in seeds if s in done]
+    todo = [s for s in seeds if s not in done]
+    if todo and engine == "local":
         from tqdm import tqdm
 
         policy, needed = load_policy(policy_spec)
-        results = []
-        for s in tqdm(seeds, desc=desc, unit="ep", disable=not progress):
-            results.append(run_episode(policy_spec, env_id, s, {**needed, **(env_kwargs or {})}, policy=policy))
-    else:
-        results = _run_on_ray(policy_spec, env_id, seeds, env_kwargs, progress, workers, desc)
+        for s in tqdm(todo, desc=desc, unit="ep", disable=not progress):
+            result = run_episode(policy_spec, env_id, s, {**needed, **(env_kwargs or {})}, policy=policy)
+            _append_journal(journal, policy_spec, env_id, result)
+            results.append(result)
+    elif todo:
+        for result in _run_on_ray(policy_spec, env_id, todo, env_kwargs, progress, workers, desc):
+            _append_journal(journal, policy_spec, env_id, result)
+            results.append(result)
     results.sort(key=lambda r: r["seed"])
     summary = aggregate([{k: v for k, v in r.items() if k != "seed"} for r in results])
     summary.update(policy=policy_spec, env=env_id, seed=seed, engine=engine,
                    per_episode=[{k: (None if isinstance(v, float) and math.isnan(v) else v) for k, v in r.items()}
                                 for r in results])
     return summary
+
+
+def _append_journal(journal: str | Path | None, policy: str, env_id: str, result: dict) -> None:
+    if journal is None:
+        return
+    import json
+
+    with open(journal, "a", encoding="utf-8") as f:
+        f.write(json.dumps({"policy": policy, "env": env_id, "result": result}, allow_nan=True) + "\n")
+        f.flush()
+        os.fsync(f.fileno())
+
+
+def _read_journal(journal: str | Path, policy: str, env_id: str, seeds: list[int]) -> dict[int, dict]:
+    """The finished episodes of ``journal`` by seed, checked to be this run's (policy, environment, seeds);
+    a last line cut short by the interruption is dropped."""
+    import json
+
+    path = Path(journal)
+    if not path.is_file():
+        return {}
+    done: dict[int, dict] = {}
+    lines = path.read_text(encoding="utf-8").splitlines()
+    for number, line in enumerate(lines, 1):
+        try:
+            entry = json.loads(line)
+        except json.JSONDecodeError:
+            if number == len(lines):
+                break  # the episode being written when the run stopped
+            raise ValueError(f"{path}:{number}: not a journal line; delete the file to start over") from None
+        if not isinstance(entry, dict) or entry.get("policy") != policy or entry.get("env") != env_id:
+            raise ValueError(f"{path}:{number}: an episode of another run (policy {entry.get('policy')!r}, env "
+                             f"{entry.get('env')!r}); expected {policy!r} on {env_id!r}, or delete the file")
+        result = entry.get("result")
+        if not isinstance(result, dict) or not isinstance(result.get("seed"), int):
+            raise ValueError(f"{path}:{number}: a journal line without an episode's result")
+        if result["seed"] in seeds:
+            done[result["seed"]] = result
+    return done
 
 
 def _check_policy_spec(spec: str) -> None:
