@@ -86,7 +86,6 @@ def _bad_invocations(tmp_path):
 
 def test_no_user_error_ends_in_a_traceback(tmp_path, capsys):
     """Every subcommand, given arguments a user can get wrong, prints one line and exits 2 (issue 21)."""
-    import pytest
 
     from proxemo_sim.cli import build_parser, main
 
