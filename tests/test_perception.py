@@ -343,3 +343,19 @@ def test_view_fusion_reaches_the_tracks_only_when_asked():
     assert tables["motion"].sum(axis=0).argmax() == 0 and tables["motion"].sum(axis=0).max() > 0.5
     with pytest.raises(ValueError, match="view_fusion"):
         PerceptionConfig(view_fusion="guess")
+
+
+def test_perception_works_from_explicit_handles_as_from_a_world():
+    from proxemo_sim.perception.pipeline import PerceptionInputs
+
+    world = _world(2)
+    inputs = PerceptionInputs.of(world)
+    assert inputs.model is world.model and inputs.bodies is world.pedestrian_bodies and inputs.truth is world
+    a = Perception(inputs, PerceptionConfig(classifier="oracle", period=0.5))
+    b = Perception(world, PerceptionConfig(classifier="oracle", period=0.5))
+    ea = _walk(world, a, [[2.0, 0.5], [3.0, -0.5]], [[-1.0, 0.0], [-0.8, 0.2]], 3.0)
+    eb = _walk(world, b, [[2.0, 0.5], [3.0, -0.5]], [[-1.0, 0.0], [-0.8, 0.2]], 3.0)
+    for (ta, xa), (tb, xb) in zip(ea, eb, strict=True):
+        assert ta == tb and len(xa) == len(xb)
+        for p, q in zip(xa, xb, strict=True):
+            assert np.array_equal(p.position, q.position) and (p.emotion_probs is None) == (q.emotion_probs is None)

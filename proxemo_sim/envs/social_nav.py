@@ -359,14 +359,15 @@ class SocialNavEnv(gym.Env, EzPickle):
         lidar = Lidar(world.model, world.robot.lidar_site, self.lidar_config)
         perception = None
         if self.perception_enabled:
-            from proxemo_sim.perception.pipeline import Perception, PerceptionConfig
+            from proxemo_sim.perception.pipeline import Perception, PerceptionConfig, PerceptionInputs
 
             world.camera_frames = True
             # Each version keeps the weights it was measured with (CLASSIFIER_WEIGHTS).
             model = CLASSIFIER_WEIGHTS[cfg.classifier_weights].get(cfg.classifier, cfg.classifier)
             config = PerceptionConfig(classifier=model, period=cfg.classifier_period, max_tracks=cfg.max_tracked,
                                       emotion_fusion=cfg.emotion_fusion, view_fusion=cfg.view_fusion)
-            perception = Perception(world, config, lidar=lidar)
+            # Perception gets explicit handles (the model, data, robot, bodies, and the truth for the oracle).
+            perception = Perception(PerceptionInputs.of(world), config, lidar=lidar)
         tolerance = float(scenario.robot.goal_tolerance if cfg.goal_tolerance is None else cfg.goal_tolerance)
         return _Scene(scenario, world, lidar, perception, StepTruth(world), tolerance)
 

@@ -29,7 +29,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any, Protocol
 
 import numba
 import numpy as np
@@ -42,7 +42,36 @@ from proxemo_sim.sensors.camera import CameraConfig, CameraFrame, SkeletonCamera
 from proxemo_sim.sensors.lidar import HitKind, Lidar, LidarScan
 
 if TYPE_CHECKING:
+    from proxemo_sim.sim.jackal import JackalHandles
+    from proxemo_sim.sim.pedestrians import PedestrianBodies
     from proxemo_sim.sim.world import World
+
+
+class GroundTruth(Protocol):
+    """What only the oracle classifier and the evaluation read: the true people (a World is one)."""
+
+    pedestrians: Any  # .emotions (N,) EMOTIONS index, .joints (N, 16, 3) world
+    view_from_heading: bool  # a true view group from the body's heading (v2 on) or the crowd velocity
+
+    def pedestrian_headings(self) -> np.ndarray: ...
+
+    def pedestrian_velocities(self) -> np.ndarray: ...
+
+
+@dataclass(frozen=True)
+class PerceptionInputs:
+    """The explicit handles perception works from: the compiled model and its data (the camera's and the robot's
+    poses), the robot's element ids, the pedestrians' bodies (the camera's occluders) and the ground truth."""
+
+    model: Any  # mujoco.MjModel
+    data: Any  # mujoco.MjData
+    robot: JackalHandles
+    bodies: PedestrianBodies
+    truth: GroundTruth
+
+    @classmethod
+    def of(cls, world: World) -> PerceptionInputs:
+        return cls(world.model, world.data, world.robot, world.pedestrian_bodies, world)
 
 CLASSIFIER_MODES = (*MODEL_KINDS, "oracle", "none")  # a shipped network, the truth, or no classifier
 EMOTION_FUSIONS = ("last", "track")
@@ -171,17 +200,17 @@ class ClassifierRun:
 
 
 class Perception:
-    """Camera, tracker, classifier and lidar association for one :class:`~proxemo_sim.sim.world.World`."""
+    """Camera, tracker, classifier and lidar association over :class:`PerceptionInputs` (or a World's)."""
 
-    def __init__(self, world: World, config: PerceptionConfig | None = None, classifier=None,
+    def __init__(self, world: World | PerceptionInputs, config: PerceptionConfig | None = None, classifier=None,
                  lidar: Lidar | None = None):
         """``classifier``: an object with ``predict_proba`` to use instead of loading ``config.classifier``
         (tests, or a model already in memory). ``lidar``: the robot's lidar whose scans :meth:`update`
         gets (the env's); by default one with ``LidarConfig()`` on the world's model."""
-        self.world = world
+        self.inputs = inputs = world if isinstance(world, PerceptionInputs) else PerceptionInputs.of(world)
         self.config = cfg = config or PerceptionConfig()
-        self.camera = SkeletonCamera(world.model, world.robot.camera, cfg.camera, base_body=world.robot.body,
-                                     bodies=world.pedestrian_bodies)
+        self.camera = SkeletonCamera(inputs.model, inputs.robot.camera, cfg.camera, base_body=inputs.robot.body,
+                                     bodies=inputs.bodies)
         self.tracker = Tracker(cfg.tracker, cfg.window)
         self.mode = cfg.classifier if cfg.classifier in ("oracle", "none") else "model"
         if self.mode != "model" and classifier is not None:
@@ -197,7 +226,7 @@ class Perception:
                 raise ValueError(f"the classifier takes {window}-frame windows but "
                                  f"PerceptionConfig.window is {cfg.window}")
         self.classifier = classifier
-        self.lidar = lidar if lidar is not None else Lidar(world.model, world.robot.lidar_site)
+        self.lidar = lidar if lidar is not None else Lidar(inputs.model, inputs.robot.lidar_site)
         angles = self.lidar.angles
         self._lidar_angles = angles
         self._lidar_a0 = float(angles[0])
@@ -248,7 +277,7 @@ class Perception:
         if run_classifier:
             while self._next_run <= sim_time + 1e-9:
                 self._next_run += cfg.period
-        base_pose = self.world.robot.pose2d(self.world.data)
+        base_pose = self.inputs.robot.pose2d(self.inputs.data)
         tracks = self.tracker.tracks
         if not tracks:
             self.last_batch_size = 0
@@ -281,7 +310,7 @@ class Perception:
             return
         if self.mode == "oracle":
             views = self.true_view_groups() if true_view is None else np.asarray(true_view)
-            emotions = self.world.pedestrians.emotions
+            emotions = self.inputs.truth.pedestrians.emotions
             if views.shape != emotions.shape:
                 raise ValueError(f"true_view must hold one view group per pedestrian, shape {emotions.shape}, "
                                  f"got {views.shape}")
@@ -308,7 +337,7 @@ class Perception:
     def motion_views(self, tracks: list[Track], n_groups: int = N_VIEW_GROUPS) -> np.ndarray:
         """(B, G) each track's :func:`motion_view_likelihood`, seen from the camera's last frame."""
         camera_xy = (self.last_frame.position if self.last_frame is not None
-                     else self.camera.pose(self.world.data)[0])[:2]
+                     else self.camera.pose(self.inputs.data)[0])[:2]
         return np.stack([motion_view_likelihood(t, camera_xy, n_groups) for t in tracks])
 
     def centred_window(self, track: Track) -> np.ndarray:
@@ -317,7 +346,7 @@ class Perception:
         axis, as in the classifier's training views."""
         world = track.world_window()
         position = self.last_frame.position if self.last_frame is not None else self.camera.pose(
-            self.world.data)[0]
+            self.inputs.data)[0]
         with np.errstate(invalid="ignore"):
             centre = np.nanmean(world[..., :2].reshape(-1, 2), axis=0)
         yaw = math.atan2(centre[1] - position[1], centre[0] - position[0])
@@ -326,19 +355,20 @@ class Perception:
     def true_view_groups(self) -> np.ndarray:
         """(N,) view group of each pedestrian seen from the camera: from the body's heading where the world
         says so (v2), else from the walking direction (the hips' facing when standing still)."""
-        joints = self.world.pedestrians.joints
+        truth = self.inputs.truth
+        joints = truth.pedestrians.joints
         if len(joints) == 0:
             return np.zeros(0, dtype=np.int64)
-        if self.world.view_from_heading:  # the body's heading (v2)
-            heading = self.world.pedestrian_headings()
+        if truth.view_from_heading:  # the body's heading (v2)
+            heading = truth.pedestrian_headings()
             walk = np.stack([np.cos(heading), np.sin(heading)], axis=1)
         else:  # the crowd velocity, the hips' facing when still (v0, v1)
-            walk = np.array(self.world.pedestrian_velocities(), dtype=float).reshape(-1, 2)
+            walk = np.array(truth.pedestrian_velocities(), dtype=float).reshape(-1, 2)
             hips = joints[:, JOINT_INDEX["l_hip"], :2] - joints[:, JOINT_INDEX["r_hip"], :2]
             facing = np.stack([hips[:, 1], -hips[:, 0]], axis=1)  # the left-hip vector turned -90 deg
             still = np.linalg.norm(walk, axis=1) < 1e-3
             walk[still] = facing[still]
-        cam_xy = self.world.data.cam_xpos[self.camera.camera, :2]
+        cam_xy = self.inputs.data.cam_xpos[self.camera.camera, :2]
         return np.asarray(view_group(view_angle(walk, joints[:, 0, :2], cam_xy)), dtype=np.int64).reshape(-1)
 
     @staticmethod
