@@ -101,6 +101,7 @@ class StepBuffers(NamedTuple):
     start: np.ndarray  # (N, 2) the crowd's positions before the step (for the camera's frames)
     positions: np.ndarray  # (N, 2) after it
     velocities: np.ndarray  # (N, 2)
+    between: np.ndarray  # (N, 2) the roots at one of the camera's frames
     scratch: np.ndarray  # (16, 3) one person's interpolated joints
     advance: bool  # True (from Python: numba would compile a literal as another specialisation)
 
@@ -176,7 +177,7 @@ if _MJ_STEP is not None:
                 return STEP_CROWD_NOT_FINITE
         else:
             # The camera's frames: roots moved linearly from start to the new positions.
-            between = np.empty_like(positions)
+            between = buffers.between
             for f in range(n_frames):
                 frac = (f + 1) / n_frames
                 for i in range(positions.shape[0]):

@@ -150,20 +150,18 @@ class World:
         self.goal = goal
         self.drive.reset()
         crowd = place_crowd(self.placement, rng, start, self.n_pedestrians, self.loop_to_start)
-        positions, waypoints, aware, loops, emotions, bodies, params = (
-            crowd.positions, crowd.waypoints, crowd.aware, crowd.loops, crowd.emotions, crowd.bodies, crowd.params)
-        n = len(positions)
-        state = PedestrianState(emotions=np.array(emotions, np.int64), aware=np.array(aware, bool),
+        waypoints, bodies, params = crowd.waypoints, crowd.bodies, crowd.params
+        state = PedestrianState(emotions=np.array(crowd.emotions, np.int64), aware=np.array(crowd.aware, bool),
                                 desired_speed=np.array([p.speed for p in params]))
         self.pedestrian_bodies.set_bodies(bodies, whole=self.whole_bodies)
-        if n:
-            pos = np.array(positions)
+        if crowd.positions:
+            pos = np.array(crowd.positions)
             first = np.array([w[1] if (len(w) > 1 and np.array_equal(w[0], p)) else w[0]
-                              for w, p in zip(waypoints, positions, strict=True)])
+                              for w, p in zip(waypoints, crowd.positions, strict=True)])
             heading = np.arctan2(first[:, 1] - pos[:, 1], first[:, 0] - pos[:, 0])
             # Everyone is already walking toward their first waypoint when the episode starts.
             velocity = state.desired_speed[:, None] * np.stack([np.cos(heading), np.sin(heading)], axis=1)
-            self.crowd.reset(pos, velocity, state.desired_speed, waypoints, state.aware, np.array(loops, bool))
+            self.crowd.reset(pos, velocity, state.desired_speed, waypoints, state.aware, np.array(crowd.loops, bool))
             self.gait = CrowdGait(bodies, params, np.random.default_rng(rng.integers(2**63)))
             state.joints = self.gait.reset(pos, heading, speeds=state.desired_speed)
         else:
@@ -217,14 +215,18 @@ class World:
         if not (duration > 0 and math.isfinite(duration)):
             raise ValueError(f"dt must be a positive number of seconds, got {duration!r}")
         n = len(self.pedestrians.joints) if self.gait is not None else 0
-        n_frames = max(1, int(round(duration * self.gait_rate))) if self.camera_frames else 1
+        n_frames = self._gait_frames(duration)
         self._buffers = sim_step.StepBuffers(float(duration), max(1, int(round(duration / key[1]))), n_frames,
                                              np.empty((n, 2)), np.empty((n, 2)), np.empty((n, 2)),
-                                             np.empty((16, 3)), True)
+                                             np.empty((n, 2)), np.empty((16, 3)), True)
         self._bodies_bundle = self.pedestrian_bodies.bundle(self.data, self.contact_range, self.cull_far_pedestrians)
         self._gait_bundle = self.gait.bundle() if self.gait is not None else None
         self.drive.set_timestep(key[1])
         self._step_key = key
+
+    def _gait_frames(self, duration: float) -> int:
+        """Gait frames in a step of ``duration`` s: the camera's rate when it needs the frames, else one."""
+        return max(1, int(round(duration * self.gait_rate))) if self.camera_frames else 1
 
     def _compiled_step(self, duration: float, target: tuple[float, float]) -> None:
         """:meth:`step` as one compiled call (``sim_step.control_step``)."""
@@ -289,7 +291,7 @@ class World:
         d = self.data
         robot_xy = d.qpos[self.robot.qpos_adr:self.robot.qpos_adr + 2]
         vel = d.qvel[self.robot.qvel_adr:self.robot.qvel_adr + 2]
-        n_frames = max(1, int(round(duration * self.gait_rate))) if self.camera_frames else 1
+        n_frames = self._gait_frames(duration)
         start = self.crowd.positions.copy() if n_frames > 1 else None
         pos, velocity = self.crowd.step(duration, robot_xy, vel, jackal.FOOTPRINT_RADIUS)
         if n_frames == 1:
