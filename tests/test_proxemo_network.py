@@ -55,6 +55,46 @@ def test_more_view_groups(groups, expected):
     assert GaitLSTM(groups)(torch.rand(2, 75, 48)).shape == (2, 4, groups)
 
 
+def test_micro_batched_forward_and_gradients_equal_the_whole_batch_path():
+    """The per-sample first block (the fast path) computes the same function and the same gradients as
+    the whole-batch channels-last path, in training mode (BatchNorm on batch statistics, dropout seeded)."""
+    torch.manual_seed(0)
+    net = ProxEmoNet(4)
+    images = torch.rand(3, 3, 244, 244)
+    target = torch.tensor([0, 5, 15])
+    outputs, grads = [], []
+    for micro_batch in (0, 1, 2):
+        net.micro_batch = micro_batch
+        torch.manual_seed(1)  # the same dropout masks
+        out = net(images)
+        net.zero_grad()
+        torch.nn.functional.cross_entropy(out.reshape(3, -1), target).backward()
+        outputs.append(out.detach())
+        grads.append([p.grad.clone() for p in net.parameters()])
+    for out, grad in zip(outputs[1:], grads[1:]):
+        torch.testing.assert_close(out, outputs[0], rtol=1e-4, atol=1e-5)
+        for g, g0 in zip(grad, grads[0]):
+            torch.testing.assert_close(g, g0, rtol=1e-3, atol=1e-3 * float(g0.abs().max()) + 1e-7)
+    net.eval()
+    with torch.inference_mode():
+        net.micro_batch = 0
+        whole = net(images)
+        net.micro_batch = 1
+        torch.testing.assert_close(net(images), whole, rtol=1e-4, atol=1e-5)
+
+
+def test_channels_last_pool_equals_max_pool_bit_for_bit():
+    from proxemo_sim.proxemo.network import _PoolChannelsLast
+
+    x = torch.rand(2, 8, 31, 30, requires_grad=True)
+    grad = torch.rand(2, 8, 15, 14)
+    ref = torch.nn.functional.max_pool2d(x, 3, 2)
+    (ref_grad,) = torch.autograd.grad(ref, x, grad)
+    out = _PoolChannelsLast.apply(x)
+    (out_grad,) = torch.autograd.grad(out, x, grad)
+    assert torch.equal(out, ref) and torch.equal(out_grad, ref_grad) and out.is_contiguous()
+
+
 def test_bad_group_count_and_input_shape():
     with pytest.raises(ValueError, match="n_groups"):
         ProxEmoNet(5)

@@ -116,6 +116,35 @@ def test_fast_model_on_root_relative_input_round_trips(data_dir, tmp_path):
         _cfg(data_dir, tmp_path / "x", model="full", input="root_relative").validate()
 
 
+def test_precision_is_detected_recorded_and_bf16_trains(data_dir, tmp_path):
+    from proxemo_sim.proxemo.train import bf16_native
+
+    auto = train(_cfg(data_dir, tmp_path / "auto", epochs=1), progress=False)
+    assert auto["precision"] == ("bf16" if bf16_native() else "fp32")
+    # bf16 autocast runs anywhere (emulated without native support): the loss stays finite and it learns.
+    forced = train(_cfg(data_dir, tmp_path / "bf16", epochs=1, precision="bf16"), progress=False)
+    assert forced["precision"] == "bf16" and np.isfinite(forced["history"][-1]["train_loss"])
+    with pytest.raises(ValueError, match="precision"):
+        _cfg(data_dir, tmp_path / "x", precision="fp16").validate()
+
+
+def test_a_run_starts_from_another_models_weights(data_dir, tmp_path):
+    first = tmp_path / "first"
+    train(_cfg(data_dir, first, epochs=1), progress=False)
+    second = tmp_path / "second"
+    config = train(_cfg(data_dir, second, epochs=1, lr=1e-12, init_from=str(first)), progress=False)
+    assert config["device"] == "cpu" and config["train"]["init_from"] == str(first)
+    # With a vanishing learning rate the weights stay the first run's (only BatchNorm statistics move).
+    a, b = load_classifier(first).model.state_dict(), load_classifier(second).model.state_dict()
+    for key in a:
+        if "running" not in key and "num_batches" not in key:
+            torch.testing.assert_close(a[key], b[key], rtol=1e-6, atol=1e-9)
+    with pytest.raises(ValueError, match="differ"):
+        train(_cfg(data_dir, tmp_path / "third", epochs=1, model="lstm", init_from=str(first)), progress=False)
+    with pytest.raises(ValueError, match="not a model folder"):
+        _cfg(data_dir, tmp_path / "x", init_from=str(tmp_path / "nowhere")).validate()
+
+
 def test_evaluation_and_training_validation_agree_on_the_same_views(data_dir, tmp_path):
     """eval-proxemo on the val split gives the figures that training's validation logged (all val views)."""
     out = tmp_path / "agree"
@@ -177,3 +206,27 @@ def test_camera_imperfections_follow_the_camera_model():
     share = float(torch.isnan(missing[..., 0]).float().mean())
     assert 0.02 < share < 0.7
     assert torch.equal(camera_imperfections(clean, gen, AugmentConfig()), clean)  # all off: unchanged
+
+
+def test_the_gpu_training_script_runs_on_the_cpu_on_a_tiny_budget(tmp_path):
+    """scripts/train_full_gpu.sh end to end (data, training from the shipped weights, evaluation, card), on
+    whatever device is here, for about a second of training."""
+    import os
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]
+    bin_dir = Path(sys.executable).parent
+    env = {**os.environ, "NAME": "full", "OUT": str(tmp_path / "out"), "DATA": str(tmp_path / "data"),
+           "PER_EMOTION": "3", "BATCH": "2", "EVAL_SAMPLES": "4", "LOOP": str(tmp_path / "none.npz"),
+           "PROXEMO_SIM": str(bin_dir / "proxemo-sim"), "PYTHON": sys.executable}
+    run = subprocess.run(["bash", str(root / "scripts" / "train_full_gpu.sh"), "0.01"], env=env,
+                         capture_output=True, text=True, timeout=300)
+    assert run.returncode == 0, run.stderr[-2000:]
+    config = json.loads((tmp_path / "out" / "config.json").read_text())
+    assert config["model"] == "full" and config["global_step"] >= 1 and config["stopped"] == "time_limit"
+    assert config["train"]["init_from"].endswith("policies/proxemo/full")
+    card = (tmp_path / "out" / "MODEL_CARD.md").read_text()
+    assert "scripts/train_full_gpu.sh" in card and "emotion accuracy" in card
+    load_classifier(tmp_path / "out")

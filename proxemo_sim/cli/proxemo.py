@@ -37,7 +37,7 @@ def register(subparsers) -> None:
     tr.add_argument("--weight-decay", type=float, default=d.weight_decay)
     tr.add_argument("--input", choices=("minmax", "root_relative", "window_relative"), default=None,
                     help="what the model reads: the released min-max image, joints relative to each frame's root, "
-                         "or relative to the window's mean root (travel kept; fast and lstm) (default: minmax for "
+                         "or relative to the window's mean root (travel kept) (default: minmax for "
                          "full and fast, root_relative for lstm)")
     tr.add_argument("--grad-clip", type=float, default=d.grad_clip,
                     help="clip the gradient's L2 norm to this (0: no clipping, the paper's setting)")
@@ -69,6 +69,13 @@ def register(subparsers) -> None:
     tr.add_argument("--time-limit-min", type=float, default=d.time_limit_min,
                     help="stop cleanly after this many minutes (0: no limit); resume later with --resume")
     tr.add_argument("--threads", type=int, default=d.threads, help="torch CPU threads")
+    tr.add_argument("--device", choices=("cpu", "cuda", "auto"), default=d.device,
+                    help="where to train (auto: a CUDA GPU if torch sees one)")
+    tr.add_argument("--init-from", type=Path, default=None,
+                    help="model folder whose weights start the run (same kind, groups and input)")
+    tr.add_argument("--precision", choices=("auto", "fp32", "bf16"), default=d.precision,
+                    help="auto: bf16 autocast where the processor runs bf16 natively (AVX-512 BF16 or AMX), "
+                         "else fp32; bf16 elsewhere is emulated and slower")
     tr.add_argument("--label-order", default=",".join(d.label_order),
                     help="emotion named by each integer label in labels.h5")
     tr.add_argument("--no-progress", action="store_true")
@@ -136,7 +143,8 @@ def _train(args: argparse.Namespace) -> int:
         augment_config=_augment_config(args.camera_augment), model_kwargs=args.model_kwargs,
         loop_data=str(args.loop_data or ""), loop_share=args.loop_share,
         loop_val_data=str(args.loop_val_data or ""),
-        time_limit_min=args.time_limit_min, threads=args.threads,
+        time_limit_min=args.time_limit_min, threads=args.threads, precision=args.precision,
+        device=args.device, init_from=str(args.init_from or ""),
         label_order=tuple(s.strip().lower() for s in args.label_order.split(",")),
     )
     result = train(cfg, resume=args.resume, progress=not args.no_progress)

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
+from pathlib import Path
 
 from proxemo_sim.gait.skeleton import EMOTIONS
 
@@ -11,8 +12,10 @@ MODEL_KINDS = ("full", "fast", "lstm")  # the network kinds (proxemo_sim.proxemo
 # What a model reads ("input" in its config.json): the released min-max image, joints relative to each
 # frame's root, or joints relative to the window's mean root (the walker's travel kept).
 MINMAX, ROOT_RELATIVE, WINDOW_RELATIVE = "minmax", "root_relative", "window_relative"
-INPUTS = {"full": (MINMAX,), "fast": (MINMAX, ROOT_RELATIVE, WINDOW_RELATIVE),
+INPUTS = {"full": (MINMAX, WINDOW_RELATIVE), "fast": (MINMAX, ROOT_RELATIVE, WINDOW_RELATIVE),
           "lstm": (ROOT_RELATIVE, WINDOW_RELATIVE)}
+PRECISIONS = ("auto", "fp32", "bf16")
+DEVICES = ("cpu", "cuda", "auto")
 DEFAULT_INPUT = {"full": MINMAX, "fast": MINMAX, "lstm": ROOT_RELATIVE}
 
 
@@ -72,6 +75,9 @@ class TrainConfig:
     loop_data: str = ""            # .npz of windows the robot's camera delivered (eval-perception --harvest)
     loop_share: float = 0.5        # share of each batch drawn from loop_data (class-balanced by emotion)
     loop_val_data: str = ""        # held-out loop windows scored after each epoch (val_loop_* in the log)
+    device: str = "cpu"            # "cpu", "cuda", or "auto" (cuda where torch sees a GPU)
+    init_from: str = ""            # a model folder whose weights start the run (not its optimiser state)
+    precision: str = "auto"        # "auto": bf16 autocast where oneDNN runs bf16 natively, else fp32; or "fp32", "bf16"
 
     def model_input(self) -> str:
         return self.input or DEFAULT_INPUT[self.model]
@@ -90,6 +96,12 @@ class TrainConfig:
             raise ValueError(f"--grad-clip must be a finite number >= 0, got {self.grad_clip}")
         if not (self.lr > 0 and 0 <= self.lr_decay < 1 and 0 <= self.beta1 < 1 and 0 <= self.beta2 < 1):
             raise ValueError("need lr > 0 and lr_decay, beta1, beta2 in [0, 1)")
+        if self.init_from and not (Path(self.init_from) / "config.json").is_file():
+            raise ValueError(f"--init-from {self.init_from}: not a model folder (no config.json there)")
+        if self.device not in DEVICES:
+            raise ValueError(f"--device must be one of {DEVICES}, got {self.device!r}")
+        if self.precision not in PRECISIONS:
+            raise ValueError(f"--precision must be one of {PRECISIONS}, got {self.precision!r}")
         if not 0.0 <= self.loop_share <= 1.0:
             raise ValueError(f"--loop-share must be in [0, 1], got {self.loop_share}")
         split = self.split

@@ -107,6 +107,13 @@ def embed_small_window(joints: np.ndarray | torch.Tensor, step: int = FAST_STEP)
     return window_relative_joints(x[:, ::step]).permute(0, 3, 1, 2).contiguous()
 
 
+def embed_gaits_window(joints: np.ndarray | torch.Tensor, size: int = FULL_INPUT_SIZE) -> torch.Tensor:
+    """The full network on :func:`window_relative_joints`: the (B, 3, T, 16) image, channels (x, y, z),
+    resized (bilinear) to (B, 3, size, size) as the released embedding is."""
+    image = window_relative_joints(joints).permute(0, 3, 1, 2)
+    return F.interpolate(image, size=(size, size), mode="bilinear", align_corners=False)
+
+
 def embed_sequence(joints: np.ndarray | torch.Tensor) -> torch.Tensor:
     """The LSTM's input: :func:`relative_joints` as a sequence (B, T, 48), joint-major (x, y, z)
     per frame. Fed the image's min-max values instead, the LSTM stays at chance on emotion."""
@@ -123,7 +130,7 @@ def embed_small_relative(joints: np.ndarray | torch.Tensor, step: int = FAST_STE
     return relative_joints(x[:, ::step]).permute(0, 3, 1, 2).contiguous()
 
 
-_EMBEDDERS = {("full", MINMAX): embed_gaits, ("fast", MINMAX): embed_small,
+_EMBEDDERS = {("full", MINMAX): embed_gaits, ("full", WINDOW_RELATIVE): embed_gaits_window, ("fast", MINMAX): embed_small,
               ("fast", ROOT_RELATIVE): embed_small_relative, ("lstm", ROOT_RELATIVE): embed_sequence,
               ("fast", WINDOW_RELATIVE): embed_small_window, ("lstm", WINDOW_RELATIVE): embed_sequence_window}
 

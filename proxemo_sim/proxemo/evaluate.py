@@ -37,10 +37,11 @@ def predict_dataset(model: torch.nn.Module, kind: str, n_groups: int, dataset, i
     keys = ("probs", "emotion", "view_group", "angle", "distance", "gait_index")
     parts: dict[str, list[np.ndarray]] = {k: [] for k in keys}
     starts = range(0, len(indices), batch_size)
+    device = next(model.parameters()).device
     with torch.inference_mode():
         for s in tqdm(starts, desc=f"eval {kind}", unit="batch", disable=not progress):
             batch = dataset.batch(indices[s:s + batch_size])
-            logits = model(embed_for(kind, batch["joints"], model_input))
+            logits = model(embed_for(kind, batch["joints"], model_input).to(device)).float().cpu()
             probs = torch.softmax(logits.reshape(len(logits), -1).double(), dim=1)
             parts["probs"].append(probs.numpy().reshape(len(logits), len(EMOTIONS), n_groups))
             parts["emotion"].append(batch["emotion"].numpy())

@@ -145,7 +145,8 @@ def write_card(model_dir: str | Path, name: str, offline: list[tuple[str, str]],
               f"decay every {train.get('decay_every')} epochs of {train.get('samples_per_epoch')} views, grad clip "
               f"{train.get('grad_clip')}. Stopped ({config.get('stopped')}) after {config.get('global_step'):,} steps "
               f"({config.get('samples_seen'):,} samples, {config.get('train_seconds', 0) / 60:.1f} min of compute; "
-              f"{config.get('machine')}). git {config.get('git_revision')}.", "",
+              f"{config.get('machine')}; {config.get('device', 'cpu')}, {config.get('precision', 'fp32')}). "
+              f"git {config.get('git_revision')}.", "",
               "## Figures", ""]
     for title, path in offline:
         lines += offline_section(title, read_json(path))

@@ -39,24 +39,58 @@ def _final_kernel_stride(n_groups: int) -> tuple[tuple[int, int], tuple[int, int
     return (3, kw), (2, sw)
 
 
+# The first block (conv 3 -> 32, conv 32 -> 128, pool, grouped conv, ReLU) holds 90% of the network's
+# arithmetic and activations of 30 MB per sample (128 x 240 x 240 floats). Run one sample at a time in the
+# plain (NCHW) layout, its tensors stay in the 32 MB L3 cache and oneDNN's backward convolutions run at about
+# 80 GFLOP/s where whole batches in channels-last reach 50 (docs/proxemo.md, "The full network on a CPU").
+# BatchNorm comes after the block, so it still sees the whole batch: the function and its gradients are the
+# same as the whole-batch path's up to float rounding (tests/test_proxemo_network.py).
+EARLY_LAYERS = 7
+MICRO_BATCH = 1
+
+
+class _PoolChannelsLast(torch.autograd.Function):
+    """3 x 3 stride-2 max pool of an NCHW tensor, computed in channels-last (16x faster forward there) with
+    its backward in NCHW (faster there); the indices are per channel, so both layouts share them. Output and
+    gradient equal ``F.max_pool2d``'s bit for bit (tests/test_proxemo_network.py)."""
+
+    @staticmethod
+    def forward(ctx, x: torch.Tensor) -> torch.Tensor:
+        out, idx = torch.ops.aten.max_pool2d_with_indices(x.contiguous(memory_format=torch.channels_last),
+                                                          [3, 3], [2, 2])
+        idx = idx.contiguous()
+        ctx.save_for_backward(x, idx)
+        return out.contiguous()
+
+    @staticmethod
+    def backward(ctx, grad: torch.Tensor) -> torch.Tensor:
+        x, idx = ctx.saved_tensors
+        return torch.ops.aten.max_pool2d_with_indices_backward(grad.contiguous(), x, [3, 3], [2, 2], [0, 0],
+                                                               [1, 1], False, idx)
+
+
 class ProxEmoNet(nn.Module):
     """ProxEmo as released (REFERENCE section 2), without the ReLU on the logits.
 
     Input (B, 3, 244, 244); output (B, 4, n_groups) logits. Channel widths are 32 per view group
     (128 for 4 groups), so the group convolutions keep one channel group per view group.
+    ``micro_batch`` samples at a time go through the first block (0: the whole batch at once in
+    channels-last, the code path before session 7, kept for the benchmark's ratio).
     """
 
-    def __init__(self, n_groups: int = 4, dropout: float = 0.2) -> None:
+    def __init__(self, n_groups: int = 4, dropout: float = 0.2, micro_batch: int = MICRO_BATCH) -> None:
         super().__init__()
         kernel, stride = _final_kernel_stride(n_groups)
         g = n_groups
         w = 32 * g  # 128 for the released 4-group network
         self.n_groups = g
+        self.micro_batch = int(micro_batch)
         self.features = nn.Sequential(
             _conv(3, 32), nn.ReLU(inplace=True),
             _conv(32, w), nn.ReLU(inplace=True),
             nn.MaxPool2d(3, 2),
             _conv(w, w, groups=g), nn.ReLU(inplace=True),
+            # -- EARLY_LAYERS: the block above runs per micro-batch --
             nn.MaxPool2d(3, 2),
             nn.BatchNorm2d(w),
             nn.Dropout(dropout),
@@ -71,14 +105,24 @@ class ProxEmoNet(nn.Module):
             _conv(w // 2, 1, kernel=kernel, stride=stride),
         )
         init_released(self)
-        self.to(memory_format=torch.channels_last)
+        self.features[EARLY_LAYERS:].to(memory_format=torch.channels_last)
 
     def forward(self, images: torch.Tensor) -> torch.Tensor:
         if images.ndim != 4 or images.shape[1:] != (3, FULL_INPUT_SIZE, FULL_INPUT_SIZE):
             raise ValueError(f"ProxEmoNet expects (B, 3, 244, 244) images, got {tuple(images.shape)}")
-        # channels_last runs the big early convs about 1.7x faster on CPU (oneDNN).
-        out = self.features(images.contiguous(memory_format=torch.channels_last))  # (B, 1, 4, n_groups)
-        return out[:, 0]
+        early, late = self.features[:EARLY_LAYERS], self.features[EARLY_LAYERS:]
+        if self.micro_batch <= 0 or images.is_cuda:
+            # Whole batch, channels-last throughout (1.7x faster than NCHW for whole batches).
+            h = early(images.contiguous(memory_format=torch.channels_last))
+        else:
+            h = torch.cat([self._early_nchw(chunk) for chunk in images.contiguous().split(self.micro_batch)])
+        # The small later layers run faster in channels-last.
+        return late(h.contiguous(memory_format=torch.channels_last))[:, 0]  # (B, 4, n_groups)
+
+    def _early_nchw(self, x: torch.Tensor) -> torch.Tensor:
+        for layer in self.features[:EARLY_LAYERS]:
+            x = _PoolChannelsLast.apply(x) if isinstance(layer, nn.MaxPool2d) else layer(x)
+        return x
 
 
 class FastProxEmoNet(nn.Module):

@@ -29,7 +29,7 @@ from proxemo_sim.gait.dataset import generator_fingerprint
 from proxemo_sim.provenance import git_revision
 
 from .augment import augment, camera_imperfections
-from .checkpoint import CONFIG_FILE, check_tensors, save_model, save_tensors, write_json
+from .checkpoint import CONFIG_FILE, WEIGHTS_FILE, check_tensors, save_model, save_tensors, write_json
 from .classifier import fill_missing
 from .config import AugmentConfig, TrainConfig
 from .embedding import embed_for
@@ -54,6 +54,44 @@ def package_versions() -> dict[str, str]:
 def machine_description() -> str:
     cpu = platform.processor() or platform.machine()
     return f"{cpu}, {platform.system()}, {torch.get_num_threads()} torch thread(s)"
+
+
+def bf16_native() -> bool:
+    """Whether oneDNN runs bf16 on this processor's own instructions (AVX-512 BF16 or AMX)."""
+    try:
+        return bool(torch.ops.mkldnn._is_mkldnn_bf16_supported())
+    except (AttributeError, RuntimeError):
+        return False
+
+
+def uses_bf16(precision: str, device: torch.device = torch.device("cpu")) -> bool:
+    if device.type == "cuda":
+        return precision == "bf16" or (precision == "auto" and torch.cuda.is_bf16_supported())
+    return precision == "bf16" or (precision == "auto" and bf16_native())
+
+
+def training_device(name: str) -> torch.device:
+    """The device a run trains on: ``name`` is "cpu", "cuda" or "auto" (cuda where torch sees a GPU)."""
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    if name == "cuda" and not torch.cuda.is_available():
+        raise ValueError("--device cuda: torch sees no CUDA GPU here (use --device auto or cpu)")
+    return torch.device(name)
+
+
+def _init_weights(model: torch.nn.Module, cfg: TrainConfig) -> None:
+    """Start from the weights of the model folder ``cfg.init_from`` (same kind, groups and input)."""
+    folder = Path(cfg.init_from)
+    config = read_json(folder / CONFIG_FILE)
+    mismatch = [key for key, want in (("model", cfg.model), ("n_groups", cfg.n_groups),
+                                      ("input", cfg.model_input())) if config.get(key) != want]
+    if mismatch:
+        raise ValueError(f"--init-from {folder}: its {', '.join(mismatch)} differ from this run's "
+                         f"({cfg.model}, {cfg.n_groups} groups, input {cfg.model_input()})")
+    path = folder / WEIGHTS_FILE
+    weights = read_safetensors(path)
+    check_tensors(path, weights, model.state_dict(), f"the {cfg.model} model of --init-from")
+    model.load_state_dict(weights)
 
 
 def _seed(*parts: int) -> int:
@@ -192,7 +230,8 @@ def _resolved(cfg: TrainConfig) -> dict:
 
 # Settings that may change between a run and its resumption (they do not change what is computed
 # up to the point where the run stopped).
-_RESUMABLE_CHANGES = ("epochs", "time_limit_min", "checkpoint_every", "out", "data", "threads")
+_RESUMABLE_CHANGES = ("epochs", "time_limit_min", "checkpoint_every", "out", "data", "threads", "device",
+                      "precision", "init_from")
 
 
 def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict:
@@ -209,11 +248,15 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
         raise FileNotFoundError(f"--resume: no {STATE_FILE} in {out}")
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(cfg.threads)
+    device = training_device(cfg.device)
     resolved = _resolved(cfg)
 
     data = _Data(cfg)
     torch.manual_seed(_seed(cfg.seed, 1))
     model = build_model(cfg.model, cfg.n_groups, **cfg.model_kwargs)
+    if cfg.init_from and not resume:
+        _init_weights(model, cfg)
+    model.to(device)
     opt = torch.optim.Adam(model.parameters(), lr=cfg.lr, betas=(cfg.beta1, cfg.beta2),
                            weight_decay=cfg.weight_decay)
     n_train = len(data.train)
@@ -245,6 +288,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
                 "git_revision": git_revision(), "machine": machine_description(),
                 "n_parameters": count_parameters(model), "n_gaits": data.n_gaits,
                 "data_sha256": data.fingerprint, "generator": generator_fingerprint(),
+                "precision": "bf16" if uses_bf16(cfg.precision, device) else "fp32", "device": str(device),
                 "n_train_views": n_train, "steps_per_epoch": steps_per_epoch,
                 "source_window": data.source_window}
 
@@ -263,6 +307,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
         save_model(out, model, model_config(stopped))
 
     augment_cfg = AugmentConfig(**cfg.augment_config)
+    bf16 = uses_bf16(cfg.precision, device)
     camera_aug = augment_cfg.camera_noise or augment_cfg.dropout_max > 0 or augment_cfg.occlusion_prob > 0
     n_loop = int(round(cfg.batch_size * cfg.loop_share)) if data.loop is not None else 0
     total_steps = cfg.epochs * steps_per_epoch
@@ -307,7 +352,9 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
                 target = torch.cat([target, loop_target])
                 idx = np.concatenate([idx, loop_idx])
             torch.manual_seed(_seed(cfg.seed, 4, epoch, step))  # dropout
-            loss = F.cross_entropy(cell_logits(model(embed_for(cfg.model, joints, cfg.model_input()))), target)
+            with torch.autocast(device.type, dtype=torch.bfloat16, enabled=bf16):
+                logits = model(embed_for(cfg.model, joints, cfg.model_input()).to(device))
+            loss = F.cross_entropy(cell_logits(logits).float(), target.to(device))
             opt.zero_grad(set_to_none=True)
             loss.backward()
             if cfg.grad_clip > 0:
@@ -361,7 +408,8 @@ def _validate_loop(model: torch.nn.Module, cfg: TrainConfig, loop: dict, batch_s
         for s in range(0, len(loop["emotion"]), batch_size):
             idx = np.arange(s, min(s + batch_size, len(loop["emotion"])))
             joints, _ = _loop_batch(loop, idx, cfg.window, cfg.n_groups)
-            logits = model(embed_for(cfg.model, joints, cfg.model_input()))
+            device = next(model.parameters()).device
+            logits = model(embed_for(cfg.model, joints, cfg.model_input()).to(device)).float().cpu()
             probs = torch.softmax(logits.reshape(len(idx), -1), dim=1).reshape(len(idx), 4, cfg.n_groups)
             hits_e += int((probs.sum(2).argmax(1).numpy() == loop["emotion"][idx]).sum())
             hits_v += int((probs.sum(1).argmax(1).numpy() == loop["view_group"][idx]).sum())
