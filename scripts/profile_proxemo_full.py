@@ -50,7 +50,8 @@ def profile_path(micro_batch: int, batch: int) -> None:
         step()
     events = prof.key_averages(group_by_input_shape=True)
     total = sum(e.self_cpu_time_total for e in events) / 1e6
-    label = "whole batch, channels-last (before)" if micro_batch <= 0 else f"micro-batches of {micro_batch}, NCHW first block"
+    label = ("whole batch, channels-last (before)" if micro_batch <= 0
+             else f"micro-batches of {micro_batch}, NCHW first block")
     print(f"\n### {label}: {total:.2f} s of operator time, batch {batch}, {torch.get_num_threads()} thread(s)\n")
     print("| operator | input shapes | calls | ms | share | GFLOP/s |\n|---|---|---|---|---|---|")
     for e in sorted(events, key=lambda e: -e.self_cpu_time_total)[:14]:

@@ -71,9 +71,9 @@ def test_micro_batched_forward_and_gradients_equal_the_whole_batch_path():
         torch.nn.functional.cross_entropy(out.reshape(3, -1), target).backward()
         outputs.append(out.detach())
         grads.append([p.grad.clone() for p in net.parameters()])
-    for out, grad in zip(outputs[1:], grads[1:]):
+    for out, grad in zip(outputs[1:], grads[1:], strict=True):
         torch.testing.assert_close(out, outputs[0], rtol=1e-4, atol=1e-5)
-        for g, g0 in zip(grad, grads[0]):
+        for g, g0 in zip(grad, grads[0], strict=True):
             torch.testing.assert_close(g, g0, rtol=1e-3, atol=1e-3 * float(g0.abs().max()) + 1e-7)
     net.eval()
     with torch.inference_mode():

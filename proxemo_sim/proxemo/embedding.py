@@ -130,7 +130,8 @@ def embed_small_relative(joints: np.ndarray | torch.Tensor, step: int = FAST_STE
     return relative_joints(x[:, ::step]).permute(0, 3, 1, 2).contiguous()
 
 
-_EMBEDDERS = {("full", MINMAX): embed_gaits, ("full", WINDOW_RELATIVE): embed_gaits_window, ("fast", MINMAX): embed_small,
+_EMBEDDERS = {("full", MINMAX): embed_gaits,
+              ("full", WINDOW_RELATIVE): embed_gaits_window, ("fast", MINMAX): embed_small,
               ("fast", ROOT_RELATIVE): embed_small_relative, ("lstm", ROOT_RELATIVE): embed_sequence,
               ("fast", WINDOW_RELATIVE): embed_small_window, ("lstm", WINDOW_RELATIVE): embed_sequence_window}
 

@@ -64,8 +64,8 @@ def bf16_native() -> bool:
         return False
 
 
-def uses_bf16(precision: str, device: torch.device = torch.device("cpu")) -> bool:
-    if device.type == "cuda":
+def uses_bf16(precision: str, device: torch.device | None = None) -> bool:
+    if device is not None and device.type == "cuda":
         return precision == "bf16" or (precision == "auto" and torch.cuda.is_bf16_supported())
     return precision == "bf16" or (precision == "auto" and bf16_native())
 
