@@ -61,6 +61,56 @@ def test_same_seed_same_weights(ppo_run, tmp_path):
     assert a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a)
 
 
+def test_a_resumed_run_continues_bit_for_bit(tmp_path, capsys):
+    """512 steps in one go against 256 steps, then --resume to 512: the same weights, the same evaluations."""
+    run = ["--timesteps", "512", "--n-steps", "64", "--batch-size", "64", "--n-epochs", "2", "--eval-every", "128",
+           "--eval-episodes", "1", "--checkpoint-every", "128", "--no-progress"]
+    straight, split = tmp_path / "straight", tmp_path / "split"
+    assert main(["train-rl", "--out", str(straight), *run]) == 0
+    first = [*run]
+    first[1] = "256"
+    assert main(["train-rl", "--out", str(split), *first]) == 0
+    assert json.loads((split / "config.json").read_text())["config"]["timesteps"] == 256
+    assert main(["train-rl", "--out", str(split), *first]) == 2  # a run is there: --resume or --overwrite
+    assert "--resume" in capsys.readouterr().err
+    assert main(["train-rl", "--out", str(split), *run, "--resume"]) == 0
+    a, b = load_file(str(straight / "policy.safetensors")), load_file(str(split / "policy.safetensors"))
+    assert a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a)
+    ra, rb = (json.loads((d / "config.json").read_text()) for d in (straight, split))
+    assert ra["evaluations"] == rb["evaluations"] and len(ra["evaluations"]) == 4
+    assert rb["resumed_from"] == 256 and rb["stopped"] == "done"
+    # Ctrl-C in the middle of the third update: the checkpoint at 128 steps stays, the record says so, and the
+    # resumed run still ends with the uninterrupted run's weights.
+    from stable_baselines3 import PPO
+
+    calls = {"n": 0}
+    original = PPO.train
+
+    def interrupted_train(self):
+        calls["n"] += 1
+        if calls["n"] == 3:
+            raise KeyboardInterrupt
+        return original(self)
+
+    broken = tmp_path / "interrupted"
+    PPO.train = interrupted_train
+    try:
+        assert main(["train-rl", "--out", str(broken), *run]) == 130
+    finally:
+        PPO.train = original
+    record = json.loads((broken / "config.json").read_text())
+    assert record["stopped"] == "interrupted" and record["checkpoint_timesteps"] == 128
+    assert not (broken / "agent.json").exists() and "interrupted" in capsys.readouterr().err
+    assert main(["train-rl", "--out", str(broken), *run, "--resume"]) == 0
+    c = load_file(str(broken / "policy.safetensors"))
+    assert all(np.array_equal(a[k], c[k]) for k in a)
+    # What a resumed run may not change, it may not.
+    assert main(["train-rl", "--out", str(split), *run, "--resume", "--learning-rate", "0.001"]) == 2
+    assert "learning_rate" in capsys.readouterr().err
+    assert main(["train-rl", "--out", str(tmp_path / "none"), *run, "--resume"]) == 2
+    assert "no checkpoint.safetensors" in capsys.readouterr().err
+
+
 def test_sac_trains_too(tmp_path):
     assert main(["train-rl", "--algo", "sac", "--out", str(tmp_path / "sac"), "--timesteps", "200",
                  "--batch-size", "32", "--eval-every", "0", "--no-progress"]) == 0

@@ -76,6 +76,9 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as exc:  # a path the system refuses, a full disk: one line, nothing half-written left
         print(f"proxemo-sim {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except KeyboardInterrupt:  # Ctrl-C: what the command had finished is kept (its help says what resumes)
+        print(f"proxemo-sim {args.command}: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

@@ -37,6 +37,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                     help="forward: the agent cannot reverse (the lidar looks ahead); identity: raw actions")
     tr.add_argument("--eval-every", type=int, default=d.eval_every, help="steps between evaluations (0: none)")
     tr.add_argument("--eval-episodes", type=int, default=d.eval_episodes)
+    tr.add_argument("--checkpoint-every", type=int, default=d.checkpoint_every,
+                    help="PPO: steps between resumable checkpoints, rounded up to whole rollouts (0: none; each "
+                         "checkpoint starts every env on a new seeded episode)")
+    tr.add_argument("--resume", action="store_true",
+                    help="continue the PPO run in --out from its checkpoint, bit for bit (--timesteps may grow)")
     tr.add_argument("--tensorboard", action="store_true", help="write TensorBoard logs into the run folder")
     tr.add_argument("--no-progress", action="store_true")
     tr.set_defaults(func=_train)
@@ -53,6 +58,7 @@ def _train(args: argparse.Namespace) -> int:
                         n_epochs=args.n_epochs, ent_coef=args.ent_coef, extractor=args.extractor,
                         lidar_pool=args.lidar_pool, lidar_clip=args.lidar_clip, action_map=args.action_map,
                         eval_every=args.eval_every, eval_episodes=args.eval_episodes, tensorboard=args.tensorboard,
+                        checkpoint_every=args.checkpoint_every, resume=args.resume,
                         progress=not args.no_progress)
     record = train(cfg)
     last = record["evaluations"][-1] if record["evaluations"] else None

@@ -156,3 +156,40 @@ def load_model(model_dir: Path) -> tuple[nn.Module, dict]:
     model.load_state_dict(state, strict=True)
     model.eval()
     return model, config
+
+
+def optimizer_tensors(opt: torch.optim.Optimizer) -> dict[str, torch.Tensor]:
+    """An optimizer's state as ``optim.<parameter index>.<name>`` tensors (for a safetensors checkpoint)."""
+    out = {}
+    for i, st in opt.state_dict()["state"].items():
+        for name, value in st.items():
+            out[f"optim.{i}.{name}"] = torch.as_tensor(value)
+    return out
+
+
+_ADAM_STATE = ("step", "exp_avg", "exp_avg_sq")
+
+
+def load_optimizer(opt: torch.optim.Optimizer, tensors: dict[str, torch.Tensor], path: Path) -> None:
+    """Put the ``optim.<param index>.<name>`` tensors of a checkpoint into the Adam optimizer, after checking
+    that each parameter has its complete state with the parameter's shape (``path`` names the file)."""
+    params = [p for group in opt.param_groups for p in group["params"]]
+    state: dict[int, dict] = {}
+    for key, value in tensors.items():
+        if not key.startswith("optim."):
+            continue
+        parts = key.split(".", 2)
+        if len(parts) != 3 or not parts[1].isdecimal() or int(parts[1]) >= len(params) or parts[2] not in _ADAM_STATE:
+            raise ValueError(f"{path}: {key} is not Adam state of one of the model's {len(params)} parameters")
+        i, name = int(parts[1]), parts[2]
+        shape = torch.Size([]) if name == "step" else params[i].shape
+        if value.shape != shape or value.dtype != torch.float32 or not torch.isfinite(value).all():
+            raise ValueError(f"{path}: {key} is {value.dtype} {tuple(value.shape)}; expected finite float32 "
+                             f"{tuple(shape)}")
+        state.setdefault(i, {})[name] = value
+    incomplete = sorted(i for i, st in state.items() if len(st) != len(_ADAM_STATE))
+    if incomplete:
+        raise ValueError(f"{path}: incomplete Adam state for parameters {incomplete[:5]}")
+    state_dict = opt.state_dict()
+    state_dict["state"] = state
+    opt.load_state_dict(state_dict)

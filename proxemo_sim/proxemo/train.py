@@ -29,7 +29,16 @@ from proxemo_sim.gait.dataset import generator_fingerprint
 from proxemo_sim.provenance import git_revision
 
 from .augment import augment, camera_imperfections
-from .checkpoint import CONFIG_FILE, WEIGHTS_FILE, check_tensors, save_model, save_tensors, write_json
+from .checkpoint import (
+    CONFIG_FILE,
+    WEIGHTS_FILE,
+    check_tensors,
+    load_optimizer,
+    optimizer_tensors,
+    save_model,
+    save_tensors,
+    write_json,
+)
 from .classifier import fill_missing
 from .config import AugmentConfig, TrainConfig
 from .embedding import embed_for
@@ -162,42 +171,6 @@ def _loop_batch(loop: dict, idx: np.ndarray, window: int, n_groups: int) -> tupl
     return joints.astype(np.float32), target
 
 
-def _optimizer_tensors(opt: torch.optim.Optimizer) -> dict[str, torch.Tensor]:
-    out = {}
-    for i, st in opt.state_dict()["state"].items():
-        for name, value in st.items():
-            out[f"optim.{i}.{name}"] = torch.as_tensor(value)
-    return out
-
-
-_ADAM_STATE = ("step", "exp_avg", "exp_avg_sq")
-
-
-def _load_optimizer(opt: torch.optim.Optimizer, tensors: dict[str, torch.Tensor], path: Path) -> None:
-    """Put the ``optim.<param index>.<name>`` tensors of a checkpoint into the Adam optimizer, after checking
-    that each parameter has its complete state with the parameter's shape (``path`` names the file)."""
-    params = [p for group in opt.param_groups for p in group["params"]]
-    state: dict[int, dict] = {}
-    for key, value in tensors.items():
-        if not key.startswith("optim."):
-            continue
-        parts = key.split(".", 2)
-        if len(parts) != 3 or not parts[1].isdecimal() or int(parts[1]) >= len(params) or parts[2] not in _ADAM_STATE:
-            raise ValueError(f"{path}: {key} is not Adam state of one of the model's {len(params)} parameters")
-        i, name = int(parts[1]), parts[2]
-        shape = torch.Size([]) if name == "step" else params[i].shape
-        if value.shape != shape or value.dtype != torch.float32 or not torch.isfinite(value).all():
-            raise ValueError(f"{path}: {key} is {value.dtype} {tuple(value.shape)}; expected finite float32 "
-                             f"{tuple(shape)}")
-        state.setdefault(i, {})[name] = value
-    incomplete = sorted(i for i, st in state.items() if len(st) != len(_ADAM_STATE))
-    if incomplete:
-        raise ValueError(f"{path}: incomplete Adam state for parameters {incomplete[:5]}")
-    state_dict = opt.state_dict()
-    state_dict["state"] = state
-    opt.load_state_dict(state_dict)
-
-
 def _read_state(path: Path, steps_per_epoch: int) -> dict:
     """checkpoint.json of an interrupted run, checked field by field (``train`` then continues from it)."""
     state = read_json(path)
@@ -279,7 +252,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
         weights = {k[len("model."):]: v for k, v in tensors.items() if k.startswith("model.")}
         check_tensors(checkpoint, weights, model.state_dict(), f"the {cfg.model} model of {state_path}")
         model.load_state_dict(weights)
-        _load_optimizer(opt, tensors, checkpoint)
+        load_optimizer(opt, tensors, checkpoint)
     split_text = {"seed": cfg.seed, "fractions": list(cfg.split), **data.keys}
     write_json(out / SPLIT_FILE, split_text)
 
@@ -301,7 +274,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
                 "history": state["history"]}
 
     def save_checkpoint(stopped: str) -> None:
-        tensors = {f"model.{k}": v for k, v in model.state_dict().items()} | _optimizer_tensors(opt)
+        tensors = {f"model.{k}": v for k, v in model.state_dict().items()} | optimizer_tensors(opt)
         save_tensors(out / CHECKPOINT_FILE, tensors)
         write_json(state_path, {**state, "config": resolved})
         save_model(out, model, model_config(stopped))

@@ -5,6 +5,14 @@ resolved arguments, seeds, package versions, git revision, machine, wall time an
 evaluations), ``evaluations.npz`` from SB3's ``EvalCallback`` (which reads ``info["is_success"]``),
 and TensorBoard logs when asked.
 
+A PPO run is checkpointed every ``checkpoint_every`` steps (rounded up to whole rollouts) into
+``checkpoint.safetensors``: policy, Adam state, the random generators, the step count and the evaluations so
+far. At each checkpoint every training environment is reset with a seed drawn from (seed, steps done) and each
+evaluation reseeds its environment the same way, so a run resumed with ``--resume`` continues bit for bit as
+it would have without the interruption (``tests/test_rl.py``). The reset at a rollout boundary is an ordinary
+truncation for PPO (the rollout's last value is bootstrapped); ``--checkpoint-every 0`` gives the runs of
+before session 7 exactly.
+
 ``features`` picks the observation: ``lidar`` (lidar, goal, velocity), ``pedestrians`` (plus the
 tracked-pedestrian table without emotions: the classifier is off) or ``emotions`` (the same table
 with the fast ProxEmo classifier's probabilities), so the worth of the emotion features can be
@@ -14,6 +22,7 @@ measured with everything else equal.
 from __future__ import annotations
 
 import json
+import sys
 import time
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
@@ -52,6 +61,8 @@ class RLTrainConfig:
     lidar_clip: float = 5.0  # social extractor: ranges clipped here (m) before scaling to [0, 1]
     action_map: str = "forward"  # forward (never reverse: the scan looks ahead) | identity (rl/actions.py)
     eval_every: int = 20_000  # environment steps between evaluations (0: none)
+    checkpoint_every: int = 50_000  # PPO: steps between resumable checkpoints, rounded up to whole rollouts (0: none)
+    resume: bool = False  # continue the run in ``out`` from its checkpoint
     eval_episodes: int = 10
     tensorboard: bool = False
     progress: bool = True
@@ -77,8 +88,11 @@ class RLTrainConfig:
         for name in ("timesteps", "n_envs", "n_steps", "batch_size", "eval_episodes", "n_epochs", "lidar_pool"):
             if getattr(self, name) < 1:
                 raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(self, name)!r}")
-        if self.eval_every < 0:
-            raise ValueError(f"--eval-every must be >= 0, got {self.eval_every!r}")
+        if self.eval_every < 0 or self.checkpoint_every < 0:
+            raise ValueError(f"--eval-every and --checkpoint-every must be >= 0, got {self.eval_every!r} and "
+                             f"{self.checkpoint_every!r}")
+        if self.resume and self.algo != "ppo":
+            raise ValueError("--resume: only PPO runs are checkpointed (SAC's replay buffer is not saved)")
         if not (0 < self.learning_rate < 1 and 0 < self.gamma <= 1):
             raise ValueError("--learning-rate must be in (0, 1) and --gamma in (0, 1]")
 
@@ -89,25 +103,29 @@ def progress_callback(total: int, enabled: bool = True, desc: str = "train-rl"):
     from tqdm import tqdm
 
     class Progress(BaseCallback):
-        def _on_training_start(self) -> None:
-            self.bar = tqdm(total=total, desc=desc, unit="step", disable=not enabled)
+        bar = None
+
+        def _on_training_start(self) -> None:  # once per segment of a checkpointed run: one bar for all
+            if self.bar is None:
+                self.bar = tqdm(total=total, initial=self.model.num_timesteps, desc=desc, unit="step",
+                                disable=not enabled)
 
         def _on_step(self) -> bool:
             self.bar.update(self.training_env.num_envs)
             return True
 
-        def _on_training_end(self) -> None:
-            self.bar.close()
+        def close(self) -> None:
+            if self.bar is not None:
+                self.bar.close()
 
     return Progress()
 
 
-def snapshot_callback(out: Path, save):
+def snapshot_callback(out: Path, save, clock):
     """After each evaluation, save the agent into ``out/latest`` and, on a new best success rate
-    (ties go to the later one), into ``out/best``: long runs keep their best policy if stopped."""
+    (ties go to the later one), into ``out/best``: long runs keep their best policy if stopped.
+    ``clock()`` gives the run's training seconds so far (a resumed run's included)."""
     from stable_baselines3.common.callbacks import BaseCallback
-
-    started = time.perf_counter()
 
     class Snapshot(BaseCallback):
         best = -1.0
@@ -115,7 +133,7 @@ def snapshot_callback(out: Path, save):
         def _on_step(self) -> bool:
             successes = self.parent.evaluations_successes[-1] if self.parent.evaluations_successes else []
             rate = float(sum(successes) / len(successes)) if successes else 0.0
-            elapsed = time.perf_counter() - started
+            elapsed = max(clock(), 1e-9)
             # One line per evaluation, progress bar or not: how far, how fast (steps/s, evaluation included).
             print(f"train-rl: {self.num_timesteps:,} steps in {elapsed:.0f} s ({self.num_timesteps / elapsed:.0f} "
                   f"steps/s), evaluation success {rate:.2f} over {len(successes)} episodes", flush=True)
@@ -139,14 +157,12 @@ def policy_kwargs_for(cfg: RLTrainConfig) -> dict:
 
 def train(cfg: RLTrainConfig) -> dict:
     import gymnasium as gym
-    import torch
-    from stable_baselines3.common.callbacks import CallbackList, EvalCallback
+    import numpy as np
+    from stable_baselines3.common.callbacks import CallbackList
     from stable_baselines3.common.env_util import make_vec_env
     from stable_baselines3.common.monitor import Monitor
 
     import proxemo_sim  # noqa: F401  (registers the environments)
-    from proxemo_sim.files import atomic_write_text
-    from proxemo_sim.proxemo.train import git_revision, machine_description, package_versions
     from proxemo_sim.rl.agents import algorithm_class, save_agent
     from proxemo_sim.rl.features import policy_kwargs_from_json
 
@@ -162,11 +178,7 @@ def train(cfg: RLTrainConfig) -> dict:
             raise ValueError("--tensorboard needs the tensorboard package: pip install tensorboard") from None
         tensorboard_dir = str(Path(cfg.out) / "tensorboard")
     out = Path(cfg.out)
-    if out.exists() and not out.is_dir():
-        raise ValueError(f"--out {out} is a file; expected a run folder")
-    if (out / "agent.json").exists() and not cfg.overwrite:
-        raise ValueError(f"{out} already holds an agent (agent.json); pass --overwrite to replace it or choose "
-                         "another --out folder")
+    _check_run_folder(out, cfg)
     out.mkdir(parents=True, exist_ok=True)
     env_kwargs = dict(FEATURES[cfg.features])
     from functools import partial
@@ -193,8 +205,15 @@ def train(cfg: RLTrainConfig) -> dict:
                      **common)
     else:
         model = algo("MultiInputPolicy", venv, **common)
-    callbacks = [progress_callback(cfg.timesteps, cfg.progress)]
-    eval_env = None
+    progress = progress_callback(cfg.timesteps, cfg.progress)
+    callbacks = [progress]
+    segment = segment_steps(cfg)
+    eval_env = eval_cb = snapshot = None
+    elapsed = {"before": 0.0, "since": time.perf_counter()}
+
+    def clock() -> float:
+        return elapsed["before"] + time.perf_counter() - elapsed["since"]
+
     if cfg.eval_every:
         eval_env = Monitor(wrap(gym.make(cfg.env, **env_kwargs)))
         eval_env.reset(seed=cfg.seed + 10_000)
@@ -202,29 +221,197 @@ def train(cfg: RLTrainConfig) -> dict:
             save_agent(model, folder, cfg.algo, cfg.env, env_kwargs, policy_kwargs,
                        extra={"features": cfg.features, "seed": cfg.seed, "action_map": cfg.action_map, **extra})
 
-        callbacks.append(EvalCallback(eval_env, n_eval_episodes=cfg.eval_episodes, deterministic=True,
-                                      eval_freq=max(cfg.eval_every // cfg.n_envs, 1), log_path=str(out),
-                                      best_model_save_path=None, verbose=0,
-                                      callback_after_eval=snapshot_callback(out, save)))
+        snapshot = snapshot_callback(out, save, clock)
+        eval_cb = _evaluation_callback(cfg, eval_env, out, snapshot, reseed=segment > 0)
+        callbacks.append(eval_cb)
+    resumed_from = 0
+    if cfg.resume:
+        elapsed["before"] = load_checkpoint(out / CHECKPOINT_FILE, model, cfg, eval_cb, snapshot)
+        resumed_from = model.num_timesteps
     start = time.perf_counter()
-    model.learn(total_timesteps=cfg.timesteps, callback=CallbackList(callbacks))
+    elapsed["since"] = start
+    try:
+        while model.num_timesteps < cfg.timesteps:
+            done = model.num_timesteps
+            if done > 0:  # a segment boundary: every env starts a new episode from a seed of (seed, steps done)
+                venv.seed(_boundary_seed(cfg.seed, done, 0))
+                model._last_obs = venv.reset()
+                model._last_episode_starts = np.ones((venv.num_envs,), dtype=bool)
+            steps = cfg.timesteps - done if not segment else min(segment, cfg.timesteps - done)
+            model.learn(total_timesteps=steps, callback=CallbackList(callbacks), reset_num_timesteps=done == 0)
+            if segment and model.num_timesteps % segment == 0:
+                save_checkpoint(out / CHECKPOINT_FILE, model, cfg, eval_cb, snapshot, clock())
+    except KeyboardInterrupt:
+        progress.close()
+        record = _write_record(out, cfg, env_kwargs, eval_cb, clock(), time.perf_counter() - start,
+                               model.num_timesteps - resumed_from, resumed_from, stopped="interrupted")
+        done = record.get("checkpoint_timesteps")
+        print(f"train-rl: interrupted at {model.num_timesteps:,} steps; "
+              + (f"--resume continues from the checkpoint at {done:,}" if done else "no checkpoint yet"),
+              file=sys.stderr, flush=True)
+        raise
+    progress.close()
     seconds = time.perf_counter() - start
-    evaluations = []
     if eval_env is not None:
-        cb = callbacks[-1]
-        for step, results, successes in zip(cb.evaluations_timesteps, cb.evaluations_results,
-                                            cb.evaluations_successes or [[]] * len(cb.evaluations_timesteps),
-                                            strict=True):
-            evaluations.append({"timesteps": int(step), "mean_return": float(sum(results) / len(results)),
-                                "success_rate": float(sum(successes) / len(successes)) if successes else None})
         eval_env.close()
     venv.close()
     save_agent(model, out, cfg.algo, cfg.env, env_kwargs, policy_kwargs,
                extra={"timesteps": cfg.timesteps, "features": cfg.features, "seed": cfg.seed,
                       "action_map": cfg.action_map})
-    record = {"config": asdict(cfg), "env_kwargs": env_kwargs, "train_seconds": seconds,
-              "steps_per_second": cfg.timesteps / seconds, "evaluations": evaluations,
-              "git_revision": git_revision(), "packages": package_versions(), "machine": machine_description(),
-              "torch_threads": torch.get_num_threads()}
+    return _write_record(out, cfg, env_kwargs, eval_cb, clock(), seconds, model.num_timesteps - resumed_from,
+                         resumed_from, stopped="done")
+
+
+def _write_record(out: Path, cfg: RLTrainConfig, env_kwargs: dict, eval_cb, train_seconds: float,
+                  session_seconds: float, session_steps: int, resumed_from: int, stopped: str) -> dict:
+    import torch
+
+    from proxemo_sim.files import atomic_write_text
+    from proxemo_sim.proxemo.train import git_revision, machine_description, package_versions
+
+    evaluations = []
+    if eval_cb is not None:
+        for step, results, successes in zip(eval_cb.evaluations_timesteps, eval_cb.evaluations_results,
+                                            eval_cb.evaluations_successes or [[]] * len(eval_cb.evaluations_timesteps),
+                                            strict=True):
+            evaluations.append({"timesteps": int(step), "mean_return": float(sum(results) / len(results)),
+                                "success_rate": float(sum(successes) / len(successes)) if successes else None})
+    record = {"config": asdict(cfg), "env_kwargs": env_kwargs, "stopped": stopped, "train_seconds": train_seconds,
+              "steps_per_second": session_steps / max(session_seconds, 1e-9), "resumed_from": resumed_from,
+              "checkpoint_timesteps": _checkpoint_steps(out / CHECKPOINT_FILE),
+              "evaluations": evaluations, "git_revision": git_revision(), "packages": package_versions(),
+              "machine": machine_description(), "torch_threads": torch.get_num_threads()}
     atomic_write_text(out / "config.json", json.dumps(record, indent=2, default=list) + "\n")
     return record
+
+
+CHECKPOINT_FILE = "checkpoint.safetensors"
+# Settings a resumed run may change: they do not alter what is computed up to the checkpoint.
+RESUMABLE_CHANGES = ("timesteps", "out", "overwrite", "resume", "progress", "tensorboard")
+
+
+def _checkpoint_steps(path: Path) -> int | None:
+    """Steps done at the checkpoint in ``path`` (None: none there)."""
+    if not path.is_file():
+        return None
+    from proxemo_sim.files import read_safetensors
+
+    return int(json.loads(bytes(read_safetensors(path)["state.json"].numpy()).decode())["num_timesteps"])
+
+
+def segment_steps(cfg: RLTrainConfig) -> int:
+    """Steps between checkpoints: ``checkpoint_every`` rounded up to whole PPO rollouts (0: no checkpoints)."""
+    if cfg.algo != "ppo" or cfg.checkpoint_every == 0:
+        return 0
+    rollout = cfg.n_steps * cfg.n_envs
+    return -(-cfg.checkpoint_every // rollout) * rollout
+
+
+def _boundary_seed(seed: int, steps: int, salt: int) -> int:
+    import numpy as np
+
+    return int(np.random.SeedSequence([seed, steps, salt]).generate_state(1)[0] % (2**31))
+
+
+def _check_run_folder(out: Path, cfg: RLTrainConfig) -> None:
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out {out} is a file; expected a run folder")
+    if cfg.resume:
+        if not (out / CHECKPOINT_FILE).is_file():
+            raise ValueError(f"--resume: no {CHECKPOINT_FILE} in {out} (a run checkpoints every "
+                             "--checkpoint-every steps)")
+        return
+    for name, what in (("agent.json", "an agent (agent.json)"), (CHECKPOINT_FILE, f"a run ({CHECKPOINT_FILE})")):
+        if (out / name).exists() and not cfg.overwrite:
+            raise ValueError(f"{out} already holds {what}; pass --resume to continue the run, --overwrite to "
+                             "replace it, or choose another --out folder")
+    if cfg.overwrite:
+        (out / CHECKPOINT_FILE).unlink(missing_ok=True)
+
+
+def _evaluation_callback(cfg: RLTrainConfig, eval_env, out: Path, snapshot, reseed: bool):
+    """SB3's EvalCallback; with ``reseed`` each evaluation first reseeds its env from (seed, evaluation index),
+    so that a resumed run evaluates on the same episodes as an uninterrupted one."""
+    from stable_baselines3.common.callbacks import EvalCallback
+
+    class SeededEvalCallback(EvalCallback):
+        def _on_step(self) -> bool:
+            if reseed and self.eval_freq > 0 and self.n_calls % self.eval_freq == 0:
+                self.eval_env.seed(_boundary_seed(cfg.seed, len(self.evaluations_timesteps), 1))
+            return super()._on_step()
+
+    return SeededEvalCallback(eval_env, n_eval_episodes=cfg.eval_episodes, deterministic=True,
+                              eval_freq=max(cfg.eval_every // cfg.n_envs, 1), log_path=str(out),
+                              best_model_save_path=None, verbose=0, callback_after_eval=snapshot)
+
+
+_EVAL_LISTS = ("evaluations_timesteps", "evaluations_results", "evaluations_length", "evaluations_successes")
+
+
+def save_checkpoint(path: Path, model, cfg: RLTrainConfig, eval_cb, snapshot, train_seconds: float) -> None:
+    """Everything a PPO run needs to continue bit for bit, in one safetensors file (written atomically): the
+    policy, Adam's state, torch's and numpy's generators, and as JSON the counters and evaluations so far."""
+    import numpy as np
+    import torch
+
+    from proxemo_sim.proxemo.checkpoint import optimizer_tensors, save_tensors
+
+    # SB3 draws its minibatch order from numpy's global generator: its state is part of the run's.
+    name, keys, pos, has_gauss, cached = np.random.get_state()  # noqa: NPY002
+    state = {"config": asdict(cfg), "num_timesteps": int(model.num_timesteps), "n_updates": int(model._n_updates),
+             "episode_num": int(model._episode_num), "numpy_rng": [name, int(pos), int(has_gauss), float(cached)],
+             "train_seconds": float(train_seconds), "snapshot_best": None if snapshot is None else snapshot.best}
+    if eval_cb is not None:
+        state["eval"] = {"n_calls": int(eval_cb.n_calls), "best_mean_reward": float(eval_cb.best_mean_reward),
+                         "last_mean_reward": float(eval_cb.last_mean_reward),
+                         **{k: getattr(eval_cb, k) for k in _EVAL_LISTS}}
+    text = json.dumps(state, default=lambda v: v.item() if hasattr(v, "item") else list(v)).encode()
+    tensors = {f"policy.{k}": v for k, v in model.policy.state_dict().items()}
+    tensors |= optimizer_tensors(model.policy.optimizer)
+    tensors |= {"rng.torch": torch.get_rng_state(), "rng.numpy": torch.as_tensor(keys.astype(np.int64)),
+                "state.json": torch.frombuffer(bytearray(text), dtype=torch.uint8)}
+    save_tensors(path, tensors)
+
+
+def load_checkpoint(path: Path, model, cfg: RLTrainConfig, eval_cb, snapshot) -> float:
+    """Put the state of ``save_checkpoint`` back into a freshly built run; returns its training seconds."""
+    import numpy as np
+    import torch
+
+    from proxemo_sim.files import read_safetensors
+    from proxemo_sim.proxemo.checkpoint import check_tensors, load_optimizer
+
+    tensors = read_safetensors(path)
+    try:
+        state = json.loads(bytes(tensors["state.json"].numpy()).decode())
+        old = state["config"]
+        numpy_keys = tensors["rng.numpy"].numpy().astype(np.uint32)
+        torch_rng = tensors["rng.torch"]
+    except (KeyError, ValueError, TypeError, UnicodeDecodeError) as exc:
+        raise ValueError(f"{path}: not a train-rl checkpoint ({exc})") from None
+    defaults = asdict(RLTrainConfig())
+    now = asdict(cfg)
+    changed = [k for k in now if k not in RESUMABLE_CHANGES and old.get(k, defaults[k]) != now[k]]
+    if changed:
+        raise ValueError(f"--resume: settings {changed} differ from the run in {path.parent}; only "
+                         f"{', '.join(RESUMABLE_CHANGES)} may change")
+    weights = {k[len("policy."):]: v for k, v in tensors.items() if k.startswith("policy.")}
+    check_tensors(path, weights, model.policy.state_dict(), "the policy of this run")
+    model.policy.load_state_dict(weights)
+    load_optimizer(model.policy.optimizer, tensors, path)
+    torch.set_rng_state(torch_rng)
+    name, pos, has_gauss, cached = state["numpy_rng"]
+    np.random.set_state((name, numpy_keys, pos, has_gauss, cached))  # noqa: NPY002
+    model.num_timesteps = state["num_timesteps"]
+    model._n_updates = state["n_updates"]
+    model._episode_num = state["episode_num"]
+    if eval_cb is not None and "eval" in state:
+        saved = state["eval"]
+        eval_cb.n_calls = saved["n_calls"]
+        eval_cb.best_mean_reward = saved["best_mean_reward"]
+        eval_cb.last_mean_reward = saved["last_mean_reward"]
+        for key in _EVAL_LISTS:
+            setattr(eval_cb, key, saved[key])
+    if snapshot is not None and state.get("snapshot_best") is not None:
+        snapshot.best = state["snapshot_best"]
+    return float(state["train_seconds"])
