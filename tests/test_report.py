@@ -23,8 +23,38 @@ def test_report_writes_table_plots_and_record_and_resumes(tmp_path, monkeypatch)
     assert record["command"] == "report" and record["seeds"] == [3, 4]
     assert len(list((out / "runs").glob("*.json"))) == 4
 
-    # --resume reuses every finished pair: no episode runs again
+    # A folder holding a report is not run over without being asked
+    assert main(argv) == 2
+
+    # An interrupted pair keeps its finished episodes: a journalled episode is not run again.
     import proxemo_sim.eval.runner as runner
+
+    pair = out / "runs" / "Plaza-v1__dwa.json"
+    journal = pair.with_name(pair.name + ".episodes.jsonl")
+    calls = []
+    real_episode = runner.run_episode
+
+    def counting(spec, env_id, seed, *args, **kwargs):
+        calls.append(seed)
+        if len(calls) == 2:
+            raise KeyboardInterrupt  # Ctrl-C during the pair's second episode
+        return real_episode(spec, env_id, seed, *args, **kwargs)
+
+    pair.unlink()
+    monkeypatch.setattr(runner, "run_episode", counting)
+    assert main([*argv, "--resume"]) == 130
+    assert journal.is_file() and len(journal.read_text().splitlines()) == 1
+    calls.clear()
+    monkeypatch.setattr(runner, "run_episode", lambda spec, e, seed, *a, **k: (calls.append(seed), real_episode(
+        spec, e, seed, *a, **k))[1])
+    assert main([*argv, "--resume"]) == 0
+    assert calls == [4] and not journal.exists()
+    resumed = json.loads((out / "results.json").read_text())
+    strip = lambda summary: {k: v for k, v in summary.items() if k != "wall_s"}  # noqa: E731
+    assert strip(resumed["proxemo_sim/Plaza-v1"]["dwa"]) == strip(results["proxemo_sim/Plaza-v1"]["dwa"])
+    results = resumed
+
+    # --resume reuses every finished pair: no episode runs again
 
     monkeypatch.setattr(runner, "evaluate", lambda *a, **k: pytest.fail("evaluated again"))
     assert main([*argv, "--resume"]) == 0

@@ -19,7 +19,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     rp.add_argument("--out", default="docs/results", help="folder for README.md, PNGs, results.json")
     rp.add_argument("--engine", default="local", choices=["local", "ray"], help="as for eval")
     rp.add_argument("--workers", type=int, help="CPUs of a local Ray")
-    rp.add_argument("--resume", action="store_true", help="keep finished pairs found in OUT/runs")
+    rp.add_argument("--resume", action="store_true",
+                    help="keep the finished pairs and episodes found in OUT/runs")
+    rp.add_argument("--overwrite", action="store_true", help="run every pair again in a folder that holds a report")
     rp.add_argument("--no-progress", action="store_true")
     rp.set_defaults(func=_report)
 
@@ -29,6 +31,7 @@ def _report(args: argparse.Namespace) -> int:
 
     envs = args.envs or latest_ids()
     run_report(list(args.policies), envs, args.episodes, args.seed, Path(args.out), engine=args.engine,
-               workers=args.workers, resume=args.resume, progress=not args.no_progress)
+               workers=args.workers, resume=args.resume, progress=not args.no_progress,
+               overwrite=args.overwrite)
     print(f"wrote {Path(args.out) / 'README.md'}")
     return 0

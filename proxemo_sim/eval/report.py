@@ -2,9 +2,10 @@
 
 Each (policy, scenario) pair is one ``evaluate`` run over the same seeds (episode i resets with
 seed ``seed + i``), so the policies meet the same starts, goals and crowds. Finished pairs are
-kept in ``<out>/runs/`` as they complete; ``--resume`` skips those whose seeds and episode count
-match, so a long report survives an interruption. The report itself (``README.md``, the PNGs,
-``results.json`` and its provenance record) is written at the end.
+kept in ``<out>/runs/`` as they complete, and a pair's finished episodes in a journal beside it as they end;
+``--resume`` skips the pairs whose seeds and episode count match and the journalled episodes, so a long report
+survives an interruption. A folder that holds a report needs ``--resume`` or ``--overwrite``. The report
+itself (``README.md``, the PNGs, ``results.json`` and its provenance record) is written at the end.
 """
 
 from __future__ import annotations
@@ -47,7 +48,8 @@ def _pair_file(out: Path, env_id: str, label: str) -> Path:
 
 
 def run_report(policies: list[str], envs: list[str], episodes: int, seed: int, out: Path, engine: str = "local",
-               workers: int | None = None, resume: bool = False, progress: bool = True) -> dict:
+               workers: int | None = None, resume: bool = False, progress: bool = True,
+               overwrite: bool = False) -> dict:
     import gymnasium as gym
 
     import proxemo_sim  # noqa: F401  (registers the environments)
@@ -68,6 +70,10 @@ def run_report(policies: list[str], envs: list[str], episodes: int, seed: int, o
     if len(set(labels)) != len(labels):
         raise ValueError(f"two policies share the name {labels!r}; rename an agent folder")
     out = Path(out)
+    kept = sorted((out / "runs").glob("*.json")) if (out / "runs").is_dir() else []
+    if (kept or (out / "README.md").exists()) and not (resume or overwrite):
+        raise ValueError(f"{out} already holds a report ({len(kept)} finished pairs in {out / 'runs'}); pass "
+                         "--resume to keep them, --overwrite to run everything again, or choose another --out")
     (out / "runs").mkdir(parents=True, exist_ok=True)
     results: dict[str, dict[str, dict]] = {}
     for env_id in envs:
@@ -83,11 +89,14 @@ def run_report(policies: list[str], envs: list[str], episodes: int, seed: int, o
                 except (OSError, json.JSONDecodeError):
                     summary = None
             if summary is None:
+                # Finished episodes of the pair go to a journal as they end: --resume keeps them too.
+                journal = file.with_name(file.name + ".episodes.jsonl")
                 t0 = time.perf_counter()
                 summary = evaluate(spec, env_id, episodes, seed=seed, engine=engine, progress=progress,
-                                   workers=workers)
+                                   workers=workers, journal=journal, resume=resume)
                 summary["wall_s"] = time.perf_counter() - t0
                 atomic_write_text(file, json.dumps(summary, indent=1, allow_nan=True) + "\n")
+                journal.unlink(missing_ok=True)
             results[env_id][label] = summary
     return write_report(results, policies, labels, envs, episodes, seed, engine, out)
 
