@@ -5,7 +5,9 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import tempfile
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -28,6 +30,9 @@ def atomic_write_bytes(path: str | Path, payload: bytes) -> None:
         with os.fdopen(fd, "wb") as f:
             f.write(payload)
         os.replace(tmp, path)
+    except OSError as exc:  # a full disk: say which file, leave the old one
+        Path(tmp).unlink(missing_ok=True)
+        raise OSError(f"could not write {path} ({exc.strerror or exc})") from None
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
@@ -65,6 +70,41 @@ def read_json(path: str | Path) -> Any:
         raise ValueError(f"{path}: JSON nested too deeply") from None
     except OSError as exc:
         raise ValueError(f"{path}: cannot be read ({exc.strerror or exc})") from None
+
+
+@contextmanager
+def removed_on_failure(folder: str | Path, keep: str):
+    """For the body of a run writing into ``folder``: if it fails (an error, a full disk, Ctrl-C) before
+    ``folder/keep`` (its first checkpoint) exists, and the folder did not exist before, the folder goes."""
+    folder = Path(folder)
+    created = not folder.exists()
+    try:
+        yield folder
+    except BaseException:
+        if created and folder.is_dir() and not (folder / keep).exists():
+            shutil.rmtree(folder, ignore_errors=True)
+        raise
+
+
+def write_safetensors(path: str | Path, tensors: dict, metadata: dict[str, str] | None = None) -> None:
+    """Write torch ``tensors`` to ``path`` atomically (a temporary file beside it, then a rename): a failed
+    write (a full disk) leaves what was there and raises OSError naming the file."""
+    import os
+    import tempfile
+
+    from safetensors import SafetensorError
+    from safetensors.torch import save_file
+
+    path = Path(path)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    os.close(fd)
+    try:
+        save_file({k: v.detach().contiguous().cpu() for k, v in tensors.items()}, tmp, metadata=metadata)
+        os.replace(tmp, path)
+    except SafetensorError as exc:  # safetensors reports the OS's write errors as its own
+        raise OSError(f"could not write {path} ({first_line(exc)})") from None
+    finally:
+        Path(tmp).unlink(missing_ok=True)
 
 
 def read_safetensors(path: str | Path) -> dict:

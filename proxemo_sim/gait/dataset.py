@@ -12,6 +12,7 @@ The augmentation of the paper (72 rotations x 4 distances per gait) is computed 
 
 from __future__ import annotations
 
+import io
 import json
 import os
 import shutil
@@ -76,20 +77,30 @@ def write_emotion_gait(out_dir, gaits: Sequence[Gait], params: dict[str, dict] |
     out.parent.mkdir(parents=True, exist_ok=True)
     tmp = Path(tempfile.mkdtemp(prefix=f".{out.name}.partial-", dir=out.parent if fresh else out))
     try:
-        with h5py.File(tmp / FEATURES_FILE, "w") as f:
-            for g in gaits:
-                f.create_dataset(g.key, data=g.joints.reshape(len(g.joints), N_JOINTS * 3).astype(np.float32))
-        with h5py.File(tmp / LABELS_FILE, "w") as f:
-            for g in gaits:
-                f.create_dataset(g.key, data=np.int64(g.label))
+        # HDF5 files are built in memory and written by Python: a full disk is then an OSError, where
+        # HDF5's own writes crashed the process (h5py dies in a destructor) and left the folder behind.
+        (tmp / FEATURES_FILE).write_bytes(_h5_image(
+            {g.key: g.joints.reshape(len(g.joints), N_JOINTS * 3).astype(np.float32) for g in gaits}))
+        (tmp / LABELS_FILE).write_bytes(_h5_image({g.key: np.int64(g.label) for g in gaits}))
         (tmp / PARAMS_FILE).write_text(params_text)
         if fresh:
             os.rename(tmp, out)
         else:
             for name in (FEATURES_FILE, LABELS_FILE, PARAMS_FILE):
                 os.replace(tmp / name, out / name)
+    except OSError as exc:
+        raise OSError(f"could not write the dataset in {out} ({exc.strerror or exc})") from None
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
+
+
+def _h5_image(datasets: dict[str, np.ndarray]) -> bytes:
+    """The bytes of an HDF5 file holding ``datasets`` (name -> array), built in memory."""
+    buffer = io.BytesIO()
+    with h5py.File(buffer, "w") as f:
+        for key, value in datasets.items():
+            f.create_dataset(key, data=value)
+    return buffer.getvalue()
 
 
 def data_fingerprint(features: str | Path) -> str:

@@ -8,15 +8,12 @@ to a temporary name and renamed, so an interrupted write never leaves half a fil
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from pathlib import Path
 
 import torch
-from safetensors.torch import save_file
 from torch import nn
 
-from proxemo_sim.files import atomic_write_text, read_json, read_safetensors
+from proxemo_sim.files import atomic_write_text, read_json, read_safetensors, write_safetensors
 from proxemo_sim.gait.skeleton import EMOTIONS
 
 from .config import DEFAULT_INPUT, INPUTS
@@ -32,15 +29,7 @@ def write_json(path: Path, data: dict) -> None:
 
 def save_tensors(path: Path, tensors: dict[str, torch.Tensor],
                  metadata: dict[str, str] | None = None) -> None:
-    path = Path(path)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    os.close(fd)
-    try:
-        save_file({k: v.detach().contiguous().cpu() for k, v in tensors.items()}, tmp, metadata=metadata)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+    write_safetensors(path, tensors, metadata)
 
 
 # Arguments a config.json may pass to each model's constructor: name -> (type, lowest, highest). The

@@ -208,7 +208,15 @@ _RESUMABLE_CHANGES = ("epochs", "time_limit_min", "checkpoint_every", "out", "da
 
 
 def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict:
-    """Train (or resume) a model into ``cfg.out``; returns the final config.json contents."""
+    """Train (or resume) a model into ``cfg.out``; returns the final config.json contents. A run folder this
+    call created goes again if the run fails before its first checkpoint."""
+    from proxemo_sim.files import removed_on_failure
+
+    with removed_on_failure(cfg.out, keep=STATE_FILE):
+        return _train(cfg, resume, progress)
+
+
+def _train(cfg: TrainConfig, resume: bool, progress: bool) -> dict:
     from tqdm import tqdm
 
     cfg.validate()

@@ -32,16 +32,11 @@ def algorithm_class(name: str):
 def save_agent(model, out: Path, algo: str, env_id: str, env_kwargs: dict, policy_kwargs: dict,
                extra: dict | None = None) -> None:
     """Write ``model``'s policy weights and description into the folder ``out``."""
-    import os
-
-    from safetensors.torch import save_file
+    from proxemo_sim.files import write_safetensors
 
     out = Path(out)
     out.mkdir(parents=True, exist_ok=True)
-    weights = {k: v.detach().cpu().contiguous() for k, v in model.policy.state_dict().items()}
-    tmp = out / f".{WEIGHTS_FILE}.{os.getpid()}.tmp"
-    save_file(weights, str(tmp))
-    os.replace(tmp, out / WEIGHTS_FILE)
+    write_safetensors(out / WEIGHTS_FILE, model.policy.state_dict())
     description = {"algo": algo, "env_id": env_id, "env_kwargs": env_kwargs, "policy_kwargs": policy_kwargs,
                    **(extra or {})}
     atomic_write_text(out / AGENT_FILE, json.dumps(description, indent=2, sort_keys=True) + "\n")

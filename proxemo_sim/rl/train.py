@@ -156,6 +156,15 @@ def policy_kwargs_for(cfg: RLTrainConfig) -> dict:
 
 
 def train(cfg: RLTrainConfig) -> dict:
+    """Train (or resume) an agent into ``cfg.out``; returns the config.json record. A run folder this call
+    created goes again if the run fails before its first checkpoint or its agent is written."""
+    from proxemo_sim.files import removed_on_failure
+
+    with removed_on_failure(cfg.out, keep=CHECKPOINT_FILE if segment_steps(cfg) else "agent.json"):
+        return _train(cfg)
+
+
+def _train(cfg: RLTrainConfig) -> dict:
     import gymnasium as gym
     import numpy as np
     from stable_baselines3.common.callbacks import CallbackList
