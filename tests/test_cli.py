@@ -75,11 +75,16 @@ def _bad_invocations(tmp_path):
         "gaits": [["make", "--per-emotion", "1", "--seed", "0", "--out", under],
                   ["make", "--per-emotion", "-1", "--seed", "0", "--out", str(tmp_path / "g")]],
         "train-proxemo": [["--data", str(tmp_path / "missing"), "--out", str(tmp_path / "m")],
+                          ["--data", str(tmp_path), "--out", str(tmp_path / "m"), "--init-from", str(tmp_path / "x")],
                           ["--data", str(tmp_path), "--out", under]],
         "eval-proxemo": [["--model", "no_such_model", "--data", str(tmp_path)]],
         "classify": [[str(tmp_path / "missing.bvh")], [str(garbage)], [str(a_file)]],
         "train-rl": [["--timesteps", "0", "--out", str(tmp_path / "r")], ["--out", under],
-                     ["--env", "proxemo_sim/Nowhere-v3", "--out", str(tmp_path / "r2")]],
+                     ["--env", "proxemo_sim/Nowhere-v3", "--out", str(tmp_path / "r2")],
+                     ["--lidar-clip", "inf", "--out", str(tmp_path / "r3")],
+                     ["--ent-coef", "nan", "--out", str(tmp_path / "r4")],
+                     ["--resume", "--out", str(tmp_path / "r5")],
+                     ["--algo", "sac", "--resume", "--out", str(tmp_path)]],
         "record": [["--out-dir", under], ["--policy", "teleport", "--out-dir", str(tmp_path / "rec")]],
     }
 

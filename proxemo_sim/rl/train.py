@@ -83,8 +83,11 @@ class RLTrainConfig:
             raise ValueError(f"--vec-env must be dummy or subproc, got {self.vec_env!r}")
         if self.extractor not in EXTRACTORS:
             raise ValueError(f"--extractor must be one of {', '.join(EXTRACTORS)}, got {self.extractor!r}")
-        if not self.lidar_clip > 0 or self.ent_coef < 0:
-            raise ValueError("--lidar-clip must be > 0 and --ent-coef >= 0")
+        import math
+
+        if not (0 < self.lidar_clip < math.inf) or not (0 <= self.ent_coef < math.inf):
+            raise ValueError(f"--lidar-clip must be a finite number > 0 and --ent-coef a finite number >= 0, got "
+                             f"{self.lidar_clip!r} and {self.ent_coef!r}")
         for name in ("timesteps", "n_envs", "n_steps", "batch_size", "eval_episodes", "n_epochs", "lidar_pool"):
             if getattr(self, name) < 1:
                 raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(self, name)!r}")
