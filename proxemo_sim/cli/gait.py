@@ -26,6 +26,11 @@ def register(subparsers) -> None:
                       help="headings are uniform in +-this (default 15)")
     make.add_argument("--max-turn-rate-deg", type=float, default=0.0,
                       help="turn rates are uniform in +-this many deg/s (default 0: straight walks)")
+    make.add_argument("--speed-matched", action="store_true",
+                      help="every emotion's walking speed from one distribution, so that speed says nothing")
+    make.add_argument("--neutral-cues", nargs="+", default=(), metavar="CUE",
+                      help="cues drawn as for a neutral walker whatever the emotion (an ablation): speed, walk_ratio, "
+                           "arm_swing, elbow_flexion, trunk_pitch, head_pitch, jitter, stomp")
     make.add_argument("--overwrite", action="store_true", help="replace an existing dataset in --out")
     make.set_defaults(func=_make)
 
@@ -59,7 +64,8 @@ def _make(args: argparse.Namespace) -> int:
         raise ValueError(f"{args.out / FEATURES_FILE} exists; pass --overwrite to replace the dataset")
     gaits, params = synthesize_gaits(args.per_emotion, args.seed, n_frames=args.frames, fps=args.fps,
                                      max_heading_deg=args.max_heading_deg,
-                                     max_turn_rate_deg=args.max_turn_rate_deg, progress=True)
+                                     max_turn_rate_deg=args.max_turn_rate_deg, progress=True,
+                                     speed_matched=args.speed_matched, neutral_cues=tuple(args.neutral_cues))
     write_emotion_gait(args.out, gaits, params)
     print(f"wrote {len(gaits)} gaits to {args.out}")
     return 0

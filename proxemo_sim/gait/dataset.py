@@ -259,6 +259,8 @@ def synthesize_gaits(
     max_heading_deg: float = 15.0,
     max_turn_rate_deg: float = 0.0,
     progress: bool = False,
+    speed_matched: bool = False,
+    neutral_cues: tuple[str, ...] = (),
 ) -> tuple[list[Gait], dict[str, dict]]:
     """Generate per_emotion gaits of each emotion in the Emotion-Gait layout, with their parameters.
 
@@ -266,10 +268,16 @@ def synthesize_gaits(
     uniformly in +-max_heading_deg and a turn rate in +-max_turn_rate_deg per second. Gait i draws from its
     own child of ``SeedSequence(seed)``, so a gait does not depend on how many others are made. Joints are
     converted to y up with the root of the first frame at the origin (the walk's translation is kept).
+    With ``speed_matched`` every emotion's walking speed comes from one distribution
+    (:func:`gait.generator.speed_matched`), so that speed says nothing of the emotion; the other draws of a
+    gait are those of the ordinary dataset up to its speed (the heading and what follows then differ).
+    ``neutral_cues`` (names of ``gait.generator.EMOTION_CUES``) are drawn as for a neutral walker whatever the
+    emotion: an ablation, to measure what the other cues carry.
     """
     from tqdm import tqdm
 
-    from proxemo_sim.gait.generator import sample_gait_params, walk
+    from proxemo_sim.gait.generator import apply_emotion, sample_style, walk
+    from proxemo_sim.gait.generator import speed_matched as match_speed
     from proxemo_sim.gait.skeleton import sample_body
 
     if isinstance(per_emotion, bool) or not isinstance(per_emotion, (int, np.integer)) or per_emotion < 1:
@@ -290,7 +298,10 @@ def synthesize_gaits(
         emotion = EMOTIONS[label]
         rng = np.random.default_rng(children[i])
         body = sample_body(rng)
-        gait_params = sample_gait_params(emotion, rng, body)
+        style = sample_style(rng, body)
+        gait_params = apply_emotion(style, emotion, rng, tuple(neutral_cues))  # = sample_gait_params(...)
+        if speed_matched:
+            gait_params = match_speed(gait_params, style.speed, rng)
         heading = np.radians(rng.uniform(-max_heading_deg, max_heading_deg))
         turn_rate = np.radians(rng.uniform(-max_turn_rate_deg, max_turn_rate_deg))
         joints = walk(body, gait_params, int(n_frames), float(fps), rng, heading=heading, turn_rate=turn_rate)
@@ -303,6 +314,7 @@ def synthesize_gaits(
             "turn_rate_deg_s": float(np.degrees(turn_rate)),
             "fps": float(fps),
             "n_frames": int(n_frames),
+            "speed_matched": bool(speed_matched), "neutral_cues": list(neutral_cues),
             "body": body.to_dict(),
         }
     return gaits, params

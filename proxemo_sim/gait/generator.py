@@ -204,6 +204,7 @@ EMOTION_EFFECTS: dict[str, dict[str, tuple[float, float]]] = {
                 "jitter": (1.0, 0.1)},
 }
 MULTIPLIED = ("speed", "walk_ratio", "arm_swing", "jitter")
+EMOTION_CUES = tuple(dict.fromkeys(k for effects in EMOTION_EFFECTS.values() for k in effects))
 ARM_SPEED_EXPONENT = 0.8
 """Arm swing amplitude grows with walking speed as (v / v_ref)^0.8."""
 
@@ -255,13 +256,25 @@ def _check_emotion(emotion: str) -> None:
         raise ValueError(f"unknown emotion {emotion!r}; expected one of {EMOTIONS}")
 
 
-def apply_emotion(style: GaitStyle, emotion: str, rng: np.random.Generator) -> GaitParams:
-    """``style`` walked with ``emotion``: each cue drawn from that emotion's distribution."""
+def apply_emotion(style: GaitStyle, emotion: str, rng: np.random.Generator,
+                  neutral_cues: tuple[str, ...] = ()) -> GaitParams:
+    """``style`` walked with ``emotion``: each cue drawn from that emotion's distribution. Cues named in
+    ``neutral_cues`` are drawn from the neutral walk's instead (an ablation: what the others carry alone);
+    the generator's draws stay aligned, so everything else about the gait is unchanged."""
     _check_emotion(emotion)
+    unknown = set(neutral_cues) - set(EMOTION_CUES)
+    if unknown:
+        raise ValueError(f"unknown cues {sorted(unknown)}; expected some of {EMOTION_CUES}")
     values = dict(vars(style))  # the fields, all floats (asdict's deep copy costs 10x more)
     speed0 = values["speed"]
     for name, (mean, sd) in EMOTION_EFFECTS[emotion].items():
         effect = rng.normal(mean, sd)
+        if name in neutral_cues:
+            neutral = EMOTION_EFFECTS["neutral"].get(name)
+            if neutral is None:  # a cue neutral walkers do not have (stomp): no effect
+                continue
+            # The same standard-normal draw, on the neutral walk's distribution.
+            effect = neutral[0] + neutral[1] * (effect - mean) / sd
         if name in MULTIPLIED:
             values[name] *= max(effect, 0.3)
         else:
@@ -289,6 +302,17 @@ def with_speed(params: GaitParams, speed: float) -> GaitParams:
     """The same person walking at another preferred speed (cadence and stride by the walk ratio)."""
     step = np.sqrt(60.0 * params.walk_ratio * speed)
     return replace(params, speed=float(speed), cadence=float(speed / step), stride_length=float(2 * step))
+
+
+def speed_matched(params: GaitParams, style_speed: float, rng: np.random.Generator) -> GaitParams:
+    """``params`` at a walking speed that says nothing of the emotion: the person's own speed times a
+    multiplier drawn from the four emotions' speed effects pooled (an emotion drawn at random, then its
+    multiplier), the arm swing rescaled with the speed as ``apply_emotion`` does. Posture, arm and
+    smoothness cues stay the emotion's."""
+    mean, sd = EMOTION_EFFECTS[EMOTIONS[int(rng.integers(len(EMOTIONS)))]]["speed"]
+    speed = clamp(style_speed * max(rng.normal(mean, sd), 0.3), 0.5, 2.3)
+    swing = clamp(params.arm_swing * (speed / params.speed) ** ARM_SPEED_EXPONENT, 2.0, 40.0)
+    return with_speed(replace(params, arm_swing=float(swing)), speed)
 
 
 def _smoothstep(x: np.ndarray) -> np.ndarray:
