@@ -323,3 +323,25 @@ def test_gaits_from_bvh_command(tmp_path):
                                gaits[0].joints[30], atol=1e-4)
     with pytest.raises(ValueError, match="--emotion"):
         run_make(["gaits", "from-bvh", str(tmp_path / "w.bvh"), "--emotion", "calm", "--out", str(out)])
+
+
+def test_speed_matched_gaits_carry_no_speed_cue_and_ablated_cues_turn_neutral():
+    from proxemo_sim.gait.dataset import synthesize_gaits
+
+    def speeds(params, emotion):
+        return np.array([p["speed"] for p in params.values() if p["emotion"] == emotion])
+
+    _, ordinary = synthesize_gaits(60, seed=3, n_frames=10)
+    _, matched = synthesize_gaits(60, seed=3, n_frames=10, speed_matched=True)
+    assert speeds(ordinary, "angry").mean() - speeds(ordinary, "sad").mean() > 0.3
+    means = [speeds(matched, e).mean() for e in ("happy", "sad", "angry", "neutral")]
+    assert max(means) - min(means) < 0.12  # 60 walkers each: a standard error of about 0.03 m/s
+    assert all(p["speed_matched"] for p in matched.values())
+    # Ablating the trunk's lean: sad walkers lean as neutral ones do, and every other cue is the same draw.
+    _, ablated = synthesize_gaits(60, seed=3, n_frames=10, neutral_cues=("trunk_pitch",))
+    sad = [k for k, p in ordinary.items() if p["emotion"] == "sad"]
+    lean = np.array([ablated[k]["trunk_pitch"] - ordinary[k]["trunk_pitch"] for k in sad])
+    assert lean.mean() < -2.0  # the sad lean (+4 degrees) is gone
+    assert all(ablated[k]["head_pitch"] == ordinary[k]["head_pitch"] for k in ordinary)
+    with pytest.raises(ValueError, match="unknown cues"):
+        synthesize_gaits(1, seed=3, n_frames=10, neutral_cues=("swagger",))
