@@ -26,8 +26,10 @@ def register(subparsers) -> None:
                       help="headings are uniform in +-this (default 15)")
     make.add_argument("--max-turn-rate-deg", type=float, default=0.0,
                       help="turn rates are uniform in +-this many deg/s (default 0: straight walks)")
-    make.add_argument("--speed-matched", action="store_true",
-                      help="every emotion's walking speed from one distribution, so that speed says nothing")
+    make.add_argument("--speed-matched", type=float, nargs="?", const=1.0, default=0.0, metavar="SHARE",
+                      help="every emotion's walking speed from one distribution, so that speed says nothing; with "
+                           "SHARE, only that share of each emotion's gaits (the last ones; the others are the "
+                           "ordinary dataset's)")
     make.add_argument("--neutral-cues", nargs="+", default=(), metavar="CUE",
                       help="cues drawn as for a neutral walker whatever the emotion (an ablation): speed, walk_ratio, "
                            "arm_swing, elbow_flexion, trunk_pitch, head_pitch, jitter, stomp")

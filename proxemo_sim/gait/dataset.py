@@ -259,7 +259,7 @@ def synthesize_gaits(
     max_heading_deg: float = 15.0,
     max_turn_rate_deg: float = 0.0,
     progress: bool = False,
-    speed_matched: bool = False,
+    speed_matched: bool | float = False,
     neutral_cues: tuple[str, ...] = (),
 ) -> tuple[list[Gait], dict[str, dict]]:
     """Generate per_emotion gaits of each emotion in the Emotion-Gait layout, with their parameters.
@@ -270,7 +270,9 @@ def synthesize_gaits(
     converted to y up with the root of the first frame at the origin (the walk's translation is kept).
     With ``speed_matched`` every emotion's walking speed comes from one distribution
     (:func:`gait.generator.speed_matched`), so that speed says nothing of the emotion; the other draws of a
-    gait are those of the ordinary dataset up to its speed (the heading and what follows then differ).
+    gait are those of the ordinary dataset up to its speed (the heading and what follows then differ). A share
+    in (0, 1) speed-matches the last share of each emotion's gaits; the others are exactly the gaits of the
+    ordinary dataset with the same seed and per-emotion index.
     ``neutral_cues`` (names of ``gait.generator.EMOTION_CUES``) are drawn as for a neutral walker whatever the
     emotion: an ablation, to measure what the other cues carry.
     """
@@ -289,6 +291,9 @@ def synthesize_gaits(
     for name, value in (("max_heading_deg", max_heading_deg), ("max_turn_rate_deg", max_turn_rate_deg)):
         if not (np.isfinite(value) and value >= 0):
             raise ValueError(f"{name} must be a non-negative number of degrees, got {value!r}")
+    share = float(speed_matched)
+    if not 0.0 <= share <= 1.0:
+        raise ValueError(f"speed_matched must be a bool or a share in [0, 1], got {speed_matched!r}")
     n_total = per_emotion * len(EMOTIONS)
     children = np.random.SeedSequence(seed).spawn(n_total)
     gaits: list[Gait] = []
@@ -300,7 +305,8 @@ def synthesize_gaits(
         body = sample_body(rng)
         style = sample_style(rng, body)
         gait_params = apply_emotion(style, emotion, rng, tuple(neutral_cues))  # = sample_gait_params(...)
-        if speed_matched:
+        matched = i // len(EMOTIONS) >= per_emotion * (1.0 - share) if share > 0 else False
+        if matched:
             gait_params = match_speed(gait_params, style.speed, rng)
         heading = np.radians(rng.uniform(-max_heading_deg, max_heading_deg))
         turn_rate = np.radians(rng.uniform(-max_turn_rate_deg, max_turn_rate_deg))
@@ -314,7 +320,7 @@ def synthesize_gaits(
             "turn_rate_deg_s": float(np.degrees(turn_rate)),
             "fps": float(fps),
             "n_frames": int(n_frames),
-            "speed_matched": bool(speed_matched), "neutral_cues": list(neutral_cues),
+            "speed_matched": bool(matched), "neutral_cues": list(neutral_cues),
             "body": body.to_dict(),
         }
     return gaits, params
