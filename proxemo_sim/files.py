@@ -12,6 +12,13 @@ from pathlib import Path
 from typing import Any
 
 
+def _plain_mode(fd: int) -> None:
+    """mkstemp makes a file private (0600); give it the mode a plain open() would (0666 - umask)."""
+    umask = os.umask(0)
+    os.umask(umask)
+    os.fchmod(fd, 0o666 & ~umask)
+
+
 def atomic_write_text(path: str | Path, text: str) -> None:
     """Write ``text`` to ``path`` (creating its folder); on any error nothing is left behind."""
     atomic_write_bytes(path, text.encode())
@@ -23,11 +30,8 @@ def atomic_write_bytes(path: str | Path, payload: bytes) -> None:
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
     try:
-        # mkstemp makes the file private (0600); give it the mode a plain open() would (0666 - umask).
-        umask = os.umask(0)
-        os.umask(umask)
-        os.fchmod(fd, 0o666 & ~umask)
-        with os.fdopen(fd, "wb") as f:
+        with os.fdopen(fd, "wb") as f:  # closes fd whatever happens next
+            _plain_mode(f.fileno())
             f.write(payload)
         os.replace(tmp, path)
     except OSError as exc:  # a full disk: say which file, leave the old one
@@ -73,15 +77,16 @@ def read_json(path: str | Path) -> Any:
 
 
 @contextmanager
-def removed_on_failure(folder: str | Path, keep: str):
-    """For the body of a run writing into ``folder``: if it fails (an error, a full disk, Ctrl-C) before
-    ``folder/keep`` (its first checkpoint) exists, and the folder did not exist before, the folder goes."""
+def removed_on_failure(folder: str | Path, keep: tuple[str, ...]):
+    """For the body of a run writing into ``folder``: if it fails (an error, a full disk, Ctrl-C) before any
+    of the files ``keep`` (relative to the folder: a checkpoint, a snapshot) exists, and the folder did not
+    exist before, the folder goes."""
     folder = Path(folder)
     created = not folder.exists()
     try:
         yield folder
     except BaseException:
-        if created and folder.is_dir() and not (folder / keep).exists():
+        if created and folder.is_dir() and not any((folder / name).exists() for name in keep):
             shutil.rmtree(folder, ignore_errors=True)
         raise
 
@@ -97,7 +102,10 @@ def write_safetensors(path: str | Path, tensors: dict, metadata: dict[str, str] 
 
     path = Path(path)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    os.close(fd)
+    try:
+        _plain_mode(fd)
+    finally:
+        os.close(fd)
     try:
         save_file({k: v.detach().contiguous().cpu() for k, v in tensors.items()}, tmp, metadata=metadata)
         os.replace(tmp, path)

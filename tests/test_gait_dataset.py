@@ -343,5 +343,10 @@ def test_speed_matched_gaits_carry_no_speed_cue_and_ablated_cues_turn_neutral():
     lean = np.array([ablated[k]["trunk_pitch"] - ordinary[k]["trunk_pitch"] for k in sad])
     assert lean.mean() < -2.0  # the sad lean (+4 degrees) is gone
     assert all(ablated[k]["head_pitch"] == ordinary[k]["head_pitch"] for k in ordinary)
+    # A share speed-matches that share of each emotion's gaits, the last ones; the others are the ordinary ones.
+    gaits, partial = synthesize_gaits(10, seed=3, n_frames=10, speed_matched=0.7)
+    assert sum(p["speed_matched"] for p in partial.values()) == 28
+    plain, _ = synthesize_gaits(3, seed=3, n_frames=10)
+    assert all(np.array_equal(a.joints, b.joints) for a, b in zip(plain, gaits[:12], strict=True))
     with pytest.raises(ValueError, match="unknown cues"):
         synthesize_gaits(1, seed=3, n_frames=10, neutral_cues=("swagger",))

@@ -25,6 +25,7 @@ def test_report_writes_table_plots_and_record_and_resumes(tmp_path, monkeypatch)
 
     # A folder holding a report is not run over without being asked
     assert main(argv) == 2
+    assert main([*argv, "--resume", "--overwrite"]) == 2
 
     # An interrupted pair keeps its finished episodes: a journalled episode is not run again.
     import proxemo_sim.eval.runner as runner

@@ -84,8 +84,12 @@ def test_an_interrupted_eval_keeps_its_episodes_and_resumes_to_the_same_figures(
     with pytest.raises(KeyboardInterrupt):
         runner.evaluate("greedy", env, 3, seed=40, progress=False, journal=journal)
     assert len(journal.read_text().splitlines()) == 2  # two finished episodes kept
+    # A line cut short by a crash while writing it is dropped, and the next line does not join it.
+    with open(journal, "a") as f:
+        f.write('{"policy": "greedy", "env": "proxemo_sim/SocialNav-v3", "resu')
     monkeypatch.setattr(runner, "run_episode", real)
     again = runner.evaluate("greedy", env, 3, seed=40, progress=False, journal=journal, resume=True)
+    assert [json.loads(line)["result"]["seed"] for line in journal.read_text().splitlines()] == [40, 41, 42]
     assert json.dumps(again["per_episode"]) == json.dumps(clean["per_episode"])
     assert again["success_rate"] == clean["success_rate"]
     with pytest.raises(ValueError, match="another run"):

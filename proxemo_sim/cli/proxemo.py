@@ -74,8 +74,8 @@ def register(subparsers) -> None:
     tr.add_argument("--init-from", type=Path, default=None,
                     help="model folder whose weights start the run (same kind, groups and input)")
     tr.add_argument("--precision", choices=("auto", "fp32", "bf16"), default=d.precision,
-                    help="auto: bf16 autocast where the processor runs bf16 natively (AVX-512 BF16 or AMX), "
-                         "else fp32; bf16 elsewhere is emulated and slower")
+                    help="auto: bf16 autocast where the hardware runs bf16 natively (a CPU with AVX-512 BF16 or "
+                         "AMX, a GPU with bf16 units), else fp32; bf16 elsewhere is emulated and slower")
     tr.add_argument("--label-order", default=",".join(d.label_order),
                     help="emotion named by each integer label in labels.h5")
     tr.add_argument("--no-progress", action="store_true")

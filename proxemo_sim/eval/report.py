@@ -70,10 +70,13 @@ def run_report(policies: list[str], envs: list[str], episodes: int, seed: int, o
     if len(set(labels)) != len(labels):
         raise ValueError(f"two policies share the name {labels!r}; rename an agent folder")
     out = Path(out)
-    kept = sorted((out / "runs").glob("*.json")) if (out / "runs").is_dir() else []
+    if resume and overwrite:
+        raise ValueError("--resume keeps what a folder holds and --overwrite runs it again: pass one of them")
+    kept = sorted((out / "runs").glob("*.json*")) if (out / "runs").is_dir() else []
     if (kept or (out / "README.md").exists()) and not (resume or overwrite):
-        raise ValueError(f"{out} already holds a report ({len(kept)} finished pairs in {out / 'runs'}); pass "
-                         "--resume to keep them, --overwrite to run everything again, or choose another --out")
+        raise ValueError(f"{out} already holds a report ({len(kept)} finished pairs and journals in "
+                         f"{out / 'runs'}); pass --resume to keep them, --overwrite to run everything again, or "
+                         "choose another --out")
     (out / "runs").mkdir(parents=True, exist_ok=True)
     results: dict[str, dict[str, dict]] = {}
     for env_id in envs:

@@ -185,6 +185,8 @@ def _read_journal(journal: str | Path, policy: str, env_id: str, seeds: list[int
     a last line cut short by the interruption is dropped."""
     import json
 
+    from proxemo_sim.files import atomic_write_text
+
     path = Path(journal)
     if not path.is_file():
         return {}
@@ -195,7 +197,10 @@ def _read_journal(journal: str | Path, policy: str, env_id: str, seeds: list[int
             entry = json.loads(line)
         except json.JSONDecodeError:
             if number == len(lines):
-                break  # the episode being written when the run stopped
+                # The episode being written when the run stopped: cut it off, so that the next episode's
+                # line does not join it.
+                atomic_write_text(path, "".join(f"{kept}\n" for kept in lines[:-1]))
+                break
             raise ValueError(f"{path}:{number}: not a journal line; delete the file to start over") from None
         if not isinstance(entry, dict) or entry.get("policy") != policy or entry.get("env") != env_id:
             raise ValueError(f"{path}:{number}: an episode of another run (policy {entry.get('policy')!r}, env "

@@ -295,6 +295,7 @@ def synthesize_gaits(
     if not 0.0 <= share <= 1.0:
         raise ValueError(f"speed_matched must be a bool or a share in [0, 1], got {speed_matched!r}")
     n_total = per_emotion * len(EMOTIONS)
+    n_matched = round(per_emotion * share)  # per emotion, the last ones
     children = np.random.SeedSequence(seed).spawn(n_total)
     gaits: list[Gait] = []
     params: dict[str, dict] = {}
@@ -305,7 +306,7 @@ def synthesize_gaits(
         body = sample_body(rng)
         style = sample_style(rng, body)
         gait_params = apply_emotion(style, emotion, rng, tuple(neutral_cues))  # = sample_gait_params(...)
-        matched = i // len(EMOTIONS) >= per_emotion * (1.0 - share) if share > 0 else False
+        matched = i // len(EMOTIONS) >= per_emotion - n_matched
         if matched:
             gait_params = match_speed(gait_params, style.speed, rng)
         heading = np.radians(rng.uniform(-max_heading_deg, max_heading_deg))

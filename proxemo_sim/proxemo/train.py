@@ -35,6 +35,7 @@ from .checkpoint import (
     check_tensors,
     load_optimizer,
     optimizer_tensors,
+    read_config,
     save_model,
     save_tensors,
     write_json,
@@ -75,7 +76,7 @@ def bf16_native() -> bool:
 
 def uses_bf16(precision: str, device: torch.device | None = None) -> bool:
     if device is not None and device.type == "cuda":
-        return precision == "bf16" or (precision == "auto" and torch.cuda.is_bf16_supported())
+        return precision == "bf16" or (precision == "auto" and torch.cuda.is_bf16_supported(including_emulation=False))
     return precision == "bf16" or (precision == "auto" and bf16_native())
 
 
@@ -91,7 +92,7 @@ def training_device(name: str) -> torch.device:
 def _init_weights(model: torch.nn.Module, cfg: TrainConfig) -> None:
     """Start from the weights of the model folder ``cfg.init_from`` (same kind, groups and input)."""
     folder = Path(cfg.init_from)
-    config = read_json(folder / CONFIG_FILE)
+    config = read_config(folder)
     mismatch = [key for key, want in (("model", cfg.model), ("n_groups", cfg.n_groups),
                                       ("input", cfg.model_input())) if config.get(key) != want]
     if mismatch:
@@ -212,7 +213,7 @@ def train(cfg: TrainConfig, resume: bool = False, progress: bool = True) -> dict
     call created goes again if the run fails before its first checkpoint."""
     from proxemo_sim.files import removed_on_failure
 
-    with removed_on_failure(cfg.out, keep=STATE_FILE):
+    with removed_on_failure(cfg.out, keep=(STATE_FILE,)):
         return _train(cfg, resume, progress)
 
 

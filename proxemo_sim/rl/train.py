@@ -163,7 +163,8 @@ def train(cfg: RLTrainConfig) -> dict:
     created goes again if the run fails before its first checkpoint or its agent is written."""
     from proxemo_sim.files import removed_on_failure
 
-    with removed_on_failure(cfg.out, keep=CHECKPOINT_FILE if segment_steps(cfg) else "agent.json"):
+    cfg.validate()
+    with removed_on_failure(cfg.out, keep=(CHECKPOINT_FILE, "agent.json", "latest/agent.json", "best/agent.json")):
         return _train(cfg)
 
 
@@ -240,6 +241,9 @@ def _train(cfg: RLTrainConfig) -> dict:
     if cfg.resume:
         elapsed["before"] = load_checkpoint(out / CHECKPOINT_FILE, model, cfg, eval_cb, snapshot)
         resumed_from = model.num_timesteps
+        if resumed_from >= cfg.timesteps:
+            raise ValueError(f"--resume: the checkpoint in {out} is at {resumed_from:,} steps; ask for more with "
+                             f"--timesteps (got {cfg.timesteps:,})")
     start = time.perf_counter()
     elapsed["since"] = start
     try:
