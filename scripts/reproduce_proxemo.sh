@@ -1,7 +1,8 @@
 #!/usr/bin/env bash
 # Rebuild the shipped classifiers' data, weights and model cards from scratch (docs/proxemo.md).
 #
-#   bash scripts/reproduce_proxemo.sh [STAGE ...]     stages: data train eval cards (default: all, in order)
+#   bash scripts/reproduce_proxemo.sh [STAGE ...]     stages: data train eval cards (default: all, in order),
+#                                                     and full (the full network, root-relative: hours on a CPU)
 #
 # Everything goes under $OUT (default runs/reproduce); the cards are written into the model folders
 # there. To ship, copy runs/reproduce/models/<name> to policies/proxemo/<name>. On the 2-core development
@@ -27,6 +28,16 @@ data() {
   # Windows of the robot's camera: training seeds from 10000, validation from 50000; evaluation uses 100-105.
   $PS harvest-windows --episodes "$LOOP_EPISODES" --seed 10000 --out "$OUT/loop_train.npz" --no-progress
   $PS harvest-windows --episodes 3 --seed 50000 --out "$OUT/loop_val.npz" --no-progress
+  # 512 of them, for the full network's validation after each of its short epochs (each costs ~0.1 s a window).
+  .venv/bin/python - "$OUT" <<'EOF'
+import sys
+import numpy as np
+out = sys.argv[1]
+with np.load(f"{out}/loop_val.npz") as d:
+    idx = np.sort(np.random.default_rng(0).choice(len(d["emotion"]), 512, replace=False))
+    np.savez(f"{out}/loop_val_512.npz", windows=d["windows"][idx], emotion=d["emotion"][idx],
+             view_group=d["view_group"][idx])
+EOF
 }
 
 train() {
@@ -39,6 +50,17 @@ train() {
     --lr 0.002 --decay-every 15 --loop-share 0.75 --epochs "$FAST_EPOCHS" "${common[@]}" "${resume_fast[@]}"
   $PS train-proxemo --model lstm --out "$OUT/models/lstm" --lr 0.001 --grad-clip 1 --decay-every 4 --loop-share 0.5 \
     --epochs "$LSTM_EPOCHS" "${common[@]}" "${resume_lstm[@]}"
+}
+
+train_full() {
+  # The full network on root-relative joints (full_relative), as shipped in session 7: one thread, stopped by
+  # its time limit; run the stage again to continue it (--resume), or scripts/train_full_gpu.sh on a GPU.
+  local resume=()
+  [ -f "$OUT/models/full_relative/checkpoint.json" ] && resume=(--resume)
+  $PS train-proxemo --model full --input window_relative --data "$OUT/gaits_300" --samples-per-epoch 1600 \
+    --camera-augment --loop-data "$OUT/loop_train.npz" --loop-val-data "$OUT/loop_val_512.npz" --loop-share 0.5 \
+    --lr 0.001 --decay-every 1000 --epochs 60 --checkpoint-every 25 --threads 1 --time-limit-min "${FULL_MINUTES:-135}" \
+    --out "$OUT/models/full_relative" --no-progress "${resume[@]}"
 }
 
 eval_models() {
@@ -78,8 +100,9 @@ for stage in "${stages[@]}"; do
   case "$stage" in
     data) data ;;
     train) train ;;
+    full) train_full ;;
     eval) eval_models ;;
     cards) cards ;;
-    *) echo "reproduce_proxemo.sh: unknown stage '$stage' (expected data, train, eval, cards)" >&2; exit 2 ;;
+    *) echo "reproduce_proxemo.sh: unknown stage '$stage' (expected data, train, full, eval, cards)" >&2; exit 2 ;;
   esac
 done
