@@ -121,7 +121,10 @@ def write_card(model_dir: str | Path, name: str, offline: list[tuple[str, str]],
     kind = config["model"]
     augment = train.get("augment_config", {})
     camera_aug = bool(augment.get("camera_noise") or augment.get("dropout_max") or augment.get("occlusion_prob"))
-    lines = [f"# proxemo {name}: {_TITLES.get(kind, kind)}", "",
+    title = _TITLES.get(kind, kind)
+    if kind == "full" and config.get("input", "minmax") != "minmax":
+        title = f"ProxEmo network (ProxEmoNet), reading `{config['input']}` joints instead of the released image"
+    lines = [f"# proxemo {name}: {title}", "",
              f"Parameters: {config.get('n_parameters', 'n/a'):,}. Input: 75-frame, 16-joint camera-frame windows "
              f"(x right, y up, z forward), read as `{config.get('input')}`; output: softmax over 4 emotions "
              "(happy, sad, angry, neutral) x 4 view groups. "
