@@ -94,9 +94,6 @@ def removed_on_failure(folder: str | Path, keep: tuple[str, ...]):
 def write_safetensors(path: str | Path, tensors: dict, metadata: dict[str, str] | None = None) -> None:
     """Write torch ``tensors`` to ``path`` atomically (a temporary file beside it, then a rename): a failed
     write (a full disk) leaves what was there and raises OSError naming the file."""
-    import os
-    import tempfile
-
     from safetensors import SafetensorError
     from safetensors.torch import save_file
 

@@ -262,7 +262,7 @@ def apply_emotion(style: GaitStyle, emotion: str, rng: np.random.Generator,
     ``neutral_cues`` are drawn from the neutral walk's instead (an ablation: what the others carry alone);
     the generator's draws stay aligned, so everything else about the gait is unchanged."""
     _check_emotion(emotion)
-    unknown = set(neutral_cues) - set(EMOTION_CUES)
+    unknown = set(neutral_cues) - set(EMOTION_CUES) if neutral_cues else ()
     if unknown:
         raise ValueError(f"unknown cues {sorted(unknown)}; expected some of {EMOTION_CUES}")
     values = dict(vars(style))  # the fields, all floats (asdict's deep copy costs 10x more)

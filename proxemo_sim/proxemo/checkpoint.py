@@ -27,11 +27,6 @@ def write_json(path: Path, data: dict) -> None:
     atomic_write_text(path, json.dumps(data, indent=2, sort_keys=True, allow_nan=False) + "\n")
 
 
-def save_tensors(path: Path, tensors: dict[str, torch.Tensor],
-                 metadata: dict[str, str] | None = None) -> None:
-    write_safetensors(path, tensors, metadata)
-
-
 # Arguments a config.json may pass to each model's constructor: name -> (type, lowest, highest). The
 # bounds keep a hostile file from asking for a network that does not fit in memory.
 MODEL_KWARGS: dict[str, dict[str, tuple[type, float, float]]] = {
@@ -109,7 +104,7 @@ def save_model(model_dir: Path, model: nn.Module, config: dict) -> None:
     model_dir.mkdir(parents=True, exist_ok=True)
     config = {"emotions": list(EMOTIONS), **config}
     config.setdefault("input", DEFAULT_INPUT[config["model"]])
-    save_tensors(model_dir / WEIGHTS_FILE, model.state_dict(), {"model": str(config["model"])})
+    write_safetensors(model_dir / WEIGHTS_FILE, model.state_dict(), {"model": str(config["model"])})
     write_json(model_dir / CONFIG_FILE, config)
 
 

@@ -24,7 +24,7 @@ import numpy as np
 import torch
 import torch.nn.functional as F
 
-from proxemo_sim.files import read_json, read_safetensors
+from proxemo_sim.files import read_json, read_safetensors, write_safetensors
 from proxemo_sim.gait.dataset import generator_fingerprint
 from proxemo_sim.provenance import git_revision
 
@@ -33,11 +33,10 @@ from .checkpoint import (
     CONFIG_FILE,
     WEIGHTS_FILE,
     check_tensors,
+    load_model,
     load_optimizer,
     optimizer_tensors,
-    read_config,
     save_model,
-    save_tensors,
     write_json,
 )
 from .classifier import fill_missing
@@ -92,15 +91,14 @@ def training_device(name: str) -> torch.device:
 def _init_weights(model: torch.nn.Module, cfg: TrainConfig) -> None:
     """Start from the weights of the model folder ``cfg.init_from`` (same kind, groups and input)."""
     folder = Path(cfg.init_from)
-    config = read_config(folder)
+    start, config = load_model(folder)
     mismatch = [key for key, want in (("model", cfg.model), ("n_groups", cfg.n_groups),
                                       ("input", cfg.model_input())) if config.get(key) != want]
     if mismatch:
         raise ValueError(f"--init-from {folder}: its {', '.join(mismatch)} differ from this run's "
                          f"({cfg.model}, {cfg.n_groups} groups, input {cfg.model_input()})")
-    path = folder / WEIGHTS_FILE
-    weights = read_safetensors(path)
-    check_tensors(path, weights, model.state_dict(), f"the {cfg.model} model of --init-from")
+    weights = start.state_dict()
+    check_tensors(folder / WEIGHTS_FILE, weights, model.state_dict(), f"the {cfg.model} model of --init-from")
     model.load_state_dict(weights)
 
 
@@ -231,6 +229,7 @@ def _train(cfg: TrainConfig, resume: bool, progress: bool) -> dict:
     out.mkdir(parents=True, exist_ok=True)
     torch.set_num_threads(cfg.threads)
     device = training_device(cfg.device)
+    bf16 = uses_bf16(cfg.precision, device)
     resolved = _resolved(cfg)
 
     data = _Data(cfg)
@@ -270,7 +269,7 @@ def _train(cfg: TrainConfig, resume: bool, progress: bool) -> dict:
                 "git_revision": git_revision(), "machine": machine_description(),
                 "n_parameters": count_parameters(model), "n_gaits": data.n_gaits,
                 "data_sha256": data.fingerprint, "generator": generator_fingerprint(),
-                "precision": "bf16" if uses_bf16(cfg.precision, device) else "fp32", "device": str(device),
+                "precision": "bf16" if bf16 else "fp32", "device": str(device),
                 "n_train_views": n_train, "steps_per_epoch": steps_per_epoch,
                 "source_window": data.source_window}
 
@@ -284,12 +283,11 @@ def _train(cfg: TrainConfig, resume: bool, progress: bool) -> dict:
 
     def save_checkpoint(stopped: str) -> None:
         tensors = {f"model.{k}": v for k, v in model.state_dict().items()} | optimizer_tensors(opt)
-        save_tensors(out / CHECKPOINT_FILE, tensors)
+        write_safetensors(out / CHECKPOINT_FILE, tensors)
         write_json(state_path, {**state, "config": resolved})
         save_model(out, model, model_config(stopped))
 
     augment_cfg = AugmentConfig(**cfg.augment_config)
-    bf16 = uses_bf16(cfg.precision, device)
     camera_aug = augment_cfg.camera_noise or augment_cfg.dropout_max > 0 or augment_cfg.occlusion_prob > 0
     n_loop = int(round(cfg.batch_size * cfg.loop_share)) if data.loop is not None else 0
     total_steps = cfg.epochs * steps_per_epoch
@@ -386,11 +384,11 @@ def _validate_loop(model: torch.nn.Module, cfg: TrainConfig, loop: dict, batch_s
     """Emotion and view-group accuracy on held-out windows of the robot's camera."""
     model.eval()
     hits_e = hits_v = 0
+    device = next(model.parameters()).device
     with torch.inference_mode():
         for s in range(0, len(loop["emotion"]), batch_size):
             idx = np.arange(s, min(s + batch_size, len(loop["emotion"])))
             joints, _ = _loop_batch(loop, idx, cfg.window, cfg.n_groups)
-            device = next(model.parameters()).device
             logits = model(embed_for(cfg.model, joints, cfg.model_input()).to(device)).float().cpu()
             probs = torch.softmax(logits.reshape(len(idx), -1), dim=1).reshape(len(idx), 4, cfg.n_groups)
             hits_e += int((probs.sum(2).argmax(1).numpy() == loop["emotion"][idx]).sum())

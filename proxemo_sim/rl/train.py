@@ -179,7 +179,6 @@ def _train(cfg: RLTrainConfig) -> dict:
     from proxemo_sim.rl.agents import algorithm_class, save_agent
     from proxemo_sim.rl.features import policy_kwargs_from_json
 
-    cfg.validate()
     if cfg.env not in gym.registry:
         known = ", ".join(k for k in gym.registry if k.startswith("proxemo_sim/"))
         raise ValueError(f"unknown environment {cfg.env!r}; expected one of {known}")
@@ -238,9 +237,10 @@ def _train(cfg: RLTrainConfig) -> dict:
         eval_cb = _evaluation_callback(cfg, eval_env, out, snapshot, reseed=segment > 0)
         callbacks.append(eval_cb)
     resumed_from = 0
+    checkpointed = {"steps": None}  # steps done at the last checkpoint this run holds
     if cfg.resume:
         elapsed["before"] = load_checkpoint(out / CHECKPOINT_FILE, model, cfg, eval_cb, snapshot)
-        resumed_from = model.num_timesteps
+        resumed_from = checkpointed["steps"] = model.num_timesteps
         if resumed_from >= cfg.timesteps:
             raise ValueError(f"--resume: the checkpoint in {out} is at {resumed_from:,} steps; ask for more with "
                              f"--timesteps (got {cfg.timesteps:,})")
@@ -257,11 +257,12 @@ def _train(cfg: RLTrainConfig) -> dict:
             model.learn(total_timesteps=steps, callback=CallbackList(callbacks), reset_num_timesteps=done == 0)
             if segment and model.num_timesteps % segment == 0:
                 save_checkpoint(out / CHECKPOINT_FILE, model, cfg, eval_cb, snapshot, clock())
+                checkpointed["steps"] = model.num_timesteps
     except KeyboardInterrupt:
         progress.close()
-        record = _write_record(out, cfg, env_kwargs, eval_cb, clock(), time.perf_counter() - start,
-                               model.num_timesteps - resumed_from, resumed_from, stopped="interrupted")
-        done = record.get("checkpoint_timesteps")
+        _write_record(out, cfg, env_kwargs, eval_cb, clock(), time.perf_counter() - start,
+                      model.num_timesteps - resumed_from, resumed_from, checkpointed["steps"], stopped="interrupted")
+        done = checkpointed["steps"]
         print(f"train-rl: interrupted at {model.num_timesteps:,} steps; "
               + (f"--resume continues from the checkpoint at {done:,}" if done else "no checkpoint yet"),
               file=sys.stderr, flush=True)
@@ -275,11 +276,12 @@ def _train(cfg: RLTrainConfig) -> dict:
                extra={"timesteps": cfg.timesteps, "features": cfg.features, "seed": cfg.seed,
                       "action_map": cfg.action_map})
     return _write_record(out, cfg, env_kwargs, eval_cb, clock(), seconds, model.num_timesteps - resumed_from,
-                         resumed_from, stopped="done")
+                         resumed_from, checkpointed["steps"], stopped="done")
 
 
 def _write_record(out: Path, cfg: RLTrainConfig, env_kwargs: dict, eval_cb, train_seconds: float,
-                  session_seconds: float, session_steps: int, resumed_from: int, stopped: str) -> dict:
+                  session_seconds: float, session_steps: int, resumed_from: int, checkpoint_steps: int | None,
+                  stopped: str) -> dict:
     import torch
 
     from proxemo_sim.files import atomic_write_text
@@ -294,7 +296,7 @@ def _write_record(out: Path, cfg: RLTrainConfig, env_kwargs: dict, eval_cb, trai
                                 "success_rate": float(sum(successes) / len(successes)) if successes else None})
     record = {"config": asdict(cfg), "env_kwargs": env_kwargs, "stopped": stopped, "train_seconds": train_seconds,
               "steps_per_second": session_steps / max(session_seconds, 1e-9), "resumed_from": resumed_from,
-              "checkpoint_timesteps": _checkpoint_steps(out / CHECKPOINT_FILE),
+              "checkpoint_timesteps": checkpoint_steps,
               "evaluations": evaluations, "git_revision": git_revision(), "packages": package_versions(),
               "machine": machine_description(), "torch_threads": torch.get_num_threads()}
     atomic_write_text(out / "config.json", json.dumps(record, indent=2, default=list) + "\n")
@@ -304,15 +306,6 @@ def _write_record(out: Path, cfg: RLTrainConfig, env_kwargs: dict, eval_cb, trai
 CHECKPOINT_FILE = "checkpoint.safetensors"
 # Settings a resumed run may change: they do not alter what is computed up to the checkpoint.
 RESUMABLE_CHANGES = ("timesteps", "out", "overwrite", "resume", "progress", "tensorboard")
-
-
-def _checkpoint_steps(path: Path) -> int | None:
-    """Steps done at the checkpoint in ``path`` (None: none there)."""
-    if not path.is_file():
-        return None
-    from proxemo_sim.files import read_safetensors
-
-    return int(json.loads(bytes(read_safetensors(path)["state.json"].numpy()).decode())["num_timesteps"])
 
 
 def segment_steps(cfg: RLTrainConfig) -> int:
@@ -370,7 +363,8 @@ def save_checkpoint(path: Path, model, cfg: RLTrainConfig, eval_cb, snapshot, tr
     import numpy as np
     import torch
 
-    from proxemo_sim.proxemo.checkpoint import optimizer_tensors, save_tensors
+    from proxemo_sim.files import write_safetensors
+    from proxemo_sim.proxemo.checkpoint import optimizer_tensors
 
     # SB3 draws its minibatch order from numpy's global generator: its state is part of the run's.
     name, keys, pos, has_gauss, cached = np.random.get_state()  # noqa: NPY002
@@ -386,7 +380,7 @@ def save_checkpoint(path: Path, model, cfg: RLTrainConfig, eval_cb, snapshot, tr
     tensors |= optimizer_tensors(model.policy.optimizer)
     tensors |= {"rng.torch": torch.get_rng_state(), "rng.numpy": torch.as_tensor(keys.astype(np.int64)),
                 "state.json": torch.frombuffer(bytearray(text), dtype=torch.uint8)}
-    save_tensors(path, tensors)
+    write_safetensors(path, tensors)
 
 
 def load_checkpoint(path: Path, model, cfg: RLTrainConfig, eval_cb, snapshot) -> float:
