@@ -27,7 +27,7 @@ COLUMNS = (("success_rate", "success"), ("collision_rate", "collision"), ("nav_t
 class Args:
     """Compare navigation policies on the same seeded episodes."""
 
-    env_id: str = "proxemo_sim/SocialNav-v3"
+    env_id: str = "proxemo_sim/SocialNav-v4"
     """Gymnasium id of the environment"""
     policies: str = "greedy,dwa,dwa-fixed,dwa-proxemo,dwa-oracle"
     """comma-separated policy names (or saved agent folders)"""

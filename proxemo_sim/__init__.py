@@ -1,6 +1,6 @@
 """proxemo_sim: socially aware robot navigation in MuJoCo, after ProxEmo (Narayanan et al., IROS 2020).
 
-Importing the package registers the Gymnasium environments (``proxemo_sim/SocialNav-v3`` and the
+Importing the package registers the Gymnasium environments (``proxemo_sim/SocialNav-v4`` and the
 scenarios); see :mod:`proxemo_sim.envs.registration`.
 """
 

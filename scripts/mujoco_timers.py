@@ -1,6 +1,6 @@
 """Where MuJoCo's own step time goes in the lidar-only env, with and without pedestrians (docs/performance.md).
 
-    .venv/bin/python scripts/mujoco_timers.py [--env proxemo_sim/SocialNav-v3] [--steps 300]
+    .venv/bin/python scripts/mujoco_timers.py [--env proxemo_sim/SocialNav-v4] [--steps 300]
 
 MuJoCo records its per-stage timers (``data.timer``) only while a timer callback is set; this script sets
 ``omp_get_wtime`` from the OpenMP runtime that torch loads, a C function, so the timing adds no Python call per
@@ -66,7 +66,7 @@ def measure(env_id: str, pedestrians: int, steps: int) -> dict[str, float]:
 
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--env", default="proxemo_sim/SocialNav-v3")
+    parser.add_argument("--env", default="proxemo_sim/SocialNav-v4")
     parser.add_argument("--steps", type=int, default=300)
     args = parser.parse_args()
     omp = ctypes.CDLL("libgomp.so.1")

@@ -11,7 +11,7 @@ def test_demo_prints_the_outcome(capsys, tmp_path):
     assert main(["demo", "--seed", "0", "--max-steps", "20", "--out", str(tmp_path / "d.rrd")]) == 0
     out = capsys.readouterr().out
     assert (tmp_path / "d.rrd").stat().st_size > 0
-    assert "proxemo_sim/SocialNav-v3 seed 0" in out
+    assert "proxemo_sim/SocialNav-v4 seed 0" in out
     assert any(word in out for word in ("success", "collision", "timeout"))
 
 

@@ -211,10 +211,10 @@ def test_set_waypoints_redirects_and_clears_reached():
     assert np.linalg.norm(crowd.positions[0] - [3.0, 6.0]) < 0.6
 
 
-def robot_pass_distances(aware: bool) -> np.ndarray:
+def robot_pass_distances(aware: bool, config: SocialForceConfig | None = None) -> np.ndarray:
     """Per-pedestrian closest approach to a robot standing in their way across an open room."""
     room = ROOM * np.array([1.6, 1.0]) + np.array([0.0, -4.0])  # x 0..16, y -4..4
-    crowd = SocialForceCrowd(SocialForceConfig(), room, np.zeros((0, 3)))
+    crowd = SocialForceCrowd(config or SocialForceConfig(), room, np.zeros((0, 3)))
     ys = np.linspace(-1.5, 1.5, 10)
     xs = np.where(np.arange(10) % 2 == 0, 1.0, 2.2)
     pos = np.stack([xs, ys], 1)
@@ -235,6 +235,43 @@ def test_aware_pedestrians_keep_more_distance_to_the_robot():
     near = np.argsort(unaware)[:4]  # those whose path led closest to the robot
     assert (aware[near] > unaware[near] + 0.1).all()
     assert aware.mean() > unaware.mean()
+
+
+def test_unaware_pedestrians_can_avoid_the_robot_at_short_range():
+    """With the obstacle potential for the unaware (v4), nobody walks through the robot's disc, and those
+    whose way passes far from it walk as if it were not there (the potential's range is short)."""
+    base = SocialForceConfig()
+    avoid = SocialForceConfig(unaware_robot_strength=base.wall_strength, unaware_robot_range=base.wall_range)
+    through, short = robot_pass_distances(False), robot_pass_distances(False, avoid)
+    assert through.min() < 0.3 < 0.45 < short.min()  # robot radius 0.3 m + most of a body radius
+    assert np.abs(short - through)[through > 1.5].max() < 0.15  # (nudged only by neighbours who turned)
+    with pytest.raises(ValueError, match="unaware_robot_range"):
+        SocialForceConfig(unaware_robot_range=0.0)
+
+
+def door_walk(wall_force: str, speed: float) -> float:
+    """How far (x, m) a pedestrian at ``speed`` gets in 20 s walking through a 1.4 m door in a 0.2 m thick
+    wall (two boxes at x = 0) toward x = 4."""
+    boxes = [SocialForceCrowd.box_segments(np.array([0.0, y]), np.array([0.2, 3.3]), 0.0) for y in (2.35, -2.35)]
+    segments = np.concatenate([ROOM * np.array([1.0, 1.0]) + np.array([-5.0, -4.0]), *boxes])
+    walls = np.r_[np.arange(4), 4, 4, 4, 4, 5, 5, 5, 5]  # the room's four sides, then the two boxes
+    crowd = SocialForceCrowd(SocialForceConfig(wall_force=wall_force), segments, np.zeros((0, 3)), walls=walls)
+    crowd.reset(np.array([[-3.0, 0.0]]), np.zeros((1, 2)), np.array([speed]), [np.array([[4.0, 0.0]])],
+                np.ones(1, bool), loop=False)
+    for _ in range(200):
+        crowd.step(DT, np.array([-4.0, -3.5]), np.zeros(2), 0.3)
+    return float(crowd.positions[0, 0])
+
+
+def test_a_wall_pushes_from_its_nearest_point_so_slow_walkers_pass_a_door():
+    """Each face of a box pushing on its own made a door's jambs push two to four times (corners count
+    for two faces): a 0.9 m/s walker stopped in front of a 1.4 m door. From the nearest point only, they pass."""
+    assert door_walk("faces", 0.9) < 0.0 < 3.0 < door_walk("nearest", 0.9)
+    assert door_walk("nearest", 1.4) > 3.0
+    with pytest.raises(ValueError, match="wall_force"):
+        SocialForceConfig(wall_force="corners")
+    with pytest.raises(ValueError, match="consecutive"):
+        SocialForceCrowd(SocialForceConfig(), ROOM, np.zeros((0, 3)), walls=np.array([0, 1, 0, 1]))
 
 
 def test_same_inputs_give_identical_outputs():

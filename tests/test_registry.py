@@ -14,7 +14,8 @@ def test_every_scenario_file_is_registered():
 
     registered = {gym.spec(i).kwargs["scenario"] for i in IDS if isinstance(gym.spec(i).kwargs["scenario"], str)}
     assert registered == set(available_scenarios())
-    assert set(gym.spec("proxemo_sim/Mixed-v3").kwargs["scenario"]) == registered  # the mixture holds them all
+    for mixed in ("proxemo_sim/Mixed-v3", "proxemo_sim/Mixed-v4"):  # the mixtures hold them all
+        assert set(gym.spec(mixed).kwargs["scenario"]) == registered
 
 
 @pytest.mark.parametrize("env_id", IDS)
@@ -43,14 +44,19 @@ def test_checkers_and_a_random_rollout(env_id):
 def test_versions_differ_only_in_their_documented_settings():
     from proxemo_sim.envs.registration import DEFAULT_ENV, latest_ids
 
-    assert DEFAULT_ENV == "proxemo_sim/SocialNav-v3" and DEFAULT_ENV in latest_ids()
-    for v3 in latest_ids():
-        v0, v1, v2 = (v3.replace("-v3", f"-v{k}") for k in range(3))
+    assert DEFAULT_ENV == "proxemo_sim/SocialNav-v4" and DEFAULT_ENV in latest_ids()
+    for v4 in latest_ids():
+        v0, v1, v2, v3 = (v4.replace("-v4", f"-v{k}") for k in range(4))
         old, mid, new = gym.make(v0).unwrapped, gym.make(v1).unwrapped, gym.make(v2).unwrapped
-        newest = gym.make(v3).unwrapped
-        assert [e.config.view_fusion for e in (old, mid, new, newest)] == ["classifier"] * 3 + ["motion"]
-        assert gym.spec(v3).max_episode_steps == gym.spec(v2).max_episode_steps
-        assert newest.observation_space == new.observation_space
+        social, newest = gym.make(v3).unwrapped, gym.make(v4).unwrapped
+        assert [e.config.view_fusion for e in (old, mid, new, social)] == ["classifier"] * 3 + ["motion"]
+        assert gym.spec(v4).max_episode_steps == gym.spec(v3).max_episode_steps == gym.spec(v2).max_episode_steps
+        assert newest.observation_space == social.observation_space == new.observation_space
+        # v4 changes the crowd only: the unaware avoid the robot at short range, walls push from one point
+        crowds = [e.world.crowd.config for e in (old, mid, new, social, newest)]
+        assert [(c.unaware_robot_strength > 0, c.wall_force) for c in crowds] == [(False, "faces")] * 4 + [
+            (True, "nearest")]
+        assert social.config.reward_weights == newest.config.reward_weights
         assert old.world.model.opt.timestep == 0.005
         assert mid.world.model.opt.timestep == new.world.model.opt.timestep == 0.01
         wheel = old.world.model.joint("front_left_wheel").dofadr[0]

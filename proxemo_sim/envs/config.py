@@ -4,16 +4,21 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 from proxemo_sim.envs.observations import OBSERVATION_KEYS
 from proxemo_sim.perception.pipeline import CLASSIFIER_MODES as CLASSIFIERS
 from proxemo_sim.perception.pipeline import VIEW_FUSIONS
 from proxemo_sim.sim.arena import PHYSICS_TIMESTEP, WHEEL_ARMATURE
+from proxemo_sim.sim.crowd import WALL_FORCES, SocialForceConfig
 from proxemo_sim.sim.jackal import JackalLimits
 from proxemo_sim.sim.scenario import Scenario
 
 RENDER_CAMERAS = ("top_down", "robot_camera")
+# How pedestrians who have not noticed the robot react to it: "avoid", as they avoid any solid obstacle in
+# their way (the social force model's obstacle potential, the walls' U0 and R; v4), or "walk_through" its
+# position as if it were not there (v0-v3).
+UNAWARE_PEDESTRIANS = ("avoid", "walk_through")
 # Bounds of the work per step: at most MAX_CONTROL_PERIOD / MIN_PHYSICS_TIMESTEP = 10,000 MuJoCo steps a
 # control step (the Jackal's contacts are stable up to 10 ms, the v1 default).
 MIN_PHYSICS_TIMESTEP, MAX_PHYSICS_TIMESTEP, MAX_CONTROL_PERIOD = 1e-4, 0.02, 1.0
@@ -60,6 +65,8 @@ class SocialNavConfig:
     classifier_period: float = 0.5
     classifier_weights: str = "v2"
     loop_to_start: bool = True
+    unaware_pedestrians: str = "avoid"
+    wall_force: str = "nearest"
     emotion_fusion: str = "track"
     view_fusion: str = "motion"
     whole_bodies: bool = True
@@ -126,6 +133,11 @@ class SocialNavConfig:
         if self.classifier_weights not in CLASSIFIER_WEIGHTS:
             raise ValueError(f"classifier_weights must be one of {tuple(CLASSIFIER_WEIGHTS)}, "
                              f"got {self.classifier_weights!r}")
+        if self.unaware_pedestrians not in UNAWARE_PEDESTRIANS:
+            raise ValueError(f"unaware_pedestrians must be one of {UNAWARE_PEDESTRIANS}, "
+                             f"got {self.unaware_pedestrians!r}")
+        if self.wall_force not in WALL_FORCES:
+            raise ValueError(f"wall_force must be one of {WALL_FORCES}, got {self.wall_force!r}")
         if self.emotion_fusion not in ("last", "track"):
             raise ValueError(f"emotion_fusion must be 'last' or 'track', got {self.emotion_fusion!r}")
         if self.view_fusion not in VIEW_FUSIONS:
@@ -176,6 +188,15 @@ class SocialNavConfig:
         if self.costmap_size / self.costmap_resolution > 4096:
             raise ValueError(f"costmap_size / costmap_resolution must be at most 4096 cells a side, got "
                              f"{self.costmap_size} / {self.costmap_resolution}")
+
+    @property
+    def crowd_config(self) -> SocialForceConfig:
+        """The crowd's social force settings: the defaults, with the walls' force and the unaware pedestrians'
+        reaction to the robot."""
+        base = SocialForceConfig(wall_force=self.wall_force)
+        if self.unaware_pedestrians == "walk_through":
+            return base
+        return replace(base, unaware_robot_strength=base.wall_strength, unaware_robot_range=base.wall_range)
 
     @property
     def needs_perception(self) -> bool:

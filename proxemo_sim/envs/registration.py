@@ -20,25 +20,31 @@ _SCENES = {
 # min-max image; v1 steps at 10 ms and its classifier reads root-relative joints; v2's crowd loops back
 # to its starts, its classifiers are retrained on the camera's windows and its pedestrians have whole bodies
 # (SocialNavEnv's version history).
+# v4: pedestrians who have not noticed the robot still avoid it at short range, and a wall pushes a
+# pedestrian from its nearest point only (each face pushed before, so corners and door jambs pushed twice).
+_BEFORE_V4 = {"unaware_pedestrians": "walk_through", "wall_force": "faces"}
 _BEFORE_V3 = {"view_fusion": "classifier", "comfort_reward": 0.0, "discomfort_reward": 0.0,
-              "attribute_collisions": False}
+              "attribute_collisions": False, **_BEFORE_V4}
 VERSIONS = {
     "v0": {"physics_timestep": 0.005, "wheel_armature": 0.001, "classifier_weights": "v0", "loop_to_start": False,
            "emotion_fusion": "last", "whole_bodies": False, "view_from_heading": False, **_BEFORE_V3},
     "v1": {"classifier_weights": "v1", "loop_to_start": False, "emotion_fusion": "last", "whole_bodies": False,
            "view_from_heading": False, **_BEFORE_V3},
     "v2": {"classifier_weights": "v2", **_BEFORE_V3},
-    "v3": {},
+    "v3": dict(_BEFORE_V4),
+    "v4": {},
 }
-LATEST_VERSION = "v3"
+LATEST_VERSION = "v4"
+MIXED_VERSIONS = ("v3", "v4")
 # id -> (entry point, kwargs, max_episode_steps)
 ENVIRONMENTS = {
     f"proxemo_sim/{name}-{version}": (_ENTRY, {"scenario": stem, **settings}, max_steps)
     for version, settings in VERSIONS.items() for name, (stem, max_steps) in _SCENES.items()
 }
 MIXED = tuple(stem for stem, _ in _SCENES.values())
-ENVIRONMENTS["proxemo_sim/Mixed-v3"] = (_ENTRY, {"scenario": list(MIXED), **VERSIONS["v3"]},
-                                        max(steps for _, steps in _SCENES.values()))
+for _version in MIXED_VERSIONS:
+    ENVIRONMENTS[f"proxemo_sim/Mixed-{_version}"] = (_ENTRY, {"scenario": list(MIXED), **VERSIONS[_version]},
+                                                     max(steps for _, steps in _SCENES.values()))
 
 DEFAULT_ENV = f"proxemo_sim/SocialNav-{LATEST_VERSION}"
 

@@ -1,4 +1,4 @@
-"""``proxemo_sim/SocialNav-v3``: drive a Clearpath Jackal to a goal through a crowd."""
+"""``proxemo_sim/SocialNav-v4``: drive a Clearpath Jackal to a goal through a crowd."""
 
 from __future__ import annotations
 
@@ -143,7 +143,7 @@ class SocialNavEnv(gym.Env, EzPickle):
     ``terminated`` when the robot is within ``goal_tolerance`` of the goal (``info["is_success"]``
     is then True), when it touches anything but the floor (``info["collision"]``), or when the
     physics goes unstable (``info["physics_fault"]``; the next reset is clean). Truncation comes from
-    the registered time limit (``max_episode_steps``, 600 steps = 60 s for ``SocialNav-v3``).
+    the registered time limit (``max_episode_steps``, 600 steps = 60 s for ``SocialNav-v4``).
 
     ## Arguments
 
@@ -172,6 +172,8 @@ class SocialNavEnv(gym.Env, EzPickle):
     | classifier_period   | 0.5            | s between classifier runs                                 |
     | classifier_weights  | "v2"           | weights of "fast" / "lstm": v2, v1, v0 (``CLASSIFIER_WEIGHTS``) |
     | loop_to_start       | True           | looping groups walk back to their start (v0/v1: False)    |
+    | unaware_pedestrians | "avoid"        | who has not noticed the robot avoids it near (v0-v3: "walk_through") |
+    | wall_force          | "nearest"      | a wall pushes people from its nearest point (v0-v3: "faces", each face) |
     | emotion_fusion      | "track"        | a track's emotion from all its windows, or the "last" one (v0/v1) |
     | view_fusion         | "motion"       | view group from classifier and walk, or "classifier" alone (v0-v2) |
     | whole_bodies        | True           | pedestrians with chest, hips and feet on the floor (v0/v1: False) |
@@ -200,6 +202,14 @@ class SocialNavEnv(gym.Env, EzPickle):
 
     ## Version history
 
+    - v4: the crowd. People who have not noticed the robot (``aware_of_robot``) still avoid it at short range,
+      as they avoid any solid obstacle in their way: the social force model's obstacle potential (Helbing &
+      Molnar 1995's borders, U0 = 10 m^2/s^2, R = 0.2 m, the walls' own) around the robot's disc
+      (``unaware_pedestrians="avoid"``); in v0-v3 they walked through its position and into it. A wall pushes
+      from its nearest point (``wall_force="nearest"``); before, each face of its outline pushed, so a wall's
+      corners pushed twice and a door's jambs two to four times, and walkers slower than about 1 m/s stopped
+      in front of Doorway's 1.4 m door for good. Spaces, rewards and scenarios as v3; ``Mixed-v4`` draws the v4
+      scenes.
     - v3: a track's view group combines the classifier's view marginal with the likelihood of the
       direction the person walks (``view_fusion="motion"``; ``perception.pipeline.motion_view_likelihood``):
       on SocialNav with 10 pedestrians (30 episodes, robot standing) the fast classifier's view group in the
@@ -264,6 +274,8 @@ class SocialNavEnv(gym.Env, EzPickle):
         classifier_period: float = 0.5,
         classifier_weights: str = "v2",
         loop_to_start: bool = True,
+        unaware_pedestrians: str = "avoid",
+        wall_force: str = "nearest",
         emotion_fusion: str = "track",
         view_fusion: str = "motion",
         whole_bodies: bool = True,
@@ -355,7 +367,8 @@ class SocialNavEnv(gym.Env, EzPickle):
         cfg = self.config
         world = World(scenario, timestep=cfg.physics_timestep, wheel_armature=cfg.wheel_armature, limits=limits,
                       render_size=(cfg.render_width, cfg.render_height), loop_to_start=cfg.loop_to_start,
-                      whole_bodies=cfg.whole_bodies, view_from_heading=cfg.view_from_heading)
+                      crowd_config=cfg.crowd_config, whole_bodies=cfg.whole_bodies,
+                      view_from_heading=cfg.view_from_heading)
         lidar = Lidar(world.model, world.robot.lidar_site, self.lidar_config)
         perception = None
         if self.perception_enabled:

@@ -59,8 +59,14 @@ step that starts and ends clear of a wall cannot have crossed it. Only when a di
 the projection run (pairs pushed apart, centres pushed out of obstacles on the side they came from,
 the velocity component into the push cancelled); a pedestrian it cannot settle in a few rounds is
 put back to its start of substep, at rest (counted in ``reverted_total``; rare in normal crowds).
-The robot is not a hard constraint: pedestrians unaware of it walk through its position, as their
-model says (the simulator's physics decides what a contact does).
+The robot is not a hard constraint. Pedestrians aware of it see it as a pedestrian-like agent (V0, sigma,
+its look-ahead); the unaware either walk through its position (``unaware_robot_strength = 0``, v0-v3's
+crowd) or see it only as an obstacle at short range (SocialNavEnv's v4: the walls' U0 and R). The
+simulator's physics decides what a contact does.
+
+Walls: the model's borders push from their nearest point. A wall here is a box outlined by four segments;
+with ``wall_force = "nearest"`` only its nearest segment pushes ("faces", v0-v3: every segment, so corners
+pushed twice).
 
 Velocities: the returned velocity is the model's (capped) velocity; after a projection the
 displacement of that substep differs from velocity * dt by the push.
@@ -108,6 +114,9 @@ _INF = math.inf
 _MAX_MOVE_RADII = crowd_constraints.NO_CROSSING_RADII
 
 
+WALL_FORCES = ("nearest", "faces")
+
+
 @dataclass(frozen=True)
 class SocialForceConfig:
     """Tunables of the social force crowd; defaults from REFERENCE section 7 (Helbing & Molnar 1995)."""
@@ -120,6 +129,13 @@ class SocialForceConfig:
     wall_range: float = 0.2  # m, R of the wall and cylinder potential
     robot_strength: float = 2.1  # m^2/s^2, V0 for the robot (a pedestrian-like agent by default)
     robot_range: float = 0.3  # m, sigma for the robot
+    # How pedestrians unaware of the robot react to it: 0 = not at all (they walk through it, v0-v3's
+    # crowd); SocialNavEnv's v4 gives them the obstacle potential of walls (U0 10 m^2/s^2, R 0.2 m).
+    unaware_robot_strength: float = 0.0  # m^2/s^2
+    unaware_robot_range: float = 0.2  # m
+    # "nearest": a wall (a box outline of segments) pushes from its nearest point, as the model's
+    # borders do; "faces": every segment pushes, so a wall's corners push twice (v0-v3).
+    wall_force: str = "nearest"
     fov_deg: float = 200.0  # deg, field of view around the desired direction
     out_of_view_weight: float = 0.5  # weight of pedestrian and robot forces from outside the view
     max_speed_factor: float = 1.3  # v_max = factor * v0
@@ -131,20 +147,25 @@ class SocialForceConfig:
     projection_iterations: int = 8  # rounds of the hard-constraint projection before the fallback
 
     def __post_init__(self) -> None:
+        if self.wall_force not in WALL_FORCES:
+            raise ValueError(f"SocialForceConfig.wall_force must be one of {WALL_FORCES}, got {self.wall_force!r}")
         for f in fields(self):
             value = getattr(self, f.name)
+            if f.name == "wall_force":
+                continue
             if f.name in ("substeps", "projection_iterations"):
                 if not isinstance(value, int) or isinstance(value, bool) or value < 1:
                     raise ValueError(f"SocialForceConfig.{f.name} must be an int >= 1, got {value!r}")
                 continue
             if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
                 raise ValueError(f"SocialForceConfig.{f.name} must be a finite number, got {value!r}")
-        positive = ("tau", "ped_range", "wall_range", "robot_range", "max_speed_factor", "radius",
-                    "waypoint_tolerance", "max_substep")
+        positive = ("tau", "ped_range", "wall_range", "robot_range", "unaware_robot_range", "max_speed_factor",
+                    "radius", "waypoint_tolerance", "max_substep")
         for name in positive:
             if getattr(self, name) <= 0:
                 raise ValueError(f"SocialForceConfig.{name} must be > 0, got {getattr(self, name)!r}")
-        for name in ("ped_strength", "wall_strength", "robot_strength", "lookahead", "min_center_distance"):
+        for name in ("ped_strength", "wall_strength", "robot_strength", "unaware_robot_strength", "lookahead",
+                     "min_center_distance"):
             if getattr(self, name) < 0:
                 raise ValueError(f"SocialForceConfig.{name} must be >= 0, got {getattr(self, name)!r}")
         if not 0.0 < self.fov_deg <= 360.0:
@@ -153,6 +174,28 @@ class SocialForceConfig:
             raise ValueError(
                 f"SocialForceConfig.out_of_view_weight must be in [0, 1], got {self.out_of_view_weight!r}"
             )
+
+
+def _wall_runs(walls: np.ndarray | None, m: int, nearest: bool) -> tuple[np.ndarray, np.ndarray]:
+    """Per segment: the offset of its wall's first segment and its wall's segment count (all 1 unless
+    ``nearest``)."""
+    first, count = np.arange(m, dtype=np.int64), np.ones(m, dtype=np.int64)
+    if walls is None or not nearest:
+        return first, count
+    ids = np.asarray(walls)
+    if ids.shape != (m,) or not np.issubdtype(ids.dtype, np.integer):
+        raise ValueError(f"walls must be ({m},) integers, one per segment, got {ids.dtype} {ids.shape}")
+    starts = np.flatnonzero(np.r_[True, ids[1:] != ids[:-1]])
+    lengths = np.diff(np.r_[starts, m])
+    if len(np.unique(ids)) != len(starts):
+        raise ValueError("walls: the segments of one wall must be consecutive")
+    return np.repeat(starts, lengths), np.repeat(lengths, lengths)
+
+
+def _log_amplitude(strength: np.ndarray, rng: np.ndarray) -> np.ndarray:
+    """log(V0 / (2 sigma)) per partner, -inf for a zero strength (no force). math.log, not np.log: numpy's
+    AVX-512 log may round differently from libm, and the crowd should step the same on every x86-64 machine."""
+    return np.array([math.log(x) if x > 0 else -math.inf for x in (strength / (2.0 * rng)).tolist()])
 
 
 def _as_float_array(name: str, value: object, shape: tuple[int | None, ...]) -> np.ndarray:
@@ -203,7 +246,11 @@ class SocialForceCrowd:
     Deterministic: no randomness inside, same inputs give bit-identical outputs.
     """
 
-    def __init__(self, config: SocialForceConfig, segments: np.ndarray, circles: np.ndarray):
+    def __init__(self, config: SocialForceConfig, segments: np.ndarray, circles: np.ndarray,
+                 walls: np.ndarray | None = None):
+        """``walls``: (M,) ints, the wall (or box) each segment outlines, a wall's segments consecutive (as
+        ``box_segments`` gives them); with ``config.wall_force == "nearest"`` a wall pushes once, from its
+        nearest point. None: every segment is a wall of its own."""
         if not isinstance(config, SocialForceConfig):
             raise ValueError(f"config must be a SocialForceConfig, got {type(config).__name__}")
         self.config = config
@@ -218,6 +265,7 @@ class SocialForceCrowd:
             raise ValueError(f"circles must have radius > 0 (column 2); bad rows {bad}")
         self.segments = seg.copy()
         self.circles = circ.copy()
+        self._wall_runs = _wall_runs(walls, len(seg), config.wall_force == "nearest")
         self._obstacles = Obstacles.from_arrays(seg, circ)
         self._n = 0
         self._ready = False
@@ -291,9 +339,9 @@ class SocialForceCrowd:
             for index, name in enumerate(names):  # self._anchor, self._vel, ...: views of the blocks
                 setattr(self, f"_{name}", kernels.block(buf, self._ibuf, offsets_at, index))
         self._ibuf[kernels.I_ITERATIONS] = cfg.projection_iterations
-        # Per pair: the log amplitude of the substep, its out-of-view addend, the self-distance addend
-        # and |r|; and r itself.
-        self._pair_f = self._pair_f.reshape(4, n, c)
+        # Per pair: the log amplitude of the substep, its out-of-view addend, the self-distance addend,
+        # |r| and 1 / (2 sigma); and r itself.
+        self._pair_f = self._pair_f.reshape(kernels.PAIR_PLANES, n, c)
         self._pair_r = self._pair_r.reshape(n, c)
         self._reached = np.zeros(n, dtype=bool)
         self._waypoint_buf = np.zeros(1, dtype=np.complex128)
@@ -311,6 +359,7 @@ class SocialForceCrowd:
         self._seg_start[:] = obs.seg_start
         self._seg_unit[:] = obs.seg_unit
         self._seg_length[:] = obs.seg_length
+        self._wall_first[:], self._wall_len[:] = self._wall_runs
         self._circle_center[:] = obs.circle_center
         self._circle_radius[:] = obs.circle_radius
 
@@ -329,15 +378,17 @@ class SocialForceCrowd:
         rng = np.full(c, cfg.ped_range)
         strength[n], rng[n] = cfg.robot_strength, cfg.robot_range
         strength[n + 1:], rng[n + 1:] = cfg.wall_strength, cfg.wall_range
-        # -inf for a zero strength: no force. math.log, not np.log: numpy's AVX-512 log may round
-        # differently from libm, and the crowd should step the same on every x86-64 machine.
-        self._log_amp = np.array([math.log(x) if x > 0 else -math.inf for x in (strength / (2.0 * rng)).tolist()])
-        self._half_inv[:] = 0.5 / rng
-        self._inv_range = 1.0 / rng
-        # Awareness of the robot enters the amplitude (log 0 = -inf: no force); out of view, pedestrian
-        # and robot forces are scaled by out_of_view_weight (walls never are).
-        self._log_amp_rows = np.broadcast_to(self._log_amp, (n, c)).copy()
-        self._log_amp_rows[~aware, n] = -np.inf
+        self._log_amp_rows = np.broadcast_to(_log_amplitude(strength, rng), (n, c)).copy()
+        self._pair_f[4] = 0.5 / rng
+        self._inv_range_rows = np.broadcast_to(1.0 / rng, (n, c)).copy()
+        # Awareness of the robot: the aware see it as a pedestrian-like agent; the unaware only as a
+        # solid obstacle at short range (unaware_robot_strength / _range; a strength of 0, log 0 =
+        # -inf, is no force: they walk through it). Out of view, pedestrian and robot forces are scaled
+        # by out_of_view_weight (walls never are).
+        strength_u, range_u = np.array([cfg.unaware_robot_strength]), np.array([cfg.unaware_robot_range])
+        self._log_amp_rows[~aware, n] = _log_amplitude(strength_u, range_u)[0]
+        self._pair_f[4][~aware, n] = 0.5 / range_u[0]
+        self._inv_range_rows[~aware, n] = 1.0 / range_u[0]
         # Added to the log amplitude out of view (a weight of 0 becomes a negligible e^-700).
         self._pair_f[1, :, : n + 1] = math.log(max(cfg.out_of_view_weight, 1e-300))
         # Added to all distances: a pedestrian is infinitely far from itself (no force, no
@@ -519,7 +570,7 @@ class SocialForceCrowd:
     def _update_log_amplitude(self) -> None:
         """Log amplitudes of the substep: forces come out multiplied by h, so log(h) joins them, and
         the offsets (robot radius, cylinder radii) shift the potentials outward."""
-        shift = math.log(self._cached_h) + self._offset * self._inv_range
+        shift = math.log(self._cached_h) + self._offset * self._inv_range_rows
         np.add(self._log_amp_rows, shift, out=self._pair_f[0])
 
     def step(

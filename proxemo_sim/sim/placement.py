@@ -42,6 +42,11 @@ def arena_geometry(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
     return seg, circles
 
 
+def segment_walls(segments: np.ndarray) -> np.ndarray:
+    """(M,) the wall or box each of ``arena_geometry``'s segments outlines (four consecutive segments each)."""
+    return np.arange(len(segments)) // 4
+
+
 def clearance_to_arena(points: np.ndarray, segments: np.ndarray, circles: np.ndarray) -> np.ndarray:
     """Distance from each point (P, 2) to the nearest wall/box outline or cylinder surface."""
     points = np.atleast_2d(points)

@@ -28,6 +28,7 @@ from proxemo_sim.sim.placement import (  # noqa: F401  (arena_geometry, clearanc
     clearance_to_arena,
     place_crowd,
     place_robot,
+    segment_walls,
 )
 from proxemo_sim.sim.scenario import Scenario
 
@@ -88,7 +89,8 @@ class World:
         self.pedestrian_bodies = PedestrianBodies(self.model)
         self.segments, self.circles = arena_geometry(scenario)
         self.placement = Placement(scenario, self.segments, self.circles)
-        self.crowd = SocialForceCrowd(crowd_config or SocialForceConfig(), self.segments, self.circles)
+        self.crowd = SocialForceCrowd(crowd_config or SocialForceConfig(), self.segments, self.circles,
+                                      walls=segment_walls(self.segments))
         self.gait: CrowdGait | None = None
         self.pedestrians = PedestrianState()
         self.floor_geom = mujoco.mj_name2id(self.model, mujoco.mjtObj.mjOBJ_GEOM, "floor")

@@ -37,7 +37,7 @@ def check_env_id(env_id: str) -> None:
 
 
 def default_recording_path(env_id: str, seed: int, folder: str | Path = "runs/demo") -> Path:
-    """``<folder>/<env name>-seed<N>.rrd``, e.g. ``runs/demo/SocialNav-v3-seed0.rrd``."""
+    """``<folder>/<env name>-seed<N>.rrd``, e.g. ``runs/demo/SocialNav-v4-seed0.rrd``."""
     return Path(folder) / f"{env_id.split('/')[-1]}-seed{seed}.rrd"
 
 
