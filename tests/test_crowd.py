@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -237,16 +238,39 @@ def test_aware_pedestrians_keep_more_distance_to_the_robot():
     assert aware.mean() > unaware.mean()
 
 
-def test_unaware_pedestrians_can_avoid_the_robot_at_short_range():
-    """With the obstacle potential for the unaware (v4), nobody walks through the robot's disc, and those
-    whose way passes far from it walk as if it were not there (the potential's range is short)."""
+def test_the_robot_as_an_obstacle_is_avoided_at_short_range_by_everyone():
+    """With the obstacle potential around the robot (v4), nobody walks through its disc, and those whose way
+    passes far from it walk as if it were not there (the potential's range is short)."""
     base = SocialForceConfig()
-    avoid = SocialForceConfig(unaware_robot_strength=base.wall_strength, unaware_robot_range=base.wall_range)
-    through, short = robot_pass_distances(False), robot_pass_distances(False, avoid)
+    solid = SocialForceConfig(robot_obstacle_strength=base.wall_strength, robot_obstacle_range=base.wall_range)
+    through, short = robot_pass_distances(False), robot_pass_distances(False, solid)
     assert through.min() < 0.3 < 0.45 < short.min()  # robot radius 0.3 m + most of a body radius
     assert np.abs(short - through)[through > 1.5].max() < 0.15  # (nudged only by neighbours who turned)
-    with pytest.raises(ValueError, match="unaware_robot_range"):
-        SocialForceConfig(unaware_robot_range=0.0)
+    assert robot_pass_distances(True, solid).min() > 0.45
+    with pytest.raises(ValueError, match="robot_obstacle_range"):
+        SocialForceConfig(robot_obstacle_range=0.0)
+
+
+def follow_distance(config: SocialForceConfig) -> float:
+    """Closest approach (m) of an aware walker (1.4 m/s) to a robot driving ahead of it at 0.8 m/s, same way."""
+    room = ROOM * np.array([3.0, 1.0]) + np.array([0.0, -4.0])  # x 0..30
+    crowd = SocialForceCrowd(config, room, np.zeros((0, 3)))
+    crowd.reset(np.array([[1.0, 0.0]]), np.zeros((1, 2)), np.array([1.4]), [np.array([[28.0, 0.0]])],
+                np.ones(1, bool), loop=False)
+    closest = np.inf
+    for k in range(150):
+        robot = np.array([3.0 + 0.08 * k, 0.0])
+        p, _ = crowd.step(DT, robot, np.array([0.8, 0.0]), 0.33)
+        closest = min(closest, float(np.linalg.norm(p[0] - robot)))
+    return closest
+
+
+def test_a_faster_walker_behind_the_robot_no_longer_walks_into_it():
+    """The aware's elliptical potential is weak for a partner moving away: without the obstacle potential a
+    faster walker runs into the robot from behind (most person-caused collisions of v3)."""
+    base = SocialForceConfig()
+    solid = replace(base, robot_obstacle_strength=base.wall_strength, robot_obstacle_range=base.wall_range)
+    assert follow_distance(base) < 0.33 < 0.5 < follow_distance(solid)
 
 
 def door_walk(wall_force: str, speed: float) -> float:

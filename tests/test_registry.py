@@ -52,9 +52,9 @@ def test_versions_differ_only_in_their_documented_settings():
         assert [e.config.view_fusion for e in (old, mid, new, social)] == ["classifier"] * 3 + ["motion"]
         assert gym.spec(v4).max_episode_steps == gym.spec(v3).max_episode_steps == gym.spec(v2).max_episode_steps
         assert newest.observation_space == social.observation_space == new.observation_space
-        # v4 changes the crowd only: the unaware avoid the robot at short range, walls push from one point
+        # v4 changes the crowd only: everyone avoids the robot at short range, walls push from one point
         crowds = [e.world.crowd.config for e in (old, mid, new, social, newest)]
-        assert [(c.unaware_robot_strength > 0, c.wall_force) for c in crowds] == [(False, "faces")] * 4 + [
+        assert [(c.robot_obstacle_strength > 0, c.wall_force) for c in crowds] == [(False, "faces")] * 4 + [
             (True, "nearest")]
         assert social.config.reward_weights == newest.config.reward_weights
         assert old.world.model.opt.timestep == 0.005

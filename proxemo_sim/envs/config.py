@@ -15,10 +15,7 @@ from proxemo_sim.sim.jackal import JackalLimits
 from proxemo_sim.sim.scenario import Scenario
 
 RENDER_CAMERAS = ("top_down", "robot_camera")
-# How pedestrians who have not noticed the robot react to it: "avoid", as they avoid any solid obstacle in
-# their way (the social force model's obstacle potential, the walls' U0 and R; v4), or "walk_through" its
-# position as if it were not there (v0-v3).
-UNAWARE_PEDESTRIANS = ("avoid", "walk_through")
+
 # Bounds of the work per step: at most MAX_CONTROL_PERIOD / MIN_PHYSICS_TIMESTEP = 10,000 MuJoCo steps a
 # control step (the Jackal's contacts are stable up to 10 ms, the v1 default).
 MIN_PHYSICS_TIMESTEP, MAX_PHYSICS_TIMESTEP, MAX_CONTROL_PERIOD = 1e-4, 0.02, 1.0
@@ -65,7 +62,7 @@ class SocialNavConfig:
     classifier_period: float = 0.5
     classifier_weights: str = "v2"
     loop_to_start: bool = True
-    unaware_pedestrians: str = "avoid"
+    robot_is_obstacle: bool = True
     wall_force: str = "nearest"
     emotion_fusion: str = "track"
     view_fusion: str = "motion"
@@ -133,16 +130,14 @@ class SocialNavConfig:
         if self.classifier_weights not in CLASSIFIER_WEIGHTS:
             raise ValueError(f"classifier_weights must be one of {tuple(CLASSIFIER_WEIGHTS)}, "
                              f"got {self.classifier_weights!r}")
-        if self.unaware_pedestrians not in UNAWARE_PEDESTRIANS:
-            raise ValueError(f"unaware_pedestrians must be one of {UNAWARE_PEDESTRIANS}, "
-                             f"got {self.unaware_pedestrians!r}")
         if self.wall_force not in WALL_FORCES:
             raise ValueError(f"wall_force must be one of {WALL_FORCES}, got {self.wall_force!r}")
         if self.emotion_fusion not in ("last", "track"):
             raise ValueError(f"emotion_fusion must be 'last' or 'track', got {self.emotion_fusion!r}")
         if self.view_fusion not in VIEW_FUSIONS:
             raise ValueError(f"view_fusion must be one of {VIEW_FUSIONS}, got {self.view_fusion!r}")
-        for name, value in (("loop_to_start", self.loop_to_start), ("whole_bodies", self.whole_bodies),
+        for name, value in (("loop_to_start", self.loop_to_start), ("robot_is_obstacle", self.robot_is_obstacle),
+                            ("whole_bodies", self.whole_bodies),
                             ("view_from_heading", self.view_from_heading)):
             if not isinstance(value, bool):
                 raise ValueError(f"{name} must be True or False, got {value!r}")
@@ -191,12 +186,13 @@ class SocialNavConfig:
 
     @property
     def crowd_config(self) -> SocialForceConfig:
-        """The crowd's social force settings: the defaults, with the walls' force and the unaware pedestrians'
-        reaction to the robot."""
+        """The crowd's social force settings: the defaults, with the walls' force and, when the robot is an
+        obstacle to everyone, the potential of a wall around it (people avoid any solid obstacle in their way,
+        whether or not they have noticed what it is)."""
         base = SocialForceConfig(wall_force=self.wall_force)
-        if self.unaware_pedestrians == "walk_through":
+        if not self.robot_is_obstacle:
             return base
-        return replace(base, unaware_robot_strength=base.wall_strength, unaware_robot_range=base.wall_range)
+        return replace(base, robot_obstacle_strength=base.wall_strength, robot_obstacle_range=base.wall_range)
 
     @property
     def needs_perception(self) -> bool:

@@ -20,9 +20,9 @@ _SCENES = {
 # min-max image; v1 steps at 10 ms and its classifier reads root-relative joints; v2's crowd loops back
 # to its starts, its classifiers are retrained on the camera's windows and its pedestrians have whole bodies
 # (SocialNavEnv's version history).
-# v4: pedestrians who have not noticed the robot still avoid it at short range, and a wall pushes a
+# v4: everyone avoids the robot at short range, noticed or not, and a wall pushes a
 # pedestrian from its nearest point only (each face pushed before, so corners and door jambs pushed twice).
-_BEFORE_V4 = {"unaware_pedestrians": "walk_through", "wall_force": "faces"}
+_BEFORE_V4 = {"robot_is_obstacle": False, "wall_force": "faces"}
 _BEFORE_V3 = {"view_fusion": "classifier", "comfort_reward": 0.0, "discomfort_reward": 0.0,
               "attribute_collisions": False, **_BEFORE_V4}
 VERSIONS = {

@@ -172,7 +172,7 @@ class SocialNavEnv(gym.Env, EzPickle):
     | classifier_period   | 0.5            | s between classifier runs                                 |
     | classifier_weights  | "v2"           | weights of "fast" / "lstm": v2, v1, v0 (``CLASSIFIER_WEIGHTS``) |
     | loop_to_start       | True           | looping groups walk back to their start (v0/v1: False)    |
-    | unaware_pedestrians | "avoid"        | who has not noticed the robot avoids it near (v0-v3: "walk_through") |
+    | robot_is_obstacle   | True           | everyone avoids the robot at short range (v0-v3: False)    |
     | wall_force          | "nearest"      | a wall pushes people from its nearest point (v0-v3: "faces", each face) |
     | emotion_fusion      | "track"        | a track's emotion from all its windows, or the "last" one (v0/v1) |
     | view_fusion         | "motion"       | view group from classifier and walk, or "classifier" alone (v0-v2) |
@@ -202,10 +202,12 @@ class SocialNavEnv(gym.Env, EzPickle):
 
     ## Version history
 
-    - v4: the crowd. People who have not noticed the robot (``aware_of_robot``) still avoid it at short range,
-      as they avoid any solid obstacle in their way: the social force model's obstacle potential (Helbing &
-      Molnar 1995's borders, U0 = 10 m^2/s^2, R = 0.2 m, the walls' own) around the robot's disc
-      (``unaware_pedestrians="avoid"``); in v0-v3 they walked through its position and into it. A wall pushes
+    - v4: the crowd. Everyone avoids the robot at short range as they avoid any solid obstacle in their way,
+      whether or not they have noticed it (``aware_of_robot``): the social force model's obstacle potential
+      (Helbing & Molnar 1995's borders, U0 = 10 m^2/s^2, R = 0.2 m, the walls' own) around the robot's disc
+      (``robot_is_obstacle``). In v0-v3 the unaware walked through its position, and the aware, whose
+      anticipating (elliptical) potential is weak for a robot moving away, walked into it from behind when
+      faster: most person-caused collisions of v3 (seen in Corridor, Crossing, Plaza). A wall pushes
       from its nearest point (``wall_force="nearest"``); before, each face of its outline pushed, so a wall's
       corners pushed twice and a door's jambs two to four times, and walkers slower than about 1 m/s stopped
       in front of Doorway's 1.4 m door for good. Spaces, rewards and scenarios as v3; ``Mixed-v4`` draws the v4
@@ -274,7 +276,7 @@ class SocialNavEnv(gym.Env, EzPickle):
         classifier_period: float = 0.5,
         classifier_weights: str = "v2",
         loop_to_start: bool = True,
-        unaware_pedestrians: str = "avoid",
+        robot_is_obstacle: bool = True,
         wall_force: str = "nearest",
         emotion_fusion: str = "track",
         view_fusion: str = "motion",

@@ -65,8 +65,12 @@ PAIR_SWEEPS = 4
 NO_CROSSING_RADII = 1.9
 
 # Slots of the float parameter block of the step kernel (the tail of its float buffer).
-P_H, P_DAMPING, P_H_OVER_TAU, P_VIEW_LIMIT, P_LOOKAHEAD, P_RADIUS, P_MIN_DIST, P_HAS_H = range(8)
-N_PARAMS = 8
+# P_SOLID_*: the robot as a solid obstacle that everyone avoids at short range, noticed or not (a circular
+# potential on top of the social one of those aware of it): the log amplitude of the substep (-inf: off)
+# and 1 / (2 R).
+(P_H, P_DAMPING, P_H_OVER_TAU, P_VIEW_LIMIT, P_LOOKAHEAD, P_RADIUS, P_MIN_DIST, P_HAS_H, P_SOLID_LOG_AMP,
+ P_SOLID_HALF_INV) = range(10)
+N_PARAMS = 10
 # Slots of the int header of the step kernel (the head of its int buffer).
 I_N, I_C, I_M, I_K, I_ITERATIONS, I_PROJECTIONS, I_REVERTED = range(7)
 N_HEADER = 7
@@ -352,23 +356,21 @@ def wall_push(
 # The crowd's state lives in a few flat buffers (one complex, one float, one int), so that a step
 # crosses the Python-numba boundary with five arrays (each costs about 0.1 us to pass). The crowd's
 # attributes are views of their blocks; "pair_r" is r of every (pedestrian, partner) pair, (N, C),
-# and "pair_f" five (N, C) planes of per-pair floats: the log amplitude of the substep, its
-# out-of-view addend, the self-distance addend, |r|, and 1 / (2 sigma) of the pair's potential (per pair,
-# not per partner: a pedestrian unaware of the robot may see it with a shorter range than the aware do);
-# "lanes" the 2 x 8 FMA accumulators of the force sum.
+# and "pair_f" four (N, C) planes of per-pair floats: the log amplitude of the substep, its
+# out-of-view addend, the self-distance addend, and |r|; "lanes" the 2 x 8 FMA accumulators of the
+# force sum.
 Z_BLOCKS = ("anchor", "vel", "shift", "proj", "segvec", "target", "e", "goal", "p0", "force",
             "correction", "push", "seg_start", "seg_unit", "circle_center", "pair_r")
-F_BLOCKS = ("vmax", "drive_speed", "drive", "tolerance", "goal_dist", "thr", "shift_sq",
+F_BLOCKS = ("vmax", "drive_speed", "drive", "tolerance", "goal_dist", "half_inv", "thr", "shift_sq",
             "seg_length", "circle_radius", "params", "pair_f", "lanes")
 I_BLOCKS = ("wp_index", "wp_step", "wp_offset", "wp_len", "loop", "wall_first", "wall_len")
 (Z_ANCHOR, Z_VEL, Z_SHIFT, Z_PROJ, Z_SEGVEC, Z_TARGET, Z_E, Z_GOAL, Z_P0, Z_FORCE, Z_CORRECTION,
  Z_PUSH, Z_SEG_START, Z_SEG_UNIT, Z_CIRCLE_CENTER, Z_PAIR_R) = range(len(Z_BLOCKS))
-(F_VMAX, F_DRIVE_SPEED, F_DRIVE, F_TOLERANCE, F_GOAL_DIST, F_THR, F_SHIFT_SQ, F_SEG_LENGTH,
+(F_VMAX, F_DRIVE_SPEED, F_DRIVE, F_TOLERANCE, F_GOAL_DIST, F_HALF_INV, F_THR, F_SHIFT_SQ, F_SEG_LENGTH,
  F_CIRCLE_RADIUS, F_PARAMS, F_PAIR_F, F_LANES) = range(len(F_BLOCKS))
 # wall_first / wall_len, per segment: the first segment and the number of segments of the wall it outlines
 # (a wall pushes from its nearest point only, its nearest segment's; length 1: every segment pushes).
 I_WP_INDEX, I_WP_STEP, I_WP_OFFSET, I_WP_LEN, I_LOOP, I_WALL_FIRST, I_WALL_LEN = range(len(I_BLOCKS))
-PAIR_PLANES = 5  # of pair_f
 # Where the block offsets sit in the int buffer (after the header).
 OFF_Z = N_HEADER
 OFF_F = OFF_Z + len(Z_BLOCKS) + 1
@@ -380,7 +382,7 @@ def block_sizes(n: int, c: int, m: int, k: int) -> tuple[list[int], list[int], l
     """Lengths of the blocks of the complex, float and int buffers for n pedestrians, c partners,
     m segments and k cylinders."""
     z = [c, n + 1, c, c, c, n, n, n, n, n, n, n, m, m, k, n * c]
-    f = [n, n, n, n, n, c, c, m, k, N_PARAMS, PAIR_PLANES * n * c, 16]
+    f = [n, n, n, n, n, c, c, c, m, k, N_PARAMS, 4 * n * c, 16]
     i = [n, n, n, n, n, m, m]
     return z, f, i
 
@@ -659,12 +661,13 @@ def _substep(cbuf: np.ndarray, fbuf: np.ndarray, ibuf: np.ndarray, pair_f: np.nd
     n, c = pair_r.shape
     params = _fb(fbuf, ibuf, F_PARAMS)
     h, damping, limit, lookahead = params[P_H], params[P_DAMPING], params[P_VIEW_LIMIT], params[P_LOOKAHEAD]
+    solid_log_amp, solid_half_inv = params[P_SOLID_LOG_AMP], params[P_SOLID_HALF_INV]
     pos, vel = _zb(cbuf, ibuf, Z_ANCHOR), _zb(cbuf, ibuf, Z_VEL)
     shift, e = _zb(cbuf, ibuf, Z_SHIFT), _zb(cbuf, ibuf, Z_E)
     p0, force = _zb(cbuf, ibuf, Z_P0), _zb(cbuf, ibuf, Z_FORCE)
     vmax, drive = _fb(fbuf, ibuf, F_VMAX), _fb(fbuf, ibuf, F_DRIVE)
-    shift_sq = _fb(fbuf, ibuf, F_SHIFT_SQ)
-    log_amp, log_out_weight, dist, half_inv = pair_f[0], pair_f[1], pair_f[3], pair_f[4]
+    half_inv, shift_sq = _fb(fbuf, ibuf, F_HALF_INV), _fb(fbuf, ibuf, F_SHIFT_SQ)
+    log_amp, log_out_weight, dist = pair_f[0], pair_f[1], pair_f[3]
     wall_first, wall_len = _ib(ibuf, I_WALL_FIRST), _ib(ibuf, I_WALL_LEN)
 
     advance_waypoints(cbuf, fbuf, ibuf, reached, wps)
@@ -692,7 +695,7 @@ def _substep(cbuf: np.ndarray, fbuf: np.ndarray, ibuf: np.ndarray, pair_f: np.nd
                 continue  # a wall pushes once, from its nearest point
             still = j > n or shift[j] == 0
             mag, zr, zi = _pair_force(pair_r[a, j], dist[a, j], shift[j], shift_sq[j], er, ei, limit,
-                                      log_out_weight[a, j], log_amp[a, j], half_inv[a, j], still)
+                                      log_out_weight[a, j], log_amp[a, j], half_inv[j], still)
             lane = j & 7
             acc_r[lane] = _fma(mag, zr, acc_r[lane])
             acc_i[lane] = _fma(mag, zi, acc_i[lane])
@@ -708,7 +711,12 @@ def _substep(cbuf: np.ndarray, fbuf: np.ndarray, ibuf: np.ndarray, pair_f: np.nd
                 continue  # a wall pushes once, from its nearest point
             still = j > n or shift[j] == 0
             mag, zr, zi = _pair_force(pair_r[a, j], dist[a, j], shift[j], shift_sq[j], er, ei, limit,
-                                      log_out_weight[a, j], log_amp[a, j], half_inv[a, j], still)
+                                      log_out_weight[a, j], log_amp[a, j], half_inv[j], still)
+            fr = fr + mag * zr
+            fi = fi + mag * zi
+        if solid_log_amp != -np.inf:  # the robot as an obstacle: circular, never scaled out of view
+            mag, zr, zi = _pair_force(pair_r[a, n], dist[a, n], shift[n], 0.0, er, ei, limit, 0.0, solid_log_amp,
+                                      solid_half_inv, True)
             fr = fr + mag * zr
             fi = fi + mag * zi
         force[a] = complex(fr, fi)
@@ -741,7 +749,7 @@ def step(
     """One ``SocialForceCrowd.step``: the robot's state, then ``substeps`` substeps."""
     n, c = ibuf[I_N], ibuf[I_C]
     pair_r = _zb(cbuf, ibuf, Z_PAIR_R).reshape((n, c))
-    pair_f = _fb(fbuf, ibuf, F_PAIR_F).reshape((PAIR_PLANES, n, c))
+    pair_f = _fb(fbuf, ibuf, F_PAIR_F).reshape((4, n, c))
     anchor, vel, dist = _zb(cbuf, ibuf, Z_ANCHOR), _zb(cbuf, ibuf, Z_VEL), pair_f[3]
     if anchor[n].real != robot_x or anchor[n].imag != robot_y:  # the robot's column of the geometry
         anchor[n] = complex(robot_x, robot_y)

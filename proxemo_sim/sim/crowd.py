@@ -60,9 +60,11 @@ the projection run (pairs pushed apart, centres pushed out of obstacles on the s
 the velocity component into the push cancelled); a pedestrian it cannot settle in a few rounds is
 put back to its start of substep, at rest (counted in ``reverted_total``; rare in normal crowds).
 The robot is not a hard constraint. Pedestrians aware of it see it as a pedestrian-like agent (V0, sigma,
-its look-ahead); the unaware either walk through its position (``unaware_robot_strength = 0``, v0-v3's
-crowd) or see it only as an obstacle at short range (SocialNavEnv's v4: the walls' U0 and R). The
-simulator's physics decides what a contact does.
+its look-ahead). With ``robot_obstacle_strength > 0`` everyone also avoids it at short range as a solid
+obstacle, a circular potential around its disc (SocialNavEnv's v4: the walls' U0 and R); without it
+(v0-v3's crowd) the unaware walk through its position, and the aware, whose elliptical potential is weak
+for a robot moving away from them, walk into it from behind when faster. The simulator's physics decides
+what a contact does.
 
 Walls: the model's borders push from their nearest point. A wall here is a box outlined by four segments;
 with ``wall_force = "nearest"`` only its nearest segment pushes ("faces", v0-v3: every segment, so corners
@@ -129,10 +131,11 @@ class SocialForceConfig:
     wall_range: float = 0.2  # m, R of the wall and cylinder potential
     robot_strength: float = 2.1  # m^2/s^2, V0 for the robot (a pedestrian-like agent by default)
     robot_range: float = 0.3  # m, sigma for the robot
-    # How pedestrians unaware of the robot react to it: 0 = not at all (they walk through it, v0-v3's
-    # crowd); SocialNavEnv's v4 gives them the obstacle potential of walls (U0 10 m^2/s^2, R 0.2 m).
-    unaware_robot_strength: float = 0.0  # m^2/s^2
-    unaware_robot_range: float = 0.2  # m
+    # The robot as a solid obstacle, avoided at short range by everyone, whether they have noticed it or
+    # not (a circular potential around its disc, added to the social one of the aware): 0 = off, the unaware
+    # walk through it (v0-v3's crowd); SocialNavEnv's v4 gives it the walls' U0 and R.
+    robot_obstacle_strength: float = 0.0  # m^2/s^2
+    robot_obstacle_range: float = 0.2  # m
     # "nearest": a wall (a box outline of segments) pushes from its nearest point, as the model's
     # borders do; "faces": every segment pushes, so a wall's corners push twice (v0-v3).
     wall_force: str = "nearest"
@@ -159,12 +162,12 @@ class SocialForceConfig:
                 continue
             if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
                 raise ValueError(f"SocialForceConfig.{f.name} must be a finite number, got {value!r}")
-        positive = ("tau", "ped_range", "wall_range", "robot_range", "unaware_robot_range", "max_speed_factor",
+        positive = ("tau", "ped_range", "wall_range", "robot_range", "robot_obstacle_range", "max_speed_factor",
                     "radius", "waypoint_tolerance", "max_substep")
         for name in positive:
             if getattr(self, name) <= 0:
                 raise ValueError(f"SocialForceConfig.{name} must be > 0, got {getattr(self, name)!r}")
-        for name in ("ped_strength", "wall_strength", "robot_strength", "unaware_robot_strength", "lookahead",
+        for name in ("ped_strength", "wall_strength", "robot_strength", "robot_obstacle_strength", "lookahead",
                      "min_center_distance"):
             if getattr(self, name) < 0:
                 raise ValueError(f"SocialForceConfig.{name} must be >= 0, got {getattr(self, name)!r}")
@@ -339,9 +342,9 @@ class SocialForceCrowd:
             for index, name in enumerate(names):  # self._anchor, self._vel, ...: views of the blocks
                 setattr(self, f"_{name}", kernels.block(buf, self._ibuf, offsets_at, index))
         self._ibuf[kernels.I_ITERATIONS] = cfg.projection_iterations
-        # Per pair: the log amplitude of the substep, its out-of-view addend, the self-distance addend,
-        # |r| and 1 / (2 sigma); and r itself.
-        self._pair_f = self._pair_f.reshape(kernels.PAIR_PLANES, n, c)
+        # Per pair: the log amplitude of the substep, its out-of-view addend, the self-distance addend
+        # and |r|; and r itself.
+        self._pair_f = self._pair_f.reshape(4, n, c)
         self._pair_r = self._pair_r.reshape(n, c)
         self._reached = np.zeros(n, dtype=bool)
         self._waypoint_buf = np.zeros(1, dtype=np.complex128)
@@ -378,17 +381,14 @@ class SocialForceCrowd:
         rng = np.full(c, cfg.ped_range)
         strength[n], rng[n] = cfg.robot_strength, cfg.robot_range
         strength[n + 1:], rng[n + 1:] = cfg.wall_strength, cfg.wall_range
-        self._log_amp_rows = np.broadcast_to(_log_amplitude(strength, rng), (n, c)).copy()
-        self._pair_f[4] = 0.5 / rng
-        self._inv_range_rows = np.broadcast_to(1.0 / rng, (n, c)).copy()
-        # Awareness of the robot: the aware see it as a pedestrian-like agent; the unaware only as a
-        # solid obstacle at short range (unaware_robot_strength / _range; a strength of 0, log 0 =
-        # -inf, is no force: they walk through it). Out of view, pedestrian and robot forces are scaled
-        # by out_of_view_weight (walls never are).
-        strength_u, range_u = np.array([cfg.unaware_robot_strength]), np.array([cfg.unaware_robot_range])
-        self._log_amp_rows[~aware, n] = _log_amplitude(strength_u, range_u)[0]
-        self._pair_f[4][~aware, n] = 0.5 / range_u[0]
-        self._inv_range_rows[~aware, n] = 1.0 / range_u[0]
+        self._log_amp = _log_amplitude(strength, rng)
+        self._half_inv[:] = 0.5 / rng
+        self._inv_range = 1.0 / rng
+        # Awareness of the robot enters the amplitude (log 0 = -inf: no force); out of view, pedestrian
+        # and robot forces are scaled by out_of_view_weight (walls never are). The robot as a solid
+        # obstacle (robot_obstacle_strength) is felt by everyone: _update_log_amplitude.
+        self._log_amp_rows = np.broadcast_to(self._log_amp, (n, c)).copy()
+        self._log_amp_rows[~aware, n] = -np.inf
         # Added to the log amplitude out of view (a weight of 0 becomes a negligible e^-700).
         self._pair_f[1, :, : n + 1] = math.log(max(cfg.out_of_view_weight, 1e-300))
         # Added to all distances: a pedestrian is infinitely far from itself (no force, no
@@ -570,8 +570,15 @@ class SocialForceCrowd:
     def _update_log_amplitude(self) -> None:
         """Log amplitudes of the substep: forces come out multiplied by h, so log(h) joins them, and
         the offsets (robot radius, cylinder radii) shift the potentials outward."""
-        shift = math.log(self._cached_h) + self._offset * self._inv_range_rows
+        shift = math.log(self._cached_h) + self._offset * self._inv_range
         np.add(self._log_amp_rows, shift, out=self._pair_f[0])
+        cfg, params = self.config, self._params
+        solid = -math.inf
+        if cfg.robot_obstacle_strength > 0:
+            solid = (math.log(cfg.robot_obstacle_strength / (2.0 * cfg.robot_obstacle_range))
+                     + math.log(self._cached_h) + self._offset[self._n] / cfg.robot_obstacle_range)
+        params[kernels.P_SOLID_LOG_AMP] = solid
+        params[kernels.P_SOLID_HALF_INV] = 0.5 / cfg.robot_obstacle_range
 
     def step(
         self, dt: float, robot_pos: np.ndarray, robot_vel: np.ndarray, robot_radius: float
