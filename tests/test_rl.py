@@ -111,10 +111,36 @@ def test_a_resumed_run_continues_bit_for_bit(tmp_path, capsys):
     assert "no checkpoint.safetensors" in capsys.readouterr().err
 
 
-def test_sac_trains_too(tmp_path):
-    assert main(["train-rl", "--algo", "sac", "--out", str(tmp_path / "sac"), "--timesteps", "200",
-                 "--batch-size", "32", "--eval-every", "0", "--no-progress"]) == 0
-    load_agent(tmp_path / "sac")
+def test_sac_trains_and_resumes_bit_for_bit(tmp_path, capsys):
+    """SAC, 2 envs, 240 steps in one go against 120 then --resume: the same networks (actor, critics and their
+    targets), the same evaluations; the checkpoint carries the replay buffer and three optimizers."""
+    run = ["--algo", "sac", "--n-envs", "2", "--timesteps", "240", "--batch-size", "32", "--eval-every", "80",
+           "--eval-episodes", "1", "--checkpoint-every", "60", "--no-progress"]
+    straight, split = tmp_path / "straight", tmp_path / "split"
+    assert main(["train-rl", "--out", str(straight), *run]) == 0
+    load_agent(straight)
+    first = [*run]
+    first[first.index("240")] = "120"
+    assert main(["train-rl", "--out", str(split), *first]) == 0
+    saved = load_file(str(split / "checkpoint.safetensors"))
+    assert {"actor_optim", "critic_optim", "ent_coef_optim"} <= {k.split(".")[0] for k in saved}
+    assert saved["replay.actions"].shape[0] == 60  # 120 transitions, 2 per buffer row
+    assert main(["train-rl", "--out", str(split), *run, "--resume"]) == 0
+    a, b = load_file(str(straight / "policy.safetensors")), load_file(str(split / "policy.safetensors"))
+    assert a.keys() == b.keys() and all(np.array_equal(a[k], b[k]) for k in a)
+    ra, rb = (json.loads((d / "config.json").read_text()) for d in (straight, split))
+    assert ra["evaluations"] == rb["evaluations"] and len(ra["evaluations"]) == 3
+    assert rb["resumed_from"] == 120
+    # A checkpoint whose replay buffer was tampered with is refused by name.
+    from safetensors.torch import load_file as load_tensors
+
+    from proxemo_sim.files import write_safetensors
+
+    saved = {k: v for k, v in load_tensors(str(split / "checkpoint.safetensors")).items() if k != "replay.rewards"}
+    write_safetensors(split / "checkpoint.safetensors", saved)
+    capsys.readouterr()
+    assert main(["train-rl", "--out", str(split), *run[:4], "--timesteps", "300", *run[6:], "--resume"]) == 2
+    assert "replay.rewards" in capsys.readouterr().err
 
 
 def test_broken_agent_folders_are_named(tmp_path, capsys):

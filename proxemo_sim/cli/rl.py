@@ -38,10 +38,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     tr.add_argument("--eval-every", type=int, default=d.eval_every, help="steps between evaluations (0: none)")
     tr.add_argument("--eval-episodes", type=int, default=d.eval_episodes)
     tr.add_argument("--checkpoint-every", type=int, default=d.checkpoint_every,
-                    help="PPO: steps between resumable checkpoints, rounded up to whole rollouts (0: none; each "
-                         "checkpoint starts every env on a new seeded episode)")
+                    help="steps between resumable checkpoints, rounded up to whole PPO rollouts (0: none; each "
+                         "checkpoint starts every env on a new seeded episode; SAC's holds its replay buffer, "
+                         "about 6 KB a step with the default lidar)")
     tr.add_argument("--resume", action="store_true",
-                    help="continue the PPO run in --out from its checkpoint, bit for bit (--timesteps may grow)")
+                    help="continue the run in --out from its checkpoint, bit for bit (--timesteps may grow)")
     tr.add_argument("--tensorboard", action="store_true", help="write TensorBoard logs into the run folder")
     tr.add_argument("--no-progress", action="store_true")
     tr.set_defaults(func=_train)

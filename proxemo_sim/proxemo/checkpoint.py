@@ -142,25 +142,26 @@ def load_model(model_dir: Path) -> tuple[nn.Module, dict]:
     return model, config
 
 
-def optimizer_tensors(opt: torch.optim.Optimizer) -> dict[str, torch.Tensor]:
-    """An optimizer's state as ``optim.<parameter index>.<name>`` tensors (for a safetensors checkpoint)."""
+def optimizer_tensors(opt: torch.optim.Optimizer, prefix: str = "optim") -> dict[str, torch.Tensor]:
+    """An optimizer's state as ``<prefix>.<parameter index>.<name>`` tensors (for a safetensors checkpoint)."""
     out = {}
     for i, st in opt.state_dict()["state"].items():
         for name, value in st.items():
-            out[f"optim.{i}.{name}"] = torch.as_tensor(value)
+            out[f"{prefix}.{i}.{name}"] = torch.as_tensor(value)
     return out
 
 
 _ADAM_STATE = ("step", "exp_avg", "exp_avg_sq")
 
 
-def load_optimizer(opt: torch.optim.Optimizer, tensors: dict[str, torch.Tensor], path: Path) -> None:
-    """Put the ``optim.<param index>.<name>`` tensors of a checkpoint into the Adam optimizer, after checking
+def load_optimizer(opt: torch.optim.Optimizer, tensors: dict[str, torch.Tensor], path: Path,
+                   prefix: str = "optim") -> None:
+    """Put the ``<prefix>.<param index>.<name>`` tensors of a checkpoint into the Adam optimizer, after checking
     that each parameter has its complete state with the parameter's shape (``path`` names the file)."""
     params = [p for group in opt.param_groups for p in group["params"]]
     state: dict[int, dict] = {}
     for key, value in tensors.items():
-        if not key.startswith("optim."):
+        if not key.startswith(prefix + "."):
             continue
         parts = key.split(".", 2)
         if len(parts) != 3 or not parts[1].isdecimal() or int(parts[1]) >= len(params) or parts[2] not in _ADAM_STATE:

@@ -5,13 +5,14 @@ resolved arguments, seeds, package versions, git revision, machine, wall time an
 evaluations), ``evaluations.npz`` from SB3's ``EvalCallback`` (which reads ``info["is_success"]``),
 and TensorBoard logs when asked.
 
-A PPO run is checkpointed every ``checkpoint_every`` steps (rounded up to whole rollouts) into
-``checkpoint.safetensors``: policy, Adam state, the random generators, the step count and the evaluations so
-far. At each checkpoint every training environment is reset with a seed drawn from (seed, steps done) and each
-evaluation reseeds its environment the same way, so a run resumed with ``--resume`` continues bit for bit as
-it would have without the interruption (``tests/test_rl.py``). The reset at a rollout boundary is an ordinary
-truncation for PPO (the rollout's last value is bootstrapped); ``--checkpoint-every 0`` gives the runs of
-before session 7 exactly.
+A run is checkpointed every ``checkpoint_every`` steps (rounded up to whole PPO rollouts, or to whole steps of
+all envs for SAC) into ``checkpoint.safetensors``: the networks, the Adam states (SAC: actor, critic and
+entropy coefficient), SAC's replay buffer (its filled part), the random generators, the step count and the
+evaluations so far. At each checkpoint every training environment is reset with a seed drawn from (seed, steps
+done) and each evaluation reseeds its environment the same way, so a run resumed with ``--resume`` continues
+bit for bit as it would have without the interruption (``tests/test_rl.py``). The reset at a checkpoint is an
+ordinary truncation (PPO bootstraps the rollout's last value; SAC's stored transitions are whole);
+``--checkpoint-every 0`` gives the runs of before session 7 (PPO) and 8 (SAC) exactly.
 
 ``features`` picks the observation: ``lidar`` (lidar, goal, velocity), ``pedestrians`` (plus the
 tracked-pedestrian table without emotions: the classifier is off) or ``emotions`` (the same table
@@ -61,7 +62,7 @@ class RLTrainConfig:
     lidar_clip: float = 5.0  # social extractor: ranges clipped here (m) before scaling to [0, 1]
     action_map: str = "forward"  # forward (never reverse: the scan looks ahead) | identity (rl/actions.py)
     eval_every: int = 20_000  # environment steps between evaluations (0: none)
-    checkpoint_every: int = 50_000  # PPO: steps between resumable checkpoints, rounded up to whole rollouts (0: none)
+    checkpoint_every: int = 50_000  # steps between resumable checkpoints (PPO: whole rollouts; 0: none)
     resume: bool = False  # continue the run in ``out`` from its checkpoint
     eval_episodes: int = 10
     tensorboard: bool = False
@@ -94,8 +95,6 @@ class RLTrainConfig:
         if self.eval_every < 0 or self.checkpoint_every < 0:
             raise ValueError(f"--eval-every and --checkpoint-every must be >= 0, got {self.eval_every!r} and "
                              f"{self.checkpoint_every!r}")
-        if self.resume and self.algo != "ppo":
-            raise ValueError("--resume: only PPO runs are checkpointed (SAC's replay buffer is not saved)")
         if not (0 < self.learning_rate < 1 and 0 < self.gamma <= 1):
             raise ValueError("--learning-rate must be in (0, 1) and --gamma in (0, 1]")
 
@@ -253,6 +252,8 @@ def _train(cfg: RLTrainConfig) -> dict:
                 venv.seed(_boundary_seed(cfg.seed, done, 0))
                 model._last_obs = venv.reset()
                 model._last_episode_starts = np.ones((venv.num_envs,), dtype=bool)
+                if cfg.algo == "sac":  # off-policy: the observation stored in the next transition
+                    model._last_original_obs = model._last_obs
             steps = cfg.timesteps - done if not segment else min(segment, cfg.timesteps - done)
             model.learn(total_timesteps=steps, callback=CallbackList(callbacks), reset_num_timesteps=done == 0)
             if segment and model.num_timesteps % segment == 0:
@@ -309,10 +310,11 @@ RESUMABLE_CHANGES = ("timesteps", "out", "overwrite", "resume", "progress", "ten
 
 
 def segment_steps(cfg: RLTrainConfig) -> int:
-    """Steps between checkpoints: ``checkpoint_every`` rounded up to whole PPO rollouts (0: no checkpoints)."""
-    if cfg.algo != "ppo" or cfg.checkpoint_every == 0:
+    """Steps between checkpoints: ``checkpoint_every`` rounded up to whole PPO rollouts, or to whole steps of all
+    the envs for SAC (0: no checkpoints)."""
+    if cfg.checkpoint_every == 0:
         return 0
-    rollout = cfg.n_steps * cfg.n_envs
+    rollout = cfg.n_steps * cfg.n_envs if cfg.algo == "ppo" else cfg.n_envs
     return -(-cfg.checkpoint_every // rollout) * rollout
 
 
@@ -375,9 +377,15 @@ def save_checkpoint(path: Path, model, cfg: RLTrainConfig, eval_cb, snapshot, tr
         state["eval"] = {"n_calls": int(eval_cb.n_calls), "best_mean_reward": float(eval_cb.best_mean_reward),
                          "last_mean_reward": float(eval_cb.last_mean_reward),
                          **{k: getattr(eval_cb, k) for k in _EVAL_LISTS}}
-    text = json.dumps(state, default=lambda v: v.item() if hasattr(v, "item") else list(v)).encode()
     tensors = {f"policy.{k}": v for k, v in model.policy.state_dict().items()}
-    tensors |= optimizer_tensors(model.policy.optimizer)
+    for prefix, optimizer in _optimizers(model).items():
+        tensors |= optimizer_tensors(optimizer, prefix)
+    if cfg.algo == "sac":
+        tensors |= _replay_tensors(model)
+        state["replay"] = {"pos": int(model.replay_buffer.pos), "full": bool(model.replay_buffer.full)}
+        if isinstance(getattr(model, "log_ent_coef", None), torch.Tensor):
+            tensors["sac.log_ent_coef"] = model.log_ent_coef.detach().clone()
+    text = json.dumps(state, default=lambda v: v.item() if hasattr(v, "item") else list(v)).encode()
     tensors |= {"rng.torch": torch.get_rng_state(), "rng.numpy": torch.as_tensor(keys.astype(np.int64)),
                 "state.json": torch.frombuffer(bytearray(text), dtype=torch.uint8)}
     write_safetensors(path, tensors)
@@ -408,7 +416,13 @@ def load_checkpoint(path: Path, model, cfg: RLTrainConfig, eval_cb, snapshot) ->
     weights = {k[len("policy."):]: v for k, v in tensors.items() if k.startswith("policy.")}
     check_tensors(path, weights, model.policy.state_dict(), "the policy of this run")
     model.policy.load_state_dict(weights)
-    load_optimizer(model.policy.optimizer, tensors, path)
+    for prefix, optimizer in _optimizers(model).items():
+        load_optimizer(optimizer, tensors, path, prefix)
+    if cfg.algo == "sac":
+        _load_replay(model, tensors, state.get("replay"), path)
+        if "sac.log_ent_coef" in tensors and isinstance(getattr(model, "log_ent_coef", None), torch.Tensor):
+            with torch.no_grad():
+                model.log_ent_coef.copy_(tensors["sac.log_ent_coef"])
     torch.set_rng_state(torch_rng)
     name, pos, has_gauss, cached = state["numpy_rng"]
     np.random.set_state((name, numpy_keys, pos, has_gauss, cached))  # noqa: NPY002
@@ -425,3 +439,55 @@ def load_checkpoint(path: Path, model, cfg: RLTrainConfig, eval_cb, snapshot) ->
     if snapshot is not None and state.get("snapshot_best") is not None:
         snapshot.best = state["snapshot_best"]
     return float(state["train_seconds"])
+
+
+def _optimizers(model) -> dict:
+    """The run's optimizers by checkpoint prefix: PPO's one; SAC's actor, critic and entropy coefficient."""
+    if hasattr(model, "actor") and hasattr(model, "critic"):
+        found = {"actor_optim": model.actor.optimizer, "critic_optim": model.critic.optimizer}
+        if getattr(model, "ent_coef_optimizer", None) is not None:
+            found["ent_coef_optim"] = model.ent_coef_optimizer
+        return found
+    return {"optim": model.policy.optimizer}
+
+
+_REPLAY_ARRAYS = ("actions", "rewards", "dones", "timeouts")
+
+
+def _replay_tensors(model) -> dict:
+    """The filled part of SAC's replay buffer as ``replay.<array>[.<key>]`` tensors."""
+    import torch
+
+    buffer = model.replay_buffer
+    filled = buffer.buffer_size if buffer.full else buffer.pos
+    out = {}
+    for name in ("observations", "next_observations"):
+        for key, array in getattr(buffer, name).items():
+            out[f"replay.{name}.{key}"] = torch.from_numpy(array[:filled].copy())
+    for name in _REPLAY_ARRAYS:
+        out[f"replay.{name}"] = torch.from_numpy(getattr(buffer, name)[:filled].copy())
+    return out
+
+
+def _load_replay(model, tensors: dict, saved: dict | None, path: Path) -> None:
+    """Put ``_replay_tensors``' arrays back into the (fresh, same-sized) replay buffer of ``model``."""
+    buffer = model.replay_buffer
+    try:
+        pos, full = int(saved["pos"]), bool(saved["full"])
+    except (KeyError, TypeError, ValueError):
+        raise ValueError(f"{path}: a SAC checkpoint without its replay buffer's position") from None
+    filled = buffer.buffer_size if full else pos
+    if not 0 <= pos <= buffer.buffer_size:
+        raise ValueError(f"{path}: replay position {pos} outside the buffer of {buffer.buffer_size}")
+    targets = {f"replay.{name}.{key}": array for name in ("observations", "next_observations")
+               for key, array in getattr(buffer, name).items()}
+    targets |= {f"replay.{name}": getattr(buffer, name) for name in _REPLAY_ARRAYS}
+    for key, array in targets.items():
+        if key not in tensors:
+            raise ValueError(f"{path}: the replay buffer lacks {key}")
+        value = tensors[key].numpy()
+        if value.shape != (filled, *array.shape[1:]) or value.dtype != array.dtype:
+            raise ValueError(f"{path}: {key} is {value.dtype} {value.shape}, expected {array.dtype} "
+                             f"{(filled, *array.shape[1:])}")
+        array[:filled] = value
+    buffer.pos, buffer.full = pos, full
