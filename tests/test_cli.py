@@ -15,6 +15,19 @@ def test_demo_prints_the_outcome(capsys, tmp_path):
     assert any(word in out for word in ("success", "collision", "timeout"))
 
 
+def test_demo_tells_what_it_read_of_each_person_and_compares_with_another_policy(capsys, tmp_path):
+    """AngryApproach: the one person's true emotion, ProxEmo's reading and the closest approach, and the same
+    episode with plain dwa beside it."""
+    assert main(["demo", "--env", "proxemo_sim/AngryApproach-v4", "--max-steps", "80", "--compare", "dwa",
+                 "--out", str(tmp_path / "a.rrd")]) == 0
+    out = capsys.readouterr().out
+    assert "people: true emotion" in out and "#0 angry: read as " in out and "comfort space" in out
+    assert "the same episode (seed 0) with dwa" in out and "closest to a person (m)" in out
+    assert "comfort_intrusion_rate_happy" not in out  # nobody happy in the scene: no n/a line
+    assert main(["demo", "--compare", "teleport", "--out", str(tmp_path / "b.rrd")]) == 2
+    assert "unknown policy 'teleport'" in capsys.readouterr().err and not (tmp_path / "b.rrd").exists()
+
+
 def test_demo_rejects_unknown_env(capsys):
     assert main(["demo", "--env", "proxemo_sim/Nowhere-v9"]) == 2
     assert "unknown environment 'proxemo_sim/Nowhere-v9'" in capsys.readouterr().err

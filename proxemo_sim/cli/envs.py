@@ -30,6 +30,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     demo.add_argument("--max-steps", type=int, default=None, help="end the episode after this many steps")
     demo.add_argument("--gif", metavar="FILE.gif", default=None,
                       help="also write the episode as an animated GIF: top-down view and robot camera side by side")
+    demo.add_argument("--compare", metavar="POLICY", default=None,
+                      help="also drive the same seeded episode with this policy (not recorded) and print how close "
+                           "each came to people, side by side")
     demo.set_defaults(func=_demo)
 
     bench = sub.add_parser("bench", help="time the simulation's stages; prints a table, writes JSON")
@@ -58,12 +61,18 @@ def _demo(args: argparse.Namespace) -> int:
     from proxemo_sim.viz.rerun_logger import RecorderConfig
 
     check_env_id(args.env)
+    if args.compare is not None:
+        from proxemo_sim.eval.runner import load_policy
+
+        load_policy(args.compare)  # a bad name fails before the episode runs
     config = RecorderConfig(camera_frames=args.camera_frames)
     if args.connect is None and not args.serve:
         path = default_recording_path(args.env, args.seed) if args.out is None else Path(args.out)
         result = record_to_file(path, args.env, args.policy, args.seed, config, max_steps=args.max_steps,
                                 gif=args.gif)
         print(format_metrics(result))
+        if args.compare is not None:
+            print(_comparison(args, result))
         print(f"recording: {path} (open it with: rerun {path})")
         if args.gif:
             print(f"animation: {args.gif}")
@@ -95,6 +104,21 @@ def _demo(args: argparse.Namespace) -> int:
             pass
     rec.disconnect()
     return 0
+
+
+def _comparison(args: argparse.Namespace, result: dict) -> str:
+    """The demo's episode driven again by ``--compare``'s policy: outcome, closest approach, comfort intrusions."""
+    from proxemo_sim.eval.runner import run_episode
+
+    other = run_episode(args.compare, args.env, args.seed,
+                        env_kwargs=None if args.max_steps is None else {"max_episode_steps": args.max_steps})
+    outcome = "success" if other["success"] else ("collision" if other["collision"] else "timeout")
+    lines = [f"the same episode (seed {args.seed}) with {args.compare}: {outcome}",
+             f"  {'':<28}{args.policy:>14}{args.compare:>14}",
+             f"  {'closest to a person (m)':<28}{result['min_clearance']:>14.2f}{other['min_clearance']:>14.2f}",
+             f"  {'steps in a comfort space':<28}{result['comfort_intrusion_rate']:>14.1%}"
+             f"{other['comfort_intrusion_rate']:>14.1%}"]
+    return "\n".join(lines)
 
 
 def _bench(args: argparse.Namespace) -> int:

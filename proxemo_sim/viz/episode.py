@@ -87,6 +87,7 @@ def run_episode(rec: rr.RecordingStream, env_id: str, policy_name: str, seed: in
         obs, info = env.reset(seed=seed)
         log = EpisodeLog(dt=env.unwrapped.control_period)
         log.start(info)
+        people = PeopleLog(info)
         total, steps, state, first = 0.0, 0, None, True
         while True:
             action, state = policy.predict(obs, state=state, episode_start=first, deterministic=True)
@@ -95,9 +96,11 @@ def run_episode(rec: rr.RecordingStream, env_id: str, policy_name: str, seed: in
             total += float(reward)
             steps += 1
             log.step(info, terminated, truncated)
+            people.step(info)
             if terminated or truncated:
                 break
         result: dict[str, Any] = dict(log.metrics())
+        result["people"] = people.summary()
         result.update(outcome=log.outcome, steps=steps, sim_time=float(info["sim_time"]), seed=seed,
                       policy=policy_name, env=env_id)
         result["return"] = total
@@ -140,6 +143,68 @@ def record_to_file(path: str | Path, env_id: str, policy_name: str, seed: int,
     return result
 
 
+class PeopleLog:
+    """Per person over an episode, for the demo's summary: the true emotion, what perception read (its first
+    and last classification), and the robot's closest approach with the person's true comfort space then."""
+
+    def __init__(self, info: dict):
+        n = len(info["true_emotions"])
+        self.true = [int(e) for e in info["true_emotions"]]
+        self.closest = np.full(n, np.inf)
+        self.closest_time = np.zeros(n)
+        self.comfort_then = np.zeros(n)
+        self.first_read: list[float | None] = [None] * n
+        self.last_read: list[tuple[int, float] | None] = [None] * n
+        self.intruded_steps = np.zeros(n, dtype=np.int64)
+
+    def step(self, info: dict) -> None:
+        t = float(info["sim_time"])
+        clear = np.asarray(info["clearances"], dtype=np.float64)
+        nearer = clear < self.closest
+        self.closest[nearer] = clear[nearer]
+        self.closest_time[nearer] = t
+        self.comfort_then[nearer] = np.asarray(info["true_comfort"], dtype=np.float64)[nearer]
+        self.intruded_steps += np.asarray(info["comfort_intrusions"], dtype=bool)
+        for j, (emotion, confidence) in enumerate(zip(info["predicted_emotions"], info["predicted_confidence"],
+                                                      strict=True)):
+            if emotion >= 0:
+                if self.first_read[j] is None:
+                    self.first_read[j] = t
+                self.last_read[j] = (int(emotion), float(confidence))
+
+    def summary(self) -> list[dict[str, Any]]:
+        from proxemo_sim.gait.skeleton import EMOTIONS
+
+        out = []
+        for j, true in enumerate(self.true):
+            read = self.last_read[j]
+            out.append({"true_emotion": EMOTIONS[true], "read_as": None if read is None else EMOTIONS[read[0]],
+                        "confidence": None if read is None else read[1], "first_read_s": self.first_read[j],
+                        "closest_m": float(self.closest[j]), "closest_at_s": float(self.closest_time[j]),
+                        "comfort_then_m": float(self.comfort_then[j]), "intruded_steps": int(self.intruded_steps[j])})
+        return out
+
+
+def format_people(people: list[dict[str, Any]], body_radius: float) -> list[str]:
+    """One line per person: who they were, what ProxEmo read, how close the robot came to their comfort space."""
+    if not people:
+        return []
+    lines = ["  people: true emotion; what ProxEmo read last; the robot's closest approach to their body, and",
+             "  their true comfort space then (from their centre):"]
+    for j, p in enumerate(people):
+        read = ("never classified" if p["read_as"] is None else
+                f"read as {p['read_as']} ({p['confidence']:.2f}) from {p['first_read_s']:.1f} s")
+        if not math.isfinite(p["closest_m"]):
+            lines.append(f"    #{j} {p['true_emotion']}: {read}")
+            continue
+        margin = p["closest_m"] + body_radius - p["comfort_then_m"]
+        verdict = (f"kept {margin:.2f} m outside it" if margin >= 0 and not p["intruded_steps"] else
+                   f"inside it for {p['intruded_steps']} steps")
+        lines.append(f"    #{j} {p['true_emotion']}: {read}; closest {p['closest_m']:.2f} m at "
+                     f"{p['closest_at_s']:.1f} s, comfort space {p['comfort_then_m']:.2f} m: {verdict}")
+    return lines
+
+
 def format_metrics(result: dict[str, Any]) -> str:
     """The demo's summary lines: outcome, then the social-navigation metrics."""
     outcome = result["outcome"]
@@ -148,15 +213,19 @@ def format_metrics(result: dict[str, Any]) -> str:
     lines = [f"{result['env']} seed {result['seed']} policy {result['policy']}: {outcome} after {result['steps']} "
              f"steps ({result['sim_time']:.1f} s simulated), return {result['return']:.2f}"]
     skip = {"outcome", "steps", "sim_time", "seed", "policy", "env", "return", "collided_with",
-            "success", "collision", "timeout"}
+            "success", "collision", "timeout", "people"}
     from proxemo_sim.eval.metrics import DESCRIPTIONS
 
     for key, value in result.items():
-        if key in skip:
-            continue
-        text = "n/a" if isinstance(value, float) and math.isnan(value) else f"{value:.3f}"
+        missing = isinstance(value, float) and math.isnan(value)
+        if key in skip or (missing and key.startswith("comfort_intrusion_")):
+            continue  # (per-emotion figures of emotions nobody in the episode had)
+        text = "n/a" if missing else f"{value:.3f}"
         unit, meaning = DESCRIPTIONS.get(key, ("", ""))
         lines.append(f"  {key:<36} {text:>8} {unit:<6} {meaning}".rstrip())
+    from proxemo_sim.sim.world import PEDESTRIAN_RADIUS
+
+    lines += format_people(result.get("people", []), PEDESTRIAN_RADIUS)
     return "\n".join(lines)
 
 
