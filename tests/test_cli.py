@@ -21,7 +21,7 @@ def test_demo_tells_what_it_read_of_each_person_and_compares_with_another_policy
     assert main(["demo", "--env", "proxemo_sim/AngryApproach-v4", "--max-steps", "80", "--compare", "dwa",
                  "--out", str(tmp_path / "a.rrd")]) == 0
     out = capsys.readouterr().out
-    assert "people: true emotion" in out and "#0 angry: read as " in out and "comfort space" in out
+    assert "people: true emotion" in out and "#0 angry: first read at " in out and "comfort space" in out
     assert "the same episode (seed 0) with dwa" in out and "closest to a person (m)" in out
     assert "comfort_intrusion_rate_happy" not in out  # nobody happy in the scene: no n/a line
     assert main(["demo", "--compare", "teleport", "--out", str(tmp_path / "b.rrd")]) == 2

@@ -294,8 +294,11 @@ def test_a_wall_pushes_from_its_nearest_point_so_slow_walkers_pass_a_door():
     assert door_walk("nearest", 1.4) > 3.0
     with pytest.raises(ValueError, match="wall_force"):
         SocialForceConfig(wall_force="corners")
-    with pytest.raises(ValueError, match="consecutive"):
-        SocialForceCrowd(SocialForceConfig(), ROOM, np.zeros((0, 3)), walls=np.array([0, 1, 0, 1]))
+    for mode in ("nearest", "faces"):  # the wall ids are checked whichever force they serve
+        with pytest.raises(ValueError, match="consecutive"):
+            SocialForceCrowd(SocialForceConfig(wall_force=mode), ROOM, np.zeros((0, 3)), walls=np.array([0, 1, 0, 1]))
+        SocialForceCrowd(SocialForceConfig(wall_force=mode), np.zeros((0, 2, 2)), np.zeros((0, 3)),
+                         walls=np.zeros(0, np.int64))  # no walls at all
 
 
 def test_same_inputs_give_identical_outputs():

@@ -131,6 +131,13 @@ def test_sac_trains_and_resumes_bit_for_bit(tmp_path, capsys):
     ra, rb = (json.loads((d / "config.json").read_text()) for d in (straight, split))
     assert ra["evaluations"] == rb["evaluations"] and len(ra["evaluations"]) == 3
     assert rb["resumed_from"] == 120
+    # From a checkpoint before learning starts (SB3's 100 steps of random warm-up actions) too.
+    early = tmp_path / "early"
+    first[first.index("120")] = "60"
+    assert main(["train-rl", "--out", str(early), *first]) == 0
+    assert main(["train-rl", "--out", str(early), *run, "--resume"]) == 0
+    c = load_file(str(early / "policy.safetensors"))
+    assert all(np.array_equal(a[k], c[k]) for k in a)
     # A checkpoint whose replay buffer was tampered with is refused by name.
     from safetensors.torch import load_file as load_tensors
 

@@ -61,18 +61,19 @@ def _demo(args: argparse.Namespace) -> int:
     from proxemo_sim.viz.rerun_logger import RecorderConfig
 
     check_env_id(args.env)
+    compared = None
     if args.compare is not None:
         from proxemo_sim.eval.runner import load_policy
 
-        load_policy(args.compare)  # a bad name fails before the episode runs
+        compared = load_policy(args.compare)  # a bad name fails before the episode runs
     config = RecorderConfig(camera_frames=args.camera_frames)
     if args.connect is None and not args.serve:
         path = default_recording_path(args.env, args.seed) if args.out is None else Path(args.out)
         result = record_to_file(path, args.env, args.policy, args.seed, config, max_steps=args.max_steps,
                                 gif=args.gif)
         print(format_metrics(result))
-        if args.compare is not None:
-            print(_comparison(args, result))
+        if compared is not None:
+            print(_comparison(args, result, compared))
         print(f"recording: {path} (open it with: rerun {path})")
         if args.gif:
             print(f"animation: {args.gif}")
@@ -90,6 +91,8 @@ def _demo(args: argparse.Namespace) -> int:
         rec.connect_grpc(args.connect or None, default_blueprint=episode_blueprint(camera_frames=args.camera_frames))
     result = run_episode(rec, args.env, args.policy, args.seed, config, max_steps=args.max_steps, gif=args.gif)
     print(format_metrics(result))
+    if compared is not None:
+        print(_comparison(args, result, compared))
     try:
         rec.flush()
     except RuntimeError as exc:  # rerun reports an unreachable viewer when flushing
@@ -106,12 +109,14 @@ def _demo(args: argparse.Namespace) -> int:
     return 0
 
 
-def _comparison(args: argparse.Namespace, result: dict) -> str:
-    """The demo's episode driven again by ``--compare``'s policy: outcome, closest approach, comfort intrusions."""
+def _comparison(args: argparse.Namespace, result: dict, compared: tuple) -> str:
+    """The demo's episode driven again by ``--compare``'s policy (``compared``: what ``load_policy`` gave):
+    outcome, closest approach, comfort intrusions."""
     from proxemo_sim.eval.runner import run_episode
 
-    other = run_episode(args.compare, args.env, args.seed,
-                        env_kwargs=None if args.max_steps is None else {"max_episode_steps": args.max_steps})
+    policy, needed = compared
+    kwargs = {**needed, **({} if args.max_steps is None else {"max_episode_steps": args.max_steps})}
+    other = run_episode(args.compare, args.env, args.seed, env_kwargs=kwargs, policy=policy)
     outcome = "success" if other["success"] else ("collision" if other["collision"] else "timeout")
     lines = [f"the same episode (seed {args.seed}) with {args.compare}: {outcome}",
              f"  {'':<28}{args.policy:>14}{args.compare:>14}",

@@ -360,8 +360,10 @@ _EVAL_LISTS = ("evaluations_timesteps", "evaluations_results", "evaluations_leng
 
 
 def save_checkpoint(path: Path, model, cfg: RLTrainConfig, eval_cb, snapshot, train_seconds: float) -> None:
-    """Everything a PPO run needs to continue bit for bit, in one safetensors file (written atomically): the
-    policy, Adam's state, torch's and numpy's generators, and as JSON the counters and evaluations so far."""
+    """Everything a run needs to continue bit for bit, in one safetensors file (written atomically): the
+    networks, the Adam states, SAC's replay buffer and entropy coefficient, torch's and numpy's generators and
+    the action space's (SAC's warm-up actions before ``learning_starts``), and as JSON the counters and
+    evaluations so far."""
     import numpy as np
     import torch
 
@@ -383,6 +385,7 @@ def save_checkpoint(path: Path, model, cfg: RLTrainConfig, eval_cb, snapshot, tr
     if cfg.algo == "sac":
         tensors |= _replay_tensors(model)
         state["replay"] = {"pos": int(model.replay_buffer.pos), "full": bool(model.replay_buffer.full)}
+        state["action_space_rng"] = model.action_space.np_random.bit_generator.state
         if isinstance(getattr(model, "log_ent_coef", None), torch.Tensor):
             tensors["sac.log_ent_coef"] = model.log_ent_coef.detach().clone()
     text = json.dumps(state, default=lambda v: v.item() if hasattr(v, "item") else list(v)).encode()
@@ -420,9 +423,18 @@ def load_checkpoint(path: Path, model, cfg: RLTrainConfig, eval_cb, snapshot) ->
         load_optimizer(optimizer, tensors, path, prefix)
     if cfg.algo == "sac":
         _load_replay(model, tensors, state.get("replay"), path)
-        if "sac.log_ent_coef" in tensors and isinstance(getattr(model, "log_ent_coef", None), torch.Tensor):
+        try:
+            model.action_space.np_random.bit_generator.state = state["action_space_rng"]
+        except (KeyError, TypeError, ValueError):
+            raise ValueError(f"{path}: a SAC checkpoint without its action space's generator") from None
+        if isinstance(getattr(model, "log_ent_coef", None), torch.Tensor):
+            saved = tensors.get("sac.log_ent_coef")
+            if saved is None or saved.shape != model.log_ent_coef.shape or saved.dtype != model.log_ent_coef.dtype \
+                    or not torch.isfinite(saved).all():
+                raise ValueError(f"{path}: sac.log_ent_coef missing or not a finite "
+                                 f"{model.log_ent_coef.dtype} {tuple(model.log_ent_coef.shape)}")
             with torch.no_grad():
-                model.log_ent_coef.copy_(tensors["sac.log_ent_coef"])
+                model.log_ent_coef.copy_(saved)
     torch.set_rng_state(torch_rng)
     name, pos, has_gauss, cached = state["numpy_rng"]
     np.random.set_state((name, numpy_keys, pos, has_gauss, cached))  # noqa: NPY002
@@ -463,9 +475,9 @@ def _replay_tensors(model) -> dict:
     out = {}
     for name in ("observations", "next_observations"):
         for key, array in getattr(buffer, name).items():
-            out[f"replay.{name}.{key}"] = torch.from_numpy(array[:filled].copy())
+            out[f"replay.{name}.{key}"] = torch.from_numpy(array[:filled])  # (a contiguous view: no copy)
     for name in _REPLAY_ARRAYS:
-        out[f"replay.{name}"] = torch.from_numpy(getattr(buffer, name)[:filled].copy())
+        out[f"replay.{name}"] = torch.from_numpy(getattr(buffer, name)[:filled])
     return out
 
 
@@ -477,7 +489,7 @@ def _load_replay(model, tensors: dict, saved: dict | None, path: Path) -> None:
     except (KeyError, TypeError, ValueError):
         raise ValueError(f"{path}: a SAC checkpoint without its replay buffer's position") from None
     filled = buffer.buffer_size if full else pos
-    if not 0 <= pos <= buffer.buffer_size:
+    if not 0 <= pos < buffer.buffer_size:
         raise ValueError(f"{path}: replay position {pos} outside the buffer of {buffer.buffer_size}")
     targets = {f"replay.{name}.{key}": array for name in ("observations", "next_observations")
                for key, array in getattr(buffer, name).items()}

@@ -26,6 +26,9 @@ machine, where numpy itself may round some operations differently, the crowd sho
 recorded here (not verified: no such machine at hand).
 A pair whose force is exactly 0 (oneself, a robot one is unaware of) is skipped: adding 0 * z to
 the sum changes nothing but the sign of an exact zero, which nothing downstream can see.
+The two options of SocialNavEnv's v4 (a wall pushing from its nearest segment only, the robot as a solid
+obstacle to everyone) have no numpy reference: their numbers are the kernels' own (``tests/test_crowd.py``
+checks what they do); with both off the kernels are the reference's.
 
 The kernels use numba's numpy error model: no zero-division checks (every division here has a
 divisor bounded away from 0), which saves a test and branch per division.

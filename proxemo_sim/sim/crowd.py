@@ -137,8 +137,9 @@ class SocialForceConfig:
     robot_obstacle_strength: float = 0.0  # m^2/s^2
     robot_obstacle_range: float = 0.2  # m
     # "nearest": a wall (a box outline of segments) pushes from its nearest point, as the model's
-    # borders do; "faces": every segment pushes, so a wall's corners push twice (v0-v3).
-    wall_force: str = "nearest"
+    # borders do (SocialNavEnv's v4); "faces": every segment pushes, so a wall's corners push twice (v0-v3).
+    # These defaults are the crowd of v0-v3 (the recorded reference); the env's v4 opts in to both changes.
+    wall_force: str = "faces"
     fov_deg: float = 200.0  # deg, field of view around the desired direction
     out_of_view_weight: float = 0.5  # weight of pedestrian and robot forces from outside the view
     max_speed_factor: float = 1.3  # v_max = factor * v0
@@ -183,15 +184,19 @@ def _wall_runs(walls: np.ndarray | None, m: int, nearest: bool) -> tuple[np.ndar
     """Per segment: the offset of its wall's first segment and its wall's segment count (all 1 unless
     ``nearest``)."""
     first, count = np.arange(m, dtype=np.int64), np.ones(m, dtype=np.int64)
-    if walls is None or not nearest:
+    if walls is None:
         return first, count
     ids = np.asarray(walls)
     if ids.shape != (m,) or not np.issubdtype(ids.dtype, np.integer):
         raise ValueError(f"walls must be ({m},) integers, one per segment, got {ids.dtype} {ids.shape}")
+    if m == 0:
+        return first, count
     starts = np.flatnonzero(np.r_[True, ids[1:] != ids[:-1]])
     lengths = np.diff(np.r_[starts, m])
     if len(np.unique(ids)) != len(starts):
         raise ValueError("walls: the segments of one wall must be consecutive")
+    if not nearest:
+        return first, count
     return np.repeat(starts, lengths), np.repeat(lengths, lengths)
 
 

@@ -43,7 +43,10 @@ def arena_geometry(scenario: Scenario) -> tuple[np.ndarray, np.ndarray]:
 
 
 def segment_walls(segments: np.ndarray) -> np.ndarray:
-    """(M,) the wall or box each of ``arena_geometry``'s segments outlines (four consecutive segments each)."""
+    """(M,) the wall or box each of ``arena_geometry``'s segments outlines: it outlines each with four consecutive
+    segments (``SocialForceCrowd.box_segments``)."""
+    if len(segments) % 4:
+        raise ValueError(f"expected arena_geometry's outlines of four segments each, got {len(segments)} segments")
     return np.arange(len(segments)) // 4
 
 

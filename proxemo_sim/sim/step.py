@@ -143,6 +143,10 @@ def physics_bundle(model: mujoco.MjModel, data: mujoco.MjData) -> PhysicsBundle:
 
 if _MJ_STEP is not None:
     _mj_step = _MJ_STEP
+    # numba's on-disk cache (cache=True) checks only this file's timestamp, but these functions compile the
+    # entities' kernels into themselves: after editing a kernel of crowd, gait, pedestrians or jackal in a
+    # checkout, delete proxemo_sim/sim/__pycache__/*.nb[ic] (or touch this file), or the old kernel keeps
+    # running here (a fresh clone or install has no cache; tests/test_control_step.py would show the mismatch).
 
     @numba.njit(cache=True)
     def substeps(physics, robot, bodies, n_substeps, near, previous, final, scratch):

@@ -87,7 +87,7 @@ def run_episode(rec: rr.RecordingStream, env_id: str, policy_name: str, seed: in
         obs, info = env.reset(seed=seed)
         log = EpisodeLog(dt=env.unwrapped.control_period)
         log.start(info)
-        people = PeopleLog(info)
+        people = PeopleLog(info, perception=env.unwrapped.perception_enabled)
         total, steps, state, first = 0.0, 0, None, True
         while True:
             action, state = policy.predict(obs, state=state, episode_start=first, deterministic=True)
@@ -144,11 +144,13 @@ def record_to_file(path: str | Path, env_id: str, policy_name: str, seed: int,
 
 
 class PeopleLog:
-    """Per person over an episode, for the demo's summary: the true emotion, what perception read (its first
-    and last classification), and the robot's closest approach with the person's true comfort space then."""
+    """Per person over an episode, for the demo's summary: the true emotion, what perception read (when it
+    first classified them, and its last reading), and the robot's closest approach with the person's true
+    comfort space at that moment. ``perception``: whether the env ran the camera and classifier at all."""
 
-    def __init__(self, info: dict):
+    def __init__(self, info: dict, perception: bool = True):
         n = len(info["true_emotions"])
+        self.perception = bool(perception)
         self.true = [int(e) for e in info["true_emotions"]]
         self.closest = np.full(n, np.inf)
         self.closest_time = np.zeros(n)
@@ -178,7 +180,8 @@ class PeopleLog:
         out = []
         for j, true in enumerate(self.true):
             read = self.last_read[j]
-            out.append({"true_emotion": EMOTIONS[true], "read_as": None if read is None else EMOTIONS[read[0]],
+            out.append({"true_emotion": EMOTIONS[true], "perception": self.perception,
+                        "read_as": None if read is None else EMOTIONS[read[0]],
                         "confidence": None if read is None else read[1], "first_read_s": self.first_read[j],
                         "closest_m": float(self.closest[j]), "closest_at_s": float(self.closest_time[j]),
                         "comfort_then_m": float(self.comfort_then[j]), "intruded_steps": int(self.intruded_steps[j])})
@@ -189,17 +192,21 @@ def format_people(people: list[dict[str, Any]], body_radius: float) -> list[str]
     """One line per person: who they were, what ProxEmo read, how close the robot came to their comfort space."""
     if not people:
         return []
-    lines = ["  people: true emotion; what ProxEmo read last; the robot's closest approach to their body, and",
-             "  their true comfort space then (from their centre):"]
+    lines = ["  people: true emotion; what ProxEmo read (first at, last reading); the robot's closest approach to",
+             "  their body, and their true comfort space at that moment (from their centre):"]
     for j, p in enumerate(people):
-        read = ("never classified" if p["read_as"] is None else
-                f"read as {p['read_as']} ({p['confidence']:.2f}) from {p['first_read_s']:.1f} s")
+        if not p.get("perception", True):
+            read = "not read (this policy runs no perception)"
+        elif p["read_as"] is None:
+            read = "never classified"
+        else:
+            read = f"first read at {p['first_read_s']:.1f} s, last as {p['read_as']} ({p['confidence']:.2f})"
         if not math.isfinite(p["closest_m"]):
             lines.append(f"    #{j} {p['true_emotion']}: {read}")
             continue
         margin = p["closest_m"] + body_radius - p["comfort_then_m"]
-        verdict = (f"kept {margin:.2f} m outside it" if margin >= 0 and not p["intruded_steps"] else
-                   f"inside it for {p['intruded_steps']} steps")
+        verdict = (f"{margin:.2f} m outside it then, never inside" if margin >= 0 and not p["intruded_steps"] else
+                   f"inside it for {p['intruded_steps']} steps of the episode")
         lines.append(f"    #{j} {p['true_emotion']}: {read}; closest {p['closest_m']:.2f} m at "
                      f"{p['closest_at_s']:.1f} s, comfort space {p['comfort_then_m']:.2f} m: {verdict}")
     return lines
