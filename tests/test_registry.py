@@ -14,8 +14,12 @@ def test_every_scenario_file_is_registered():
 
     registered = {gym.spec(i).kwargs["scenario"] for i in IDS if isinstance(gym.spec(i).kwargs["scenario"], str)}
     assert registered == set(available_scenarios())
-    for mixed in ("proxemo_sim/Mixed-v3", "proxemo_sim/Mixed-v4"):  # the mixtures hold them all
-        assert set(gym.spec(mixed).kwargs["scenario"]) == registered
+    for version in ("v3", "v4"):  # each mixture holds its version's scenes
+        scenes = {gym.spec(i).kwargs["scenario"] for i in IDS if i.endswith(f"-{version}") and "Mixed" not in i}
+        assert set(gym.spec(f"proxemo_sim/Mixed-{version}").kwargs["scenario"]) == scenes and len(scenes) == 7
+    # A scene whose file changed keeps a frozen copy for the versions before the change.
+    assert gym.spec("proxemo_sim/Overtake-v3").kwargs["scenario"] == "overtake_v0"
+    assert gym.spec("proxemo_sim/Overtake-v4").kwargs["scenario"] == "overtake"
 
 
 @pytest.mark.parametrize("env_id", IDS)

@@ -15,6 +15,9 @@ _SCENES = {
     "Overtake": ("overtake", 450),
     "AngryApproach": ("angry_approach", 300),
 }
+# Scenario files that changed, with the version that first reads the new file and the frozen copy that the
+# versions before it read (so that their results reproduce).
+_FROZEN_SCENES = {"overtake": ("v4", "overtake_v0")}
 # Each version's settings on top of the scenario (the constructor's defaults are the newest version's).
 # v0 stepped the physics at 5 ms with a light wheel inertia and its real-time classifier read the
 # min-max image; v1 steps at 10 ms and its classifier reads root-relative joints; v2's crowd loops back
@@ -36,15 +39,27 @@ VERSIONS = {
 }
 LATEST_VERSION = "v4"
 MIXED_VERSIONS = ("v3", "v4")
+
+
+def scene_file(stem: str, version: str) -> str:
+    """The scenario file that ``version`` reads for the scene whose current file is ``stem``."""
+    if stem in _FROZEN_SCENES:
+        first, frozen = _FROZEN_SCENES[stem]
+        if list(VERSIONS).index(version) < list(VERSIONS).index(first):
+            return frozen
+    return stem
+
+
 # id -> (entry point, kwargs, max_episode_steps)
 ENVIRONMENTS = {
-    f"proxemo_sim/{name}-{version}": (_ENTRY, {"scenario": stem, **settings}, max_steps)
+    f"proxemo_sim/{name}-{version}": (_ENTRY, {"scenario": scene_file(stem, version), **settings}, max_steps)
     for version, settings in VERSIONS.items() for name, (stem, max_steps) in _SCENES.items()
 }
 MIXED = tuple(stem for stem, _ in _SCENES.values())
 for _version in MIXED_VERSIONS:
-    ENVIRONMENTS[f"proxemo_sim/Mixed-{_version}"] = (_ENTRY, {"scenario": list(MIXED), **VERSIONS[_version]},
-                                                     max(steps for _, steps in _SCENES.values()))
+    ENVIRONMENTS[f"proxemo_sim/Mixed-{_version}"] = (
+        _ENTRY, {"scenario": [scene_file(stem, _version) for stem in MIXED], **VERSIONS[_version]},
+        max(steps for _, steps in _SCENES.values()))
 
 DEFAULT_ENV = f"proxemo_sim/SocialNav-{LATEST_VERSION}"
 
