@@ -189,7 +189,8 @@ def _plot(results, labels, envs, key: str, title: str, path: Path) -> None:
     ax.set_xticks(x, [re.sub(r"-v\d+$", "", e.split("/")[-1]) for e in envs])
     ax.set_ylabel(title)
     ax.set_title(f"{title} (mean, 95% interval)")
-    ax.legend(fontsize=8, ncol=min(len(labels), 3))
+    # Below the axes: inside, the legend hid a scenario's bars.
+    ax.legend(fontsize=8, ncol=min(len(labels), 6), loc="upper center", bbox_to_anchor=(0.5, -0.1), frameon=False)
     ax.grid(axis="y", alpha=0.3)
     fig.tight_layout()
     tmp = path.with_name(f".{path.name}.tmp.png")
