@@ -41,7 +41,8 @@ def test_eval_command_writes_the_json_keys(tmp_path, capsys):
 
 @pytest.mark.parametrize("name, env_id", [("ppo_socialnav", "proxemo_sim/SocialNav-v0"),
                                            ("ppo_socialnav_v1", "proxemo_sim/SocialNav-v1"),
-                                           ("ppo_mixed_v3", "proxemo_sim/Crossing-v3")])
+                                           ("ppo_mixed_v3", "proxemo_sim/Crossing-v3"),
+                                           ("ppo_mixed_v4", "proxemo_sim/Crossing-v4")])
 def test_a_shipped_agent_is_found_by_name_and_navigates(name, env_id):
     from proxemo_sim.eval.runner import agent_folder, load_policy
 

@@ -13,7 +13,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                         formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     rp.add_argument("--policies", nargs="+", default=list(DEFAULT_POLICIES),
                     help="scripted policy names, shipped agent names and agent folders")
-    rp.add_argument("--envs", nargs="+", default=None, help="environment ids (default: every proxemo_sim id)")
+    rp.add_argument("--envs", nargs="+", default=None,
+                    help="environment ids (default: None, the newest version of every scenario)")
     rp.add_argument("--episodes", type=int, default=50, help="episodes per policy and scenario")
     rp.add_argument("--seed", type=int, default=1000, help="seed of the first episode")
     rp.add_argument("--out", default="docs/results", help="folder for README.md, PNGs, results.json")

@@ -18,7 +18,7 @@ from pathlib import Path
 
 # The scripted planners and the agents trained on the latest version (the default envs): the v0 agents
 # (ppo_socialnav, ppo_socialnav_emotions) were trained on v0's physics and features.
-DEFAULT_POLICIES = ("dwa", "dwa-fixed", "dwa-proxemo", "dwa-oracle", "ppo_socialnav_v1", "ppo_socialnav_emotions_v1")
+DEFAULT_POLICIES = ("dwa", "dwa-fixed", "dwa-proxemo", "dwa-oracle", "ppo_mixed_v4", "ppo_socialnav_v1")
 # (key, column title, format): the table's columns, from the metrics of eval.metrics.
 COLUMNS = (
     ("success_rate", "success", "{:.2f}"),
