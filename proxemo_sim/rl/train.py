@@ -383,11 +383,7 @@ def save_checkpoint(path: Path, model, cfg: RLTrainConfig, eval_cb, snapshot, tr
     for prefix, optimizer in _optimizers(model).items():
         tensors |= optimizer_tensors(optimizer, prefix)
     if cfg.algo == "sac":
-        tensors |= _replay_tensors(model)
-        state["replay"] = {"pos": int(model.replay_buffer.pos), "full": bool(model.replay_buffer.full)}
-        state["action_space_rng"] = model.action_space.np_random.bit_generator.state
-        if isinstance(getattr(model, "log_ent_coef", None), torch.Tensor):
-            tensors["sac.log_ent_coef"] = model.log_ent_coef.detach().clone()
+        tensors |= _sac_tensors(model, state)
     text = json.dumps(state, default=lambda v: v.item() if hasattr(v, "item") else list(v)).encode()
     tensors |= {"rng.torch": torch.get_rng_state(), "rng.numpy": torch.as_tensor(keys.astype(np.int64)),
                 "state.json": torch.frombuffer(bytearray(text), dtype=torch.uint8)}
@@ -422,19 +418,7 @@ def load_checkpoint(path: Path, model, cfg: RLTrainConfig, eval_cb, snapshot) ->
     for prefix, optimizer in _optimizers(model).items():
         load_optimizer(optimizer, tensors, path, prefix)
     if cfg.algo == "sac":
-        _load_replay(model, tensors, state.get("replay"), path)
-        try:
-            model.action_space.np_random.bit_generator.state = state["action_space_rng"]
-        except (KeyError, TypeError, ValueError):
-            raise ValueError(f"{path}: a SAC checkpoint without its action space's generator") from None
-        if isinstance(getattr(model, "log_ent_coef", None), torch.Tensor):
-            saved = tensors.get("sac.log_ent_coef")
-            if saved is None or saved.shape != model.log_ent_coef.shape or saved.dtype != model.log_ent_coef.dtype \
-                    or not torch.isfinite(saved).all():
-                raise ValueError(f"{path}: sac.log_ent_coef missing or not a finite "
-                                 f"{model.log_ent_coef.dtype} {tuple(model.log_ent_coef.shape)}")
-            with torch.no_grad():
-                model.log_ent_coef.copy_(saved)
+        _load_sac(model, tensors, state, path)
     torch.set_rng_state(torch_rng)
     name, pos, has_gauss, cached = state["numpy_rng"]
     np.random.set_state((name, numpy_keys, pos, has_gauss, cached))  # noqa: NPY002
@@ -466,40 +450,54 @@ def _optimizers(model) -> dict:
 _REPLAY_ARRAYS = ("actions", "rewards", "dones", "timeouts")
 
 
-def _replay_tensors(model) -> dict:
-    """The filled part of SAC's replay buffer as ``replay.<array>[.<key>]`` tensors."""
+def _replay_arrays(buffer) -> dict:
+    """SAC's replay buffer arrays by checkpoint key: ``replay.<array>[.<observation key>]``."""
+    arrays = {f"replay.{name}.{key}": array for name in ("observations", "next_observations")
+              for key, array in getattr(buffer, name).items()}
+    return arrays | {f"replay.{name}": getattr(buffer, name) for name in _REPLAY_ARRAYS}
+
+
+def _sac_tensors(model, state: dict) -> dict:
+    """What SAC adds to a checkpoint: the filled part of the replay buffer and the entropy coefficient as
+    tensors; the buffer's position and the action space's generator (SB3's warm-up actions) into ``state``."""
     import torch
 
     buffer = model.replay_buffer
     filled = buffer.buffer_size if buffer.full else buffer.pos
-    out = {}
-    for name in ("observations", "next_observations"):
-        for key, array in getattr(buffer, name).items():
-            out[f"replay.{name}.{key}"] = torch.from_numpy(array[:filled])  # (a contiguous view: no copy)
-    for name in _REPLAY_ARRAYS:
-        out[f"replay.{name}"] = torch.from_numpy(getattr(buffer, name)[:filled])
-    return out
+    state["replay"] = {"pos": int(buffer.pos), "full": bool(buffer.full)}
+    state["action_space_rng"] = model.action_space.np_random.bit_generator.state
+    # (slices of the first axis are contiguous views: no copy of a buffer that may be gigabytes)
+    tensors = {key: torch.from_numpy(array[:filled]) for key, array in _replay_arrays(buffer).items()}
+    if isinstance(getattr(model, "log_ent_coef", None), torch.Tensor):
+        tensors["sac.log_ent_coef"] = model.log_ent_coef.detach().clone()
+    return tensors
 
 
-def _load_replay(model, tensors: dict, saved: dict | None, path: Path) -> None:
-    """Put ``_replay_tensors``' arrays back into the (fresh, same-sized) replay buffer of ``model``."""
+def _load_sac(model, tensors: dict, state: dict, path: Path) -> None:
+    """Put ``_sac_tensors``' state back into a fresh SAC run of the same settings, after checking it."""
+    import torch
+
+    from proxemo_sim.proxemo.checkpoint import check_tensors
+
     buffer = model.replay_buffer
     try:
-        pos, full = int(saved["pos"]), bool(saved["full"])
+        pos, full = int(state["replay"]["pos"]), bool(state["replay"]["full"])
+        model.action_space.np_random.bit_generator.state = state["action_space_rng"]
     except (KeyError, TypeError, ValueError):
-        raise ValueError(f"{path}: a SAC checkpoint without its replay buffer's position") from None
-    filled = buffer.buffer_size if full else pos
+        raise ValueError(f"{path}: a SAC checkpoint without its replay buffer's position or its action space's "
+                         "generator") from None
     if not 0 <= pos < buffer.buffer_size:
         raise ValueError(f"{path}: replay position {pos} outside the buffer of {buffer.buffer_size}")
-    targets = {f"replay.{name}.{key}": array for name in ("observations", "next_observations")
-               for key, array in getattr(buffer, name).items()}
-    targets |= {f"replay.{name}": getattr(buffer, name) for name in _REPLAY_ARRAYS}
-    for key, array in targets.items():
-        if key not in tensors:
-            raise ValueError(f"{path}: the replay buffer lacks {key}")
-        value = tensors[key].numpy()
-        if value.shape != (filled, *array.shape[1:]) or value.dtype != array.dtype:
-            raise ValueError(f"{path}: {key} is {value.dtype} {value.shape}, expected {array.dtype} "
-                             f"{(filled, *array.shape[1:])}")
-        array[:filled] = value
+    filled = buffer.buffer_size if full else pos
+    arrays = _replay_arrays(buffer)
+    expected = {key: torch.from_numpy(array[:filled]) for key, array in arrays.items()}
+    if isinstance(getattr(model, "log_ent_coef", None), torch.Tensor):
+        expected["sac.log_ent_coef"] = model.log_ent_coef.detach()
+    given = {k: v for k, v in tensors.items() if k.startswith(("replay.", "sac."))}
+    check_tensors(path, given, expected, "this run's replay buffer and entropy coefficient")
+    for key, array in arrays.items():
+        array[:filled] = given[key].numpy()
     buffer.pos, buffer.full = pos, full
+    if "sac.log_ent_coef" in expected:
+        with torch.no_grad():
+            model.log_ent_coef.copy_(given["sac.log_ent_coef"])

@@ -694,7 +694,7 @@ def _substep(cbuf: np.ndarray, fbuf: np.ndarray, ibuf: np.ndarray, pair_f: np.nd
         for j in range(n8):
             if j == a or log_amp[a, j] == -np.inf:
                 continue  # no force (oneself, or a robot one is unaware of): adding 0 * z changes nothing
-            if n < j and j - n - 1 < wall_len.size and not _nearest_of_wall(dist[a], j, n + 1, wall_first, wall_len):
+            if n < j <= n + wall_len.size and not _nearest_of_wall(dist[a], j, n + 1, wall_first, wall_len):
                 continue  # a wall pushes once, from its nearest point
             still = j > n or shift[j] == 0
             mag, zr, zi = _pair_force(pair_r[a, j], dist[a, j], shift[j], shift_sq[j], er, ei, limit,
@@ -710,7 +710,7 @@ def _substep(cbuf: np.ndarray, fbuf: np.ndarray, ibuf: np.ndarray, pair_f: np.nd
         for j in range(n8, c):
             if j == a or log_amp[a, j] == -np.inf:
                 continue  # no force (oneself, or a robot one is unaware of): adding 0 * z changes nothing
-            if n < j and j - n - 1 < wall_len.size and not _nearest_of_wall(dist[a], j, n + 1, wall_first, wall_len):
+            if n < j <= n + wall_len.size and not _nearest_of_wall(dist[a], j, n + 1, wall_first, wall_len):
                 continue  # a wall pushes once, from its nearest point
             still = j > n or shift[j] == 0
             mag, zr, zi = _pair_force(pair_r[a, j], dist[a, j], shift[j], shift_sq[j], er, ei, limit,

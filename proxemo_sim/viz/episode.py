@@ -201,9 +201,6 @@ def format_people(people: list[dict[str, Any]], body_radius: float) -> list[str]
             read = "never classified"
         else:
             read = f"first read at {p['first_read_s']:.1f} s, last as {p['read_as']} ({p['confidence']:.2f})"
-        if not math.isfinite(p["closest_m"]):
-            lines.append(f"    #{j} {p['true_emotion']}: {read}")
-            continue
         margin = p["closest_m"] + body_radius - p["comfort_then_m"]
         verdict = (f"{margin:.2f} m outside it then, never inside" if margin >= 0 and not p["intruded_steps"] else
                    f"inside it for {p['intruded_steps']} steps of the episode")
