@@ -187,3 +187,22 @@ def test_small_embedding_is_every_third_frame_normalised():
     image = embed_small(joints)
     assert torch.allclose(image.amin(dim=(2, 3)), torch.zeros(2, 3))
     assert torch.allclose(image.amax(dim=(2, 3)), torch.ones(2, 3))
+
+
+def test_lstm_frame_pool_reads_the_mean_of_each_k_frames():
+    from proxemo_sim.proxemo.network import GaitLSTM
+
+    torch.manual_seed(0)
+    pooled = GaitLSTM(frame_pool=3).eval()
+    plain = GaitLSTM().eval()
+    plain.load_state_dict(pooled.state_dict())  # the same weights: pooling has none
+    x = torch.randn(2, 76, 48)  # a ragged last frame is dropped
+    means = x[:, :75].reshape(2, 25, 3, 48).mean(dim=2)
+    with torch.no_grad():
+        torch.testing.assert_close(pooled(x), plain(means))
+        assert not torch.allclose(pooled(x), plain(x))
+    for bad in (0, 2.0, True):
+        with pytest.raises(ValueError, match="frame_pool must be a positive integer"):
+            GaitLSTM(frame_pool=bad)
+    with pytest.raises(ValueError, match="needs at least 3 frames"):
+        pooled(torch.randn(1, 2, 48))

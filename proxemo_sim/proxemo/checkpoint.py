@@ -32,7 +32,8 @@ def write_json(path: Path, data: dict) -> None:
 MODEL_KWARGS: dict[str, dict[str, tuple[type, float, float]]] = {
     "full": {"dropout": (float, 0.0, 0.99)},
     "fast": {"per_group": (int, 1, 64), "dropout": (float, 0.0, 0.99)},
-    "lstm": {"hidden": (int, 1, 2048), "layers": (int, 1, 8), "dropout": (float, 0.0, 0.99)},
+    "lstm": {"hidden": (int, 1, 2048), "layers": (int, 1, 8), "dropout": (float, 0.0, 0.99),
+             "frame_pool": (int, 1, 25)},
 }
 MAX_WINDOW = 1000
 

@@ -164,15 +164,22 @@ class FastProxEmoNet(nn.Module):
 class GaitLSTM(nn.Module):
     """The vanilla LSTM baseline of the paper's Table I: joints per frame in, 4 x n_groups logits out.
 
-    Input (B, T, 48): the min-max normalised camera-frame joints, flattened per frame. The last
-    hidden state of a stacked LSTM feeds one linear layer.
+    Input (B, T, 48): the root-relative camera-frame joints, flattened per frame. The last
+    hidden state of a stacked LSTM feeds one linear layer. ``frame_pool`` k > 1 first averages each
+    k consecutive frames (a ragged tail is dropped): the recurrence runs k times fewer steps, and the
+    camera's per-frame depth noise, independent from frame to frame, shrinks by sqrt(k) while a
+    gait's slowest cues (about 1 Hz) pass.
     """
 
-    def __init__(self, n_groups: int = 4, hidden: int = 128, layers: int = 2, dropout: float = 0.2) -> None:
+    def __init__(self, n_groups: int = 4, hidden: int = 128, layers: int = 2, dropout: float = 0.2,
+                 frame_pool: int = 1) -> None:
         super().__init__()
         if n_groups not in (4, 6, 8):
             raise ValueError(f"n_groups must be 4, 6 or 8, got {n_groups!r}")
+        if isinstance(frame_pool, bool) or not isinstance(frame_pool, int) or frame_pool < 1:
+            raise ValueError(f"frame_pool must be a positive integer of frames, got {frame_pool!r}")
         self.n_groups = n_groups
+        self.frame_pool = frame_pool
         self.lstm = nn.LSTM(3 * N_JOINTS, hidden, num_layers=layers, batch_first=True,
                             dropout=dropout if layers > 1 else 0.0)
         self.out = nn.Linear(hidden, N_EMOTIONS * n_groups)
@@ -180,6 +187,13 @@ class GaitLSTM(nn.Module):
     def forward(self, sequences: torch.Tensor) -> torch.Tensor:
         if sequences.ndim != 3 or sequences.shape[2] != 3 * N_JOINTS:
             raise ValueError(f"GaitLSTM expects (B, T, {3 * N_JOINTS}), got {tuple(sequences.shape)}")
+        if self.frame_pool > 1:
+            k = self.frame_pool
+            if sequences.shape[1] < k:
+                raise ValueError(f"GaitLSTM with frame_pool {k} needs at least {k} frames, "
+                                 f"got {sequences.shape[1]}")
+            steps = sequences.shape[1] // k
+            sequences = sequences[:, :steps * k].reshape(sequences.shape[0], steps, k, -1).mean(dim=2)
         _, (h, _) = self.lstm(sequences)
         return self.out(h[-1]).view(-1, N_EMOTIONS, self.n_groups)
 
