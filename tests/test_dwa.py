@@ -238,22 +238,43 @@ def angry_observation(group: int, with_wall: bool = False):
 
 
 def test_policy_names_and_env_kwargs():
-    assert POLICY_NAMES == ("dwa", "dwa-fixed", "dwa-proxemo", "dwa-oracle")
+    assert POLICY_NAMES == ("dwa", "dwa-fixed", "dwa-fixed-1m", "dwa-facing", "dwa-proxemo", "dwa-oracle")
     assert env_kwargs_for("dwa-oracle")["classifier"] == "oracle"
-    assert env_kwargs_for("dwa-proxemo")["classifier"] == "fast"
+    assert "classifier" not in env_kwargs_for("dwa-proxemo")  # the version's own classifier
     assert "pedestrians" in env_kwargs_for("dwa-fixed")["observations"]
-    with pytest.raises(ValueError, match="dwa, dwa-fixed, dwa-proxemo, dwa-oracle"):
+    with pytest.raises(ValueError, match="dwa, dwa-fixed, dwa-fixed-1m, dwa-facing, dwa-proxemo, dwa-oracle"):
         make_policy("dwb")
     with pytest.raises(ValueError, match="dwa-oracle"):
         env_kwargs_for("ppo")
     assert make_policy("dwa-fixed", fixed_comfort=1.2).fixed_comfort == 1.2
+    assert make_policy("dwa-fixed-1m").fixed_comfort == 1.0 and make_policy("dwa-fixed-1m").mode == "dwa-fixed"
+
+
+def test_dwa_fixed_gives_everyone_the_scenes_measured_population_mean():
+    import json
+
+    from proxemo_sim.envs.registration import latest_ids
+    from proxemo_sim.paths import policy_dir
+    from proxemo_sim.policies.scripted import POPULATION_COMFORT_FILE
+
+    table = json.loads((policy_dir() / POPULATION_COMFORT_FILE).read_text())["scenes"]
+    assert set(latest_ids()) <= set(table)  # every shipped scene of the newest version is measured
+    for env_id in latest_ids():
+        entry = table[env_id]
+        assert make_policy("dwa-fixed", env_id=env_id).fixed_comfort == entry["comfort_radius"]
+        # the mean of v_g c_emotion lies between no room (walking away) and the largest space (sad, facing)
+        assert 0.0 < entry["comfort_radius"] < 1.13 and entry["person_steps"] >= 500
+    with pytest.raises(ValueError, match="pass env_id"):
+        make_policy("dwa-fixed")
+    with pytest.raises(ValueError, match="no population-mean comfort radius for 'proxemo_sim/Nowhere-v5'.*dwa-fix"):
+        make_policy("dwa-fixed", env_id="proxemo_sim/Nowhere-v5")
 
 
 def test_modes_dilate_the_angry_walker_as_documented():
     obs, ranges, angles, beams = angry_observation(group=0)
     spread = float(np.ptp(ranges[beams]))
     assert make_policy("dwa").humans(ranges, angles, obs["pedestrians"]) == []
-    ((b, r),) = make_policy("dwa-fixed").humans(ranges, angles, obs["pedestrians"])
+    ((b, r),) = make_policy("dwa-fixed-1m").humans(ranges, angles, obs["pedestrians"])
     np.testing.assert_array_equal(b, beams)
     assert r == pytest.approx(1.0 - spread, abs=1e-6)
     for name in ("dwa-proxemo", "dwa-oracle"):
@@ -270,7 +291,7 @@ def test_walking_people_get_a_predicted_sweep():
     peds[0, 2:4] = [-1.2, 0.3]  # vx, vy
     ((b, r, sweep),) = make_policy("dwa-proxemo").humans(ranges, angles, peds)
     np.testing.assert_allclose(sweep, [-1.8, 0.45], atol=1e-6)
-    ((_, _, sweep),) = make_policy("dwa-fixed", prediction_horizon=1.0).humans(ranges, angles, peds)
+    ((_, _, sweep),) = make_policy("dwa-fixed-1m", prediction_horizon=1.0).humans(ranges, angles, peds)
     np.testing.assert_allclose(sweep, [-1.2, 0.3], atol=1e-6)
     assert len(make_policy("dwa-proxemo", prediction_horizon=0.0).humans(ranges, angles, peds)[0]) == 2
     peds[0, 2:4] = [0.05, 0.0]  # standing still (below min_walking_speed)
@@ -375,3 +396,19 @@ def test_bench_runs_quickly():
 
 def test_lidar_offset_is_the_mount():
     assert LIDAR_OFFSET == (0.12, 0.0)
+
+
+def test_dwa_facing_reads_the_view_group_and_no_emotion():
+    from proxemo_sim.envs.observations import PEDESTRIAN_FIELDS
+    from proxemo_sim.fusion.proxemics import COMFORT_CONSTANTS
+    from proxemo_sim.policies.scripted import MEAN_EMOTION_COMFORT
+
+    col = {n: i for i, n in enumerate(PEDESTRIAN_FIELDS)}
+    rows = np.zeros((4, len(PEDESTRIAN_FIELDS)))
+    for row, emotion, group in zip(rows, ("sad", "happy", "angry", "neutral"), ("g0", "g0", "g1", "g2"), strict=True):
+        row[col[f"p_{emotion}"]], row[col[group]] = 1.0, 1.0
+    facing = make_policy("dwa-facing").comfort(rows)
+    assert facing == pytest.approx([MEAN_EMOTION_COMFORT, MEAN_EMOTION_COMFORT, 0.5 * MEAN_EMOTION_COMFORT, 0.0])
+    proxemo = make_policy("dwa-proxemo").comfort(rows)  # the same views, each emotion its own constant
+    assert proxemo[:2] == pytest.approx([COMFORT_CONSTANTS["sad"], COMFORT_CONSTANTS["happy"]])
+    assert make_policy("dwa-facing").comfort(np.zeros((1, len(PEDESTRIAN_FIELDS)))) == [0.0]  # not classified yet

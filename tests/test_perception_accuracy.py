@@ -103,7 +103,10 @@ def test_harvest_writes_training_windows(tmp_path, monkeypatch):
     from proxemo_sim.eval import perception_accuracy
     from proxemo_sim.proxemo.train import read_loop_windows
 
-    def small(episodes, seed, progress=False):
+    asked = []
+
+    def small(episodes, seed, progress=False, version=None):
+        asked.append(version)
         data = perception_accuracy.harvest_many([ENV], episodes, seed, policies=("stand",), num_pedestrians=3)
         return {k: v for k, v in data.items()}
 
@@ -113,3 +116,6 @@ def test_harvest_writes_training_windows(tmp_path, monkeypatch):
     loop = read_loop_windows(out)
     assert loop["windows"].shape[1:] == (75, 16, 3) and len(loop["emotion"]) == len(loop["windows"]) > 0
     assert main(["harvest-windows", "--episodes", "1", "--out", str(tmp_path / "w.txt")]) == 2
+    assert main(["harvest-windows", "--episodes", "1", "--version", "v2", "--out", str(out), "--no-progress"]) == 0
+    assert asked == [None, "v2"]
+    assert main(["harvest-windows", "--episodes", "1", "--version", "v9", "--out", str(out)]) == 2  # named

@@ -90,7 +90,7 @@ def test_model_folder_round_trip_and_bad_weights(tmp_path):
         load_classifier(tmp_path / "nowhere")
 
 
-@pytest.mark.parametrize("name", ["fast", "full", "lstm", "fast_v0", "fast_v1", "lstm_v1", "full_relative"])
+@pytest.mark.parametrize("name", ["fast", "full", "lstm", "fast_v0", "fast_v1", "lstm_v1", "lstm_v2", "full_relative"])
 def test_shipped_weights_load_by_default(name):
     folder = policy_dir() / "proxemo" / name
     assert (folder / "model.safetensors").is_file() and (folder / "MODEL_CARD.md").is_file()

@@ -14,9 +14,11 @@ def test_every_scenario_file_is_registered():
 
     registered = {gym.spec(i).kwargs["scenario"] for i in IDS if isinstance(gym.spec(i).kwargs["scenario"], str)}
     assert registered == set(available_scenarios())
-    for version in ("v3", "v4"):  # each mixture holds its version's scenes
+    for version, count in (("v3", 7), ("v4", 7), ("v5", 8)):  # each mixture holds its version's scenes
         scenes = {gym.spec(i).kwargs["scenario"] for i in IDS if i.endswith(f"-{version}") and "Mixed" not in i}
-        assert set(gym.spec(f"proxemo_sim/Mixed-{version}").kwargs["scenario"]) == scenes and len(scenes) == 7
+        assert set(gym.spec(f"proxemo_sim/Mixed-{version}").kwargs["scenario"]) == scenes and len(scenes) == count
+    # A scene added later is registered from its first version on only.
+    assert "proxemo_sim/ShoppingStreet-v5" in IDS and "proxemo_sim/ShoppingStreet-v4" not in IDS
     # A scene whose file changed keeps a frozen copy for the versions before the change.
     assert gym.spec("proxemo_sim/Overtake-v3").kwargs["scenario"] == "overtake_v0"
     assert gym.spec("proxemo_sim/Overtake-v4").kwargs["scenario"] == "overtake"
@@ -48,11 +50,21 @@ def test_checkers_and_a_random_rollout(env_id):
 def test_versions_differ_only_in_their_documented_settings():
     from proxemo_sim.envs.registration import DEFAULT_ENV, latest_ids
 
-    assert DEFAULT_ENV == "proxemo_sim/SocialNav-v4" and DEFAULT_ENV in latest_ids()
-    for v4 in latest_ids():
-        v0, v1, v2, v3 = (v4.replace("-v4", f"-v{k}") for k in range(4))
+    assert DEFAULT_ENV == "proxemo_sim/SocialNav-v5" and DEFAULT_ENV in latest_ids()
+    for v5 in latest_ids():
+        if v5.startswith("proxemo_sim/ShoppingStreet"):  # new in v5
+            continue
+        v0, v1, v2, v3, v4 = (v5.replace("-v5", f"-v{k}") for k in range(5))
         old, mid, new = gym.make(v0).unwrapped, gym.make(v1).unwrapped, gym.make(v2).unwrapped
         social, newest = gym.make(v3).unwrapped, gym.make(v4).unwrapped
+        # v5 changes the classifier only: the LSTM reads the emotions
+        fifth = gym.make(v5).unwrapped
+        assert [e.config.classifier for e in (old, mid, new, social, newest, fifth)] == ["fast"] * 5 + ["lstm"]
+        assert fifth.config.reward_weights == newest.config.reward_weights
+        assert fifth.observation_space == newest.observation_space and gym.spec(v5).max_episode_steps == \
+            gym.spec(v4).max_episode_steps
+        assert fifth.world.crowd.config == newest.world.crowd.config
+        assert gym.spec(v5).kwargs["scenario"] == gym.spec(v4).kwargs["scenario"]
         assert [e.config.view_fusion for e in (old, mid, new, social)] == ["classifier"] * 3 + ["motion"]
         assert gym.spec(v4).max_episode_steps == gym.spec(v3).max_episode_steps == gym.spec(v2).max_episode_steps
         assert newest.observation_space == social.observation_space == new.observation_space
@@ -81,6 +93,12 @@ def test_each_version_keeps_its_classifier_weights():
                      "v2": ("fast", "root_relative")}
     lstm = gym.make("proxemo_sim/SocialNav-v1", observations=table, classifier="lstm").unwrapped
     assert lstm.perception.classifier.name == "lstm_v1"
+    # v2-v4 keep v2's LSTM (every frame); v5 reads with its own (frames pooled by three), by default
+    for version, name, pool in (("v2", "lstm_v2", 1), ("v4", "lstm_v2", 1), ("v5", "lstm", 3)):
+        env = gym.make(f"proxemo_sim/SocialNav-{version}", observations=table, classifier="lstm").unwrapped
+        assert (env.perception.classifier.name, env.perception.classifier.model.frame_pool) == (name, pool)
+    newest = gym.make("proxemo_sim/SocialNav-v5", observations=table).unwrapped
+    assert newest.perception.classifier.name == "lstm"
 
 
 def test_v2_crowd_walks_back_to_its_start():

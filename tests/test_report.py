@@ -14,9 +14,12 @@ def test_report_writes_table_plots_and_record_and_resumes(tmp_path, monkeypatch)
     assert main(argv) == 0
     text = (out / "README.md").read_text()
     assert "## proxemo_sim/AngryApproach-v1" in text and "## proxemo_sim/Plaza-v1" in text
-    assert text.count("| greedy |") == 2 and text.count("| dwa |") == 2
-    for name in ("success_rate.png", "min_clearance.png", "comfort_intrusion_rate.png"):
+    assert text.count("| greedy |") == 4 and text.count("| dwa |") == 4  # the main table and the by-emotion one
+    for name in ("success_rate.png", "min_clearance.png", "comfort_intrusion_rate.png", "tradeoff.png"):
         assert (out / name).read_bytes()[:4] == b"\x89PNG"
+    # intrusions split by the true emotion of the person, for the emotions each crowd has (AngryApproach: angry)
+    angry = text.split("## proxemo_sim/AngryApproach-v1")[1].split("## ")[0]
+    assert "| policy | angry |" in angry and "| greedy | " in angry.split("| policy | angry |")[1]
     results = json.loads((out / "results.json").read_text())
     assert results["proxemo_sim/Plaza-v1"]["dwa"]["episodes"] == 2
     record = json.loads((out / "README.md.provenance.json").read_text())

@@ -224,3 +224,20 @@ def test_subprocess_envs_give_the_weights_of_in_process_envs(tmp_path):
     a = load_file(str(tmp_path / "dummy" / "policy.safetensors"))
     b = load_file(str(tmp_path / "subproc" / "policy.safetensors"))
     assert all(np.array_equal(a[k], b[k]) for k in a)
+
+
+def test_feature_sets_read_the_versions_classifier_or_the_truth():
+    import gymnasium as gym
+
+    from proxemo_sim.rl.train import FEATURES
+
+    modes = {}
+    for features in ("pedestrians", "emotions", "true_emotions"):
+        for version in ("v4", "v5"):
+            env = gym.make(f"proxemo_sim/SocialNav-{version}", **FEATURES[features]).unwrapped
+            classifier = env.perception.classifier
+            modes[features, version] = env.perception.mode if classifier is None else classifier.name
+            env.close()
+    assert modes == {("pedestrians", "v4"): "none", ("pedestrians", "v5"): "none",
+                     ("emotions", "v4"): "fast", ("emotions", "v5"): "lstm",
+                     ("true_emotions", "v4"): "oracle", ("true_emotions", "v5"): "oracle"}

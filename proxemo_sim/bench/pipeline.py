@@ -5,8 +5,9 @@ Two configurations of the environment, each at several crowd sizes:
 * ``lidar``: the registered default (lidar, goal and velocity observations; no camera). This is
   the configuration RL agents train on; ``steps_per_s``, ``realtime_factor`` and
   ``overhead_ratio`` are its figures.
-* ``full``: every stage on: the skeleton camera at 30 Hz, tracking, the fast ProxEmo classifier
-  every 0.5 s, lidar association, the pedestrians table and the proxemic costmap.
+* ``full``: every stage on: the skeleton camera at 30 Hz, tracking, the newest version's classifier
+  (``classifier`` in the figures: the LSTM from v5, the fast network before) every 0.5 s, lidar
+  association, the pedestrians table and the proxemic costmap.
 
 For each, ``env_step_us`` is the median over the timed steps of an uninstrumented run; a second,
 instrumented run of the same episodes splits the step into stages (time spent inside each
@@ -57,8 +58,7 @@ def _make_env(scenario: str, pedestrians: int, config: str, **settings):
 
     if config == "lidar":
         return SocialNavEnv(scenario=scenario, num_pedestrians=pedestrians, **settings)
-    return SocialNavEnv(scenario=scenario, num_pedestrians=pedestrians, observations=FULL_OBSERVATIONS,
-                        classifier="fast", **settings)
+    return SocialNavEnv(scenario=scenario, num_pedestrians=pedestrians, observations=FULL_OBSERVATIONS, **settings)
 
 
 def bench_version(scenario: str, pedestrians: int, version: str, steps: int, warmup: int, repeats: int) -> dict:
@@ -180,6 +180,8 @@ def bench_config(scenario: str, pedestrians: int, config: str, steps: int, warmu
     env = _make_env(scenario, pedestrians, config)
     result = _timed(env, steps, warmup)
     step_us = result["env_step_us"]
+    if env.perception is not None and env.perception.classifier is not None:
+        result["classifier"] = env.perception.classifier.name
     env.close()
 
     # The same episodes again, instrumented (resets between episodes are not timed in either).

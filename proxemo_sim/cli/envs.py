@@ -65,7 +65,7 @@ def _demo(args: argparse.Namespace) -> int:
     if args.compare is not None:
         from proxemo_sim.eval.runner import load_policy
 
-        compared = load_policy(args.compare)  # a bad name fails before the episode runs
+        compared = load_policy(args.compare, args.env)  # a bad name fails before the episode runs
     config = RecorderConfig(camera_frames=args.camera_frames)
     if args.connect is None and not args.serve:
         path = default_recording_path(args.env, args.seed) if args.out is None else Path(args.out)

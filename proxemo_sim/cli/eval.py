@@ -37,7 +37,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     ep.add_argument("--seed", type=int, default=100, help="seed of the first episode")
     ep.add_argument("--num-pedestrians", type=int, default=None, help="crowd size (default: the scenario's)")
     ep.add_argument("--classifier", nargs="+", default=["fast", "lstm"],
-                    help="shipped classifiers (fast, lstm, full, fast_v1, lstm_v1, fast_v0) or model folders")
+                    help="shipped classifiers (fast, lstm, full, fast_v1, lstm_v1, lstm_v2, fast_v0) or model folders")
     ep.add_argument("--variants", nargs="+", default=None,
                     help="camera variants (default: all; perfect, field_of_view, occlusion, joint_dropout, "
                          "pixel_noise, depth_noise, camera, camera_raw_frame, camera_tracker_errors)")
@@ -57,6 +57,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     hv.add_argument("--out", required=True, help="the .npz file to write")
     hv.add_argument("--episodes", type=int, default=30, help="episodes per scenario and robot behaviour")
     hv.add_argument("--seed", type=int, default=10000, help="first episode seed (keep away from evaluation seeds)")
+    hv.add_argument("--version", default=None,
+                    help="environment version whose scenes are driven (default: the newest; the shipped v2 "
+                         "classifiers and the v5 LSTM were trained on v2's)")
     hv.add_argument("--no-progress", action="store_true", help="no progress bar")
     hv.set_defaults(func=_harvest)
 
@@ -145,7 +148,11 @@ def _harvest(args: argparse.Namespace) -> int:
         raise ValueError(f"--out must name an .npz file, got {args.out!r}")
     if args.episodes < 1:
         raise ValueError(f"--episodes must be a positive integer, got {args.episodes}")
-    data = harvest_training_mix(args.episodes, args.seed, progress=not args.no_progress)
+    if args.version is not None:
+        from proxemo_sim.envs.registration import latest_ids
+
+        latest_ids(args.version)  # an unknown version fails before any episode runs
+    data = harvest_training_mix(args.episodes, args.seed, progress=not args.no_progress, version=args.version)
     buffer = io.BytesIO()
     np.savez(buffer, **data)
     atomic_write_bytes(args.out, buffer.getvalue())

@@ -102,8 +102,8 @@ def register(subparsers) -> None:
                     help="a BVH file, an Emotion-Gait features .h5 file or a (T, 16, 3) .npy")
     cl.add_argument("--json", action="store_true", help="print the result as JSON")
     cl.add_argument("--model", default="lstm_v1",
-                    help="model folder, or a shipped name (fast, lstm, full, fast_v1, lstm_v1, fast_v0); default "
-                         "lstm_v1, the shipped model that reads real walks best (docs/proxemo.md)")
+                    help="model folder, or a shipped name (fast, lstm, full, fast_v1, lstm_v1, lstm_v2, fast_v0); "
+                         "default lstm_v1, the shipped model that reads real walks best (docs/proxemo.md)")
     cl.add_argument("--camera-yaw", type=float, default=0.0,
                     help="degrees from the walker's heading, counter-clockwise (0: in front, 180: behind)")
     cl.add_argument("--camera-distance", type=float, default=3.0, help="metres")

@@ -21,7 +21,8 @@ def register(sub: argparse._SubParsersAction) -> None:
                     help="dummy: all envs in this process; subproc: one worker process per env")
     tr.add_argument("--seed", type=int, default=d.seed)
     tr.add_argument("--features", choices=tuple(FEATURES), default=d.features,
-                    help="observation: lidar only, plus the pedestrians table, or plus ProxEmo's emotions")
+                    help="observation: lidar only, plus the pedestrians table, plus ProxEmo's emotions (the "
+                         "version's classifier), or plus the true emotions (privileged)")
     tr.add_argument("--learning-rate", type=float, default=d.learning_rate)
     tr.add_argument("--gamma", type=float, default=d.gamma)
     tr.add_argument("--n-steps", type=int, default=d.n_steps, help="PPO: steps per env per update")

@@ -24,7 +24,8 @@ MIN_PHYSICS_TIMESTEP, MAX_PHYSICS_TIMESTEP, MAX_CONTROL_PERIOD = 1e-4, 0.02, 1.0
 CLASSIFIER_WEIGHTS = {
     "v0": {"fast": "fast_v0", "lstm": "lstm_v1"},
     "v1": {"fast": "fast_v1", "lstm": "lstm_v1"},
-    "v2": {"fast": "fast", "lstm": "lstm"},
+    "v2": {"fast": "fast", "lstm": "lstm_v2"},
+    "v3": {"fast": "fast", "lstm": "lstm"},  # v5: the LSTM that reads every third of the frames' means
 }
 
 
@@ -58,9 +59,9 @@ class SocialNavConfig:
     discomfort_distance: float = 0.2
     attribute_collisions: bool = True
     observations: tuple[str, ...] = ("lidar", "goal", "velocity")
-    classifier: str = "fast"
+    classifier: str = "lstm"
     classifier_period: float = 0.5
-    classifier_weights: str = "v2"
+    classifier_weights: str = "v3"
     loop_to_start: bool = True
     robot_is_obstacle: bool = True
     wall_force: str = "nearest"

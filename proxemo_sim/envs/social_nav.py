@@ -168,9 +168,9 @@ class SocialNavEnv(gym.Env, EzPickle):
     | discomfort_distance | 0.2            | m, CrowdNav's discomfort distance                         |
     | attribute_collisions | True          | ``info["collision_cause"]`` (v0-v2: False)                |
     | observations        | lidar, goal, velocity | which observations, from ``OBSERVATION_KEYS``      |
-    | classifier          | "fast"         | fast, full, lstm, oracle, none (perception only)          |
+    | classifier          | "lstm"         | lstm, fast, full, oracle, none (perception only; v0-v4: fast) |
     | classifier_period   | 0.5            | s between classifier runs                                 |
-    | classifier_weights  | "v2"           | weights of "fast" / "lstm": v2, v1, v0 (``CLASSIFIER_WEIGHTS``) |
+    | classifier_weights  | "v3"           | weights of "fast" / "lstm": v3, v2, v1, v0 (v2-v4: v2)    |
     | loop_to_start       | True           | looping groups walk back to their start (v0/v1: False)    |
     | robot_is_obstacle   | True           | everyone avoids the robot at short range (v0-v3: False)    |
     | wall_force          | "nearest"      | a wall pushes people from its nearest point (v0-v3: "faces", each face) |
@@ -202,6 +202,12 @@ class SocialNavEnv(gym.Env, EzPickle):
 
     ## Version history
 
+    - v5: the emotions are read by the LSTM (``classifier="lstm"``; v0-v4: the fast network), which meets the
+      in-loop targets on SocialNav with 10 pedestrians where the fast network does not (``docs/proxemo.md``,
+      session 9), with new weights (``classifier_weights="v3"``): the LSTM reads the mean of every three frames
+      (``frame_pool`` 3), as accurate in the loop as v2's and a third of its cost. A new scene,
+      ``ShoppingStreet-v5`` (``envs/shopping_street.toml``): ten people of known emotions walk a street both
+      ways; ``Mixed-v5`` draws it with the others. Spaces, rewards and the other scenes as v4.
     - v4: the crowd. Everyone avoids the robot at short range as they avoid any solid obstacle in their way,
       whether or not they have noticed it (``aware_of_robot``): the social force model's obstacle potential
       (Helbing & Molnar 1995's borders, U0 = 10 m^2/s^2, R = 0.2 m, the walls' own) around the robot's disc
@@ -272,9 +278,9 @@ class SocialNavEnv(gym.Env, EzPickle):
         discomfort_distance: float = 0.2,
         attribute_collisions: bool = True,
         observations: tuple[str, ...] = ("lidar", "goal", "velocity"),
-        classifier: str = "fast",
+        classifier: str = "lstm",
         classifier_period: float = 0.5,
-        classifier_weights: str = "v2",
+        classifier_weights: str = "v3",
         loop_to_start: bool = True,
         robot_is_obstacle: bool = True,
         wall_force: str = "nearest",

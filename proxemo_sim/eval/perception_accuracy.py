@@ -162,7 +162,7 @@ def drive(env_id: str, episodes: int, on_run, seed: int = 0, variants: tuple[str
     if policy == "stand":
         agent, needed = None, {}
     else:
-        agent, needed = load_policy(policy)
+        agent, needed = load_policy(policy, env_id)
     kwargs = {**needed, **(env_kwargs or {}), "perception": True}
     kwargs.setdefault("classifier", "none")
     env = gym.make(env_id, **kwargs)
@@ -343,12 +343,13 @@ def _harvest_with(env_id, episodes, seed, policy, env_kwargs, progress):
     return {k: np.concatenate(v) for k, v in parts.items()}
 
 
-def harvest_training_mix(episodes: int, seed: int, progress: bool = False) -> dict[str, np.ndarray]:
-    """The classifiers' loop data: every scenario of the newest version, the robot standing and driving
-    straight to its goal (``greedy``), ``episodes`` episodes each, plus SocialNav with 10 pedestrians."""
-    from proxemo_sim.envs.registration import latest_ids
+def harvest_training_mix(episodes: int, seed: int, progress: bool = False, version: str | None = None
+                         ) -> dict[str, np.ndarray]:
+    """The classifiers' loop data: every scenario of ``version`` (default: the newest), the robot standing and
+    driving straight to its goal (``greedy``), ``episodes`` episodes each, plus SocialNav with 10 pedestrians."""
+    from proxemo_sim.envs.registration import LATEST_VERSION, latest_ids
 
-    ids = latest_ids()
+    ids = latest_ids(version or LATEST_VERSION)
     mix = harvest_many(ids, episodes, seed, policies=("stand", "greedy"), progress=progress)
     crowded = harvest_many(ids[:1], episodes, seed + 100_000, policies=("stand", "greedy"), num_pedestrians=10,
                            progress=progress)

@@ -18,7 +18,8 @@ from pathlib import Path
 
 # The scripted planners and the agents trained on the latest version (the default envs): the v0 agents
 # (ppo_socialnav, ppo_socialnav_emotions) were trained on v0's physics and features.
-DEFAULT_POLICIES = ("dwa", "dwa-fixed", "dwa-proxemo", "dwa-oracle", "ppo_mixed_v4", "ppo_socialnav_v1")
+DEFAULT_POLICIES = ("dwa", "dwa-fixed", "dwa-fixed-1m", "dwa-proxemo", "dwa-oracle", "ppo_mixed_v4",
+                    "ppo_socialnav_v1")
 # (key, column title, format): the table's columns, from the metrics of eval.metrics.
 COLUMNS = (
     ("success_rate", "success", "{:.2f}"),
@@ -36,6 +37,8 @@ COLUMNS = (
 )
 PLOTS = (("success_rate", "success rate"), ("min_clearance", "minimum clearance (m)"),
          ("comfort_intrusion_rate", "comfort-space intrusion rate"))
+# The trade-off a comfort model makes: intrusions into the people's true comfort spaces against time to the goal.
+TRADEOFF = ("tradeoff", "comfort intrusions against navigation time")
 
 
 def policy_label(spec: str) -> str:
@@ -147,7 +150,8 @@ def write_report(results, policies, labels, envs, episodes, seed, engine, out: P
             summary = results[env_id][label]
             lines.append(f"| {label} | " + " | ".join(_cell(summary, k, f) for k, _, f in COLUMNS) + " |")
         lines.append("")
-    lines += ["## Plots", ""] + [f"![{title}]({key}.png)" for key, title in PLOTS] + [""]
+        lines += _by_emotion_table(results[env_id], labels)
+    lines += ["## Plots", ""] + [f"![{title}]({key}.png)" for key, title in (TRADEOFF, *PLOTS)] + [""]
     notes = out / "notes.md"  # hand-written reading of the figures, kept across regenerations
     if notes.is_file():
         lines += ["## Notes", "", notes.read_text().strip(), ""]
@@ -157,10 +161,79 @@ def write_report(results, policies, labels, envs, episodes, seed, engine, out: P
     atomic_write_text(out / "results.json", json.dumps(compact, indent=1, allow_nan=True) + "\n")
     for key, title in PLOTS:
         _plot(results, labels, envs, key, title, out / f"{key}.png")
+    _plot_tradeoff(results, labels, envs, out / f"{TRADEOFF[0]}.png")
     write_provenance(out / "README.md", "report",
                      {"policies": policies, "envs": envs, "episodes": episodes, "seed": seed, "engine": engine},
                      [seed + i for i in range(episodes)])
     return compact
+
+
+def _by_emotion_table(per_policy: dict, labels) -> list[str]:
+    """Markdown lines: each policy's comfort intrusion rate split by the true emotion of the person intruded
+    on, for the emotions this scene's crowd has (none: no lines)."""
+    from proxemo_sim.gait.skeleton import EMOTIONS
+
+    present = [e for e in EMOTIONS if any(isinstance(per_policy[label].get(f"comfort_intrusion_rate_{e}"), dict)
+                                          and per_policy[label][f"comfort_intrusion_rate_{e}"].get("n", 0) > 0
+                                          for label in labels)]
+    if not present:
+        return []
+    lines = ["Comfort intrusion by the true emotion of the person intruded on (share of steps inside the space "
+             "of someone of that emotion):", "", "| policy | " + " | ".join(present) + " |",
+             "|---|" + "---|" * len(present)]
+    for label in labels:
+        cells = [_cell(per_policy[label], f"comfort_intrusion_rate_{e}", "{:.3f}") for e in present]
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return lines + [""]
+
+
+def _interval(summary: dict, key: str) -> tuple[float, float, float]:
+    """(mean, below, above) of a metric for error bars; NaNs where it has no value."""
+    value = summary.get(key)
+    if not (isinstance(value, dict) and value.get("n", 0) > 0 and math.isfinite(value["mean"])):
+        return math.nan, 0.0, 0.0
+    low, high = value["ci95"]
+    mean = value["mean"]
+    return (mean, max(mean - low, 0.0) if math.isfinite(low) else 0.0,
+            max(high - mean, 0.0) if math.isfinite(high) else 0.0)
+
+
+def _plot_tradeoff(results, labels, envs, path: Path) -> None:
+    """One panel per scenario: each policy at (mean nav time, mean comfort intrusion rate) with 95% intervals
+    on both, so that a reader sees whether a comfort model moves the frontier (down and left is better)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    cols = min(4, len(envs))
+    rows = -(-len(envs) // cols)
+    fig, axes = plt.subplots(rows, cols, figsize=(3.6 * cols, 3.2 * rows + 0.8), squeeze=False)
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    markers = "osD^vP*Xh"
+    for ax, env_id in zip(axes.flat, envs, strict=False):
+        for i, label in enumerate(labels):
+            x, xl, xh = _interval(results[env_id][label], "nav_time")
+            y, yl, yh = _interval(results[env_id][label], "comfort_intrusion_rate")
+            if math.isfinite(x) and math.isfinite(y):
+                ax.errorbar(x, y, xerr=[[xl], [xh]], yerr=[[yl], [yh]], fmt=markers[i % len(markers)],
+                            color=colours[i % len(colours)], capsize=2, markersize=5, label=label)
+        ax.set_title(re.sub(r"-v\d+$", "", env_id.split("/")[-1]), fontsize=10)
+        ax.set_xlabel("nav time (s), successful episodes", fontsize=8)
+        ax.set_ylabel("comfort intrusion rate", fontsize=8)
+        ax.tick_params(labelsize=7)
+        ax.grid(alpha=0.3)
+    for ax in list(axes.flat)[len(envs):]:
+        ax.set_visible(False)
+    handles = [plt.Line2D([], [], linestyle="", marker=markers[i % len(markers)], color=colours[i % len(colours)])
+               for i in range(len(labels))]
+    fig.legend(handles, labels, loc="lower center", ncol=min(len(labels), 6), fontsize=8, frameon=False)
+    fig.suptitle(f"{TRADEOFF[1]} (mean, 95% intervals; lower left is better)", fontsize=11)
+    fig.tight_layout(rect=(0, 0.06, 1, 0.97))
+    tmp = path.with_name(f".{path.name}.tmp.png")
+    fig.savefig(tmp, dpi=110)
+    plt.close(fig)
+    tmp.replace(path)
 
 
 def _plot(results, labels, envs, key: str, title: str, path: Path) -> None:

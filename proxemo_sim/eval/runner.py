@@ -3,7 +3,8 @@
 Episodes are independent and seeded (episode ``i`` of a run with seed ``s`` resets with seed
 ``s + i``), so they can run in any order and give the same figures. A policy is named by a string
 that can be rebuilt in any process: a scripted policy's name (``greedy``, ``dwa``, ``dwa-fixed``,
-``dwa-proxemo``, ``dwa-oracle``) or the folder of an agent saved by ``proxemo-sim train-rl``.
+``dwa-fixed-1m``, ``dwa-facing``, ``dwa-proxemo``, ``dwa-oracle``) or the folder of an agent saved by
+``proxemo-sim train-rl``.
 
 Two engines run the episodes: ``local`` (one after another in this process) and ``ray`` (one Ray
 task an episode; Ray is the optional extra ``proxemo-sim[ray]`` and is imported only when asked for).
@@ -20,7 +21,7 @@ import gymnasium as gym
 
 from proxemo_sim.eval.metrics import EpisodeLog, aggregate
 
-SCRIPTED = ("greedy", "dwa", "dwa-fixed", "dwa-proxemo", "dwa-oracle")
+SCRIPTED = ("greedy", "dwa", "dwa-fixed", "dwa-fixed-1m", "dwa-facing", "dwa-proxemo", "dwa-oracle")
 ENGINES = ("local", "ray")
 RAY_MISSING = "--engine ray needs the optional extra: pip install 'proxemo-sim[ray]'"
 
@@ -63,8 +64,9 @@ def agent_folder(spec: str) -> Path | None:
     return None
 
 
-def load_policy(spec: str) -> tuple[Any, dict]:
-    """(policy with SB3's ``predict``, the env kwargs the policy needs) for a name or a saved agent."""
+def load_policy(spec: str, env_id: str | None = None) -> tuple[Any, dict]:
+    """(policy with SB3's ``predict``, the env kwargs the policy needs) for a name or a saved agent, to run on
+    ``env_id`` (``dwa-fixed``'s radius is that scene's population mean)."""
     import proxemo_sim  # noqa: F401  (registers the environments)
 
     if spec == "greedy":
@@ -77,7 +79,7 @@ def load_policy(spec: str) -> tuple[Any, dict]:
         if spec not in POLICY_NAMES:
             raise ValueError(f"unknown policy {spec!r}; expected one of {', '.join(SCRIPTED)} or a saved agent "
                              "folder")
-        return make_policy(spec), env_kwargs_for(spec)
+        return make_policy(spec, env_id=env_id), env_kwargs_for(spec)
     folder = agent_folder(spec)
     if folder is not None:
         from proxemo_sim.rl.agents import load_agent
@@ -94,7 +96,7 @@ def run_episode(policy_spec: str, env_id: str, seed: int, env_kwargs: dict | Non
     import proxemo_sim  # noqa: F401
 
     if policy is None:
-        policy, needed = load_policy(policy_spec)
+        policy, needed = load_policy(policy_spec, env_id)
     else:
         needed = {}
     kwargs = {**needed, **(env_kwargs or {})}
@@ -152,7 +154,7 @@ def evaluate(policy_spec: str, env_id: str, episodes: int, seed: int = 0, engine
     if todo and engine == "local":
         from tqdm import tqdm
 
-        policy, needed = load_policy(policy_spec)
+        policy, needed = load_policy(policy_spec, env_id)
         for s in tqdm(todo, desc=desc, unit="ep", disable=not progress):
             result = run_episode(policy_spec, env_id, s, {**needed, **(env_kwargs or {})}, policy=policy)
             _append_journal(journal, policy_spec, env_id, result)

@@ -3,11 +3,22 @@
 | name          | pedestrians in the costmap                                                     |
 |---------------|--------------------------------------------------------------------------------|
 | ``dwa``       | none: every lidar point, people included, gets the plain footprint inflation    |
-| ``dwa-fixed`` | every person the same comfort space ``fixed_comfort`` (default 1.0 m)           |
+| ``dwa-fixed`` | every person the same comfort space: the population mean of the scene's crowd   |
+| ``dwa-fixed-1m`` | every person the same 1.0 m comfort space (``dwa-fixed`` before session 9)   |
+| ``dwa-facing`` | the classifier's view group only: ``v_g`` times the mean of the four emotions' constants |
 | ``dwa-proxemo`` | ProxEmo: comfort space from the classifier's probabilities in the observation |
 | ``dwa-oracle``  | as dwa-proxemo, but the env runs ``classifier="oracle"``: true emotion and view, one-hot |
 
-For the last three, a person's inflation radius is ``r_eff = max(c - dh_spread, 0.30)``
+``dwa-fixed`` is the fair emotion-blind baseline: its radius is the mean of ProxEmo's true comfort space
+``v_g c_emotion`` over the people the robot meets in that scene (``eval.population_comfort``, measured with
+``dwa`` on seeds the evaluations do not use, stored in ``policies/population_comfort.json``), so that it
+leaves the same mean room as a planner that reads emotions and facing would with a perfect classifier.
+
+``dwa-facing`` separates the two things ProxEmo reads: the view group scales a person's space by 1, 0.5 or 0,
+the emotion's constant by 0.90-1.13 m, so most of what ``dwa-proxemo`` does differently from ``dwa-fixed`` may
+come from facing alone; ``dwa-facing`` reads the same perceived view group and no emotion.
+
+For the last five, a person's inflation radius is ``r_eff = max(c - dh_spread, 0.30)``
 (:func:`proxemo_sim.fusion.proxemics.inflation_radius_from_spread`). ``fixed_comfort = 1.0 m`` is about
 the mean of the four comfort constants (0.986 m), i.e. what ProxEmo gives a front-facing walker of
 unknown emotion, and inside Hall's personal zone (0.45-1.2 m).
@@ -41,14 +52,42 @@ import numpy as np
 
 from proxemo_sim.envs.observations import PEDESTRIAN_FIELDS
 from proxemo_sim.fusion.costmap import Costmap, CostmapConfig, build_costmap, scan_points
-from proxemo_sim.fusion.proxemics import FIXED_INNER_SPACE, comfort_space, inflation_radius_from_spread
+from proxemo_sim.fusion.proxemics import (
+    COMFORT_BY_EMOTION,
+    FIXED_INNER_SPACE,
+    comfort_space,
+    inflation_radius_from_spread,
+)
 from proxemo_sim.policies.dwa import DWAConfig, DWAPlanner, PlanInfo
 
 _COL = {name: i for i, name in enumerate(PEDESTRIAN_FIELDS)}
 _EMOTION_COLS = slice(_COL["p_happy"], _COL["p_neutral"] + 1)
 _GROUP_COLS = slice(_COL["g0"], _COL["g3"] + 1)
 
-POLICY_NAMES = ("dwa", "dwa-fixed", "dwa-proxemo", "dwa-oracle")
+MODES = ("dwa", "dwa-fixed", "dwa-facing", "dwa-proxemo", "dwa-oracle")  # what DWAPolicy does with people
+POLICY_NAMES = ("dwa", "dwa-fixed", "dwa-fixed-1m", "dwa-facing", "dwa-proxemo", "dwa-oracle")  # make_policy's
+MEAN_EMOTION_COMFORT = float(np.mean(COMFORT_BY_EMOTION))  # m: dwa-facing's constant, emotions equally likely
+POPULATION_COMFORT_FILE = "population_comfort.json"  # under policies/: scene id -> measured radius
+
+
+def population_comfort(env_id: str) -> float:
+    """The measured population-mean comfort radius (m) of scene ``env_id``'s crowd, for ``dwa-fixed``."""
+    import json
+
+    from proxemo_sim.paths import policy_dir
+
+    path = policy_dir() / POPULATION_COMFORT_FILE
+    try:
+        table = json.loads(path.read_text())["scenes"]
+    except (OSError, ValueError, KeyError, TypeError) as exc:
+        raise ValueError(f"cannot read the population-mean comfort radii from {path}: {exc}") from None
+    entry = table.get(env_id) if isinstance(table, dict) else None
+    radius = entry.get("comfort_radius") if isinstance(entry, dict) else None
+    if not (isinstance(radius, (int, float)) and math.isfinite(radius) and radius >= 0):
+        known = ", ".join(sorted(table)) if isinstance(table, dict) else "none"
+        raise ValueError(f"no population-mean comfort radius for {env_id!r} in {path} (measured: {known}); "
+                         "measure it with scripts/population_comfort.py, or use dwa-fixed-1m (1.0 m for everyone)")
+    return float(radius)
 
 
 class DWAPolicy:
@@ -59,8 +98,8 @@ class DWAPolicy:
                  max_angular_speed: float = 4.0, lidar_fov_deg: float = 270.0, lidar_max_range: float = 30.0,
                  r_fixed: float = FIXED_INNER_SPACE, person_point_radius: float = 0.6,
                  prediction_horizon: float = 1.5, min_walking_speed: float = 0.1):
-        if mode not in POLICY_NAMES:
-            raise ValueError(f"unknown DWA policy mode {mode!r}; expected one of {', '.join(POLICY_NAMES)}")
+        if mode not in MODES:
+            raise ValueError(f"unknown DWA policy mode {mode!r}; expected one of {', '.join(MODES)}")
         for name, value in (("fixed_comfort", fixed_comfort), ("max_linear_speed", max_linear_speed),
                             ("max_angular_speed", max_angular_speed), ("lidar_fov_deg", lidar_fov_deg),
                             ("lidar_max_range", lidar_max_range), ("r_fixed", r_fixed),
@@ -112,6 +151,8 @@ class DWAPolicy:
         table = emotions[:, :, None] * groups[:, None, :]  # (K, 4, 4) outer product of the marginals
         known = table.max(axis=(1, 2)) > 0
         c = np.zeros(len(pedestrians))
+        if self.mode == "dwa-facing":  # every emotion alike: the table's emotion rows replaced by their mean
+            table = np.broadcast_to(table.sum(axis=1, keepdims=True), table.shape) / len(COMFORT_BY_EMOTION)
         if known.any():
             c[known] = comfort_space(table[known])
         return c
@@ -189,16 +230,27 @@ class DWAPolicy:
         return np.stack(actions), state
 
 
-def make_policy(name: str, **kwargs) -> DWAPolicy:
-    """The policy called ``name`` (one of ``POLICY_NAMES``); ``kwargs`` go to :class:`DWAPolicy`."""
+def make_policy(name: str, env_id: str | None = None, **kwargs) -> DWAPolicy:
+    """The policy called ``name`` (one of ``POLICY_NAMES``) for scene ``env_id`` (which ``dwa-fixed`` needs:
+    its radius is that scene's population mean); ``kwargs`` go to :class:`DWAPolicy`."""
     if name not in POLICY_NAMES:
         raise ValueError(f"unknown policy {name!r}; expected one of {', '.join(POLICY_NAMES)}")
+    if name == "dwa-fixed-1m":
+        return DWAPolicy(mode="dwa-fixed", **{"fixed_comfort": 1.0, **kwargs})
+    if name == "dwa-fixed" and "fixed_comfort" not in kwargs:
+        if env_id is None:
+            raise ValueError("dwa-fixed gives everyone the population-mean comfort radius of a scene: pass env_id "
+                             "(or fixed_comfort, or use dwa-fixed-1m)")
+        kwargs["fixed_comfort"] = population_comfort(env_id)
     return DWAPolicy(mode=name, **kwargs)
 
 
 def env_kwargs_for(name: str) -> dict:
-    """Environment arguments a policy needs: the classifier that fills its fields, and the pedestrians table."""
+    """Environment arguments a policy needs: the pedestrians table and, for ``dwa-oracle``, the true emotions
+    (the others read the environment version's classifier: the LSTM from v5, the fast network before)."""
     if name not in POLICY_NAMES:
         raise ValueError(f"unknown policy {name!r}; expected one of {', '.join(POLICY_NAMES)}")
-    return {"classifier": "oracle" if name == "dwa-oracle" else "fast",
-            "observations": ("lidar", "goal", "velocity", "pedestrians")}
+    kwargs: dict = {"observations": ("lidar", "goal", "velocity", "pedestrians")}
+    if name == "dwa-oracle":
+        kwargs["classifier"] = "oracle"
+    return kwargs

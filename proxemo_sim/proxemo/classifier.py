@@ -20,10 +20,11 @@ from .embedding import embed_for
 from .network import MODEL_KINDS
 
 # Shipped model folders under policies/proxemo/: one per kind (the newest weights), and the weights
-# that older environment versions load (envs.social_nav.CLASSIFIER_WEIGHTS): fast_v0 (min-max input,
-# v0), fast_v1 and lstm_v1 (trained on an earlier generator's gaits, v0 and v1); full_relative is the
-# full network reading root-relative joints (session 7), beside ``full``, the released embedding.
-SHIPPED = (*MODEL_KINDS, "fast_v0", "fast_v1", "lstm_v1", "full_relative")
+# that older environment versions load (envs.config.CLASSIFIER_WEIGHTS): fast_v0 (min-max input,
+# v0), fast_v1 and lstm_v1 (trained on an earlier generator's gaits, v0 and v1), lstm_v2 (every frame,
+# v2-v4); full_relative is the full network reading root-relative joints (session 7), beside ``full``,
+# the released embedding.
+SHIPPED = (*MODEL_KINDS, "fast_v0", "fast_v1", "lstm_v1", "lstm_v2", "full_relative")
 
 
 def fill_missing(joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

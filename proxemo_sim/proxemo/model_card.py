@@ -7,6 +7,7 @@ so ``scripts/reproduce_proxemo.sh`` can rebuild every figure from scratch and th
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 from proxemo_sim.files import atomic_write_text, read_json
@@ -25,6 +26,13 @@ def _pct(x) -> str:
 
 def _ci(rate: dict) -> str:
     return f"{_pct(rate['accuracy'])} [{_pct(rate['ci95'][0])}, {_pct(rate['ci95'][1])}]"
+
+
+def _ci_episodes(rate: dict) -> str:
+    """The rate with its bootstrap interval over episodes where the figures have one (eval-perception from
+    session 6), else its Wilson interval over windows."""
+    low, high = rate.get("ci95_episodes") or rate["ci95"]
+    return f"{_pct(rate['accuracy'])} [{_pct(low)}, {_pct(high)}]"
 
 
 def offline_section(title: str, figures: dict) -> list[str]:
@@ -48,21 +56,28 @@ def loop_section(result: dict, classifier: str, baseline: str | None = None) -> 
     lines = ["### In the loop", "",
              f"`proxemo-sim eval-perception --env {result['env']}` with {crowd} pedestrians, "
              f"{result['episodes']} episodes from seed {result['seed']} (seeds not used in training), "
-             f"robot: {result['policy']}. One sample per ready track and classifier run; 95% Wilson intervals "
-             "(windows of one person are correlated: intervals over people would be wider). *Window*: each window "
-             "alone; *track*: the track's evidence so far, what v2's perception reports (`emotion_fusion`).", "",
-             "| camera | windows | emotion %, window | emotion %, track | view group % |", "|---|---|---|---|---|"]
+             f"robot: {result['policy']}. One sample per ready track and classifier run; 95% bootstrap intervals "
+             "over episodes (windows of one person are correlated, so intervals over windows would be too narrow). "
+             "*Window*: each window alone; *track*: the track's evidence so far, what perception reports from v2 "
+             "(`emotion_fusion`); *with the walk*: the view marginal times the tracked walking direction's "
+             "likelihood, what perception reports from v3 (`view_fusion`).", "",
+             "| camera | windows | emotion %, window | emotion %, track | view group % | view group %, with the walk |",
+             "|---|---|---|---|---|---|"]
     for variant, r in rows.items():
-        lines.append(f"| {variant} | {r['emotion']['n']} | {_ci(r['emotion'])} | {_ci(r['emotion_track'])} | "
-                     f"{_ci(r['view_group'])} |")
+        motion = _ci_episodes(r["view_group_motion"]) if "view_group_motion" in r else "-"
+        lines.append(f"| {variant} | {r['emotion']['n']} | {_ci_episodes(r['emotion'])} | "
+                     f"{_ci_episodes(r['emotion_track'])} | {_ci_episodes(r['view_group'])} | {motion} |")
     old = result["classifiers"].get(baseline) if baseline else None
     if old is not None and "camera" in old:
+        cam = old["camera"]
+        motion = f", with the walk {_ci_episodes(cam['view_group_motion'])}" if "view_group_motion" in cam else ""
         lines += ["", f"The previous weights (`{baseline}`) on the same windows of the robot's camera: emotion "
-                      f"{_ci(old['camera']['emotion'])} (track {_ci(old['camera']['emotion_track'])}), view group "
-                      f"{_ci(old['camera']['view_group'])}."]
+                      f"{_ci_episodes(cam['emotion'])} (track {_ci_episodes(cam['emotion_track'])}), view group "
+                      f"{_ci_episodes(cam['view_group'])}{motion}."]
     camera = rows.get("camera")
     if camera is not None:
-        lines += ["", "The robot's camera (`camera`) by distance and by true view group:", "",
+        lines += ["", "The robot's camera (`camera`) by distance and by true view group (Wilson intervals over "
+                      "windows):", "",
                   "| | windows | emotion % | view group % |", "|---|---|---|---|"]
         for label, r in camera["by_distance"].items():
             lines.append(f"| {label} | {r['emotion']['n']} | {_ci(r['emotion'])} | {_ci(r['view_group'])} |")
@@ -125,7 +140,10 @@ def write_card(model_dir: str | Path, name: str, offline: list[tuple[str, str]],
     if kind == "full" and config.get("input", "minmax") != "minmax":
         title = f"ProxEmo network (ProxEmoNet), reading `{config['input']}` joints instead of the released image"
     lines = [f"# proxemo {name}: {title}", "",
-             f"Parameters: {config.get('n_parameters', 'n/a'):,}. Input: 75-frame, 16-joint camera-frame windows "
+             f"Parameters: {config.get('n_parameters', 'n/a'):,}"
+             + (f" (model arguments {json.dumps(config['model_kwargs'], sort_keys=True)})"
+                if config.get("model_kwargs") else "")
+             + ". Input: 75-frame, 16-joint camera-frame windows "
              f"(x right, y up, z forward), read as `{config.get('input')}`; output: softmax over 4 emotions "
              "(happy, sad, angry, neutral) x 4 view groups. "
              f"Load with `proxemo_sim.proxemo.load_classifier(\"{name}\")`.", "",

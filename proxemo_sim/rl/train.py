@@ -15,9 +15,10 @@ ordinary truncation (PPO bootstraps the rollout's last value; SAC's stored trans
 ``--checkpoint-every 0`` gives the runs of before session 7 (PPO) and 8 (SAC) exactly.
 
 ``features`` picks the observation: ``lidar`` (lidar, goal, velocity), ``pedestrians`` (plus the
-tracked-pedestrian table without emotions: the classifier is off) or ``emotions`` (the same table
-with the fast ProxEmo classifier's probabilities), so the worth of the emotion features can be
-measured with everything else equal.
+tracked-pedestrian table without emotions: the classifier is off), ``emotions`` (the same table with the
+probabilities of the environment version's classifier: the LSTM from v5, the fast network before) or
+``true_emotions`` (the same table with the true emotion and view group, one-hot: the privileged variant), so
+the worth of the emotion features, perceived and true, can be measured with everything else equal.
 """
 
 from __future__ import annotations
@@ -33,7 +34,8 @@ from proxemo_sim.envs.registration import DEFAULT_ENV
 FEATURES = {
     "lidar": {},
     "pedestrians": {"observations": ("lidar", "goal", "velocity", "pedestrians"), "classifier": "none"},
-    "emotions": {"observations": ("lidar", "goal", "velocity", "pedestrians"), "classifier": "fast"},
+    "emotions": {"observations": ("lidar", "goal", "velocity", "pedestrians")},
+    "true_emotions": {"observations": ("lidar", "goal", "velocity", "pedestrians"), "classifier": "oracle"},
 }
 
 
@@ -49,7 +51,7 @@ class RLTrainConfig:
     n_envs: int = 1  # parallel environments
     vec_env: str = "dummy"  # dummy (one process; on 2 cores it is as fast) | subproc (a worker process per env)
     seed: int = 0  # seeds the env resets, the policy's initial weights and SB3's sampling
-    features: str = "lidar"  # lidar | pedestrians | emotions
+    features: str = "lidar"  # lidar | pedestrians | emotions | true_emotions
     learning_rate: float = 3e-4
     gamma: float = 0.99
     n_steps: int = 2048  # PPO: steps per env per update

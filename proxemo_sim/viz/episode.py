@@ -64,7 +64,7 @@ def run_episode(rec: rr.RecordingStream, env_id: str, policy_name: str, seed: in
 
     check_env_id(env_id)
     _check_max_steps(max_steps)
-    policy, needed = load_policy(policy_name) if loaded is None else loaded
+    policy, needed = load_policy(policy_name, env_id) if loaded is None else loaded
     kwargs = {**needed, **(env_kwargs or {})}
     if max_steps is not None:
         kwargs["max_episode_steps"] = max_steps
@@ -126,7 +126,7 @@ def record_to_file(path: str | Path, env_id: str, policy_name: str, seed: int,
         raise ValueError(f"recording path must end in .rrd, got {str(path)!r}")
     check_env_id(env_id)
     _check_max_steps(max_steps)
-    loaded = load_policy(policy_name)  # a bad name fails before anything is written
+    loaded = load_policy(policy_name, env_id)  # a bad name fails before anything is written
     path.parent.mkdir(parents=True, exist_ok=True)
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     rec = new_recording(env_id, policy_name, seed)
