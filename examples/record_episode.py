@@ -23,10 +23,10 @@ from _args import build_parser, from_namespace
 class Args:
     """Record one SocialNav episode to rerun."""
 
-    env_id: str = "proxemo_sim/SocialNav-v4"
+    env_id: str = "proxemo_sim/SocialNav-v5"
     """Gymnasium id of the environment"""
     policy: str = "dwa-proxemo"
-    """greedy, dwa, dwa-fixed, dwa-proxemo, dwa-oracle or a saved agent folder"""
+    """greedy, dwa, dwa-fixed, dwa-fixed-1m, dwa-facing, dwa-proxemo, dwa-oracle or a saved agent folder"""
     seed: int = 0
     """episode seed"""
     max_steps: int | None = None

@@ -12,7 +12,8 @@ import argparse
 import json
 import time
 
-MODES = (("dwa", "graded"), ("dwa-fixed", "lethal"), ("dwa-fixed", "graded"), ("dwa-proxemo", "lethal"),
+# dwa-fixed-1m is what comfort_costs.md measured as dwa-fixed (one 1.0 m space for everyone, before session 9).
+MODES = (("dwa", "graded"), ("dwa-fixed-1m", "lethal"), ("dwa-fixed-1m", "graded"), ("dwa-proxemo", "lethal"),
          ("dwa-proxemo", "graded"), ("dwa-oracle", "graded"))  # plain dwa has no comfort spaces: one row
 KEYS = ("success_rate", "collision_rate", "collision_robot_rate", "collision_pedestrian_rate", "timeout_rate",
         "comfort_intrusion_rate", "nav_time")
@@ -41,7 +42,7 @@ def main() -> None:
         for mode, comfort in MODES:
             start = time.time()
             episodes = [run_episode(mode, env_id, args.seed + k, env_kwargs=env_kwargs_for(mode),
-                                    policy=make_policy(mode, costmap=CostmapConfig(comfort=comfort)))
+                                    policy=make_policy(mode, env_id=env_id, costmap=CostmapConfig(comfort=comfort)))
                         for k in range(args.episodes)]
             figures = aggregate(episodes)
             row = {key: figures[key] for key in KEYS if key in figures}

@@ -1,5 +1,5 @@
 #!/usr/bin/env bash
-# Does reading emotions help an RL agent? (docs/results/emotion_effect.md) The same PPO recipe on Mixed-v5 with four
+# Does reading emotions help an RL agent? (docs/results/emotion_agents.md) The same PPO recipe on Mixed-v5 with four
 # observations, each with several training seeds, then every final agent on every v5 scene:
 #
 #   bash scripts/emotion_agents.sh [train] [eval]        (default: both; each resumes where it stopped)
@@ -43,9 +43,10 @@ evaluate() {
   local agents=()
   for seed in $SEEDS; do for features in $FEATURES; do agents+=("$OUT/$features-seed$seed"); done; done
   local resume=()
-  [ -f "$OUT/report/README.md" ] && resume=(--resume)
+  [ -d "$OUT/report/runs" ] && resume=(--resume)
   $PS report --policies "${agents[@]}" --episodes "$EPISODES" --seed 1000 --out "$OUT/report" --no-progress \
     "${resume[@]}"
+  .venv/bin/python scripts/emotion_effect.py "$OUT/report" docs/results
 }
 
 for stage in "${stages[@]}"; do

@@ -28,7 +28,7 @@ data() {
   # The synthetic gaits of the cards, and a fresh set from another seed for the offline check.
   $PS gaits make --per-emotion 300 --seed 7 --frames 100 --out "$OUT/gaits_300" --overwrite
   $PS gaits make --per-emotion 40 --seed 55123 --frames 100 --out "$OUT/gaits_fresh" --overwrite
-  # Windows of the robot's camera: training seeds from 10000, validation from 50000; evaluation uses 100-105.
+  # Windows of the robot's camera: training seeds from 10000, validation from 50000; evaluation uses 100-129.
   $PS harvest-windows --episodes "$LOOP_EPISODES" --seed 10000 --version "$LOOP_VERSION" --out "$OUT/loop_train.npz" \
     --no-progress
   $PS harvest-windows --episodes 3 --seed 50000 --version "$LOOP_VERSION" --out "$OUT/loop_val.npz" --no-progress

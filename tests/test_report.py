@@ -26,6 +26,11 @@ def test_report_writes_table_plots_and_record_and_resumes(tmp_path, monkeypatch)
     assert record["command"] == "report" and record["seeds"] == [3, 4]
     assert len(list((out / "runs").glob("*.json"))) == 4
 
+    # dwa-fixed's radius is looked up before anything runs: a scene without a measured one fails at once
+    assert main(["report", "--policies", "dwa-fixed", "--envs", "proxemo_sim/Plaza-v1", "--episodes", "1",
+                 "--out", str(tmp_path / "other"), "--no-progress"]) == 2
+    assert not (tmp_path / "other").exists()
+
     # A folder holding a report is not run over without being asked
     assert main(argv) == 2
     assert main([*argv, "--resume", "--overwrite"]) == 2

@@ -241,3 +241,14 @@ def test_feature_sets_read_the_versions_classifier_or_the_truth():
     assert modes == {("pedestrians", "v4"): "none", ("pedestrians", "v5"): "none",
                      ("emotions", "v4"): "fast", ("emotions", "v5"): "lstm",
                      ("true_emotions", "v4"): "oracle", ("true_emotions", "v5"): "oracle"}
+
+
+def test_an_agent_keeps_the_classifier_it_was_trained_with():
+    from proxemo_sim.rl.train import FEATURES, resolved_env_kwargs
+
+    assert resolved_env_kwargs("proxemo_sim/Mixed-v5", FEATURES["emotions"])["classifier"] == "lstm"
+    v4 = resolved_env_kwargs("proxemo_sim/SocialNav-v4", FEATURES["emotions"])
+    assert (v4["classifier"], v4["classifier_weights"]) == ("fast", "v2")
+    assert resolved_env_kwargs("proxemo_sim/SocialNav-v1", FEATURES["emotions"])["classifier_weights"] == "v1"
+    assert resolved_env_kwargs("proxemo_sim/SocialNav-v5", FEATURES["true_emotions"])["classifier"] == "oracle"
+    assert resolved_env_kwargs("proxemo_sim/SocialNav-v5", FEATURES["lidar"]) == {}  # no table, no classifier

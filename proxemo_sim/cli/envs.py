@@ -17,8 +17,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     demo.add_argument("--env", default=DEFAULT_ENV, help="environment id")
     demo.add_argument("--seed", type=int, default=0, help="episode seed")
     demo.add_argument("--policy", default=DEMO_POLICY,
-                      help=f"greedy, dwa, dwa-fixed, dwa-proxemo, dwa-oracle or a saved agent folder "
-                           f"(default {DEMO_POLICY})")
+                      help="greedy, dwa, dwa-fixed, dwa-fixed-1m, dwa-facing, dwa-proxemo, dwa-oracle or a saved agent "
+                           f"folder (default {DEMO_POLICY})")
     sink = demo.add_mutually_exclusive_group()
     sink.add_argument("--out", metavar="FILE.rrd", default=None,
                       help="recording to write (default runs/demo/<env>-seed<N>.rrd)")

@@ -14,8 +14,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     rec = sub.add_parser("record", help="record episodes of a policy to .rrd files (one per episode)")
     rec.add_argument("--env", default=DEFAULT_ENV, help="environment id")
     rec.add_argument("--policy", default=DEMO_POLICY,
-                     help=f"greedy, dwa, dwa-fixed, dwa-proxemo, dwa-oracle or a saved agent folder "
-                          f"(default {DEMO_POLICY})")
+                     help="greedy, dwa, dwa-fixed, dwa-fixed-1m, dwa-facing, dwa-proxemo, dwa-oracle or a saved agent "
+                          f"folder (default {DEMO_POLICY})")
     rec.add_argument("--episodes", type=int, default=1, help="number of episodes; episode i uses seed --seed + i")
     rec.add_argument("--seed", type=int, default=0, help="seed of the first episode")
     rec.add_argument("--out-dir", type=Path, default=Path("runs/record"),

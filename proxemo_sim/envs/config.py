@@ -25,7 +25,7 @@ CLASSIFIER_WEIGHTS = {
     "v0": {"fast": "fast_v0", "lstm": "lstm_v1"},
     "v1": {"fast": "fast_v1", "lstm": "lstm_v1"},
     "v2": {"fast": "fast", "lstm": "lstm_v2"},
-    "v3": {"fast": "fast", "lstm": "lstm"},  # v5: the LSTM that reads every third of the frames' means
+    "v3": {"fast": "fast", "lstm": "lstm"},  # env v5 on: the LSTM reading the mean of every three frames
 }
 
 

@@ -164,7 +164,10 @@ def drive(env_id: str, episodes: int, on_run, seed: int = 0, variants: tuple[str
     else:
         agent, needed = load_policy(policy, env_id)
     kwargs = {**needed, **(env_kwargs or {}), "perception": True}
-    kwargs.setdefault("classifier", "none")
+    if "pedestrians" not in kwargs.get("observations", ()):
+        # Nothing reads the env's own classifier (the variants score their windows afterwards): spare its cost.
+        # A policy that reads the pedestrians table keeps the version's classifier (or the one it asked for).
+        kwargs.setdefault("classifier", "none")
     env = gym.make(env_id, **kwargs)
     try:
         base = env.unwrapped

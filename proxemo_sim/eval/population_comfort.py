@@ -8,6 +8,8 @@ from the environment's truth: over every step of ``episodes`` seeded episodes dr
 ``v_g c_emotion`` of each person within ``within`` m (footprint clearance) of the robot, where a comfort
 space can act on the plan. ``scripts/population_comfort.py`` writes the shipped scenes' values to
 ``policies/population_comfort.json``, which ``dwa-fixed`` reads (``policies.scripted.population_comfort``).
+The value is the registered scene's: an environment made with another crowd (``num_pedestrians``, a scenario
+file of one's own) has its own mean, to be measured the same way.
 """
 
 from __future__ import annotations
@@ -36,6 +38,8 @@ def measure(env_id: str, episodes: int, seed: int, policy: str = "dwa", within: 
         raise ValueError(f"within must be a positive number of metres, got {within!r}")
     agent, needed = load_policy(policy, env_id)
     total, count = np.zeros(len(EMOTIONS)), np.zeros(len(EMOTIONS), dtype=np.int64)
+    if policy in ("dwa", "greedy"):  # they read no emotions: spare the classifier (the truth is the env's)
+        needed = {**needed, "classifier": "none"}
     env = gym.make(env_id, **needed)
     try:
         for k in range(episodes):

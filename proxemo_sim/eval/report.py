@@ -16,9 +16,9 @@ import re
 import time
 from pathlib import Path
 
-# The scripted planners and the agents trained on the latest version (the default envs): the v0 agents
-# (ppo_socialnav, ppo_socialnav_emotions) were trained on v0's physics and features.
-DEFAULT_POLICIES = ("dwa", "dwa-fixed", "dwa-fixed-1m", "dwa-proxemo", "dwa-oracle", "ppo_mixed_v4",
+# The scripted planners and the shipped lidar agents: ppo_mixed_v4 (trained on v4, whose crowd v5 keeps; it never
+# saw ShoppingStreet) and ppo_socialnav_v1 (v1's SocialNav). The v0 agents were trained on v0's physics and features.
+DEFAULT_POLICIES = ("dwa", "dwa-fixed", "dwa-fixed-1m", "dwa-facing", "dwa-proxemo", "dwa-oracle", "ppo_mixed_v4",
                     "ppo_socialnav_v1")
 # (key, column title, format): the table's columns, from the metrics of eval.metrics.
 COLUMNS = (
@@ -69,6 +69,10 @@ def run_report(policies: list[str], envs: list[str], episodes: int, seed: int, o
         if env_id not in gym.registry:
             known = ", ".join(k for k in gym.registry if k.startswith("proxemo_sim/"))
             raise ValueError(f"unknown environment {env_id!r}; expected one of {known}")
+    # What a policy's name does not say: dwa-fixed's radius is the scene's measured population mean. Looked up
+    # before any episode runs (a scene without a measured radius fails here), kept in each pair's file, and a
+    # kept pair is reused only where it matches.
+    settings = {(spec, env_id): _policy_settings(spec, env_id) for spec in policies for env_id in envs}
     labels = [policy_label(p) for p in policies]
     if len(set(labels)) != len(labels):
         raise ValueError(f"two policies share the name {labels!r}; rename an agent folder")
@@ -90,7 +94,8 @@ def run_report(policies: list[str], envs: list[str], episodes: int, seed: int, o
             if resume and file.is_file():
                 try:
                     kept = json.loads(file.read_text())
-                    if kept.get("episodes") == episodes and kept.get("seed") == seed and kept.get("policy") == spec:
+                    if (kept.get("episodes") == episodes and kept.get("seed") == seed and kept.get("policy") == spec
+                            and kept.get("policy_settings", {}) == settings[spec, env_id]):
                         summary = kept
                 except (OSError, json.JSONDecodeError):
                     summary = None
@@ -101,10 +106,21 @@ def run_report(policies: list[str], envs: list[str], episodes: int, seed: int, o
                 summary = evaluate(spec, env_id, episodes, seed=seed, engine=engine, progress=progress,
                                    workers=workers, journal=journal, resume=resume)
                 summary["wall_s"] = time.perf_counter() - t0
+                if settings[spec, env_id]:
+                    summary["policy_settings"] = settings[spec, env_id]
                 atomic_write_text(file, json.dumps(summary, indent=1, allow_nan=True) + "\n")
                 journal.unlink(missing_ok=True)
             results[env_id][label] = summary
     return write_report(results, policies, labels, envs, episodes, seed, engine, out)
+
+
+def _policy_settings(spec: str, env_id: str) -> dict:
+    """The settings of a scripted policy that depend on the scene (dwa-fixed's radius); {} for the others."""
+    if spec != "dwa-fixed":
+        return {}
+    from proxemo_sim.policies.scripted import population_comfort
+
+    return {"fixed_comfort": population_comfort(env_id)}
 
 
 def _cell(summary: dict, key: str, fmt: str) -> str:

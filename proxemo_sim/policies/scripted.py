@@ -12,16 +12,17 @@
 ``dwa-fixed`` is the fair emotion-blind baseline: its radius is the mean of ProxEmo's true comfort space
 ``v_g c_emotion`` over the people the robot meets in that scene (``eval.population_comfort``, measured with
 ``dwa`` on seeds the evaluations do not use, stored in ``policies/population_comfort.json``), so that it
-leaves the same mean room as a planner that reads emotions and facing would with a perfect classifier.
+leaves about the same mean room as a planner that reads emotions and facing would with a perfect classifier
+(about: both go through the same floor ``r_fixed`` below, which lifts small spaces alike).
 
 ``dwa-facing`` separates the two things ProxEmo reads: the view group scales a person's space by 1, 0.5 or 0,
 the emotion's constant by 0.90-1.13 m, so most of what ``dwa-proxemo`` does differently from ``dwa-fixed`` may
 come from facing alone; ``dwa-facing`` reads the same perceived view group and no emotion.
 
 For the last five, a person's inflation radius is ``r_eff = max(c - dh_spread, 0.30)``
-(:func:`proxemo_sim.fusion.proxemics.inflation_radius_from_spread`). ``fixed_comfort = 1.0 m`` is about
+(:func:`proxemo_sim.fusion.proxemics.inflation_radius_from_spread`). ``dwa-fixed-1m``'s 1.0 m is about
 the mean of the four comfort constants (0.986 m), i.e. what ProxEmo gives a front-facing walker of
-unknown emotion, and inside Hall's personal zone (0.45-1.2 m).
+unknown emotion, and inside Hall's personal zone (0.45-1.2 m): about twice the room ProxEmo gives on average.
 
 The observation has no 4x4 table, only the two marginals, so the policy rebuilds the table as their
 outer product ``E[j, g] = p_emotion[j] * p_group[g]`` (independence). Then ``m_j = p_emotion[j] *
@@ -83,7 +84,10 @@ def population_comfort(env_id: str) -> float:
         raise ValueError(f"cannot read the population-mean comfort radii from {path}: {exc}") from None
     entry = table.get(env_id) if isinstance(table, dict) else None
     radius = entry.get("comfort_radius") if isinstance(entry, dict) else None
-    if not (isinstance(radius, (int, float)) and math.isfinite(radius) and radius >= 0):
+    if entry is not None and not (isinstance(radius, (int, float)) and math.isfinite(radius) and radius >= 0):
+        raise ValueError(f"{path}: the population-mean comfort radius of {env_id!r} is {radius!r} (nobody came "
+                         "within reach of the robot when it was measured?); expected a number >= 0 m")
+    if entry is None:
         known = ", ".join(sorted(table)) if isinstance(table, dict) else "none"
         raise ValueError(f"no population-mean comfort radius for {env_id!r} in {path} (measured: {known}); "
                          "measure it with scripts/population_comfort.py, or use dwa-fixed-1m (1.0 m for everyone)")

@@ -28,6 +28,11 @@ def _ci(rate: dict) -> str:
     return f"{_pct(rate['accuracy'])} [{_pct(rate['ci95'][0])}, {_pct(rate['ci95'][1])}]"
 
 
+def _over_episodes(rows: dict) -> bool:
+    """Whether the in-loop figures carry intervals over episodes (eval-perception from session 6)."""
+    return all("ci95_episodes" in r["emotion"] for r in rows.values())
+
+
 def _ci_episodes(rate: dict) -> str:
     """The rate with its bootstrap interval over episodes where the figures have one (eval-perception from
     session 6), else its Wilson interval over windows."""
@@ -56,8 +61,11 @@ def loop_section(result: dict, classifier: str, baseline: str | None = None) -> 
     lines = ["### In the loop", "",
              f"`proxemo-sim eval-perception --env {result['env']}` with {crowd} pedestrians, "
              f"{result['episodes']} episodes from seed {result['seed']} (seeds not used in training), "
-             f"robot: {result['policy']}. One sample per ready track and classifier run; 95% bootstrap intervals "
-             "over episodes (windows of one person are correlated, so intervals over windows would be too narrow). "
+             f"robot: {result['policy']}. One sample per ready track and classifier run; "
+             + ("95% bootstrap intervals over episodes (windows of one person are correlated, so intervals over "
+                "windows would be too narrow). " if _over_episodes(rows) else
+                "95% Wilson intervals over windows (windows of one person are correlated: intervals over people "
+                "would be wider). ") +
              "*Window*: each window alone; *track*: the track's evidence so far, what perception reports from v2 "
              "(`emotion_fusion`); *with the walk*: the view marginal times the tracked walking direction's "
              "likelihood, what perception reports from v3 (`view_fusion`).", "",

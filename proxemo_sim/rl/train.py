@@ -193,7 +193,7 @@ def _train(cfg: RLTrainConfig) -> dict:
     out = Path(cfg.out)
     _check_run_folder(out, cfg)
     out.mkdir(parents=True, exist_ok=True)
-    env_kwargs = dict(FEATURES[cfg.features])
+    env_kwargs = resolved_env_kwargs(cfg.env, FEATURES[cfg.features])
     from functools import partial
 
     from proxemo_sim.rl.actions import MappedActions
@@ -324,6 +324,22 @@ def _boundary_seed(seed: int, steps: int, salt: int) -> int:
     import numpy as np
 
     return int(np.random.SeedSequence([seed, steps, salt]).generate_state(1)[0] % (2**31))
+
+
+def resolved_env_kwargs(env_id: str, features: dict) -> dict:
+    """A feature set's env kwargs with, where it reads the pedestrians table, the classifier and weights that
+    ``env_id`` reads them with written out: saved in the agent, they make it read with the same ones when it
+    is scored on another version (the LSTM from v5, the fast network before)."""
+    import gymnasium as gym
+
+    from proxemo_sim.envs.config import SocialNavConfig
+
+    out = dict(features)
+    if "pedestrians" in out.get("observations", ()):
+        registered = gym.spec(env_id).kwargs
+        for key in ("classifier", "classifier_weights"):
+            out.setdefault(key, registered.get(key, SocialNavConfig.__dataclass_fields__[key].default))
+    return out
 
 
 def _check_run_folder(out: Path, cfg: RLTrainConfig) -> None:

@@ -57,7 +57,7 @@ def run_episode(rec: rr.RecordingStream, env_id: str, policy_name: str, seed: in
                 gif: str | Path | None = None) -> dict[str, Any]:
     """Run one episode into ``rec``; returns the episode's metrics (:class:`EpisodeLog`) plus
     ``outcome``, ``steps``, ``return`` and ``sim_time``. ``loaded``: the (policy, env kwargs) of
-    ``load_policy(policy_name)`` if already made; ``gif``: also write the episode there as an animation
+    ``load_policy(policy_name, env_id)`` if already made; ``gif``: also write the episode there as an animation
     (top-down view and robot camera, :mod:`proxemo_sim.viz.animation`)."""
     from proxemo_sim.eval.metrics import EpisodeLog
     from proxemo_sim.eval.runner import load_policy
