@@ -21,6 +21,7 @@ STEPS=${STEPS:-150000}
 SEEDS=${SEEDS:-0 1 2}
 FEATURES=${FEATURES:-lidar pedestrians emotions true_emotions}
 EPISODES=${EPISODES:-20}
+ENGINE=${ENGINE:-local}  # ray: the episodes of a pair on every core (proxemo-sim[ray])
 stages=("$@")
 [ ${#stages[@]} -eq 0 ] && stages=(train eval)
 mkdir -p "$OUT"
@@ -44,7 +45,8 @@ evaluate() {
   for seed in $SEEDS; do for features in $FEATURES; do agents+=("$OUT/$features-seed$seed"); done; done
   local resume=()
   [ -d "$OUT/report/runs" ] && resume=(--resume)
-  $PS report --policies "${agents[@]}" --episodes "$EPISODES" --seed 1000 --out "$OUT/report" --no-progress \
+  $PS report --policies "${agents[@]}" --episodes "$EPISODES" --seed 1000 --out "$OUT/report" --engine "$ENGINE" \
+    --no-progress \
     "${resume[@]}"
   .venv/bin/python scripts/emotion_effect.py "$OUT/report" docs/results
 }

@@ -70,9 +70,11 @@ def main() -> int:
     return 0
 
 
-def _bars(cell: dict) -> list[list[float]]:
-    """matplotlib's [[below], [above]] for a cell's interval (0 where it has none)."""
+def _bars(cell: dict, rate: bool = False) -> list[list[float]]:
+    """matplotlib's [[below], [above]] for a cell's interval (0 where it has none; a rate's clipped to [0, 1])."""
     low, high = cell["ci95"]
+    if rate:
+        low, high = max(low, 0.0), min(high, 1.0)
     return [[max(cell["mean"] - low, 0.0) if math.isfinite(low) else 0.0],
             [max(high - cell["mean"], 0.0) if math.isfinite(high) else 0.0]]
 
@@ -91,8 +93,8 @@ def _plot(table, variants, scenes, path: Path) -> None:
             x, y = table[variant][scene]["nav_time"], table[variant][scene]["comfort_intrusion_rate"]
             if not (math.isfinite(x["mean"]) and math.isfinite(y["mean"])):
                 continue
-            ax.errorbar(x["mean"], y["mean"], xerr=_bars(x), yerr=_bars(y), fmt="osD^"[i % 4], capsize=2, color=f"C{i}",
-                        label=variant)
+            ax.errorbar(x["mean"], y["mean"], xerr=_bars(x), yerr=_bars(y, rate=True), fmt="osD^"[i % 4],
+                        capsize=2, color=f"C{i}", label=variant)
         ax.set_title(scene if scene.startswith("all") else re.sub(r"-v\d+$", "", scene.split("/")[-1]), fontsize=10)
         ax.set_xlabel("nav time (s)", fontsize=8)
         ax.set_ylabel("comfort intrusion rate", fontsize=8)
