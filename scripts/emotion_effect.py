@@ -85,6 +85,9 @@ def _plot(table, variants, scenes, path: Path) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
+    from proxemo_sim.eval.over_seeds import ALL_SCENES
+    from proxemo_sim.eval.report import style_tradeoff_panel
+
     cols = 3
     rows = -(-len(scenes) // cols)
     fig, axes = plt.subplots(rows, cols, figsize=(4.0 * cols, 3.2 * rows + 0.8), squeeze=False)
@@ -95,11 +98,8 @@ def _plot(table, variants, scenes, path: Path) -> None:
                 continue
             ax.errorbar(x["mean"], y["mean"], xerr=_bars(x), yerr=_bars(y, rate=True), fmt="osD^"[i % 4],
                         capsize=2, color=f"C{i}", label=variant)
-        ax.set_title(scene if scene.startswith("all") else re.sub(r"-v\d+$", "", scene.split("/")[-1]), fontsize=10)
-        ax.set_xlabel("nav time (s)", fontsize=8)
-        ax.set_ylabel("comfort intrusion rate", fontsize=8)
-        ax.tick_params(labelsize=7)
-        ax.grid(alpha=0.3)
+        style_tradeoff_panel(ax, scene if scene == ALL_SCENES else re.sub(r"-v\d+$", "", scene.split("/")[-1]),
+                             "nav time (s)")
     for ax in list(axes.flat)[len(scenes):]:
         ax.set_visible(False)
     handles = [plt.Line2D([], [], linestyle="", marker="osD^"[i % 4], color=f"C{i}") for i in range(len(variants))]

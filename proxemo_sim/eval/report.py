@@ -214,6 +214,16 @@ def _interval(summary: dict, key: str) -> tuple[float, float, float]:
             max(high - mean, 0.0) if math.isfinite(high) else 0.0)
 
 
+def style_tradeoff_panel(ax, title: str, xlabel: str) -> None:
+    """Title, labels and grid of one scene's trade-off panel (intrusions against time), as every trade-off plot
+    draws them (this report's and ``scripts/emotion_effect.py``'s)."""
+    ax.set_title(title, fontsize=10)
+    ax.set_xlabel(xlabel, fontsize=8)
+    ax.set_ylabel("comfort intrusion rate", fontsize=8)
+    ax.tick_params(labelsize=7)
+    ax.grid(alpha=0.3)
+
+
 def _plot_tradeoff(results, labels, envs, path: Path) -> None:
     """One panel per scenario: each policy at (mean nav time, mean comfort intrusion rate) with 95% intervals
     on both, so that a reader sees whether a comfort model moves the frontier (down and left is better)."""
@@ -234,11 +244,7 @@ def _plot_tradeoff(results, labels, envs, path: Path) -> None:
             if math.isfinite(x) and math.isfinite(y):
                 ax.errorbar(x, y, xerr=[[xl], [xh]], yerr=[[yl], [yh]], fmt=markers[i % len(markers)],
                             color=colours[i % len(colours)], capsize=2, markersize=5, label=label)
-        ax.set_title(re.sub(r"-v\d+$", "", env_id.split("/")[-1]), fontsize=10)
-        ax.set_xlabel("nav time (s), successful episodes", fontsize=8)
-        ax.set_ylabel("comfort intrusion rate", fontsize=8)
-        ax.tick_params(labelsize=7)
-        ax.grid(alpha=0.3)
+        style_tradeoff_panel(ax, re.sub(r"-v\d+$", "", env_id.split("/")[-1]), "nav time (s), successful episodes")
     for ax in list(axes.flat)[len(envs):]:
         ax.set_visible(False)
     handles = [plt.Line2D([], [], linestyle="", marker=markers[i % len(markers)], color=colours[i % len(colours)])
