@@ -71,12 +71,11 @@ def main() -> int:
 
 
 def _bars(cell: dict, rate: bool = False) -> list[list[float]]:
-    """matplotlib's [[below], [above]] for a cell's interval (0 where it has none; a rate's clipped to [0, 1])."""
-    low, high = cell["ci95"]
-    if rate:
-        low, high = max(low, 0.0), min(high, 1.0)
-    return [[max(cell["mean"] - low, 0.0) if math.isfinite(low) else 0.0],
-            [max(high - cell["mean"], 0.0) if math.isfinite(high) else 0.0]]
+    """matplotlib's [[below], [above]] of a cell (``eval.report.error_bars``)."""
+    from proxemo_sim.eval.report import error_bars
+
+    _, below, above = error_bars(cell, rate)
+    return [[below], [above]]
 
 
 def _plot(table, variants, scenes, path: Path) -> None:

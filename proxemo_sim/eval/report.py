@@ -203,12 +203,15 @@ def _by_emotion_table(per_policy: dict, labels) -> list[str]:
     return lines + [""]
 
 
-def _interval(summary: dict, key: str) -> tuple[float, float, float]:
-    """(mean, below, above) of a metric for error bars; NaNs where it has no value."""
-    value = summary.get(key)
-    if not (isinstance(value, dict) and value.get("n", 0) > 0 and math.isfinite(value["mean"])):
+def error_bars(value, rate: bool = False) -> tuple[float, float, float]:
+    """(mean, below, above) of a figure ``{"mean", "ci95"[, "n"]}`` for matplotlib's error bars: a NaN mean where
+    it has no value, 0 for a bound it lacks. An interval may not contain its mean (a rate of 0 or 1 with a t
+    interval); bar lengths are kept non-negative. ``rate``: the interval clipped to [0, 1] first."""
+    if not (isinstance(value, dict) and value.get("n", 1) > 0 and math.isfinite(value["mean"])):
         return math.nan, 0.0, 0.0
     low, high = value["ci95"]
+    if rate:
+        low, high = max(low, 0.0), min(high, 1.0)
     mean = value["mean"]
     return (mean, max(mean - low, 0.0) if math.isfinite(low) else 0.0,
             max(high - mean, 0.0) if math.isfinite(high) else 0.0)
@@ -239,8 +242,8 @@ def _plot_tradeoff(results, labels, envs, path: Path) -> None:
     markers = "osD^vP*Xh"
     for ax, env_id in zip(axes.flat, envs, strict=False):
         for i, label in enumerate(labels):
-            x, xl, xh = _interval(results[env_id][label], "nav_time")
-            y, yl, yh = _interval(results[env_id][label], "comfort_intrusion_rate")
+            x, xl, xh = error_bars(results[env_id][label].get("nav_time"))
+            y, yl, yh = error_bars(results[env_id][label].get("comfort_intrusion_rate"))
             if math.isfinite(x) and math.isfinite(y):
                 ax.errorbar(x, y, xerr=[[xl], [xh]], yerr=[[yl], [yh]], fmt=markers[i % len(markers)],
                             color=colours[i % len(colours)], capsize=2, markersize=5, label=label)
@@ -271,15 +274,10 @@ def _plot(results, labels, envs, key: str, title: str, path: Path) -> None:
     for i, label in enumerate(labels):
         means, errs = [], [[], []]
         for env_id in envs:
-            value = results[env_id][label].get(key)
-            ok = isinstance(value, dict) and value.get("n", 0) > 0 and math.isfinite(value["mean"])
-            mean = value["mean"] if ok else np.nan
-            low, high = value["ci95"] if ok else (np.nan, np.nan)
+            mean, below, above = error_bars(results[env_id][label].get(key))
             means.append(mean)
-            # An interval clipped to a metric's range may not contain the mean (a rate of 0 or 1 with
-            # a t interval); matplotlib wants non-negative bar lengths.
-            errs[0].append(max(mean - low, 0.0) if math.isfinite(low) and math.isfinite(mean) else 0.0)
-            errs[1].append(max(high - mean, 0.0) if math.isfinite(high) and math.isfinite(mean) else 0.0)
+            errs[0].append(below)
+            errs[1].append(above)
         ax.bar(x + (i - (len(labels) - 1) / 2) * width, means, width, yerr=errs, capsize=2, label=label)
     ax.set_xticks(x, [re.sub(r"-v\d+$", "", e.split("/")[-1]) for e in envs])
     ax.set_ylabel(title)
