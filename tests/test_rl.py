@@ -252,3 +252,31 @@ def test_an_agent_keeps_the_classifier_it_was_trained_with():
     assert resolved_env_kwargs("proxemo_sim/SocialNav-v1", FEATURES["emotions"])["classifier_weights"] == "v1"
     assert resolved_env_kwargs("proxemo_sim/SocialNav-v5", FEATURES["true_emotions"])["classifier"] == "oracle"
     assert resolved_env_kwargs("proxemo_sim/SocialNav-v5", FEATURES["lidar"]) == {}  # no table, no classifier
+
+
+def test_scene_weights_and_training_rewards_reach_the_training_envs_only(tmp_path, capsys):
+    from proxemo_sim.rl.train import RLTrainConfig, training_env_kwargs
+
+    cfg = RLTrainConfig(env="proxemo_sim/Mixed-v6", scene_weights={"doorway": 3, "corridor": 0},
+                        train_reward={"collision_reward": -20.0})
+    cfg.validate()
+    kwargs = training_env_kwargs(cfg, {})
+    assert kwargs["collision_reward"] == -20.0
+    scenes = kwargs["scenario"]
+    assert scenes.count("doorway") == 3 and "corridor" not in scenes and scenes.count("plaza") == 1
+    out = tmp_path / "weighted"
+    assert main(["train-rl", "--env", "proxemo_sim/Mixed-v6", "--timesteps", "64", "--n-steps", "32", "--n-envs", "2",
+                 "--batch-size", "32", "--eval-every", "0", "--checkpoint-every", "0", "--no-progress", "--out",
+                 str(out), "--scene-weights", "doorway=3", "--train-reward", "collision_reward=-20"]) == 0
+    record = json.loads((out / "config.json").read_text())
+    assert record["training_env_kwargs"]["scenario"].count("doorway") == 3
+    assert json.loads((out / "agent.json").read_text())["env_kwargs"] == {}  # evaluations use the registered env
+    for bad, message in ((["--scene-weights", "door=3"], "door not among"),
+                         (["--scene-weights", "doorway=x"], "expected NAME=INTEGER"),
+                         (["--train-reward", "speed=1"], "unknown reward argument 'speed'"),
+                         (["--train-reward", "collision_reward=nan"], "finite number")):
+        assert main(["train-rl", "--env", "proxemo_sim/Mixed-v6", "--out", str(tmp_path / "bad"), *bad]) == 2
+        assert message in capsys.readouterr().err
+        assert not (tmp_path / "bad").exists()
+    with pytest.raises(ValueError, match="needs a mixture"):
+        training_env_kwargs(RLTrainConfig(env="proxemo_sim/SocialNav-v6", scene_weights={"doorway": 2}), {})

@@ -45,8 +45,29 @@ def register(sub: argparse._SubParsersAction) -> None:
     tr.add_argument("--resume", action="store_true",
                     help="continue the run in --out from its checkpoint, bit for bit (--timesteps may grow)")
     tr.add_argument("--tensorboard", action="store_true", help="write TensorBoard logs into the run folder")
+    tr.add_argument("--scene-weights", nargs="+", default=[], metavar="SCENE=W",
+                    help="training only: draw a mixture's scene (its file stem, e.g. doorway) W times as often as "
+                         "the others (integers; unnamed scenes 1); evaluations use the registered mixture")
+    tr.add_argument("--train-reward", nargs="+", default=[], metavar="NAME=VALUE",
+                    help="training only: reward arguments of the env (e.g. collision_reward=-20); evaluations "
+                         "and the saved agent use the registered rewards")
     tr.add_argument("--no-progress", action="store_true")
     tr.set_defaults(func=_train)
+
+
+def _pairs(items: list[str], kind, option: str) -> dict:
+    """NAME=VALUE strings as a dict, VALUE read with ``kind``; a malformed one is a ValueError naming it."""
+    out = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        try:
+            if not sep or not name:
+                raise ValueError
+            out[name] = kind(value)
+        except ValueError:
+            expected = "INTEGER" if kind is int else "NUMBER"
+            raise ValueError(f"{option}: expected NAME={expected}, got {item!r}") from None
+    return out
 
 
 def _train(args: argparse.Namespace) -> int:
@@ -61,7 +82,9 @@ def _train(args: argparse.Namespace) -> int:
                         lidar_pool=args.lidar_pool, lidar_clip=args.lidar_clip, action_map=args.action_map,
                         eval_every=args.eval_every, eval_episodes=args.eval_episodes, tensorboard=args.tensorboard,
                         checkpoint_every=args.checkpoint_every, resume=args.resume,
-                        progress=not args.no_progress)
+                        progress=not args.no_progress,
+                        scene_weights=_pairs(args.scene_weights, int, "--scene-weights"),
+                        train_reward=_pairs(args.train_reward, float, "--train-reward"))
     record = train(cfg)
     last = record["evaluations"][-1] if record["evaluations"] else None
     print(f"{cfg.algo} on {cfg.env}: {cfg.timesteps} steps in {record['train_seconds']:.0f} s "

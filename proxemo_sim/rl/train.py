@@ -19,6 +19,11 @@ tracked-pedestrian table without emotions: the classifier is off), ``emotions`` 
 probabilities of the environment version's classifier: the LSTM from v5, the fast network before) or
 ``true_emotions`` (the same table with the true emotion and view group, one-hot: the privileged variant), so
 the worth of the emotion features, perceived and true, can be measured with everything else equal.
+
+Two settings change what the agent trains on and nothing else: ``scene_weights`` (a mixture's scenes drawn
+unevenly, a curriculum toward the hard ones) and ``train_reward`` (reward arguments, for instance a larger
+collision penalty). The periodic evaluations, which pick the ``best/`` snapshot, and the saved agent use the
+environment as registered; ``config.json`` keeps both sets of kwargs (``env_kwargs``, ``training_env_kwargs``).
 """
 
 from __future__ import annotations
@@ -30,6 +35,10 @@ from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
 from proxemo_sim.envs.registration import DEFAULT_ENV
+
+# SocialNavEnv's reward arguments, which --train-reward may change for training
+REWARD_ARGUMENTS = ("progress_weight", "goal_reward", "collision_reward", "time_reward", "comfort_reward",
+                    "discomfort_reward", "discomfort_distance")
 
 FEATURES = {
     "lidar": {},
@@ -69,6 +78,12 @@ class RLTrainConfig:
     eval_episodes: int = 10
     tensorboard: bool = False
     progress: bool = True
+    # Training only (the periodic evaluations and the saved agent use the environment as registered):
+    # how often each scene of a mixture is drawn, by scene file stem (integer weights, the others 1: a
+    # curriculum toward the hard scenes), and reward arguments of the env (REWARD_ARGUMENTS) other than its
+    # defaults, for instance a larger collision penalty.
+    scene_weights: dict[str, int] = field(default_factory=dict)
+    train_reward: dict[str, float] = field(default_factory=dict)
 
     def validate(self) -> None:
         from proxemo_sim.rl.agents import ALGORITHMS
@@ -99,6 +114,15 @@ class RLTrainConfig:
                              f"{self.checkpoint_every!r}")
         if not (0 < self.learning_rate < 1 and 0 < self.gamma <= 1):
             raise ValueError("--learning-rate must be in (0, 1) and --gamma in (0, 1]")
+        for name, weight in self.scene_weights.items():
+            if not isinstance(weight, int) or isinstance(weight, bool) or weight < 0:
+                raise ValueError(f"--scene-weights: {name}'s weight must be an integer >= 0, got {weight!r}")
+        for name, value in self.train_reward.items():
+            if name not in REWARD_ARGUMENTS:
+                raise ValueError(f"--train-reward: unknown reward argument {name!r}; expected one of "
+                                 f"{', '.join(REWARD_ARGUMENTS)}")
+            if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
+                raise ValueError(f"--train-reward: {name} must be a finite number, got {value!r}")
 
 
 def progress_callback(total: int, enabled: bool = True, desc: str = "train-rl"):
@@ -194,6 +218,7 @@ def _train(cfg: RLTrainConfig) -> dict:
     _check_run_folder(out, cfg)
     out.mkdir(parents=True, exist_ok=True)
     env_kwargs = resolved_env_kwargs(cfg.env, FEATURES[cfg.features])
+    train_kwargs = training_env_kwargs(cfg, env_kwargs)
     from functools import partial
 
     from proxemo_sim.rl.actions import MappedActions
@@ -203,11 +228,11 @@ def _train(cfg: RLTrainConfig) -> dict:
         from stable_baselines3.common.vec_env import SubprocVecEnv
 
         # "module:id": a worker started by forkserver imports proxemo_sim (registering the ids) itself.
-        venv = make_vec_env(f"proxemo_sim:{cfg.env}", n_envs=cfg.n_envs, seed=cfg.seed, env_kwargs=env_kwargs,
+        venv = make_vec_env(f"proxemo_sim:{cfg.env}", n_envs=cfg.n_envs, seed=cfg.seed, env_kwargs=train_kwargs,
                             wrapper_class=wrap, vec_env_cls=SubprocVecEnv,
                             vec_env_kwargs={"start_method": "forkserver"})
     else:
-        venv = make_vec_env(cfg.env, n_envs=cfg.n_envs, seed=cfg.seed, env_kwargs=env_kwargs, wrapper_class=wrap)
+        venv = make_vec_env(cfg.env, n_envs=cfg.n_envs, seed=cfg.seed, env_kwargs=train_kwargs, wrapper_class=wrap)
     policy_kwargs = policy_kwargs_for(cfg)
     algo = algorithm_class(cfg.algo)
     common = dict(learning_rate=cfg.learning_rate, gamma=cfg.gamma, batch_size=cfg.batch_size, seed=cfg.seed,
@@ -297,7 +322,9 @@ def _write_record(out: Path, cfg: RLTrainConfig, env_kwargs: dict, eval_cb, trai
                                             strict=True):
             evaluations.append({"timesteps": int(step), "mean_return": float(sum(results) / len(results)),
                                 "success_rate": float(sum(successes) / len(successes)) if successes else None})
-    record = {"config": asdict(cfg), "env_kwargs": env_kwargs, "stopped": stopped, "train_seconds": train_seconds,
+    record = {"config": asdict(cfg), "env_kwargs": env_kwargs,
+              "training_env_kwargs": training_env_kwargs(cfg, env_kwargs), "stopped": stopped,
+              "train_seconds": train_seconds,
               "steps_per_second": session_steps / max(session_seconds, 1e-9), "resumed_from": resumed_from,
               "checkpoint_timesteps": checkpoint_steps,
               "evaluations": evaluations, "git_revision": git_revision(), "packages": package_versions(),
@@ -339,6 +366,29 @@ def resolved_env_kwargs(env_id: str, features: dict) -> dict:
         registered = gym.spec(env_id).kwargs
         for key in ("classifier", "classifier_weights"):
             out.setdefault(key, registered.get(key, SocialNavConfig.__dataclass_fields__[key].default))
+    return out
+
+
+def training_env_kwargs(cfg: RLTrainConfig, env_kwargs: dict) -> dict:
+    """The training environments' kwargs: ``env_kwargs`` with ``cfg.train_reward`` and, for ``cfg.scene_weights``,
+    the registered mixture's scene list with each scene repeated by its weight (drawn uniformly from the list, a
+    scene of weight 3 comes three times as often as one of weight 1)."""
+    import gymnasium as gym
+
+    out = {**env_kwargs, **cfg.train_reward}
+    if not cfg.scene_weights:
+        return out
+    scenes = gym.spec(cfg.env).kwargs.get("scenario")
+    if not isinstance(scenes, (list, tuple)):
+        raise ValueError(f"--scene-weights needs a mixture environment (a Mixed id); {cfg.env} has one scene")
+    names = [str(s) for s in scenes]
+    unknown = sorted(set(cfg.scene_weights) - set(names))
+    if unknown:
+        raise ValueError(f"--scene-weights: {', '.join(unknown)} not among {cfg.env}'s scenes ({', '.join(names)})")
+    weighted = [s for s in names for _ in range(cfg.scene_weights.get(s, 1))]
+    if not weighted:
+        raise ValueError("--scene-weights: every scene has weight 0")
+    out["scenario"] = weighted
     return out
 
 
