@@ -1,6 +1,6 @@
 """Compare navigation policies on the same seeded episodes: success, safety and comfort figures.
 
-    .venv/bin/python examples/compare_planners.py --episodes 20 --env-id proxemo_sim/Crossing-v5
+    .venv/bin/python examples/compare_planners.py --episodes 20 --env-id proxemo_sim/Crossing-v6
     .venv/bin/python examples/compare_planners.py --smoke        # what CI runs
 
 Episode ``i`` of every policy resets with seed ``seed + i``, so the policies meet the same crowds.
@@ -27,7 +27,7 @@ COLUMNS = (("success_rate", "success"), ("collision_rate", "collision"), ("nav_t
 class Args:
     """Compare navigation policies on the same seeded episodes."""
 
-    env_id: str = "proxemo_sim/SocialNav-v5"
+    env_id: str = "proxemo_sim/SocialNav-v6"
     """Gymnasium id of the environment"""
     policies: str = "greedy,dwa,dwa-fixed,dwa-facing,dwa-proxemo,dwa-oracle"
     """comma-separated policy names (or saved agent folders)"""

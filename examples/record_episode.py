@@ -23,7 +23,7 @@ from _args import build_parser, from_namespace
 class Args:
     """Record one SocialNav episode to rerun."""
 
-    env_id: str = "proxemo_sim/SocialNav-v5"
+    env_id: str = "proxemo_sim/SocialNav-v6"
     """Gymnasium id of the environment"""
     policy: str = "dwa-proxemo"
     """greedy, dwa, dwa-fixed, dwa-fixed-1m, dwa-facing, dwa-proxemo, dwa-oracle or a saved agent folder"""

@@ -1,4 +1,4 @@
-"""Train PPO (stable-baselines3) on ``proxemo_sim/SocialNav-v5`` and evaluate it.
+"""Train PPO (stable-baselines3) on ``proxemo_sim/SocialNav-v6`` and evaluate it.
 
     .venv/bin/python examples/train_ppo.py --total-timesteps 200000 --out runs/examples/ppo
     .venv/bin/python examples/train_ppo.py --smoke        # 256 steps, what CI runs
@@ -24,7 +24,7 @@ from _args import parse
 class Args:
     """Train PPO on a SocialNav environment."""
 
-    env_id: str = "proxemo_sim/SocialNav-v5"
+    env_id: str = "proxemo_sim/SocialNav-v6"
     """Gymnasium id of the environment"""
     total_timesteps: int = 100_000
     """environment steps to train for"""

@@ -11,14 +11,14 @@ def test_demo_prints_the_outcome(capsys, tmp_path):
     assert main(["demo", "--seed", "0", "--max-steps", "20", "--out", str(tmp_path / "d.rrd")]) == 0
     out = capsys.readouterr().out
     assert (tmp_path / "d.rrd").stat().st_size > 0
-    assert "proxemo_sim/SocialNav-v5 seed 0" in out
+    assert "proxemo_sim/SocialNav-v6 seed 0" in out
     assert any(word in out for word in ("success", "collision", "timeout"))
 
 
 def test_demo_tells_what_it_read_of_each_person_and_compares_with_another_policy(capsys, tmp_path):
     """AngryApproach: the one person's true emotion, ProxEmo's reading and the closest approach, and the same
     episode with plain dwa beside it."""
-    assert main(["demo", "--env", "proxemo_sim/AngryApproach-v5", "--max-steps", "80", "--compare", "dwa",
+    assert main(["demo", "--env", "proxemo_sim/AngryApproach-v6", "--max-steps", "80", "--compare", "dwa",
                  "--out", str(tmp_path / "a.rrd")]) == 0
     out = capsys.readouterr().out
     assert "people: true emotion" in out and "#0 angry: first read at " in out and "comfort space" in out

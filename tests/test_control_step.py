@@ -19,8 +19,8 @@ def test_the_compiled_loop_is_used_on_linux():
     assert World(with_pedestrian_count(load_scenario("social_nav"), 1)).step_impl == "compiled"
 
 
-def _trajectory(impl: str, seed: int, camera: bool = False) -> list[np.ndarray]:
-    world = World(with_pedestrian_count(load_scenario("social_nav"), 6))
+def _trajectory(impl: str, seed: int, camera: bool = False, solid: bool = False) -> list[np.ndarray]:
+    world = World(with_pedestrian_count(load_scenario("social_nav"), 6), solid_bodies=solid)
     world.step_impl = impl
     world.camera_frames = camera
     rng = np.random.default_rng(seed)
@@ -43,14 +43,18 @@ def _trajectory(impl: str, seed: int, camera: bool = False) -> list[np.ndarray]:
 
 
 @pytest.mark.skipif(not sim_step.available(), reason="MuJoCo's shared library not found")
-@pytest.mark.parametrize("seed,camera", [(0, False), (1, False), (0, True)])
-def test_compiled_staged_and_python_steps_agree_bit_for_bit(seed, camera):
-    compiled, touched = _trajectory("compiled", seed, camera)
+@pytest.mark.parametrize("seed,camera,solid", [(0, False, False), (1, False, False), (0, True, False),
+                                               (0, False, True), (0, True, True)])
+def test_compiled_staged_and_python_steps_agree_bit_for_bit(seed, camera, solid):
+    compiled, touched = _trajectory("compiled", seed, camera, solid)
     assert touched  # the robot beside a walker: limbs posed substep by substep did touch it
     for impl in ("staged", "python"):
-        other, touched_other = _trajectory(impl, seed, camera)
+        other, touched_other = _trajectory(impl, seed, camera, solid)
         assert touched == touched_other
         assert all(np.array_equal(a, b) for a, b in zip(compiled, other, strict=True)), impl
+    if solid:  # people were pushed out of each other's bodies in these 25 steps
+        passing, _ = _trajectory("compiled", seed, camera, False)
+        assert not all(np.array_equal(a, b) for a, b in zip(compiled, passing, strict=True))
 
 
 def _env_episode(impl: str, env_id: str = "proxemo_sim/SocialNav-v1", **kwargs) -> list:
@@ -84,6 +88,9 @@ def test_env_episodes_are_the_same_on_the_compiled_and_python_paths():
     assert _same(_env_episode("compiled"), _env_episode("python"))
     # With the camera (its 30 Hz gait frames come out of the compiled step too).
     kwargs = {"env_id": "proxemo_sim/SocialNav-v2", "observations": ("lidar", "goal", "velocity", "pedestrians")}
+    assert _same(_env_episode("compiled", **kwargs), _env_episode("python", **kwargs))
+    # Solid bodies (v6), with the camera.
+    kwargs["env_id"] = "proxemo_sim/SocialNav-v6"
     assert _same(_env_episode("compiled", **kwargs), _env_episode("python", **kwargs))
 
 

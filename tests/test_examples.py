@@ -45,7 +45,7 @@ def test_train_ppo_smoke(tmp_path, monkeypatch, capsys):
 
     weights = load_file(tmp_path / "ppo" / "policy.safetensors")
     assert any("action_net" in k for k in weights)
-    assert "PPO on proxemo_sim/SocialNav-v5: 256 steps" in capsys.readouterr().out
+    assert "PPO on proxemo_sim/SocialNav-v6: 256 steps" in capsys.readouterr().out
 
 
 def test_compare_planners_smoke(tmp_path, monkeypatch, capsys):

@@ -14,7 +14,7 @@ def test_every_scenario_file_is_registered():
 
     registered = {gym.spec(i).kwargs["scenario"] for i in IDS if isinstance(gym.spec(i).kwargs["scenario"], str)}
     assert registered == set(available_scenarios())
-    for version, count in (("v3", 7), ("v4", 7), ("v5", 8)):  # each mixture holds its version's scenes
+    for version, count in (("v3", 7), ("v4", 7), ("v5", 8), ("v6", 8)):  # each mixture holds its version's scenes
         scenes = {gym.spec(i).kwargs["scenario"] for i in IDS if i.endswith(f"-{version}") and "Mixed" not in i}
         assert set(gym.spec(f"proxemo_sim/Mixed-{version}").kwargs["scenario"]) == scenes and len(scenes) == count
     # A scene added later is registered from its first version on only.
@@ -50,9 +50,17 @@ def test_checkers_and_a_random_rollout(env_id):
 def test_versions_differ_only_in_their_documented_settings():
     from proxemo_sim.envs.registration import DEFAULT_ENV, latest_ids
 
-    assert DEFAULT_ENV == "proxemo_sim/SocialNav-v5" and DEFAULT_ENV in latest_ids()
-    for v5 in latest_ids():
-        if v5.startswith("proxemo_sim/ShoppingStreet"):  # new in v5
+    assert DEFAULT_ENV == "proxemo_sim/SocialNav-v6" and DEFAULT_ENV in latest_ids()
+    for v6 in latest_ids():
+        v5 = v6.replace("-v6", "-v5")
+        # v6 changes the bodies only: people do not pass through each other
+        sixth, fifth = gym.make(v6).unwrapped, gym.make(v5).unwrapped
+        assert (sixth.world.solid_bodies, fifth.world.solid_bodies) == (True, False)
+        assert {k: v for k, v in vars(sixth.config).items() if k != "solid_bodies"} == \
+            {k: v for k, v in vars(fifth.config).items() if k != "solid_bodies"}
+        assert sixth.observation_space == fifth.observation_space and gym.spec(v6).max_episode_steps == \
+            gym.spec(v5).max_episode_steps and gym.spec(v6).kwargs["scenario"] == gym.spec(v5).kwargs["scenario"]
+        if v6.startswith("proxemo_sim/ShoppingStreet"):  # new in v5
             continue
         v0, v1, v2, v3, v4 = (v5.replace("-v5", f"-v{k}") for k in range(5))
         old, mid, new = gym.make(v0).unwrapped, gym.make(v1).unwrapped, gym.make(v2).unwrapped
@@ -79,6 +87,7 @@ def test_versions_differ_only_in_their_documented_settings():
         assert old.world.model.dof_armature[wheel] == 0.001 and new.world.model.dof_armature[wheel] == 0.02
         for flag in ("loop_to_start", "whole_bodies", "view_from_heading"):
             assert not getattr(old.world, flag) and not getattr(mid.world, flag) and getattr(new.world, flag)
+        assert not any(e.world.solid_bodies for e in (old, mid, new, social, newest))
         assert gym.spec(v0).max_episode_steps == gym.spec(v1).max_episode_steps == gym.spec(v2).max_episode_steps
         assert old.observation_space == new.observation_space and old.action_space == new.action_space
 

@@ -163,7 +163,7 @@ def test_demo_writes_the_recording_and_prints_metrics(tmp_path, capsys):
     out = tmp_path / "sub" / "demo.rrd"
     assert main(["demo", "--policy", "greedy", "--seed", "1", "--max-steps", "6", "--out", str(out)]) == 0
     text = capsys.readouterr().out
-    assert "proxemo_sim/SocialNav-v5 seed 1 policy greedy: timeout after 6 steps" in text
+    assert "proxemo_sim/SocialNav-v6 seed 1 policy greedy: timeout after 6 steps" in text
     for metric in ("path_length", "min_clearance", "comfort_intrusion_rate", "jerk"):
         assert metric in text
     assert f"recording: {out}" in text
@@ -186,7 +186,7 @@ def test_record_writes_one_file_per_episode(tmp_path, capsys):
                  "--out-dir", str(tmp_path), "--no-progress"]) == 0
     assert "2 episodes of greedy" in capsys.readouterr().out
     names = sorted(p.name for p in tmp_path.iterdir())
-    assert names == ["SocialNav-v5-greedy-seed5.rrd", "SocialNav-v5-greedy-seed6.rrd", "metrics.json"]
+    assert names == ["SocialNav-v6-greedy-seed5.rrd", "SocialNav-v6-greedy-seed6.rrd", "metrics.json"]
     summary = json.loads((tmp_path / "metrics.json").read_text())
     assert [e["seed"] for e in summary["episodes"]] == [5, 6]
     assert all(e["steps"] == 3 and e["outcome"] == "timeout" for e in summary["episodes"])

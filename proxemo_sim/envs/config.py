@@ -69,6 +69,7 @@ class SocialNavConfig:
     view_fusion: str = "motion"
     whole_bodies: bool = True
     view_from_heading: bool = True
+    solid_bodies: bool = True
     perception: bool | None = None
     max_tracked: int = 8
     costmap_size: float = 10.0
@@ -139,7 +140,7 @@ class SocialNavConfig:
             raise ValueError(f"view_fusion must be one of {VIEW_FUSIONS}, got {self.view_fusion!r}")
         for name, value in (("loop_to_start", self.loop_to_start), ("robot_is_obstacle", self.robot_is_obstacle),
                             ("whole_bodies", self.whole_bodies),
-                            ("view_from_heading", self.view_from_heading)):
+                            ("view_from_heading", self.view_from_heading), ("solid_bodies", self.solid_bodies)):
             if not isinstance(value, bool):
                 raise ValueError(f"{name} must be True or False, got {value!r}")
         tracked = self.max_tracked

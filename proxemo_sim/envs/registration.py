@@ -30,7 +30,9 @@ _FROZEN_SCENES = {"overtake": ("v4", "overtake_v0")}
 # pedestrian from its nearest point only (each face pushed before, so corners and door jambs pushed twice).
 # v5: the LSTM reads the emotions (it meets the in-loop targets where the fast network does not, docs/proxemo.md),
 # with weights of its own (classifier_weights v3: frames pooled by three); v2-v4 keep v2's weights.
-_BEFORE_V5 = {"classifier": "fast"}
+# v6: people do not pass through each other's bodies (solid_bodies; before, only their centres kept 0.3 m apart).
+_BEFORE_V6 = {"solid_bodies": False}
+_BEFORE_V5 = {"classifier": "fast", **_BEFORE_V6}
 _WEIGHTS_V2 = {"classifier_weights": "v2"}
 _BEFORE_V4 = {"robot_is_obstacle": False, "wall_force": "faces", **_BEFORE_V5}
 _BEFORE_V3 = {"view_fusion": "classifier", "comfort_reward": 0.0, "discomfort_reward": 0.0,
@@ -43,10 +45,11 @@ VERSIONS = {
     "v2": {**_WEIGHTS_V2, **_BEFORE_V3},
     "v3": {**_WEIGHTS_V2, **_BEFORE_V4},
     "v4": {**_WEIGHTS_V2, **_BEFORE_V5},
-    "v5": {},
+    "v5": {**_BEFORE_V6},
+    "v6": {},
 }
-LATEST_VERSION = "v5"
-MIXED_VERSIONS = ("v3", "v4", "v5")
+LATEST_VERSION = "v6"
+MIXED_VERSIONS = ("v3", "v4", "v5", "v6")
 
 
 def _order(version: str) -> int:

@@ -178,6 +178,7 @@ class SocialNavEnv(gym.Env, EzPickle):
     | view_fusion         | "motion"       | view group from classifier and walk, or "classifier" alone (v0-v2) |
     | whole_bodies        | True           | pedestrians with chest, hips and feet on the floor (v0/v1: False) |
     | view_from_heading   | True           | true view group from the body's heading (v0/v1: velocity) |
+    | solid_bodies        | True           | people do not pass through each other's bodies (v0-v5: False) |
     | perception          | None           | None: run when an observation needs it; True: always      |
     | max_tracked         | 8              | rows K of the ``pedestrians`` observation                 |
     | costmap_size / costmap_resolution | 10.0 / 0.05 | m                                          |
@@ -202,6 +203,13 @@ class SocialNavEnv(gym.Env, EzPickle):
 
     ## Version history
 
+    - v6: people do not pass through each other (``solid_bodies``). After the crowd's step, two people whose
+      posed bodies (the capsules the lidar, the camera and the contacts see) overlap are moved apart along the
+      line between them until they are clear, as far as the walls allow (``sim.step.solid_bodies``). In v0-v5
+      only their centres were kept 0.3 m apart: arms, hands and shins went through other people (in the
+      README's demo 26 of 124 steps had two people overlapping by more than 1 cm, up to 17 cm in Doorway).
+      The crowd walks as fast as before (within 6%: ``docs/NOTES.md``, session 10). Spaces, rewards and
+      scenarios as v5; ``Mixed-v6`` draws the v6 scenes.
     - v5: the emotions are read by the LSTM (``classifier="lstm"``; v0-v4: the fast network), which meets the
       in-loop targets on SocialNav with 10 pedestrians where the fast network does not (``docs/proxemo.md``,
       session 9), with new weights (``classifier_weights="v3"``): the LSTM reads the mean of every three frames
@@ -288,6 +296,7 @@ class SocialNavEnv(gym.Env, EzPickle):
         view_fusion: str = "motion",
         whole_bodies: bool = True,
         view_from_heading: bool = True,
+        solid_bodies: bool = True,
         perception: bool | None = None,
         max_tracked: int = 8,
         costmap_size: float = 10.0,
@@ -376,7 +385,7 @@ class SocialNavEnv(gym.Env, EzPickle):
         world = World(scenario, timestep=cfg.physics_timestep, wheel_armature=cfg.wheel_armature, limits=limits,
                       render_size=(cfg.render_width, cfg.render_height), loop_to_start=cfg.loop_to_start,
                       crowd_config=cfg.crowd_config, whole_bodies=cfg.whole_bodies,
-                      view_from_heading=cfg.view_from_heading)
+                      view_from_heading=cfg.view_from_heading, solid_bodies=cfg.solid_bodies)
         lidar = Lidar(world.model, world.robot.lidar_site, self.lidar_config)
         perception = None
         if self.perception_enabled:

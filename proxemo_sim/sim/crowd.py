@@ -623,6 +623,16 @@ class SocialForceCrowd:
         self._step_kernel(*self._kernel_args, rx, ry, vx, vy, self._substeps)
         return self._pos_view, self._vel_view
 
+    def displace(self, moves: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Move the pedestrians by ``moves`` ((N, 2), m) outside a step (people pushed out of each other's
+        bodies), under the hard guarantees: where a move would take a centre too close to a wall, a cylinder
+        or another centre, the crowd's projection settles it from the positions before, as after a substep,
+        and cancels the velocity into the correction. Returns (positions, velocities) as :meth:`step`."""
+        self._require_ready()
+        moves = _as_float_array("moves", moves, (self._n, 2))
+        kernels.displace(self._cbuf, self._fbuf, self._ibuf, np.ascontiguousarray(moves))
+        return self._pos_view, self._vel_view
+
     def bundle(self, dt: float, robot_radius: float) -> CrowdBundle:
         """The crowd's state for :func:`crowd_step` inside a compiled loop (the World's control step):
         readies the step length and robot radius as :meth:`step` does. Valid until the next call or
@@ -685,6 +695,15 @@ def crowd_positions(crowd, positions, velocities):
     for i in range(positions.shape[0]):
         positions[i, 0], positions[i, 1] = anchor[i].real, anchor[i].imag
         velocities[i, 0], velocities[i, 1] = vel[i].real, vel[i].imag
+
+
+@numba.njit(cache=True)
+def crowd_displace(crowd, moves, positions, velocities):
+    """Move the pedestrians by ``moves`` (N, 2) between steps, as far as the hard guarantees allow (walls and
+    the centre floor; :meth:`SocialForceCrowd.displace`); the positions and velocities after it into
+    ``positions`` and ``velocities``."""
+    kernels.displace(crowd.cbuf, crowd.fbuf, crowd.ibuf, moves)
+    crowd_positions(crowd, positions, velocities)
 
 
 @numba.njit(cache=True)

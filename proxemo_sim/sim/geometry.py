@@ -8,6 +8,14 @@ import numba
 @numba.njit(cache=True)
 def segment_distance2(px, py, pz, ux, uy, uz, qx, qy, qz, vx, vy, vz):
     """Squared distance between segments p + s u and q + t v (s, t in [0, 1]); either may be a point."""
+    dx, dy, dz = segment_gap(px, py, pz, ux, uy, uz, qx, qy, qz, vx, vy, vz)
+    return dx * dx + dy * dy + dz * dz
+
+
+@numba.njit(cache=True)
+def segment_gap(px, py, pz, ux, uy, uz, qx, qy, qz, vx, vy, vz):
+    """The vector from the closest point of segment q + t v to the closest point of p + s u (s, t in
+    [0, 1]; either segment may be a point)."""
     rx, ry, rz = px - qx, py - qy, pz - qz
     a = ux * ux + uy * uy + uz * uz
     e = vx * vx + vy * vy + vz * vz
@@ -29,5 +37,4 @@ def segment_distance2(px, py, pz, ux, uy, uz, qx, qy, qz, vx, vy, vz):
                 t, s = 0.0, min(max(-c / a, 0.0), 1.0)
             elif t > 1.0:
                 t, s = 1.0, min(max((b - c) / a, 0.0), 1.0)
-    dx, dy, dz = rx + s * ux - t * vx, ry + s * uy - t * vy, rz + s * uz - t * vz
-    return dx * dx + dy * dy + dz * dz
+    return rx + s * ux - t * vx, ry + s * uy - t * vy, rz + s * uz - t * vz

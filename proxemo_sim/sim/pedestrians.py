@@ -20,7 +20,7 @@ import numpy as np
 
 from proxemo_sim.gait.skeleton import BONES, JOINT_INDEX, BodyShape
 from proxemo_sim.sim.arena import N_BONES, PEDESTRIAN_PREFIX
-from proxemo_sim.sim.geometry import segment_distance2
+from proxemo_sim.sim.geometry import segment_distance2, segment_gap
 
 _PARENT = np.array([p for p, _ in BONES])
 _CHILD = np.array([c for _, c in BONES])
@@ -63,14 +63,16 @@ class PedestrianBodies:
         self.contype = model.body_contype[self.body_ids].copy()
         self.conaffinity = model.body_conaffinity[self.body_ids].copy()
 
-    def bundle(self, data: mujoco.MjData, contact_range: float, cull_far: bool) -> BodiesBundle:
+    def bundle(self, data: mujoco.MjData, contact_range: float, cull_far: bool, solid_rounds: int = 0) -> BodiesBundle:
         """The arrays the compiled hooks pose and cull, for this model and ``data``, with the active
-        count of now (build again after :meth:`set_bodies`)."""
+        count of now (build again after :meth:`set_bodies`); ``solid_rounds``: see :func:`body_overlap_moves`
+        (0: people may overlap)."""
         m = self.model
         return BodiesBundle(self.head_offset, self.shin_extension, self.geoms, self.mocap, self.active, m.geom_pos,
                             m.geom_quat, data.mocap_pos, data.mocap_quat, PARK_DEPTH, self.body_ids, self.contype,
                             self.conaffinity, m.body_contype, m.body_conaffinity, float(contact_range) ** 2,
-                            bool(cull_far), np.zeros(self.capacity, bool))
+                            bool(cull_far), np.zeros(self.capacity, bool), m.geom_size, int(solid_rounds),
+                            np.zeros((self.capacity, 2)))
 
     def geom_owner(self) -> dict[int, int]:
         """Map geom id -> pedestrian index, for contact and sensor classification."""
@@ -141,6 +143,9 @@ class BodiesBundle(NamedTuple):
     contact_range_sq: float  # m^2: pedestrians nearer the robot than this stay in collision detection
     cull_far: bool  # whether the far ones leave it during a control step
     near: np.ndarray  # (P,) bool, written by cull_far: who is within the contact range
+    geom_size: np.ndarray  # model.geom_size: capsule radius and half-length, the head's radius
+    solid_rounds: int  # rounds of body_overlap_moves (0: bodies may pass through each other)
+    roots: np.ndarray  # (P, 2) scratch of body_overlap_moves
 
 
 @numba.njit(cache=True)
@@ -265,6 +270,100 @@ def pose_person(p, joints, head_offset, shin_extension, geoms, mocap, geom_pos, 
     mocap_pos[mocap[p], 2] = 0.0
     mocap_quat[mocap[p], 0] = 1.0
     mocap_quat[mocap[p], 1:] = 0.0
+
+
+BODY_GAP = 1e-3  # m: body_overlap_moves leaves two people this far apart where they touched
+_PAIR_MARCHES = 12  # most moves of one pair in a round (each opens the deepest contact; rarely more than 3)
+_MIN_OPENING = 0.25  # a contact opens at least this fast per metre of moving apart (see body_overlap_moves)
+
+
+@numba.njit(cache=True)
+def body_overlap_moves(bodies, moves):
+    """Horizontal moves (``moves``, (n_active, 2), m) that take the posed bodies out of each other.
+
+    The bodies are the capsules and head spheres as posed (``geom_pos``/``geom_quat`` local to each person's
+    root, ``mocap_pos``). Two people who overlap move apart along the line of their roots, half each: by
+    (o + ``BODY_GAP``) / g at a time, o the deepest overlap of one's capsule with the other's and g the
+    share of that line in the direction between the two capsules' closest points (how fast moving apart opens
+    that contact; at least ``_MIN_OPENING``, so that an arm caught behind another's is pulled through), until
+    they are clear. Pairs are settled one after the other with the moves of earlier pairs applied
+    (Gauss-Seidel, index order: deterministic), for ``bodies.solid_rounds`` rounds or until nobody overlaps.
+    Returns the deepest overlap the last round found (m): 0 when the moves leave everyone clear. Posing is not
+    changed: the caller moves the people (the crowd decides what its walls allow) and poses again.
+    """
+    n = bodies.n_active
+    roots = bodies.roots
+    geoms, size, gpos = bodies.geoms, bodies.geom_size, bodies.geom_pos
+    k = geoms.shape[1]
+    reach = np.zeros(n)
+    for p in range(n):
+        roots[p, 0] = bodies.mocap_pos[bodies.mocap[p], 0]
+        roots[p, 1] = bodies.mocap_pos[bodies.mocap[p], 1]
+        moves[p, 0] = 0.0
+        moves[p, 1] = 0.0
+        for a in range(k):
+            g = geoms[p, a]
+            half = size[g, 1] if a < k - 1 else 0.0
+            reach[p] = max(reach[p], math.sqrt(gpos[g, 0] ** 2 + gpos[g, 1] ** 2) + half + size[g, 0])
+    left = 0.0
+    for _ in range(bodies.solid_rounds):
+        left = 0.0
+        for p in range(n):
+            for q in range(p + 1, n):
+                rx, ry = roots[p, 0] - roots[q, 0], roots[p, 1] - roots[q, 1]
+                r = math.sqrt(rx * rx + ry * ry)
+                if r >= reach[p] + reach[q]:
+                    continue
+                ux, uy = (rx / r, ry / r) if r > 0 else (-1.0, 0.0)  # coincident roots: a fixed direction
+                for _march in range(_PAIR_MARCHES):
+                    deepest, nx, ny = _deepest_contact(bodies, roots, p, q)
+                    if deepest <= 0.0:
+                        break
+                    left = max(left, deepest)
+                    opening = max(nx * ux + ny * uy, _MIN_OPENING)
+                    step = 0.5 * (deepest + BODY_GAP) / opening
+                    roots[p, 0] += step * ux
+                    roots[p, 1] += step * uy
+                    roots[q, 0] -= step * ux
+                    roots[q, 1] -= step * uy
+                    moves[p, 0] += step * ux
+                    moves[p, 1] += step * uy
+                    moves[q, 0] -= step * ux
+                    moves[q, 1] -= step * uy
+        if left == 0.0:
+            break
+    return left
+
+
+@numba.njit(cache=True)
+def _deepest_contact(bodies, roots, p, q):
+    """The deepest overlap (m) of a capsule of ``p`` with one of ``q`` at the ``roots`` (P, 2), and the
+    horizontal part (x, y) of the unit vector from ``q``'s closest point to ``p``'s there."""
+    geoms, size, gpos, gquat = bodies.geoms, bodies.geom_size, bodies.geom_pos, bodies.geom_quat
+    k = geoms.shape[1]
+    deepest, nx, ny = 0.0, 0.0, 0.0
+    for a in range(k):
+        ga = geoms[p, a]
+        ax, ay, az = _capsule_axis(gquat, ga, size[ga, 1] if a < k - 1 else 0.0)
+        pax, pay, paz = gpos[ga, 0] + roots[p, 0] - ax, gpos[ga, 1] + roots[p, 1] - ay, gpos[ga, 2] - az
+        for b in range(k):
+            gb = geoms[q, b]
+            bx, by, bz = _capsule_axis(gquat, gb, size[gb, 1] if b < k - 1 else 0.0)
+            dx, dy, dz = segment_gap(pax, pay, paz, 2 * ax, 2 * ay, 2 * az, gpos[gb, 0] + roots[q, 0] - bx,
+                                     gpos[gb, 1] + roots[q, 1] - by, gpos[gb, 2] - bz, 2 * bx, 2 * by, 2 * bz)
+            d = math.sqrt(dx * dx + dy * dy + dz * dz)
+            o = size[ga, 0] + size[gb, 0] - d
+            if o > deepest:
+                deepest = o
+                nx, ny = (dx / d, dy / d) if d > 0 else (0.0, 0.0)
+    return deepest, nx, ny
+
+
+@numba.njit(cache=True, inline="always")
+def _capsule_axis(quat, g, half):
+    """Half the axis of geom ``g`` (its local z-axis times ``half``), from the pose's quaternion (w, x, y, 0)."""
+    w, x, y = quat[g, 0], quat[g, 1], quat[g, 2]
+    return 2 * w * y * half, -2 * w * x * half, (1 - 2 * (x * x + y * y)) * half
 
 
 def deepest_overlap(model: mujoco.MjModel, data: mujoco.MjData, bodies: PedestrianBodies) -> float:

@@ -2,7 +2,8 @@
 
 A control step is: the crowd's social forces move everyone (``crowd.crowd_step``), their gaits follow
 (``generator.advance_gaits``, once, or at the camera's 30 Hz when it needs the frames), their bodies are
-posed (``pedestrians.pose_all``), those beyond the contact range leave MuJoCo's broadphase
+posed (``pedestrians.pose_all``), people whose bodies overlap are moved out of each other where the bodies are
+solid (``solid_bodies``, v6), those beyond the contact range leave MuJoCo's broadphase
 (``pedestrians.cull_far``), and the physics runs its substeps, each preceded by the Jackal's drive law
 (``jackal.drive_substep``) and by posing the near pedestrians on the way to their new joints
 (``pedestrians.pose_near``); then the collision masks come back (``pedestrians.restore_masks``). Each
@@ -39,9 +40,9 @@ import numpy as np
 from numba import types
 
 from proxemo_sim.gait.generator import advance_gaits
-from proxemo_sim.sim.crowd import crowd_positions, crowd_step
+from proxemo_sim.sim.crowd import crowd_displace, crowd_positions, crowd_step
 from proxemo_sim.sim.jackal import drive_substep
-from proxemo_sim.sim.pedestrians import cull_far, pose_all, pose_near, restore_masks
+from proxemo_sim.sim.pedestrians import body_overlap_moves, cull_far, pose_all, pose_near, restore_masks
 
 # What control_step returns (0: the step ran).
 STEP_OK, STEP_ROBOT_NOT_FINITE, STEP_CROWD_NOT_FINITE, STEP_JOINTS_NOT_FINITE = range(4)
@@ -103,7 +104,40 @@ class StepBuffers(NamedTuple):
     velocities: np.ndarray  # (N, 2)
     between: np.ndarray  # (N, 2) the roots at one of the camera's frames
     scratch: np.ndarray  # (16, 3) one person's interpolated joints
+    moves: np.ndarray  # (N, 2) the moves that take people out of each other's bodies
     advance: bool  # True (from Python: numba would compile a literal as another specialisation)
+
+
+@numba.njit(cache=True)
+def solid_bodies(crowd, bodies, frames, positions, velocities, moves):
+    """The bodies' hook after posing (with ``bodies.solid_rounds`` > 0): people whose posed bodies overlap are
+    moved apart (``pedestrians.body_overlap_moves``) as far as the crowd's walls allow (``crowd.crowd_displace``:
+    ``positions`` and ``velocities`` become the crowd's after it); the gait frames of the step move with them
+    (the camera's in between by their share of the step) and the bodies are posed again. Returns whether anyone
+    moved."""
+    n = positions.shape[0]
+    if bodies.solid_rounds == 0 or n < 2:
+        return False
+    body_overlap_moves(bodies, moves)
+    moved = False
+    for i in range(n):
+        moved |= moves[i, 0] != 0.0 or moves[i, 1] != 0.0
+    if not moved:
+        return False
+    before = bodies.roots  # free again: body_overlap_moves's scratch
+    for i in range(n):
+        before[i, 0], before[i, 1] = positions[i, 0], positions[i, 1]
+    crowd_displace(crowd, moves, positions, velocities)
+    n_frames = frames.shape[0]
+    for i in range(n):
+        mx, my = positions[i, 0] - before[i, 0], positions[i, 1] - before[i, 1]
+        for f in range(n_frames):
+            frac = (f + 1) / n_frames
+            for j in range(frames.shape[2]):
+                frames[f, i, j, 0] += frac * mx
+                frames[f, i, j, 1] += frac * my
+    pose_all(bodies, frames[n_frames - 1])
+    return True
 
 
 def disable_flags_view(model: mujoco.MjModel) -> np.ndarray | None:
@@ -193,6 +227,7 @@ if _MJ_STEP is not None:
         final = frames[n_frames - 1]
         if not pose_all(bodies, final):
             return STEP_JOINTS_NOT_FINITE
+        solid_bodies(crowd, bodies, frames, positions, buffers.velocities, buffers.moves)
         cull_far(bodies, previous, rx, ry)
         substeps(physics, robot, bodies, buffers.n_substeps, np.flatnonzero(bodies.near), previous, final,
                  buffers.scratch)

@@ -34,6 +34,8 @@ from proxemo_sim.sim.scenario import Scenario
 
 # Pedestrians' body radius as an agent for the robot's clearance (shoulder half-width).
 PEDESTRIAN_RADIUS = 0.25
+# Rounds of pushing overlapping bodies apart per step (solid_bodies): measured, two leave at most a few mm.
+SOLID_ROUNDS = 8
 _BAD_STATE_WARNINGS = [int(w) for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
                                          mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADCTRL)]
 
@@ -62,7 +64,7 @@ class World:
                  wheel_armature: float = WHEEL_ARMATURE, gait_rate: float = 30.0,
                  limits: jackal.JackalLimits | None = None, crowd_config: SocialForceConfig | None = None,
                  render_size: tuple[int, int] = (640, 480), loop_to_start: bool = True,
-                 whole_bodies: bool = True, view_from_heading: bool = True):
+                 whole_bodies: bool = True, view_from_heading: bool = True, solid_bodies: bool = False):
         """``loop_to_start``: a looping group walks its route back to where each person started (True),
         or, as before version 2, only between its waypoints and goal, so that a group without waypoints
         stops at its goal for good (False; v0 and v1 environments). ``whole_bodies``: pedestrians have a
@@ -71,8 +73,12 @@ class World:
         (:meth:`~proxemo_sim.sim.pedestrians.PedestrianBodies.set_bodies`). ``view_from_heading``: a person's
         view group (the truth the classifier is scored on, and the comfort space's) follows the way their
         body faces, the gait's heading (True), or their crowd velocity, which swerves with every push of
-        the social forces (False; v0 and v1)."""
+        the social forces (False; v0 and v1). ``solid_bodies``: people do not pass through each other's bodies
+        (after each step, those whose capsules overlap are moved apart, as far as the crowd's walls allow:
+        :func:`~proxemo_sim.sim.step.solid_bodies`; the v6 environments), or they may, their centres kept only
+        ``SocialForceConfig.min_center_distance`` apart (False; v0-v5)."""
         self.scenario = scenario
+        self.solid_bodies = bool(solid_bodies)
         self.loop_to_start = bool(loop_to_start)
         self.whole_bodies = bool(whole_bodies)
         self.view_from_heading = bool(view_from_heading)
@@ -220,8 +226,9 @@ class World:
         n_frames = self._gait_frames(duration)
         self._buffers = sim_step.StepBuffers(float(duration), max(1, int(round(duration / key[1]))), n_frames,
                                              np.empty((n, 2)), np.empty((n, 2)), np.empty((n, 2)),
-                                             np.empty((n, 2)), np.empty((16, 3)), True)
-        self._bodies_bundle = self.pedestrian_bodies.bundle(self.data, self.contact_range, self.cull_far_pedestrians)
+                                             np.empty((n, 2)), np.empty((16, 3)), np.zeros((n, 2)), True)
+        self._bodies_bundle = self.pedestrian_bodies.bundle(self.data, self.contact_range, self.cull_far_pedestrians,
+                                                            SOLID_ROUNDS if self.solid_bodies else 0)
         self._gait_bundle = self.gait.bundle() if self.gait is not None else None
         self.drive.set_timestep(key[1])
         self._step_key = key
@@ -303,10 +310,15 @@ class World:
             for k in range(1, n_frames + 1):
                 f = k / n_frames
                 frames[k - 1] = self.gait.step(duration / n_frames, start + f * (pos - start), velocity)
+        self.pedestrian_bodies.pose(d, frames[-1])
+        if self.solid_bodies:
+            buffers = self._buffers
+            positions, velocities = np.array(pos), np.array(velocity)
+            sim_step.solid_bodies(self.crowd.bundle(duration, jackal.FOOTPRINT_RADIUS), self._bodies_bundle, frames,
+                                  positions, velocities, buffers.moves)
         self.joint_frames = frames
         self._frames_start, self._frames_step = float(d.time), duration / n_frames
         self.pedestrians.joints = frames[-1]
-        self.pedestrian_bodies.pose(d, self.pedestrians.joints)
 
     @property
     def frame_times(self) -> np.ndarray:
