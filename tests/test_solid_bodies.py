@@ -62,23 +62,46 @@ def test_bodies_clear_of_each_other_do_not_move():
     assert not moves.any()
 
 
-def test_a_move_toward_a_wall_stops_at_the_crowd_clearance():
-    world = World(with_pedestrian_count(load_scenario("corridor"), 2))
+def test_a_move_never_takes_anyone_through_a_wall_or_into_someone():
+    from proxemo_sim.sim.placement import clearance_to_arena
+
+    world = World(with_pedestrian_count(load_scenario("corridor"), 2))  # 16 x 3 m, walls at y = +-1.5
     world.reset(np.random.default_rng(0))
     crowd = world.crowd
     radius = crowd.config.radius
-    from proxemo_sim.sim.placement import clearance_to_arena
-
     start = crowd.positions.copy()
-    moves = np.zeros((2, 2))
-    moves[0, 1] = 10.0  # 10 m sideways: through the corridor's wall
-    positions, _ = crowd.displace(moves)
-    assert clearance_to_arena(positions[:1], world.segments, world.circles)[0] >= radius - 1e-9
-    np.testing.assert_array_equal(positions[1], start[1])
+    for step in (0.3, 10.0):  # into the wall's clearance; far through the wall
+        moves = np.zeros((2, 2))
+        moves[0, 1] = step
+        positions, _ = crowd.displace(moves)
+        assert abs(positions[0, 1]) <= 1.5 - radius + 1e-9
+        assert clearance_to_arena(positions[:1], world.segments, world.circles)[0] >= radius - 1e-9
+        np.testing.assert_array_equal(positions[1], start[1])
+    # onto the other person: the crowd's centre floor holds
+    positions, _ = crowd.displace(np.array([positions[1] - positions[0], [0.0, 0.0]]))
+    assert np.linalg.norm(positions[0] - positions[1]) >= crowd.config.min_center_distance - 1e-9
     with pytest.raises(ValueError, match="moves must have shape"):
         crowd.displace(np.zeros((3, 2)))
     with pytest.raises(ValueError, match="finite"):
         crowd.displace(np.full((2, 2), np.nan))
+
+
+def test_a_pushed_walker_carries_their_gait_along():
+    """After a push, the next step continues from where the person now is: the planted foot stays planted
+    where the push put it, and the push is not walked as distance (the phase advances as it would have)."""
+    world = World(with_pedestrian_count(load_scenario("social_nav"), 2))
+    world.reset(np.random.default_rng(3))
+    world.step(np.zeros(2), 0.1)
+    from proxemo_sim.gait.generator import shift_gait
+
+    gait = world.gait
+    bundle = gait.bundle()
+    planted_before = gait.planted[:, :, 0].copy()
+    phase_before = bundle.state[0, 0]
+    shift_gait(bundle, 0, 0.05, -0.02)
+    np.testing.assert_allclose(gait.planted[:2, :, 0], planted_before[:2] + np.array([[0.05], [-0.02]]))
+    assert bundle.state[0, 0] == phase_before
+    np.testing.assert_allclose(gait.pos[0], world.crowd.positions[0] + np.array([0.05, -0.02]))
 
 
 def test_v6_is_the_only_version_with_solid_bodies_and_the_argument_is_checked():

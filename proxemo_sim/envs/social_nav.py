@@ -206,9 +206,9 @@ class SocialNavEnv(gym.Env, EzPickle):
     - v6: people do not pass through each other (``solid_bodies``). After the crowd's step, two people whose
       posed bodies (the capsules the lidar, the camera and the contacts see) overlap are moved apart along the
       line between them until they are clear, as far as the walls allow (``sim.step.solid_bodies``). In v0-v5
-      only their centres were kept 0.3 m apart: arms, hands and shins went through other people (in the
-      README's demo 26 of 124 steps had two people overlapping by more than 1 cm, up to 17 cm in Doorway).
-      The crowd walks as fast as before (within 6%: ``docs/NOTES.md``, session 10). Spaces, rewards and
+      only their centres were kept 0.3 m apart: arms, hands and shins went through other people (60 s with 10
+      people, robot standing: overlaps of 15-17 cm, deeper than 1 cm in 13-57% of the steps; v6: at most 0.5
+      cm, ``scripts/body_overlap.py``). The crowd walks as fast as before (0.94-1.05x). Spaces, rewards and
       scenarios as v5; ``Mixed-v6`` draws the v6 scenes.
     - v5: the emotions are read by the LSTM (``classifier="lstm"``; v0-v4: the fast network), which meets the
       in-loop targets on SocialNav with 10 pedestrians where the fast network does not (``docs/proxemo.md``,
@@ -335,7 +335,10 @@ class SocialNavEnv(gym.Env, EzPickle):
         # Perception (camera, tracks, classifier, lidar association) costs time: it runs only when an
         # observation needs it, unless asked for explicitly (for info["predicted_emotions"]).
         self.perception_enabled = cfg.needs_perception if perception is None else bool(perception)
-        self.scenes = [self._build_scene(sc, limits) for sc in scenarios]
+        # A scenario named more than once (a list that weights its draws) is built once and drawn as often.
+        built: dict = {}
+        self.scenes = [built[key] if key in built else built.setdefault(key, self._build_scene(sc, limits))
+                       for key, sc in zip((n if isinstance(n, str) else id(n) for n in names), scenarios, strict=True)]
         self._use_scene(self.scenes[0])
         self.costmap_config = None
         if "costmap" in observations:

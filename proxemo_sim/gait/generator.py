@@ -871,6 +871,20 @@ class GaitBundle(NamedTuple):
 
 
 @numba.njit(cache=True)
+def shift_gait(gait, i, dx, dy):
+    """Person ``i`` moved bodily by (``dx``, ``dy``) m between two steps (pushed out of someone else's body):
+    their world-frame gait state moves with them (root, planted and last ankles, balls of the feet), so that the
+    next step neither walks the push as distance nor pulls a planted foot back to where it stood."""
+    state, feet = gait.state, gait.feet
+    state[S_X, i] += dx
+    state[S_Y, i] += dy
+    for k in range(2):
+        for row in (F_PLANTED, F_BALL, F_ANKLE):
+            feet[row, k, i] += dx
+            feet[row + 1, k, i] += dy
+
+
+@numba.njit(cache=True)
 def advance_gaits(gait, dt, positions, velocities, joints, advance):
     """The crowd's gait hook: every person's gait over ``dt`` s to ground roots ``positions`` (N, 2)
     moving at ``velocities``; the (N, 16, 3) world joints into ``joints``. False if an input is not finite."""

@@ -123,6 +123,13 @@ class RLTrainConfig:
                                  f"{', '.join(REWARD_ARGUMENTS)}")
             if not isinstance(value, (int, float)) or isinstance(value, bool) or not math.isfinite(value):
                 raise ValueError(f"--train-reward: {name} must be a finite number, got {value!r}")
+        if self.train_reward:  # the env's own checks (ranges), before any run folder exists
+            from proxemo_sim.envs.config import SocialNavConfig
+
+            try:
+                SocialNavConfig(**self.train_reward)
+            except ValueError as exc:
+                raise ValueError(f"--train-reward: {exc}") from None
 
 
 def progress_callback(total: int, enabled: bool = True, desc: str = "train-rl"):

@@ -747,17 +747,21 @@ def _substep(cbuf: np.ndarray, fbuf: np.ndarray, ibuf: np.ndarray, pair_f: np.nd
 @njit(cache=True, error_model="numpy")
 def displace(cbuf: np.ndarray, fbuf: np.ndarray, ibuf: np.ndarray, moves: np.ndarray) -> None:
     """Moves the pedestrians by ``moves`` ((N, 2), m) between two steps, under the same hard guarantees as a
-    substep: the geometry is measured at the new positions, and where a pair or an obstacle is too close the
-    projection runs from the positions before the move (counted like a substep's)."""
+    substep: the geometry is measured at the new positions, and where a pair or an obstacle is too close, or a
+    move is long enough to have crossed a wall unseen (``NO_CROSSING_RADII`` body radii), the projection runs
+    from the positions before the move (counted like a substep's; its fallback puts back whoever crossed)."""
     n, c = ibuf[I_N], ibuf[I_C]
     pair_r = _zb(cbuf, ibuf, Z_PAIR_R).reshape((n, c))
     pair_f = _fb(fbuf, ibuf, F_PAIR_F).reshape((4, n, c))
     anchor, p0 = _zb(cbuf, ibuf, Z_ANCHOR), _zb(cbuf, ibuf, Z_P0)
+    reach = NO_CROSSING_RADII * _fb(fbuf, ibuf, F_PARAMS)[P_RADIUS]
+    far = False
     for a in range(n):
         p0[a] = anchor[a]
         anchor[a] = complex(anchor[a].real + moves[a, 0], anchor[a].imag + moves[a, 1])
+        far |= cabs(moves[a, 0], moves[a, 1]) >= reach
     pairs_ok, obstacles_ok = geometry(cbuf, fbuf, ibuf, pair_f, pair_r)
-    if not (pairs_ok and obstacles_ok):
+    if far or not (pairs_ok and obstacles_ok):
         ibuf[I_PROJECTIONS] += 1
         ibuf[I_REVERTED] += project(cbuf, fbuf, ibuf, pair_f, pair_r, pairs_ok, obstacles_ok)
 

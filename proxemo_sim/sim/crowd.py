@@ -526,13 +526,14 @@ class SocialForceCrowd:
 
     @property
     def projection_count(self) -> int:
-        """Substeps whose end needed the hard-constraint projection (since reset)."""
+        """Substeps (and :meth:`displace` calls) whose end needed the hard-constraint projection (since reset)."""
         self._require_ready()
         return int(self._ibuf[kernels.I_PROJECTIONS])
 
     @property
     def reverted_total(self) -> int:
-        """Pedestrians the projection's fallback put back to their start of substep (since reset)."""
+        """Pedestrians the projection's fallback put back to their start of substep or of a :meth:`displace`
+        (since reset)."""
         self._require_ready()
         return int(self._ibuf[kernels.I_REVERTED])
 
@@ -626,8 +627,10 @@ class SocialForceCrowd:
     def displace(self, moves: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """Move the pedestrians by ``moves`` ((N, 2), m) outside a step (people pushed out of each other's
         bodies), under the hard guarantees: where a move would take a centre too close to a wall, a cylinder
-        or another centre, the crowd's projection settles it from the positions before, as after a substep,
-        and cancels the velocity into the correction. Returns (positions, velocities) as :meth:`step`."""
+        or another centre, or is long enough to have crossed a wall, the crowd's projection settles it from the
+        positions before, as after a substep (cancelling the velocity into its own correction; whoever crossed
+        is put back, at rest). The move itself leaves velocities alone: people pushed apart keep walking as the
+        social forces had them. Returns (positions, velocities) as :meth:`step`."""
         self._require_ready()
         moves = _as_float_array("moves", moves, (self._n, 2))
         kernels.displace(self._cbuf, self._fbuf, self._ibuf, np.ascontiguousarray(moves))

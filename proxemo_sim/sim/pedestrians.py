@@ -288,8 +288,9 @@ def body_overlap_moves(bodies, moves):
     that contact; at least ``_MIN_OPENING``, so that an arm caught behind another's is pulled through), until
     they are clear. Pairs are settled one after the other with the moves of earlier pairs applied
     (Gauss-Seidel, index order: deterministic), for ``bodies.solid_rounds`` rounds or until nobody overlaps.
-    Returns the deepest overlap the last round found (m): 0 when the moves leave everyone clear. Posing is not
-    changed: the caller moves the people (the crowd decides what its walls allow) and poses again.
+    A pair moves at most ``_PAIR_MARCHES`` times a round. Returns the deepest overlap the last round found
+    before its moves (m): 0 when the moves leave everyone clear (with rounds to spare). Posing is not changed:
+    the caller moves the people (the crowd decides what its walls allow) and poses again.
     """
     n = bodies.n_active
     roots = bodies.roots

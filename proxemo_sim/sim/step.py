@@ -39,7 +39,7 @@ import numba
 import numpy as np
 from numba import types
 
-from proxemo_sim.gait.generator import advance_gaits
+from proxemo_sim.gait.generator import advance_gaits, shift_gait
 from proxemo_sim.sim.crowd import crowd_displace, crowd_positions, crowd_step
 from proxemo_sim.sim.jackal import drive_substep
 from proxemo_sim.sim.pedestrians import body_overlap_moves, cull_far, pose_all, pose_near, restore_masks
@@ -108,36 +108,53 @@ class StepBuffers(NamedTuple):
     advance: bool  # True (from Python: numba would compile a literal as another specialisation)
 
 
+# Passes of solid_bodies: a move the walls cut short (a person against a door jamb) is measured and tried again,
+# so that the free partner takes the rest (each pass halves what a pinned pair still overlaps).
+SOLID_PASSES = 3
+
+
 @numba.njit(cache=True)
-def solid_bodies(crowd, bodies, frames, positions, velocities, moves):
+def solid_bodies(crowd, gait, bodies, frames, positions, velocities, moves):
     """The bodies' hook after posing (with ``bodies.solid_rounds`` > 0): people whose posed bodies overlap are
     moved apart (``pedestrians.body_overlap_moves``) as far as the crowd's walls allow (``crowd.crowd_displace``:
-    ``positions`` and ``velocities`` become the crowd's after it); the gait frames of the step move with them
-    (the camera's in between by their share of the step) and the bodies are posed again. Returns whether anyone
-    moved."""
+    ``positions`` and ``velocities`` become the crowd's after it); their gaits' world-frame state
+    (``generator.shift_gait``) and the step's gait frames move with them (the camera's frames in between by their
+    share of the step, so the bodies are clear of each other at the end of the step, not necessarily in between)
+    and the bodies are posed again; up to ``SOLID_PASSES`` times while anyone still overlaps and can move.
+    Returns whether anyone moved."""
     n = positions.shape[0]
     if bodies.solid_rounds == 0 or n < 2:
         return False
-    body_overlap_moves(bodies, moves)
-    moved = False
-    for i in range(n):
-        moved |= moves[i, 0] != 0.0 or moves[i, 1] != 0.0
-    if not moved:
-        return False
-    before = bodies.roots  # free again: body_overlap_moves's scratch
-    for i in range(n):
-        before[i, 0], before[i, 1] = positions[i, 0], positions[i, 1]
-    crowd_displace(crowd, moves, positions, velocities)
+    anyone = False
     n_frames = frames.shape[0]
-    for i in range(n):
-        mx, my = positions[i, 0] - before[i, 0], positions[i, 1] - before[i, 1]
-        for f in range(n_frames):
-            frac = (f + 1) / n_frames
-            for j in range(frames.shape[2]):
-                frames[f, i, j, 0] += frac * mx
-                frames[f, i, j, 1] += frac * my
-    pose_all(bodies, frames[n_frames - 1])
-    return True
+    for _ in range(SOLID_PASSES):
+        body_overlap_moves(bodies, moves)
+        wanted = False
+        for i in range(n):
+            wanted |= moves[i, 0] != 0.0 or moves[i, 1] != 0.0
+        if not wanted:
+            break
+        before = bodies.roots  # free again: body_overlap_moves's scratch
+        for i in range(n):
+            before[i, 0], before[i, 1] = positions[i, 0], positions[i, 1]
+        crowd_displace(crowd, moves, positions, velocities)
+        moved = False
+        for i in range(n):
+            mx, my = positions[i, 0] - before[i, 0], positions[i, 1] - before[i, 1]
+            if mx == 0.0 and my == 0.0:
+                continue
+            moved = True
+            shift_gait(gait, i, mx, my)
+            for f in range(n_frames):
+                frac = (f + 1) / n_frames
+                for j in range(frames.shape[2]):
+                    frames[f, i, j, 0] += frac * mx
+                    frames[f, i, j, 1] += frac * my
+        if not moved:
+            break
+        anyone = True
+        pose_all(bodies, frames[n_frames - 1])
+    return anyone
 
 
 def disable_flags_view(model: mujoco.MjModel) -> np.ndarray | None:
@@ -227,7 +244,7 @@ if _MJ_STEP is not None:
         final = frames[n_frames - 1]
         if not pose_all(bodies, final):
             return STEP_JOINTS_NOT_FINITE
-        solid_bodies(crowd, bodies, frames, positions, buffers.velocities, buffers.moves)
+        solid_bodies(crowd, gait, bodies, frames, positions, buffers.velocities, buffers.moves)
         cull_far(bodies, previous, rx, ry)
         substeps(physics, robot, bodies, buffers.n_substeps, np.flatnonzero(bodies.near), previous, final,
                  buffers.scratch)

@@ -34,7 +34,8 @@ from proxemo_sim.sim.scenario import Scenario
 
 # Pedestrians' body radius as an agent for the robot's clearance (shoulder half-width).
 PEDESTRIAN_RADIUS = 0.25
-# Rounds of pushing overlapping bodies apart per step (solid_bodies): measured, two leave at most a few mm.
+# Rounds of settling overlapping bodies per step at most (solid_bodies): on every scene with 10 people the
+# pair-by-pair settling ends within four (session 10); the bound only guards a pile-up.
 SOLID_ROUNDS = 8
 _BAD_STATE_WARNINGS = [int(w) for w in (mujoco.mjtWarning.mjWARN_BADQPOS, mujoco.mjtWarning.mjWARN_BADQVEL,
                                          mujoco.mjtWarning.mjWARN_BADQACC, mujoco.mjtWarning.mjWARN_BADCTRL)]
@@ -64,7 +65,7 @@ class World:
                  wheel_armature: float = WHEEL_ARMATURE, gait_rate: float = 30.0,
                  limits: jackal.JackalLimits | None = None, crowd_config: SocialForceConfig | None = None,
                  render_size: tuple[int, int] = (640, 480), loop_to_start: bool = True,
-                 whole_bodies: bool = True, view_from_heading: bool = True, solid_bodies: bool = False):
+                 whole_bodies: bool = True, view_from_heading: bool = True, solid_bodies: bool = True):
         """``loop_to_start``: a looping group walks its route back to where each person started (True),
         or, as before version 2, only between its waypoints and goal, so that a group without waypoints
         stops at its goal for good (False; v0 and v1 environments). ``whole_bodies``: pedestrians have a
@@ -76,9 +77,10 @@ class World:
         the social forces (False; v0 and v1). ``solid_bodies``: people do not pass through each other's bodies
         (after each step, those whose capsules overlap are moved apart, as far as the crowd's walls allow:
         :func:`~proxemo_sim.sim.step.solid_bodies`; the v6 environments), or they may, their centres kept only
-        ``SocialForceConfig.min_center_distance`` apart (False; v0-v5)."""
+        ``SocialForceConfig.min_center_distance`` apart (False; v0-v5). Fixed for the world's life: the compiled
+        step's bundles hold it."""
         self.scenario = scenario
-        self.solid_bodies = bool(solid_bodies)
+        self._solid_bodies = bool(solid_bodies)
         self.loop_to_start = bool(loop_to_start)
         self.whole_bodies = bool(whole_bodies)
         self.view_from_heading = bool(view_from_heading)
@@ -182,6 +184,11 @@ class World:
         self._frames_start, self._frames_step = float(d.time), 0.0
         mujoco.mj_forward(m, d)
 
+    @property
+    def solid_bodies(self) -> bool:
+        """Whether people are kept out of each other's bodies (set at construction)."""
+        return self._solid_bodies
+
     # ------------------------------------------------------------------------------------------
     @property
     def step_impl(self) -> str:
@@ -206,16 +213,21 @@ class World:
         The composition is ``sim/step.py``'s; ``step_impl`` picks how it runs.
         """
         target = self.drive.clip(command[0], command[1])
-        key = (duration, self._opt.timestep, self.contact_range, self.cull_far_pedestrians, self.camera_frames,
-               self.gait_rate)
-        if key != self._step_key:
-            self._build_bundles(key)
+        key = self._ready_bundles(duration)
         if self._step_impl == "compiled" and self.gait is not None:
             self._compiled_step(duration, target)
         else:
             self.drive.ready(target, key[1])
             self._reference_step(duration, target)
         self.n_substeps = self._buffers.n_substeps
+
+    def _ready_bundles(self, duration: float) -> tuple:
+        """The bundles for a step of ``duration`` s under the current settings, built when those changed."""
+        key = (duration, self._opt.timestep, self.contact_range, self.cull_far_pedestrians, self.camera_frames,
+               self.gait_rate)
+        if key != self._step_key:
+            self._build_bundles(key)
+        return key
 
     def _build_bundles(self, key: tuple) -> None:
         """The bundles of this episode, step length, physics timestep and culling settings (``key``)."""
@@ -228,7 +240,7 @@ class World:
                                              np.empty((n, 2)), np.empty((n, 2)), np.empty((n, 2)),
                                              np.empty((n, 2)), np.empty((16, 3)), np.zeros((n, 2)), True)
         self._bodies_bundle = self.pedestrian_bodies.bundle(self.data, self.contact_range, self.cull_far_pedestrians,
-                                                            SOLID_ROUNDS if self.solid_bodies else 0)
+                                                            SOLID_ROUNDS if self._solid_bodies else 0)
         self._gait_bundle = self.gait.bundle() if self.gait is not None else None
         self.drive.set_timestep(key[1])
         self._step_key = key
@@ -311,11 +323,12 @@ class World:
                 f = k / n_frames
                 frames[k - 1] = self.gait.step(duration / n_frames, start + f * (pos - start), velocity)
         self.pedestrian_bodies.pose(d, frames[-1])
-        if self.solid_bodies:
+        if self._solid_bodies:
+            self._ready_bundles(duration)
             buffers = self._buffers
             positions, velocities = np.array(pos), np.array(velocity)
-            sim_step.solid_bodies(self.crowd.bundle(duration, jackal.FOOTPRINT_RADIUS), self._bodies_bundle, frames,
-                                  positions, velocities, buffers.moves)
+            sim_step.solid_bodies(self.crowd.bundle(duration, jackal.FOOTPRINT_RADIUS), self._gait_bundle,
+                                  self._bodies_bundle, frames, positions, velocities, buffers.moves)
         self.joint_frames = frames
         self._frames_start, self._frames_step = float(d.time), duration / n_frames
         self.pedestrians.joints = frames[-1]
