@@ -280,3 +280,31 @@ def test_scene_weights_and_training_rewards_reach_the_training_envs_only(tmp_pat
         assert not (tmp_path / "bad").exists()
     with pytest.raises(ValueError, match="needs a mixture"):
         training_env_kwargs(RLTrainConfig(env="proxemo_sim/SocialNav-v6", scene_weights={"doorway": 2}), {})
+
+
+def test_the_shield_cuts_the_speed_only_where_the_arc_would_touch_a_lidar_point():
+    from proxemo_sim.rl.actions import MappedActions, map_action, shield_scale
+
+    open_ranges = np.full(720, 30.0)
+    assert shield_scale(0.5, 0.0, open_ranges) == 1.0  # nothing near: the command passes
+    wall = open_ranges.copy()
+    wall[350:370] = 0.6  # a point 0.6 m ahead of the lidar, straight on
+    assert shield_scale(0.5, 0.0, wall) == 0.5  # 1 m/s for 0.8 s would reach it; 0.5 m/s stops short
+    assert shield_scale(0.1, 0.0, wall) == 1.0  # 0.2 m/s does not reach it within 0.8 s
+    wall[350:370] = 0.2  # right in front of the bumper: no forward speed at all
+    assert shield_scale(0.5, 0.0, wall) == 0.0
+    side = open_ranges.copy()
+    side[0:10] = 0.45  # points beside and behind, off the arc of a straight run
+    assert shield_scale(0.5, 0.0, side) == 1.0
+    # in map_action: forward's speed mapping, then the cut; the yaw command is never touched
+    action = np.array([0.0, 0.3], np.float32)  # forward 0.5 (1 m/s), turn
+    free = map_action("shielded", action, {"lidar": open_ranges})
+    np.testing.assert_array_equal(free, map_action("forward", action))
+    blocked = map_action("shielded", action, {"lidar": wall})
+    assert blocked[0] < free[0] and blocked[1] == free[1]
+    with pytest.raises(ValueError, match="needs the observation's lidar"):
+        map_action("shielded", action)
+    env = MappedActions(gym.make("proxemo_sim/SocialNav-v6", num_pedestrians=0), "shielded")
+    env.reset(seed=0)
+    _, _, _, _, info = env.step(np.array([1.0, 0.0], np.float32))
+    assert np.isfinite(info["robot_velocity"]).all()

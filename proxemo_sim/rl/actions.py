@@ -6,6 +6,12 @@ covers 270 degrees ahead: an agent that may reverse can learn to drive backwards
 with ``identity`` did: mean speed -1.3 m/s, most episodes ending on an obstacle behind it).
 Training wraps the environments with :class:`MappedActions`; a saved agent applies the same map in
 ``predict``, so the environment itself is unchanged.
+
+``shielded``: ``forward``, then a safety shield on the last scan, the kind of filter a real robot's base
+controller runs under a learnt policy: the commanded arc (constant v and omega) is rolled out for
+``SHIELD_HORIZON`` s; if the Jackal's footprint, grown by ``SHIELD_MARGIN``, would touch a lidar point on the
+way, the forward speed is cut to the largest of ``SHIELD_SCALES`` that stays clear (0 at worst, turning kept).
+Lidar points are static to it: a person walking into a stopped robot is still the person's doing.
 """
 
 from __future__ import annotations
@@ -13,26 +19,95 @@ from __future__ import annotations
 import gymnasium as gym
 import numpy as np
 
-ACTION_MAPS = ("identity", "forward")
+ACTION_MAPS = ("identity", "forward", "shielded")
+MAPS_NEEDING_OBSERVATION = ("shielded",)
+SHIELD_HORIZON = 0.8  # s of the commanded arc checked (0.8 m at 1 m/s; the Jackal stops in 0.1 s)
+SHIELD_MARGIN = 0.05  # m around the footprint
+SHIELD_SCALES = (1.0, 0.75, 0.5, 0.25, 0.0)  # forward-speed cuts tried, largest first
+SHIELD_STEP = 0.1  # s between checked poses
+# The env's action scaling (SocialNavEnv's max_linear_speed, max_angular_speed) and lidar field of view.
+ENV_MAX_SPEEDS = (2.0, 4.0)
+LIDAR_FOV_DEG = 270.0
 
 
-def map_action(name: str, action: np.ndarray) -> np.ndarray:
+def map_action(name: str, action: np.ndarray, observation: dict | None = None) -> np.ndarray:
+    """The env's action for an agent's ``action`` under map ``name`` (``shielded`` needs the ``observation``
+    the agent acted on: its lidar)."""
     if name == "identity":
         return action
-    if name == "forward":
+    if name in ("forward", "shielded"):
         a = np.array(action, dtype=np.float32, copy=True)
         a[..., 0] = (np.clip(a[..., 0], -1.0, 1.0) + 1.0) * 0.5
+        if name == "shielded":
+            if observation is None or "lidar" not in observation:
+                raise ValueError("the shielded action map needs the observation's lidar")
+            lidar = np.asarray(observation["lidar"], dtype=np.float64)
+            if a.ndim == 1:
+                a[0] *= shield_scale(a[0], a[1], lidar)
+            else:
+                for i in range(a.shape[0]):
+                    a[i, 0] *= shield_scale(a[i, 0], a[i, 1], lidar[i])
         return a
     raise ValueError(f"unknown action map {name!r}; expected one of {', '.join(ACTION_MAPS)}")
 
 
-class MappedActions(gym.ActionWrapper):
-    """The environment seen through an action map (the agent still acts in [-1, 1]^2)."""
+def shield_scale(v_action: float, omega_action: float, ranges: np.ndarray) -> float:
+    """The largest of ``SHIELD_SCALES`` by which the forward command may go on without the grown footprint
+    touching a lidar point within ``SHIELD_HORIZON`` (actions normalised as the env's)."""
+    from proxemo_sim.fusion.costmap import scan_points
+    from proxemo_sim.sim.jackal import FOOTPRINT_HALF_LENGTH, FOOTPRINT_HALF_WIDTH
+
+    v = float(v_action) * ENV_MAX_SPEEDS[0]
+    if v <= 0.0:
+        return 1.0
+    omega = float(omega_action) * ENV_MAX_SPEEDS[1]
+    n = len(ranges)
+    half = np.radians(LIDAR_FOV_DEG) / 2
+    xy, _ = scan_points(ranges, np.linspace(-half, half, n), float(ranges.max()) + 1.0)
+    reach = v * SHIELD_HORIZON + FOOTPRINT_HALF_LENGTH + SHIELD_MARGIN
+    xy = xy[np.hypot(xy[:, 0], xy[:, 1]) < reach + 0.5]
+    if len(xy) == 0:
+        return 1.0
+    hx, hy = FOOTPRINT_HALF_LENGTH + SHIELD_MARGIN, FOOTPRINT_HALF_WIDTH + SHIELD_MARGIN
+    t = np.arange(1, int(round(SHIELD_HORIZON / SHIELD_STEP)) + 1) * SHIELD_STEP
+    for scale in SHIELD_SCALES:
+        if scale == 0.0:
+            return 0.0
+        vs = v * scale
+        yaw = omega * t
+        if abs(omega) > 1e-9:
+            px, py = vs / omega * np.sin(yaw), vs / omega * (1 - np.cos(yaw))
+        else:
+            px, py = vs * t, np.zeros_like(t)
+        dx = xy[None, :, 0] - px[:, None]
+        dy = xy[None, :, 1] - py[:, None]
+        c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
+        lx, ly = c * dx + s * dy, -s * dx + c * dy  # the points in each pose's frame
+        if not np.any((np.abs(lx) < hx) & (np.abs(ly) < hy)):
+            return scale
+    return 0.0
+
+
+class MappedActions(gym.Wrapper):
+    """The environment seen through an action map (the agent still acts in [-1, 1]^2); keeps the last
+    observation for the maps that read it."""
 
     def __init__(self, env: gym.Env, name: str = "forward"):
         super().__init__(env)
-        map_action(name, np.zeros(env.action_space.shape, np.float32))  # validates the name
+        if name not in ACTION_MAPS:
+            raise ValueError(f"unknown action map {name!r}; expected one of {', '.join(ACTION_MAPS)}")
         self.map_name = name
+        self._last_obs = None
+
+    def reset(self, **kwargs):
+        obs, info = self.env.reset(**kwargs)
+        self._last_obs = obs
+        return obs, info
+
+    def step(self, action):
+        obs, reward, terminated, truncated, info = self.env.step(map_action(self.map_name, action, self._last_obs))
+        self._last_obs = obs
+        return obs, reward, terminated, truncated, info
 
     def action(self, action):
-        return map_action(self.map_name, action)
+        return map_action(self.map_name, action, self._last_obs)

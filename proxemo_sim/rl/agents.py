@@ -91,7 +91,7 @@ class SavedAgent:
 
         action, state = self.model.predict(observation, state=state, episode_start=episode_start,
                                            deterministic=deterministic)
-        return map_action(self.action_map, action), state
+        return map_action(self.action_map, action, observation), state
 
 
 MAX_POLICY_WEIGHTS = 20_000_000  # 80 MB of float32: far above any agent here (the shipped ones: ~0.1 M)
