@@ -345,11 +345,19 @@ def _deepest_contact(bodies, roots, p, q):
     deepest, nx, ny = 0.0, 0.0, 0.0
     for a in range(k):
         ga = geoms[p, a]
-        ax, ay, az = _capsule_axis(gquat, ga, size[ga, 1] if a < k - 1 else 0.0)
-        pax, pay, paz = gpos[ga, 0] + roots[p, 0] - ax, gpos[ga, 1] + roots[p, 1] - ay, gpos[ga, 2] - az
+        ha = size[ga, 1] if a < k - 1 else 0.0
+        ax, ay, az = _capsule_axis(gquat, ga, ha)
+        cx, cy, cz = gpos[ga, 0] + roots[p, 0], gpos[ga, 1] + roots[p, 1], gpos[ga, 2]
+        pax, pay, paz = cx - ax, cy - ay, cz - az
         for b in range(k):
             gb = geoms[q, b]
-            bx, by, bz = _capsule_axis(gquat, gb, size[gb, 1] if b < k - 1 else 0.0)
+            hb = size[gb, 1] if b < k - 1 else 0.0
+            # Bounding spheres first: most capsule pairs of two people are far apart.
+            ex, ey, ez = gpos[gb, 0] + roots[q, 0] - cx, gpos[gb, 1] + roots[q, 1] - cy, gpos[gb, 2] - cz
+            bound = ha + size[ga, 0] + hb + size[gb, 0]
+            if ex * ex + ey * ey + ez * ez >= bound * bound:
+                continue
+            bx, by, bz = _capsule_axis(gquat, gb, hb)
             dx, dy, dz = segment_gap(pax, pay, paz, 2 * ax, 2 * ay, 2 * az, gpos[gb, 0] + roots[q, 0] - bx,
                                      gpos[gb, 1] + roots[q, 1] - by, gpos[gb, 2] - bz, 2 * bx, 2 * by, 2 * bz)
             d = math.sqrt(dx * dx + dy * dy + dz * dz)

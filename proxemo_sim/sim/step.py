@@ -128,7 +128,7 @@ def solid_bodies(crowd, gait, bodies, frames, positions, velocities, moves):
     anyone = False
     n_frames = frames.shape[0]
     for _ in range(SOLID_PASSES):
-        body_overlap_moves(bodies, moves)
+        left = body_overlap_moves(bodies, moves)
         wanted = False
         for i in range(n):
             wanted |= moves[i, 0] != 0.0 or moves[i, 1] != 0.0
@@ -138,9 +138,10 @@ def solid_bodies(crowd, gait, bodies, frames, positions, velocities, moves):
         for i in range(n):
             before[i, 0], before[i, 1] = positions[i, 0], positions[i, 1]
         crowd_displace(crowd, moves, positions, velocities)
-        moved = False
+        moved, cut = False, left > 0.0
         for i in range(n):
             mx, my = positions[i, 0] - before[i, 0], positions[i, 1] - before[i, 1]
+            cut |= abs(mx - moves[i, 0]) > 1e-9 or abs(my - moves[i, 1]) > 1e-9  # the crowd held someone back
             if mx == 0.0 and my == 0.0:
                 continue
             moved = True
@@ -154,6 +155,8 @@ def solid_bodies(crowd, gait, bodies, frames, positions, velocities, moves):
             break
         anyone = True
         pose_all(bodies, frames[n_frames - 1])
+        if not cut:  # every move applied in full, and they leave everyone clear: no need to look again
+            break
     return anyone
 
 
