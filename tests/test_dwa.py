@@ -328,7 +328,7 @@ def test_predict_single_and_batched():
     obs, ranges, angles, beams = angry_observation(group=0)
     policy = make_policy("dwa-proxemo")
     action, state = policy.predict(obs)
-    assert action.shape == (2,) and action.dtype == np.float32 and state is None
+    assert action.shape == (2,) and action.dtype == np.float32 and state.shape == (1, 2)
     assert np.all(np.abs(action) <= 1)
     probe = np.array([3.0 - 0.07 - 0.9, 0.0])  # 0.9 m in front of the legs: inside the angry comfort space
     assert 0 < policy.last_costmap.cost_at(probe) < 253  # a cost there (graded), lethal only nearer
@@ -412,3 +412,32 @@ def test_dwa_facing_reads_the_view_group_and_no_emotion():
     proxemo = make_policy("dwa-proxemo").comfort(rows)  # the same views, each emotion its own constant
     assert proxemo[:2] == pytest.approx([COMFORT_CONSTANTS["sad"], COMFORT_CONSTANTS["happy"]])
     assert make_policy("dwa-facing").comfort(np.zeros((1, len(PEDESTRIAN_FIELDS)))) == [0.0]  # not classified yet
+
+
+def test_a_standoff_makes_the_social_planner_go_as_plain_dwa_does():
+    obs, _, _, _ = angry_observation(group=0)
+    obs = {**obs, "velocity": np.zeros(2, np.float32)}  # the robot stands
+    probe = np.array([3.0 - 0.07 - 0.9, 0.0])  # inside the angry walker's comfort space
+    policy = make_policy("dwa-proxemo", patience=1.0, bold_time=2.0)
+    state, costs = None, []
+    for _ in range(40):
+        _, state = policy.predict(obs, state=state, episode_start=np.zeros(1, bool))
+        costs.append(policy.last_costmap.cost_at(probe))
+    bold = [c == 0 for c in costs]  # as plain dwa: no comfort cost there
+    assert bold[:10] == [False] * 10  # 1 s of standing first
+    assert all(bold[10:])  # then as dwa, for as long as the robot still stands
+    moving = {**obs, "velocity": np.array([0.5, 0.0], np.float32)}
+    flags = []
+    for _ in range(30):
+        _, state = policy.predict(moving, state=state)
+        flags.append(policy.bold)
+    assert any(flags[:20]) and not any(flags[20:])  # once it moves, boldness runs out within 2 s
+    _, fresh = policy.predict(obs, state=state, episode_start=np.ones(1, bool))
+    assert not policy.bold and fresh[0, 0] == pytest.approx(0.1)  # a new episode: the clocks restart
+    never = make_policy("dwa-proxemo", bold_time=0.0)
+    state = None
+    for _ in range(40):
+        _, state = never.predict(obs, state=state)
+        assert not never.bold
+    with pytest.raises(ValueError, match="patience must be a finite number"):
+        make_policy("dwa-proxemo", patience=-1.0)

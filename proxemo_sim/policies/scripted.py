@@ -43,6 +43,14 @@ Measured on AngryApproach (the walker crosses first, then comes at the robot), s
 clearance to the walker (m): ``dwa`` 0.34-0.84 (mean 0.51); ``dwa-proxemo`` static 0.30-0.85
 (mean 0.54, larger than ``dwa`` in 8 of 10); with the sweep 0.38-0.86 (mean 0.62, larger in 10 of
 10); no collision, every episode reached its goal.
+
+Standoffs: where the robot and the people in its way wait for each other (seen in Doorway: the robot stops in
+the door facing someone who wants to come through, who stops too, since everyone avoids the robot as a solid
+obstacle), nobody moves until the episode ends. So a social mode that has kept the robot standing for
+``patience`` seconds plans as plain ``dwa`` for ``bold_time`` seconds (people as obstacles, no comfort spaces
+or sweeps): it goes, as a driver does whom the others wait for. ``bold_time = 0`` never does (before session
+10). The clocks are the policy's recurrent state (``predict``'s ``state``, reset by ``episode_start``), one
+pair per environment; a caller that passes no state gets a planner that never grows bold.
 """
 
 from __future__ import annotations
@@ -69,6 +77,7 @@ MODES = ("dwa", "dwa-fixed", "dwa-facing", "dwa-proxemo", "dwa-oracle")  # what 
 POLICY_NAMES = ("dwa", "dwa-fixed", "dwa-fixed-1m", "dwa-facing", "dwa-proxemo", "dwa-oracle")  # make_policy's
 MEAN_EMOTION_COMFORT = float(np.mean(COMFORT_BY_EMOTION))  # m: dwa-facing's constant, emotions equally likely
 POPULATION_COMFORT_FILE = "population_comfort.json"  # under policies/: scene id -> measured radius
+STANDING_SPEED = 0.05  # m/s: the robot counts as standing below this forward speed (standoffs)
 
 
 def population_comfort(env_id: str) -> float:
@@ -101,14 +110,16 @@ class DWAPolicy:
                  costmap: CostmapConfig | None = None, fixed_comfort: float = 1.0, max_linear_speed: float = 2.0,
                  max_angular_speed: float = 4.0, lidar_fov_deg: float = 270.0, lidar_max_range: float = 30.0,
                  r_fixed: float = FIXED_INNER_SPACE, person_point_radius: float = 0.6,
-                 prediction_horizon: float = 1.5, min_walking_speed: float = 0.1):
+                 prediction_horizon: float = 1.5, min_walking_speed: float = 0.1, patience: float = 1.0,
+                 bold_time: float = 10.0):
         if mode not in MODES:
             raise ValueError(f"unknown DWA policy mode {mode!r}; expected one of {', '.join(MODES)}")
         for name, value in (("fixed_comfort", fixed_comfort), ("max_linear_speed", max_linear_speed),
                             ("max_angular_speed", max_angular_speed), ("lidar_fov_deg", lidar_fov_deg),
                             ("lidar_max_range", lidar_max_range), ("r_fixed", r_fixed),
                             ("person_point_radius", person_point_radius), ("prediction_horizon", prediction_horizon),
-                            ("min_walking_speed", min_walking_speed)):
+                            ("min_walking_speed", min_walking_speed), ("patience", patience),
+                            ("bold_time", bold_time)):
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise ValueError(f"DWAPolicy: {name} must be a finite number >= 0, got {value!r}")
         if max_linear_speed <= 0 or max_angular_speed <= 0 or lidar_max_range <= 0 or not 0 < lidar_fov_deg <= 360:
@@ -130,6 +141,9 @@ class DWAPolicy:
         self.person_point_radius = float(person_point_radius)
         self.prediction_horizon = float(prediction_horizon)
         self.min_walking_speed = float(min_walking_speed)
+        self.patience = float(patience)
+        self.bold_time = float(bold_time)
+        self.bold = False  # planning as plain dwa in this call (a standoff; see the module docstring)
         self.last_plan: PlanInfo | None = None
         self.last_costmap: Costmap | None = None
         self._angles: np.ndarray | None = None
@@ -164,7 +178,7 @@ class DWAPolicy:
     def humans(self, ranges: np.ndarray, angles: np.ndarray, pedestrians: np.ndarray
                ) -> list[tuple[np.ndarray, float]]:
         """(beam indices, r_eff) of the tracked people, for :func:`build_costmap`; empty for ``dwa``."""
-        if self.mode == "dwa" or len(pedestrians) == 0:
+        if self.mode == "dwa" or self.bold or len(pedestrians) == 0:
             return []
         rows = pedestrians[pedestrians[:, _COL["valid"]] > 0.5]
         rows = rows[rows[:, _COL["beam_start"]] >= 0]
@@ -219,19 +233,42 @@ class DWAPolicy:
         return np.clip(command / np.array([self.max_linear_speed, self.max_angular_speed]), -1, 1).astype(np.float32)
 
     def predict(self, observation: dict, state=None, episode_start=None, deterministic: bool = True):
-        """(action, state): action (2,) or, for batched observations, (n, 2), in [-1, 1]."""
+        """(action, state): action (2,) or, for batched observations, (n, 2), in [-1, 1]; ``state`` (n, 2): per
+        environment, the seconds the robot has stood and the seconds of boldness left (None or
+        ``episode_start``: a fresh episode)."""
         for key in ("lidar", "goal", "velocity"):
             if key not in observation:
                 raise ValueError(f"observation lacks {key!r}; expected keys lidar, goal, velocity (and pedestrians)")
         goal = np.asarray(observation["goal"])
         peds = observation.get("pedestrians")
-        if goal.ndim == 1:
-            return self._act(observation["lidar"], goal, observation["velocity"], peds), state
-        if goal.ndim != 2:
+        if goal.ndim not in (1, 2):
             raise ValueError(f"observation['goal'] must be (2,) or (n, 2), got shape {goal.shape}")
-        actions = [self._act(observation["lidar"][i], goal[i], observation["velocity"][i],
-                             None if peds is None else peds[i]) for i in range(goal.shape[0])]
-        return np.stack(actions), state
+        n = 1 if goal.ndim == 1 else goal.shape[0]
+        clocks = np.zeros((n, 2)) if state is None else np.array(state, dtype=np.float64).reshape(n, 2)
+        if episode_start is not None:
+            clocks[np.broadcast_to(np.asarray(episode_start, dtype=bool), (n,))] = 0.0
+        velocity = np.asarray(observation["velocity"], dtype=np.float64).reshape(n, -1)
+        actions = []
+        for i in range(n):
+            self._update_standoff(clocks[i], float(velocity[i, 0]))
+            if goal.ndim == 1:
+                actions.append(self._act(observation["lidar"], goal, observation["velocity"], peds))
+            else:
+                actions.append(self._act(observation["lidar"][i], goal[i], observation["velocity"][i],
+                                         None if peds is None else peds[i]))
+        return (actions[0] if goal.ndim == 1 else np.stack(actions)), clocks
+
+    def _update_standoff(self, clock: np.ndarray, speed: float) -> None:
+        """One control period on ``clock`` = (s standing, s of boldness left); sets ``self.bold``."""
+        period = self.planner.config.control_period
+        if self.mode == "dwa" or self.bold_time <= 0:
+            self.bold = False
+            return
+        if clock[1] <= 0 and clock[0] >= self.patience - 1e-9:  # (the sum of periods rounds down)
+            clock[:] = (0.0, self.bold_time)
+        self.bold = clock[1] > 0
+        clock[1] = max(clock[1] - period, 0.0)
+        clock[0] = clock[0] + period if abs(speed) < STANDING_SPEED else 0.0
 
 
 def make_policy(name: str, env_id: str | None = None, **kwargs) -> DWAPolicy:
