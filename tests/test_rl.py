@@ -304,6 +304,16 @@ def test_the_shield_cuts_the_speed_only_where_the_arc_would_touch_a_lidar_point(
     assert blocked[0] < free[0] and blocked[1] == free[1]
     with pytest.raises(ValueError, match="needs the observation's lidar"):
         map_action("shielded", action)
+    # Stopped 1 cm short of a point dead ahead: a fast turn would swing the front corner onto it within one
+    # step, a slow one does not; the speed stays 0
+    from proxemo_sim.rl.actions import shield_scales
+    from proxemo_sim.sim.jackal import FOOTPRINT_HALF_LENGTH
+
+    near = open_ranges.copy()
+    near[359:361] = FOOTPRINT_HALF_LENGTH + 0.05 + 0.01 - 0.12
+    forward, turn = shield_scales(0.5, 1.0, near)
+    assert forward == 0.0 and 0.0 < turn < 1.0
+    assert shield_scales(0.0, 0.0, near) == (1.0, 1.0)  # standing still is always allowed
     env = MappedActions(gym.make("proxemo_sim/SocialNav-v6", num_pedestrians=0), "shielded")
     env.reset(seed=0)
     _, _, _, _, info = env.step(np.array([1.0, 0.0], np.float32))

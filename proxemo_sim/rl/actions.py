@@ -10,11 +10,15 @@ Training wraps the environments with :class:`MappedActions`; a saved agent appli
 ``shielded``: ``forward``, then a safety shield on the last scan, the kind of filter a real robot's base
 controller runs under a learnt policy: the commanded arc (constant v and omega) is rolled out for
 ``SHIELD_HORIZON`` s; if the Jackal's footprint, grown by ``SHIELD_MARGIN``, would touch a lidar point on the
-way, the forward speed is cut to the largest of ``SHIELD_SCALES`` that stays clear (0 at worst, turning kept).
+way, the forward speed is cut to the largest of ``SHIELD_SCALES`` that stays clear; where even a stop leaves the
+commanded turn sweeping a corner onto a point within the next step, the turn is cut likewise. The scan covers
+270 degrees: what lies behind the rear corners the shield cannot see.
 Lidar points are static to it: a person walking into a stopped robot is still the person's doing.
 """
 
 from __future__ import annotations
+
+import math
 
 import gymnasium as gym
 import numpy as np
@@ -42,11 +46,12 @@ def map_action(name: str, action: np.ndarray, observation: dict | None = None) -
             if observation is None or "lidar" not in observation:
                 raise ValueError("the shielded action map needs the observation's lidar")
             lidar = np.asarray(observation["lidar"], dtype=np.float64)
-            if a.ndim == 1:
-                a[0] *= shield_scale(a[0], a[1], lidar)
-            else:
-                for i in range(a.shape[0]):
-                    a[i, 0] *= shield_scale(a[i, 0], a[i, 1], lidar[i])
+            rows = a.reshape(-1, 2)
+            scans = lidar.reshape(rows.shape[0], -1)
+            for i in range(rows.shape[0]):
+                forward, turn = shield_scales(rows[i, 0], rows[i, 1], scans[i])
+                rows[i, 0] *= forward
+                rows[i, 1] *= turn
         return a
     raise ValueError(f"unknown action map {name!r}; expected one of {', '.join(ACTION_MAPS)}")
 
@@ -54,38 +59,50 @@ def map_action(name: str, action: np.ndarray, observation: dict | None = None) -
 def shield_scale(v_action: float, omega_action: float, ranges: np.ndarray) -> float:
     """The largest of ``SHIELD_SCALES`` by which the forward command may go on without the grown footprint
     touching a lidar point within ``SHIELD_HORIZON`` (actions normalised as the env's)."""
+    return shield_scales(v_action, omega_action, ranges)[0]
+
+
+def shield_scales(v_action: float, omega_action: float, ranges: np.ndarray) -> tuple[float, float]:
+    """(forward, turn) scales of the shield: the largest of ``SHIELD_SCALES`` for the forward command whose arc
+    keeps the grown footprint off every lidar point for ``SHIELD_HORIZON``; where even stopping leaves the
+    commanded turn sweeping a corner onto a point within the next ``SHIELD_STEP``, the turn is cut the same way
+    (only the next step's, and points the footprint already holds are left out, so that the robot, which cannot
+    reverse, can always turn away slowly)."""
     from proxemo_sim.fusion.costmap import scan_points
     from proxemo_sim.sim.jackal import FOOTPRINT_HALF_LENGTH, FOOTPRINT_HALF_WIDTH
 
-    v = float(v_action) * ENV_MAX_SPEEDS[0]
-    if v <= 0.0:
-        return 1.0
+    v = max(float(v_action), 0.0) * ENV_MAX_SPEEDS[0]
     omega = float(omega_action) * ENV_MAX_SPEEDS[1]
-    n = len(ranges)
     half = np.radians(LIDAR_FOV_DEG) / 2
-    xy, _ = scan_points(ranges, np.linspace(-half, half, n), float(ranges.max()) + 1.0)
-    reach = v * SHIELD_HORIZON + FOOTPRINT_HALF_LENGTH + SHIELD_MARGIN
-    xy = xy[np.hypot(xy[:, 0], xy[:, 1]) < reach + 0.5]
-    if len(xy) == 0:
-        return 1.0
+    xy, _ = scan_points(ranges, np.linspace(-half, half, len(ranges)), float(ranges.max()) + 1.0)
     hx, hy = FOOTPRINT_HALF_LENGTH + SHIELD_MARGIN, FOOTPRINT_HALF_WIDTH + SHIELD_MARGIN
+    reach = v * SHIELD_HORIZON + math.hypot(hx, hy)
+    xy = xy[np.hypot(xy[:, 0], xy[:, 1]) < reach + 0.1]
+    if len(xy) == 0:
+        return 1.0, 1.0
     t = np.arange(1, int(round(SHIELD_HORIZON / SHIELD_STEP)) + 1) * SHIELD_STEP
-    for scale in SHIELD_SCALES:
-        if scale == 0.0:
-            return 0.0
-        vs = v * scale
-        yaw = omega * t
-        if abs(omega) > 1e-9:
-            px, py = vs / omega * np.sin(yaw), vs / omega * (1 - np.cos(yaw))
+
+    def clear(vs: float, ws: float, points: np.ndarray, t: np.ndarray = t) -> bool:
+        yaw = ws * t
+        if abs(ws) > 1e-9:
+            px, py = vs / ws * np.sin(yaw), vs / ws * (1 - np.cos(yaw))
         else:
             px, py = vs * t, np.zeros_like(t)
-        dx = xy[None, :, 0] - px[:, None]
-        dy = xy[None, :, 1] - py[:, None]
+        dx = points[None, :, 0] - px[:, None]
+        dy = points[None, :, 1] - py[:, None]
         c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
         lx, ly = c * dx + s * dy, -s * dx + c * dy  # the points in each pose's frame
-        if not np.any((np.abs(lx) < hx) & (np.abs(ly) < hy)):
-            return scale
-    return 0.0
+        return not np.any((np.abs(lx) < hx) & (np.abs(ly) < hy))
+
+    if v > 0.0:
+        for scale in SHIELD_SCALES[:-1]:
+            if clear(v * scale, omega, xy):
+                return scale, 1.0
+    outside = xy[~((np.abs(xy[:, 0]) < hx) & (np.abs(xy[:, 1]) < hy))]
+    for scale in SHIELD_SCALES:
+        if scale == 0.0 or clear(0.0, omega * scale, outside, t[:1]):  # the next step's sweep only
+            return (0.0 if v > 0.0 else 1.0), scale
+    return 0.0, 0.0
 
 
 class MappedActions(gym.Wrapper):
