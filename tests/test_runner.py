@@ -55,6 +55,15 @@ def test_a_shipped_agent_is_found_by_name_and_navigates(name, env_id):
     assert result["success"] == 1.0  # seed 0 is one of its successes on its own version (eval JSONs beside it)
 
 
+def test_the_shielded_agent_is_found_by_name_and_keeps_its_shield():
+    from proxemo_sim.eval.runner import load_policy
+
+    policy, env_kwargs = load_policy("ppo_mixed_shield")
+    assert policy.action_map == "shielded" and env_kwargs == {}
+    result = run_episode("ppo_mixed_shield", "proxemo_sim/Doorway-v6", seed=0)
+    assert result["success"] == 1.0  # seed 0 is one of its successes (eval_v6_seed20000_50.json beside it)
+
+
 def test_an_agent_folder_cannot_set_the_task_it_is_scored_on():
     from proxemo_sim.eval.runner import observation_kwargs
 
