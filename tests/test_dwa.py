@@ -439,5 +439,13 @@ def test_a_standoff_makes_the_social_planner_go_as_plain_dwa_does():
     for _ in range(40):
         _, state = never.predict(obs, state=state)
         assert not never.bold
+    # batched: each environment keeps its own clocks, and a new episode restarts only its own
+    batch = {k: np.stack([v, v]) for k, v in obs.items()}
+    state = None
+    for _ in range(12):
+        _, state = policy.predict(batch, state=state, episode_start=np.zeros(2, bool))
+    assert state.shape == (2, 2) and np.all(state[:, 1] > 0)  # both bold after 1 s of standing
+    _, state = policy.predict(batch, state=state, episode_start=np.array([True, False]))
+    assert state[0, 1] == 0.0 and state[1, 1] > 0
     with pytest.raises(ValueError, match="patience must be a finite number"):
         make_policy("dwa-proxemo", patience=-1.0)

@@ -296,7 +296,7 @@ def test_the_shield_cuts_the_speed_only_where_the_arc_would_touch_a_lidar_point(
     side = open_ranges.copy()
     side[0:10] = 0.45  # points beside and behind, off the arc of a straight run
     assert shield_scale(0.5, 0.0, side) == 1.0
-    # in map_action: forward's speed mapping, then the cut; the yaw command is never touched
+    # in map_action: forward's speed mapping, then the cut (here of the speed only: turning in place is clear)
     action = np.array([0.0, 0.3], np.float32)  # forward 0.5 (1 m/s), turn
     free = map_action("shielded", action, {"lidar": open_ranges})
     np.testing.assert_array_equal(free, map_action("forward", action))
@@ -314,7 +314,20 @@ def test_the_shield_cuts_the_speed_only_where_the_arc_would_touch_a_lidar_point(
     forward, turn = shield_scales(0.5, 1.0, near)
     assert forward == 0.0 and 0.0 < turn < 1.0
     assert shield_scales(0.0, 0.0, near) == (1.0, 1.0)  # standing still is always allowed
+    # closer still, inside the 5 cm margin: the corner's sweep against the footprint itself still cuts a fast turn
+    near[359:361] = FOOTPRINT_HALF_LENGTH + 0.015 - 0.12
+    assert shield_scales(0.0, 1.0, near)[1] < 1.0
+    # batched: one scan per action, each cut on its own
+    both = map_action("shielded", np.stack([action, action]), {"lidar": np.stack([open_ranges, wall])})
+    np.testing.assert_array_equal(both[0], free)
+    np.testing.assert_array_equal(both[1], blocked)
+    with pytest.raises(ValueError, match="one scan per action"):
+        map_action("shielded", np.stack([action, action]), {"lidar": open_ranges})
+    # the wrapper shields with the observation the agent acted on: the scan of the last reset or step
     env = MappedActions(gym.make("proxemo_sim/SocialNav-v6", num_pedestrians=0), "shielded")
-    env.reset(seed=0)
-    _, _, _, _, info = env.step(np.array([1.0, 0.0], np.float32))
-    assert np.isfinite(info["robot_velocity"]).all()
+    obs, _ = env.reset(seed=0)
+    assert env._last_obs is obs
+    full = np.array([1.0, 0.0], np.float32)
+    np.testing.assert_array_equal(env.action(full), map_action("shielded", full, obs))
+    obs, _, _, _, _ = env.step(full)
+    assert env._last_obs is obs

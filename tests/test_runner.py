@@ -61,7 +61,7 @@ def test_the_shielded_agent_is_found_by_name_and_keeps_its_shield():
     policy, env_kwargs = load_policy("ppo_mixed_shield")
     assert policy.action_map == "shielded" and env_kwargs == {}
     result = run_episode("ppo_mixed_shield", "proxemo_sim/Doorway-v6", seed=0)
-    assert result["success"] == 1.0  # seed 0 is one of its successes (eval_v6_seed20000_50.json beside it)
+    assert result["success"] == 1.0  # measured once (its card's figures are seeds 20000-20049)
 
 
 def test_an_agent_folder_cannot_set_the_task_it_is_scored_on():

@@ -36,7 +36,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     tr.add_argument("--lidar-clip", type=float, default=d.lidar_clip, help="social extractor: range clip (m)")
     tr.add_argument("--action-map", choices=("forward", "identity", "shielded"), default=d.action_map,
                     help="forward: the agent cannot reverse (the lidar looks ahead); shielded: forward, with the speed "
-                         "cut where the commanded arc would touch a lidar point within 0.8 s; identity: raw actions")
+                         "cut where the commanded arc would touch a lidar point within 0.8 s, and the turn where "
+                         "it would swing a corner onto one; identity: raw actions")
     tr.add_argument("--eval-every", type=int, default=d.eval_every, help="steps between evaluations (0: none)")
     tr.add_argument("--eval-episodes", type=int, default=d.eval_episodes)
     tr.add_argument("--checkpoint-every", type=int, default=d.checkpoint_every,

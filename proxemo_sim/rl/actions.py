@@ -24,7 +24,6 @@ import gymnasium as gym
 import numpy as np
 
 ACTION_MAPS = ("identity", "forward", "shielded")
-MAPS_NEEDING_OBSERVATION = ("shielded",)
 SHIELD_HORIZON = 0.8  # s of the commanded arc checked (0.8 m at 1 m/s; the Jackal stops in 0.1 s)
 SHIELD_MARGIN = 0.05  # m around the footprint
 SHIELD_SCALES = (1.0, 0.75, 0.5, 0.25, 0.0)  # forward-speed cuts tried, largest first
@@ -46,6 +45,9 @@ def map_action(name: str, action: np.ndarray, observation: dict | None = None) -
             if observation is None or "lidar" not in observation:
                 raise ValueError("the shielded action map needs the observation's lidar")
             lidar = np.asarray(observation["lidar"], dtype=np.float64)
+            if lidar.shape[:-1] != a.shape[:-1]:
+                raise ValueError(f"the shielded action map needs one scan per action: actions {a.shape}, lidar "
+                                 f"{lidar.shape}")
             rows = a.reshape(-1, 2)
             scans = lidar.reshape(rows.shape[0], -1)
             for i in range(rows.shape[0]):
@@ -64,10 +66,11 @@ def shield_scale(v_action: float, omega_action: float, ranges: np.ndarray) -> fl
 
 def shield_scales(v_action: float, omega_action: float, ranges: np.ndarray) -> tuple[float, float]:
     """(forward, turn) scales of the shield: the largest of ``SHIELD_SCALES`` for the forward command whose arc
-    keeps the grown footprint off every lidar point for ``SHIELD_HORIZON``; where even stopping leaves the
-    commanded turn sweeping a corner onto a point within the next ``SHIELD_STEP``, the turn is cut the same way
-    (only the next step's, and points the footprint already holds are left out, so that the robot, which cannot
-    reverse, can always turn away slowly)."""
+    keeps the footprint, grown by ``SHIELD_MARGIN``, off every lidar point for ``SHIELD_HORIZON``; where even
+    stopping leaves the commanded turn sweeping a corner onto a point within the next ``SHIELD_STEP``, the turn is
+    cut the same way (only the next step's, so that the robot, which cannot reverse, can always turn away slowly).
+    A point already inside the margin (a wall alongside) is held to the footprint itself: the robot may drive or
+    turn beside it, not into it."""
     from proxemo_sim.fusion.costmap import scan_points
     from proxemo_sim.sim.jackal import FOOTPRINT_HALF_LENGTH, FOOTPRINT_HALF_WIDTH
 
@@ -80,27 +83,29 @@ def shield_scales(v_action: float, omega_action: float, ranges: np.ndarray) -> t
     xy = xy[np.hypot(xy[:, 0], xy[:, 1]) < reach + 0.1]
     if len(xy) == 0:
         return 1.0, 1.0
+    close = (np.abs(xy[:, 0]) < hx) & (np.abs(xy[:, 1]) < hy)  # inside the margin now
+    box_x = np.where(close, FOOTPRINT_HALF_LENGTH, hx)[None, :]  # each point's half sizes of the box it must avoid
+    box_y = np.where(close, FOOTPRINT_HALF_WIDTH, hy)[None, :]
     t = np.arange(1, int(round(SHIELD_HORIZON / SHIELD_STEP)) + 1) * SHIELD_STEP
 
-    def clear(vs: float, ws: float, points: np.ndarray, t: np.ndarray = t) -> bool:
-        yaw = ws * t
+    def clear(vs: float, ws: float, steps: np.ndarray) -> bool:
+        yaw = ws * steps
         if abs(ws) > 1e-9:
             px, py = vs / ws * np.sin(yaw), vs / ws * (1 - np.cos(yaw))
         else:
-            px, py = vs * t, np.zeros_like(t)
-        dx = points[None, :, 0] - px[:, None]
-        dy = points[None, :, 1] - py[:, None]
+            px, py = vs * steps, np.zeros_like(steps)
+        dx = xy[None, :, 0] - px[:, None]
+        dy = xy[None, :, 1] - py[:, None]
         c, s = np.cos(yaw)[:, None], np.sin(yaw)[:, None]
         lx, ly = c * dx + s * dy, -s * dx + c * dy  # the points in each pose's frame
-        return not np.any((np.abs(lx) < hx) & (np.abs(ly) < hy))
+        return not np.any((np.abs(lx) < box_x) & (np.abs(ly) < box_y))
 
     if v > 0.0:
         for scale in SHIELD_SCALES[:-1]:
-            if clear(v * scale, omega, xy):
+            if clear(v * scale, omega, t):
                 return scale, 1.0
-    outside = xy[~((np.abs(xy[:, 0]) < hx) & (np.abs(xy[:, 1]) < hy))]
     for scale in SHIELD_SCALES:
-        if scale == 0.0 or clear(0.0, omega * scale, outside, t[:1]):  # the next step's sweep only
+        if scale == 0.0 or clear(0.0, omega * scale, t[:1]):  # the next step's sweep only
             return (0.0 if v > 0.0 else 1.0), scale
     return 0.0, 0.0
 

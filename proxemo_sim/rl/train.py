@@ -71,7 +71,7 @@ class RLTrainConfig:
     extractor: str = "social"  # social (fixed scaling, min-pooled scan: rl/features.py) | flat (raw values)
     lidar_pool: int = 8  # social extractor: beams per min-pooled group
     lidar_clip: float = 5.0  # social extractor: ranges clipped here (m) before scaling to [0, 1]
-    action_map: str = "forward"  # forward (never reverse: the scan looks ahead) | identity (rl/actions.py)
+    action_map: str = "forward"  # forward (never reverse) | shielded (forward behind a safety shield) | identity
     eval_every: int = 20_000  # environment steps between evaluations (0: none)
     checkpoint_every: int = 50_000  # steps between resumable checkpoints (PPO: whole rollouts; 0: none)
     resume: bool = False  # continue the run in ``out`` from its checkpoint
