@@ -230,3 +230,13 @@ def test_collision_rates_are_split_by_cause():
     unknown.step({**info, "collision": True}, True, False)  # v0-v2: no attribution
     assert np.isnan(unknown.metrics()["collision_robot"])
     assert "collision_robot_rate" not in aggregate([unknown.metrics()])
+
+
+def test_a_failed_reset_leaves_a_clear_error_not_a_broken_step():
+    from proxemo_sim.sim.placement import PlacementError
+
+    env = gym.make("proxemo_sim/AngryApproach-v6", num_pedestrians=10).unwrapped  # its start region holds one
+    with pytest.raises(PlacementError, match="could not place a pedestrian"):
+        env.reset(seed=0)
+    with pytest.raises(RuntimeError, match="call reset\\(\\) first"):
+        env.step(np.zeros(2, np.float32))

@@ -110,3 +110,4 @@ def test_v6_is_the_only_version_with_solid_bodies_and_the_argument_is_checked():
     assert not gym.make("proxemo_sim/SocialNav-v6", solid_bodies=False).unwrapped.world.solid_bodies
     with pytest.raises(ValueError, match="solid_bodies must be True or False"):
         gym.make("proxemo_sim/SocialNav-v6", solid_bodies="yes")
+

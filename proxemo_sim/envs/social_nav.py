@@ -499,6 +499,7 @@ class SocialNavEnv(gym.Env, EzPickle):
         }
 
     def reset(self, *, seed: int | None = None, options: dict | None = None):
+        self._episode_ready = False  # until this reset has finished (a crowd that cannot be placed raises)
         super().reset(seed=seed)
         if len(self.scenes) > 1:  # a mixture: this episode's scenario, from the seeded generator
             self._use_scene(self.scenes[int(self.np_random.integers(len(self.scenes)))])
@@ -513,9 +514,13 @@ class SocialNavEnv(gym.Env, EzPickle):
         self._prev_distance = self._distance
         info = self._info()
         info.update(is_success=False, collision=False, collided_with=None, physics_fault=False)
+        self._episode_ready = True
         return obs, info
 
     def step(self, action):
+        if not getattr(self, "_episode_ready", False):
+            raise RuntimeError("SocialNavEnv.step: no episode to step; call reset() first (the last reset() "
+                               "raised, or none was made)")
         a = np.asarray(action, dtype=np.float64)
         if a.shape != (2,):
             raise ValueError(f"action must have shape (2,) (v, omega in [-1, 1]), got shape {a.shape}")
