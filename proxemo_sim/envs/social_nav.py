@@ -308,6 +308,7 @@ class SocialNavEnv(gym.Env, EzPickle):
         arguments = dict(locals())
         super().__init__()  # (this reaches EzPickle.__init__ too, with no arguments: record them after it)
         EzPickle.__init__(self, **{k: v for k, v in arguments.items() if k not in ("self", "unknown", "__class__")})
+        self._episode_ready = False  # True once a reset() has finished: step() needs an episode
         if unknown:
             import inspect
 
@@ -518,7 +519,7 @@ class SocialNavEnv(gym.Env, EzPickle):
         return obs, info
 
     def step(self, action):
-        if not getattr(self, "_episode_ready", False):
+        if not self._episode_ready:
             raise RuntimeError("SocialNavEnv.step: no episode to step; call reset() first (the last reset() "
                                "raised, or none was made)")
         a = np.asarray(action, dtype=np.float64)

@@ -18,6 +18,7 @@ Lidar points are static to it: a person walking into a stopped robot is still th
 
 from __future__ import annotations
 
+import functools
 import math
 
 import gymnasium as gym
@@ -76,8 +77,7 @@ def shield_scales(v_action: float, omega_action: float, ranges: np.ndarray) -> t
 
     v = max(float(v_action), 0.0) * ENV_MAX_SPEEDS[0]
     omega = float(omega_action) * ENV_MAX_SPEEDS[1]
-    half = np.radians(LIDAR_FOV_DEG) / 2
-    xy, _ = scan_points(ranges, np.linspace(-half, half, len(ranges)), float(ranges.max()) + 1.0)
+    xy, _ = scan_points(ranges, _beam_angles(len(ranges)), float(ranges.max()) + 1.0)
     hx, hy = FOOTPRINT_HALF_LENGTH + SHIELD_MARGIN, FOOTPRINT_HALF_WIDTH + SHIELD_MARGIN
     reach = v * SHIELD_HORIZON + math.hypot(hx, hy)
     xy = xy[np.hypot(xy[:, 0], xy[:, 1]) < reach + 0.1]
@@ -108,6 +108,16 @@ def shield_scales(v_action: float, omega_action: float, ranges: np.ndarray) -> t
         if scale == 0.0 or clear(0.0, omega * scale, t[:1]):  # the next step's sweep only
             return (0.0 if v > 0.0 else 1.0), scale
     return 0.0, 0.0
+
+
+@functools.lru_cache(maxsize=4)
+def _beam_angles(n_beams: int) -> np.ndarray:
+    """The env lidar's beam angles for a scan of ``n_beams`` (read-only: shared between calls)."""
+    from proxemo_sim.sensors.lidar import LidarConfig
+
+    angles = LidarConfig(fov_deg=LIDAR_FOV_DEG, n_beams=n_beams).angles
+    angles.flags.writeable = False
+    return angles
 
 
 class MappedActions(gym.Wrapper):
