@@ -224,3 +224,21 @@ def test_the_benchmark_scene_has_ten_pedestrians_in_view_and_run_reports_every_f
     figures = benchmarks.run(quick=True)
     assert set(figures) == {"camera_us", "camera_visibility_us", "tracker_us", "perception_update_us"}
     assert all(np.isfinite(v) and v > 0 for v in figures.values())
+
+
+def test_detection_centres_are_the_mean_of_the_visible_root_and_hips():
+    from proxemo_sim.sensors.camera import _HIPS, detection_centres
+
+    rng = np.random.default_rng(3)
+    joints = rng.normal(size=(200, 16, 3))
+    joints[rng.random((200, 16)) < 0.4] = np.nan
+    joints[0, list(_HIPS)] = np.nan  # none of them: the mean of what is seen
+    centres = detection_centres(joints)
+    with np.errstate(invalid="ignore"):
+        hips = joints[:, list(_HIPS)]
+        ok = np.isfinite(hips[..., 0])
+        expected = np.where(ok[..., None], hips, 0.0).sum(axis=1) / np.maximum(ok.sum(axis=1), 1)[:, None]
+        lost = ~ok.any(axis=1)
+        expected[lost] = np.nanmean(joints[lost], axis=1)
+    assert lost[0]
+    np.testing.assert_array_equal(centres, expected)

@@ -54,6 +54,9 @@ def test_bench_writes_json(tmp_path):
                                         "costmap", "info", "other"))):
             assert sum(figures[f"share_{s}"] for s in stages) == pytest.approx(1.0)
             assert all(figures[f"{s}_us"] >= 0 for s in stages if s != "other")
+    rounds = data["full_over_lidar_rounds"]
+    assert data["full_over_lidar"] == pytest.approx(rounds["full_step_us"] / rounds["lidar_step_us"])
+    assert rounds["rounds"] == 2 and rounds["full_step_us"] > 0
     assert not list(tmp_path.glob("*.tmp"))
 
 

@@ -249,3 +249,60 @@ def test_the_social_planner_passes_a_person_in_a_narrow_corridor_instead_of_free
         speeds[comfort] = float(command[0])
     assert speeds["lethal"] < 0.2  # the comfort space (0.9 m) closes the corridor: it crawls, turning away
     assert speeds["graded"] > 0.3  # it goes on, past the person, 0.9 m from their legs
+
+
+def _disc_reference(field, xs, ys, use, radius, group, cap, res, half):
+    """The stamping rule spelt out: each used point, rasterised to its cell, lowers every cell within
+    radius + cap of it to (distance between cell centres) - radius (float32, the kernel's table values)."""
+    n = field.shape[0]
+    rows, cols = np.mgrid[0:n, 0:n]
+    for p in np.flatnonzero(use):
+        c0 = int(math.floor(xs[p] / res + 0.5)) + half
+        r0 = int(math.floor(ys[p] / res + 0.5)) + half
+        d = (np.sqrt(((rows - r0) ** 2 + (cols - c0) ** 2).astype(np.float64)) * np.float64(np.float32(res)))
+        value = d.astype(np.float32) - np.float32(radius[p])
+        near = d <= radius[p] + cap + res
+        field[near] = np.minimum(field[near], value[near])
+
+
+def test_the_disc_stamp_equals_the_rule_bit_for_bit():
+    """The square stamp (one table row per grid row, no chord) gives exactly what the disc rule gives, for
+    points on and off the map and several radii."""
+    from proxemo_sim.fusion.costmap import _stamp_discs
+
+    rng = np.random.default_rng(4)
+    cap, res, half = np.float32(0.35), np.float32(0.05), 20
+    for _ in range(20):
+        m = 60
+        xs, ys = rng.uniform(-1.5, 1.5, m), rng.uniform(-1.5, 1.5, m)
+        use = rng.random(m) < 0.9
+        group = rng.integers(0, 3, m).astype(np.int32)
+        radius = np.array([0.333, 0.5, 1.2], np.float32)[group]
+        a = np.full((2 * half + 1,) * 2, cap, np.float32)
+        b = a.copy()
+        _stamp_discs(a, xs, ys, use, radius, group, 3, cap, res, half)
+        _disc_reference(b, xs, ys, use, radius, group, float(cap), float(res), half)
+        np.testing.assert_array_equal(a, b)
+
+
+def test_scan_points_are_numpys_formula_and_the_trig_cache_follows_the_values():
+    from proxemo_sim.fusion.costmap import scan_points
+
+    rng = np.random.default_rng(0)
+    angles = default_angles()
+    ranges = rng.uniform(0.0, 12.0, angles.size)
+    xy, has = scan_points(ranges, angles, 10.0)
+    np.testing.assert_array_equal(xy[:, 0], LIDAR_OFFSET[0] + ranges * np.cos(angles))
+    np.testing.assert_array_equal(xy[:, 1], LIDAR_OFFSET[1] + ranges * np.sin(angles))
+    np.testing.assert_array_equal(has, (ranges > 0) & (ranges < 10.0))
+    turned = angles.copy()
+    turned += 0.1  # new values in an array the cache has not seen: new trigonometry
+    xy2, _ = scan_points(ranges, turned, 10.0)
+    np.testing.assert_array_equal(xy2[:, 0], LIDAR_OFFSET[0] + ranges * np.cos(turned))
+    turned[3] = np.nan
+    with pytest.raises(ValueError, match="must be finite"):
+        scan_points(ranges, turned, 10.0)
+    bad = ranges.copy()
+    bad[5] = -1.0
+    with pytest.raises(ValueError, match=">= 0"):
+        scan_points(bad, angles, 10.0)

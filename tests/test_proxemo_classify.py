@@ -54,6 +54,22 @@ def test_fill_missing_interpolates_in_time():
     np.testing.assert_allclose(filled[0, 3, 7], x[0, 3, others].mean(axis=0))
 
 
+def test_fill_missing_is_np_interp_bit_for_bit():
+    """The compiled gap filling gives what np.interp over each joint coordinate's valid frames gives."""
+    rng = np.random.default_rng(2)
+    for _ in range(40):
+        x = rng.normal(size=(2, 75, 16, 3))
+        x[rng.random((2, 75, 16)) < rng.uniform(0.05, 0.9)] = np.nan
+        filled, _ = fill_missing(x)
+        t = np.arange(75)
+        for b in range(2):
+            for j in range(16):
+                ok = np.isfinite(x[b, :, j]).all(axis=1)
+                if 0 < ok.sum() < 75:
+                    for c in range(3):
+                        np.testing.assert_array_equal(filled[b, :, j, c], np.interp(t, t[ok], x[b, ok, j, c]))
+
+
 def test_predict_proba_handles_nan_and_empty_windows(tmp_path):
     torch.manual_seed(0)
     save_model(tmp_path, build_model("fast"), {"model": "fast", "n_groups": 4, "window": 75})

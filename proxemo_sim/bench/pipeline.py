@@ -196,6 +196,24 @@ def bench_config(scenario: str, pedestrians: int, config: str, steps: int, warmu
     return result
 
 
+def bench_full_over_lidar(scenario: str, pedestrians: int, steps: int, warmup: int, rounds: int = 5) -> dict:
+    """The full-perception step against the lidar-only step, timed in alternating rounds on the same two envs
+    (each round drives the same episodes again), so that a slow spell of a shared machine falls on both:
+    the median of each configuration's round medians and their ratio (issue 20's figure)."""
+    envs = {config: _make_env(scenario, pedestrians, config) for config in ("lidar", "full")}
+    rounds_us: dict[str, list[float]] = {config: [] for config in envs}
+    try:
+        for _ in range(rounds):
+            for config, env in envs.items():
+                rounds_us[config].append(_timed(env, steps, warmup)["env_step_us"])
+    finally:
+        for env in envs.values():
+            env.close()
+    lidar, full = float(np.median(rounds_us["lidar"])), float(np.median(rounds_us["full"]))
+    return {"lidar_step_us": lidar, "full_step_us": full, "full_over_lidar": full / lidar, "rounds": rounds,
+            "steps_per_round": steps}
+
+
 def _env_factory(env_id: str, pedestrians: int):
     import gymnasium as gym
 

@@ -20,7 +20,6 @@ from proxemo_sim.fusion.proxemics import (
     FIXED_INNER_SPACE,
     VIEW_WEIGHTS,
     comfort_space,
-    inflation_radius_from_spread,
 )
 from proxemo_sim.gait.views import view_angle_of, view_group_of
 from proxemo_sim.sim import jackal
@@ -140,30 +139,48 @@ def estimate_comfort(probs: np.ndarray | None) -> float:
     return float(comfort_space(np.asarray(probs, dtype=np.float64)))
 
 
-def pedestrian_table(estimates: list, max_tracked: int) -> np.ndarray:
+def estimate_terms(estimates: list) -> list[tuple[float, float]]:
+    """(comfort radius the robot believes in, lidar depth spread of the person's beams) per estimate, in m:
+    what the pedestrians table and the costmap both read, computed once a step."""
+    return [(estimate_comfort(est.emotion_probs), float(np.ptp(est.dh)) if len(est.dh) else 0.0)
+            for est in estimates]
+
+
+def pedestrian_table(estimates: list, max_tracked: int, terms: list[tuple[float, float]] | None = None) -> np.ndarray:
     """The (K, 17) ``pedestrians`` observation from perception estimates, nearest first, zero-padded.
 
-    Columns: ``PEDESTRIAN_FIELDS`` (``envs/observations.py``)."""
+    Columns: ``PEDESTRIAN_FIELDS`` (``envs/observations.py``). ``terms``: :func:`estimate_terms` of the
+    estimates, when the caller has them already."""
+    terms = estimate_terms(estimates) if terms is None else terms
     table = np.zeros((max_tracked, len(PEDESTRIAN_FIELDS)), np.float32)
     table[:, 13:15] = -1.0
-    order = sorted(estimates, key=lambda e: math.hypot(*e.position))[:max_tracked]
-    for row, est in enumerate(order):
+    order = sorted(range(len(estimates)), key=lambda i: math.hypot(*estimates[i].position))[:max_tracked]
+    for row, i in enumerate(order):
+        est = estimates[i]
         emo, grp = marginals(est.emotion_probs)
         beams = np.asarray(est.beams)
-        spread = float(np.ptp(est.dh)) if len(est.dh) else 0.0
-        table[row] = (*est.position, *est.velocity, *emo, *grp, estimate_comfort(est.emotion_probs),
+        comfort, spread = terms[i]
+        table[row] = (*est.position, *est.velocity, *emo, *grp, comfort,
                       beams.min() if beams.size else -1, beams.max() if beams.size else -1, spread, 1.0)
     return table
 
 
-def proxemic_humans(estimates: list, use_emotions: bool) -> list[tuple[np.ndarray, float]]:
-    """(beam indices, r_eff) per tracked person with lidar beams, for ``build_costmap``."""
+def proxemic_humans(estimates: list, use_emotions: bool,
+                    terms: list[tuple[float, float]] | None = None) -> list[tuple[np.ndarray, float]]:
+    """(beam indices, r_eff) per tracked person with lidar beams, for ``build_costmap``; ``terms`` as for
+    :func:`pedestrian_table`."""
     humans = []
-    for est in estimates:
+    for i, est in enumerate(estimates):
         beams = np.asarray(est.beams, dtype=np.int64)
         if beams.size == 0:
             continue
-        comfort = estimate_comfort(est.emotion_probs if use_emotions else None)
-        spread = float(np.ptp(est.dh)) if len(est.dh) else 0.0
-        humans.append((beams, float(inflation_radius_from_spread(comfort, spread))))
+        if terms is None:
+            comfort = estimate_comfort(est.emotion_probs if use_emotions else None)
+            spread = float(np.ptp(est.dh)) if len(est.dh) else 0.0
+        else:
+            comfort, spread = terms[i] if use_emotions else (FIXED_INNER_SPACE, terms[i][1])
+        if not (math.isfinite(comfort) and comfort >= 0 and math.isfinite(spread) and spread >= 0):
+            raise ValueError(f"proxemic_humans: comfort and spread must be finite and >= 0, got {comfort!r}, "
+                             f"{spread!r}")
+        humans.append((beams, max(comfort - spread, FIXED_INNER_SPACE)))  # inflation_radius_from_spread
     return humans

@@ -450,15 +450,15 @@ class SocialNavEnv(gym.Env, EzPickle):
         }
         if self._default_observations:
             return obs
-        if "pedestrians" in self.observation_keys:
-            from proxemo_sim.envs.social_features import pedestrian_table
+        from proxemo_sim.envs.social_features import estimate_terms, pedestrian_table, proxemic_humans
 
-            obs["pedestrians"] = pedestrian_table(self.estimates, self.max_tracked)
+        terms = estimate_terms(self.estimates)  # each person's comfort and depth spread, once for both readers
+        if "pedestrians" in self.observation_keys:
+            obs["pedestrians"] = pedestrian_table(self.estimates, self.max_tracked, terms)
         if self.costmap_config is not None:
-            from proxemo_sim.envs.social_features import proxemic_humans
             from proxemo_sim.fusion.costmap import build_costmap
 
-            humans = proxemic_humans(self.estimates, use_emotions=self.classifier_name != "none")
+            humans = proxemic_humans(self.estimates, use_emotions=self.classifier_name != "none", terms=terms)
             self.costmap = build_costmap(scan.ranges, self.lidar.angles, humans, self.costmap_config,
                                          self.lidar_config.max_range)
             obs["costmap"] = self.costmap.grid[None]

@@ -153,18 +153,22 @@ def _stamp_discs(field, xs, ys, use, radius, group, n_groups, cap, resolution, h
     """field = min(field, |cell - point cell| - radius) over the disc of radius + cap of each used point.
 
     Points are rasterised to their cell and taken group by group (one radius per group); a cell
-    already stamped by its group is skipped. Rows of a disc are walked in memory order, distances
-    come from a table.
+    already stamped by its group is skipped. Each point stamps the whole square of side 2k + 1 around
+    its cell (k = ceil((radius + cap) / resolution)), from a table of distances: a cell of the square
+    beyond the disc gets a value above ``cap``, and ``field`` is never above ``cap``, so the square
+    gives the disc's result exactly, with a fixed row length the compiler vectorises and no square
+    root per row.
     """
     n_rows, n_cols = field.shape
     k_max = 0
     for p in range(xs.size):
         if use[p]:
             k_max = max(k_max, int(math.ceil((radius[p] + cap) / resolution)))
-    table = np.empty((k_max + 1, 2 * k_max + 1), dtype=np.float32)
-    for a in range(k_max + 1):
-        for b in range(2 * k_max + 1):
-            table[a, b] = math.sqrt(a * a + (b - k_max) ** 2) * resolution
+    side = 2 * k_max + 1
+    table = np.empty((side, side), dtype=np.float32)  # table[a, b]: the distance of offset (a - k_max, b - k_max)
+    for a in range(side):
+        for b in range(side):
+            table[a, b] = math.sqrt((a - k_max) ** 2 + (b - k_max) ** 2) * resolution
     seen = np.full((n_rows, n_cols), -1, dtype=np.int32)
     for g in range(n_groups):
         for p in range(xs.size):
@@ -173,22 +177,21 @@ def _stamp_discs(field, xs, ys, use, radius, group, n_groups, cap, resolution, h
             c0 = int(math.floor(xs[p] / resolution + 0.5)) + half
             r0 = int(math.floor(ys[p] / resolution + 0.5)) + half
             rad = radius[p]
-            reach = rad + cap
-            k = int(math.ceil(reach / resolution))
+            k = int(math.ceil((rad + cap) / resolution))
             if r0 + k < 0 or r0 - k >= n_rows or c0 + k < 0 or c0 - k >= n_cols:
                 continue  # the disc misses the map
             if 0 <= r0 < n_rows and 0 <= c0 < n_cols:
                 if seen[r0, c0] == g:
                     continue
                 seen[r0, c0] = g
+            j0, j1 = max(c0 - k, 0), min(c0 + k, n_cols - 1)
+            n = j1 - j0 + 1
+            b0 = j0 - c0 + k_max
             for i in range(max(r0 - k, 0), min(r0 + k, n_rows - 1) + 1):
-                di = abs(i - r0)
-                w = int(math.sqrt(max(reach * reach - (di * resolution) ** 2, 0.0)) / resolution) + 1
-                trow = table[di]
-                off = k_max - c0
-                frow = field[i]
-                for j in range(max(c0 - w, 0), min(c0 + w, n_cols - 1) + 1):
-                    frow[j] = min(frow[j], trow[j + off] - rad)  # branch-free, so the loop vectorises
+                frow = field[i, j0:j1 + 1]
+                trow = table[i - r0 + k_max, b0:b0 + n]
+                for t in range(n):  # non-negative offsets into row views: no wrap-around test, vectorised
+                    frow[t] = min(frow[t], trow[t] - rad)
 
 
 @numba.njit(cache=True, fastmath=True)
@@ -256,16 +259,47 @@ def _stamp_capsules(field, rows, cols, sweep_rows, sweep_cols, radius, cap, reso
 def _costs_from_clearance(field, grid, margin, band, decay, lethal, inscribed):
     top = inscribed - 1
     for i in range(field.shape[0]):
+        frow, grow = field[i], grid[i]
         for j in range(field.shape[1]):
-            e = field[i, j]
-            if e <= 0.0:
-                grid[i, j] = lethal
+            e = frow[j]
+            if e > band:  # most cells: free (e > band >= margin >= 0), tested first
+                grow[j] = 0
+            elif e <= 0.0:
+                grow[j] = lethal
             elif e <= margin:
-                grid[i, j] = inscribed
-            elif e <= band:
-                grid[i, j] = max(1, min(top, int(round(top * math.exp(-decay * (e - margin))))))
+                grow[j] = inscribed
             else:
-                grid[i, j] = 0
+                grow[j] = max(1, min(top, int(round(top * math.exp(-decay * (e - margin))))))
+
+
+@numba.njit(cache=True)
+def _points_of_scan(r, cos, sin, max_range, ox, oy, xy, has_return):
+    """xy = lidar offset + r (cos, sin) and the return mask, in place; 1 for a non-finite range, 2 for a negative
+    one, else 0. The same float operations as numpy's ``offset + r * cos(a)``, so the same bits."""
+    for i in range(r.size):
+        ri = r[i]
+        if not math.isfinite(ri):
+            return 1
+        if ri < 0.0:
+            return 2
+        xy[i, 0] = ox + ri * cos[i]
+        xy[i, 1] = oy + ri * sin[i]
+        has_return[i] = ri > 0.0 and ri < max_range
+    return 0
+
+
+# The beam angles of the last scan and their cosines and sines: a lidar's angles do not change, and the
+# trigonometry was a fifth of a costmap's time. Keyed by the values (a copy), not by the array object.
+_TRIG_CACHE: list = [np.zeros(0), np.zeros(0), np.zeros(0)]
+
+
+def _beam_trig(angles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    last = _TRIG_CACHE[0]
+    if last.shape != angles.shape or not np.array_equal(last, angles):
+        if not np.all(np.isfinite(angles)):
+            raise ValueError("ranges and angles must be finite (no-return beams read max_range, not inf or NaN)")
+        _TRIG_CACHE[:] = [angles.copy(), np.cos(angles), np.sin(angles)]
+    return _TRIG_CACHE[1], _TRIG_CACHE[2]
 
 
 def scan_points(ranges: np.ndarray, angles: np.ndarray, max_range: float) -> tuple[np.ndarray, np.ndarray]:
@@ -274,14 +308,17 @@ def scan_points(ranges: np.ndarray, angles: np.ndarray, max_range: float) -> tup
     a = np.asarray(angles, dtype=np.float64)
     if r.ndim != 1 or a.shape != r.shape:
         raise ValueError(f"ranges and angles must be 1-D of the same length, got shapes {r.shape} and {a.shape}")
-    if not (np.all(np.isfinite(r)) and np.all(np.isfinite(a))):
-        raise ValueError("ranges and angles must be finite (no-return beams read max_range, not inf or NaN)")
-    if np.any(r < 0):
-        raise ValueError("ranges must be >= 0")
     if not (math.isfinite(max_range) and max_range > 0):
         raise ValueError(f"max_range must be a positive finite number, got {max_range!r}")
-    xy = np.stack([LIDAR_OFFSET[0] + r * np.cos(a), LIDAR_OFFSET[1] + r * np.sin(a)], axis=-1)
-    return xy, (r > 0) & (r < max_range)
+    cos, sin = _beam_trig(a)
+    xy = np.empty((r.size, 2))
+    has_return = np.empty(r.size, dtype=np.bool_)
+    code = _points_of_scan(r, cos, sin, float(max_range), LIDAR_OFFSET[0], LIDAR_OFFSET[1], xy, has_return)
+    if code == 1:
+        raise ValueError("ranges and angles must be finite (no-return beams read max_range, not inf or NaN)")
+    if code == 2:
+        raise ValueError("ranges must be >= 0")
+    return xy, has_return
 
 
 def build_costmap(ranges: np.ndarray, angles: np.ndarray, humans: Sequence[tuple] = (),

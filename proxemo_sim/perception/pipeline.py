@@ -82,7 +82,6 @@ MOTION_VIEW_KAPPA = 4.0
 MOTION_VIEW_MIN_SPEED = 0.3  # m/s
 ASSOCIATION_MODES = ("camera", "oracle")
 WINDOW_FRAMES = ("centred", "camera")
-_EMPTY_BEAMS = np.zeros(0, dtype=np.int64)
 
 
 @dataclass(frozen=True)
@@ -399,10 +398,25 @@ class Perception:
         label = np.empty(len(scan.ranges), dtype=np.int64)
         _label_beams(local, scan.ranges, self._lidar_cos, self._lidar_sin, self._lidar_a0, self._lidar_da,
                      cfg.body_radius, math.radians(cfg.bearing_margin_deg), cfg.depth_gate, windows, label)
-        out = []
-        for k, (lo, hi) in enumerate(windows.tolist()):
-            out.append(lo + np.flatnonzero(label[lo:hi + 1] == k) if hi >= lo else _EMPTY_BEAMS)
-        return out
+        beams, ends = _beams_by_track(label, windows)
+        return np.split(beams, ends[:-1])
+
+
+@numba.njit(cache=True)
+def _beams_by_track(label, windows):
+    """Every track's beams (those labelled with it inside its window, ascending) one track after the
+    other, and where each track's run ends."""
+    k_tracks = windows.shape[0]
+    ends = np.empty(k_tracks, dtype=np.int64)
+    out = np.empty(label.size, dtype=np.int64)
+    n = 0
+    for k in range(k_tracks):
+        for i in range(max(windows[k, 0], 0), windows[k, 1] + 1):
+            if label[i] == k:
+                out[n] = i
+                n += 1
+        ends[k] = n
+    return out[:n], ends
 
 
 @numba.njit(cache=True)

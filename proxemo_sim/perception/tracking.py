@@ -188,7 +188,7 @@ class Tracker:
             seen.add(track.track_id)
         alive = []
         c, sn = math.cos(frame.base_pose[2]), math.sin(frame.base_pose[2])
-        bx, by = frame.base_pose[0], frame.base_pose[1]
+        bx, by = float(frame.base_pose[0]), float(frame.base_pose[1])
         for track in tracks:
             if track.track_id not in seen:
                 track.push(None)
@@ -197,7 +197,8 @@ class Tracker:
                     if cfg.reid_seconds > 0:
                         self.lost[track.true_index] = (track, frame.time)
                     continue
-            (px, py), (vx, vy) = track.world_position - (bx, by), track.world_velocity
+            wp, wv = track.world_position, track.world_velocity
+            px, py, vx, vy = float(wp[0]) - bx, float(wp[1]) - by, float(wv[0]), float(wv[1])
             track.position = np.array([c * px + sn * py, -sn * px + c * py])
             track.velocity = np.array([c * vx + sn * vy, -sn * vx + c * vy])
             alive.append(track)

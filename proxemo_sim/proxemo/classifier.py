@@ -8,6 +8,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
+import numba
 import numpy as np
 import torch
 
@@ -43,12 +44,7 @@ def fill_missing(joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     x = x.astype(np.float64)
     bad = ~np.isfinite(x).all(axis=3)  # (B, T, 16): a joint is missing if any coordinate is
     empty = bad.all(axis=(1, 2))
-    t = np.arange(x.shape[1])
-    for b, j in zip(*np.nonzero(bad.any(axis=1)), strict=True):
-        ok = ~bad[b, :, j]
-        if ok.any():
-            for c in range(3):
-                x[b, :, j, c] = np.interp(t, t[ok], x[b, ok, j, c])
+    _interpolate_gaps(x, bad)
     # Joints missing in every frame: the mean of the joints present in that frame.
     still = ~np.isfinite(x).all(axis=3)
     for b in np.nonzero(still.any(axis=(1, 2)) & ~empty)[0]:
@@ -58,6 +54,41 @@ def fill_missing(joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
                 x[b, f, still[b, f]] = x[b, f, frame_ok[f]].mean(axis=0)
     x[empty] = 0.0
     return x, empty
+
+
+@numba.njit(cache=True)
+def _interpolate_gaps(x, bad):
+    """In place: each missing joint (``bad``, (B, T, 16)) of a (B, T, 16, 3) batch from its valid frames, as
+    ``np.interp(t, t[ok], x[b, ok, j, c])`` gives it (the same formula, so the same bits): linear between the
+    valid frames around it, the nearest valid frame's value before the first and after the last. A joint
+    with no valid frame is left as it is."""
+    n_b, n_t, n_j = bad.shape
+    valid = np.empty(n_t, dtype=np.int64)
+    for b in range(n_b):
+        for j in range(n_j):
+            n = 0
+            for t in range(n_t):
+                if not bad[b, t, j]:
+                    valid[n] = t
+                    n += 1
+            if n == 0 or n == n_t:
+                continue
+            k = 0  # valid[k] is the first valid frame after t
+            for t in range(n_t):
+                while k < n and valid[k] < t:
+                    k += 1
+                if not bad[b, t, j]:
+                    continue
+                for c in range(3):
+                    if k == 0:
+                        x[b, t, j, c] = x[b, valid[0], j, c]
+                    elif k == n:
+                        x[b, t, j, c] = x[b, valid[n - 1], j, c]
+                    else:
+                        t0, t1 = valid[k - 1], valid[k]
+                        y0, y1 = x[b, t0, j, c], x[b, t1, j, c]
+                        slope = (y1 - y0) / (float(t1) - float(t0))
+                        x[b, t, j, c] = slope * (float(t) - float(t0)) + y0
 
 
 class EmotionClassifier:

@@ -181,16 +181,39 @@ class CameraFrame:
 def detection_centres(joints_cam: np.ndarray) -> np.ndarray:
     """(D, 16, 3) joints with NaN for missing -> (D, 3): mean of the visible root and hips, or of
     all visible joints where none of those is visible."""
-    joints_cam = np.asarray(joints_cam)
-    with np.errstate(invalid="ignore"):
-        hips = joints_cam[:, _HIPS]
-        ok = np.isfinite(hips[..., 0])
-        n = ok.sum(axis=1)
-        centre = np.where(ok[..., None], hips, 0.0).sum(axis=1) / np.maximum(n, 1)[:, None]
-        lost = n == 0
-        if lost.any():
+    joints_cam = np.ascontiguousarray(joints_cam, dtype=np.float64)
+    centre = np.empty((len(joints_cam), 3))
+    if _hip_centres(joints_cam, np.array(_HIPS), centre):
+        lost = ~np.isfinite(joints_cam[:, list(_HIPS), 0]).any(axis=1)
+        with np.errstate(invalid="ignore"):
             centre[lost] = np.nanmean(joints_cam[lost], axis=1)
     return centre
+
+
+@numba.njit(cache=True)
+def _hip_centres(joints, hips, centre):
+    """centre[d] = the mean of detection d's root and hips whose x is finite (added in that order, a missing one
+    as 0.0, as numpy's masked sum does); True if some detection has none of them (its row is left unset)."""
+    lost = False
+    for d in range(joints.shape[0]):
+        n = 0
+        sx = sy = sz = 0.0
+        for k in range(hips.size):
+            h = hips[k]
+            ok = math.isfinite(joints[d, h, 0])
+            vx = joints[d, h, 0] if ok else 0.0
+            vy = joints[d, h, 1] if ok else 0.0
+            vz = joints[d, h, 2] if ok else 0.0
+            if k == 0:
+                sx, sy, sz = vx, vy, vz
+            else:
+                sx, sy, sz = sx + vx, sy + vy, sz + vz
+            n += ok
+        if n == 0:
+            lost = True
+            continue
+        centre[d, 0], centre[d, 1], centre[d, 2] = sx / n, sy / n, sz / n
+    return lost
 
 
 def world_to_robot_xy(points_xy: np.ndarray, base_pose: np.ndarray) -> np.ndarray:
@@ -204,15 +227,16 @@ def world_to_robot_xy(points_xy: np.ndarray, base_pose: np.ndarray) -> np.ndarra
 # The visibility pass
 # ---------------------------------------------------------------------------------------------
 @numba.njit(cache=True)
-def _visibility(joints, origin, rot, fx, fy, cx, cy, width, height, zmin, zmax, radii, half, head_offset,
-                extension, parent, child, head, neck,
+def _visibility(joints, origin, rot, fx, fy, cx, cy, width, height, zmin, zmax, geom_size, geoms, head_offset,
+                shin_extension, shin_bones, parent, child, head, neck,
                 a_pos, a_mat, a_size, a_type, a_rbound, occlude, cam, visible):
     """Camera-frame joints and their visibility (FOV, range, occlusion) for all pedestrians at once.
 
-    ``joints`` (N, 16, 3) world; ``rot`` rows are the camera axes in the world; ``radii`` (N, 16)
-    the limb radius of each bone (15) and the head (last), ``half`` (N, 16) the capsules' segment
-    half-lengths, ``head_offset`` (N,) how far the head sphere's centre lies beyond the head joint,
-    ``extension`` (N, 15) how far each capsule reaches beyond its child joint (the shins of whole bodies);
+    ``joints`` (N, 16, 3) world; ``rot`` rows are the camera axes in the world; ``geom_size`` the model's
+    geom sizes and ``geoms`` (>= N, 16) each person's geoms (15 bones, then the head): column 0 the limb
+    radius, column 1 the capsule's segment half-length; ``head_offset`` (>= N,) how far the head sphere's
+    centre lies beyond the head joint; a bone's capsule reaches ``shin_extension[p] * shin_bones[b]`` beyond
+    its child joint (the shins of whole bodies);
     ``a_*`` the arena's blocking geoms; ``occlude`` False skips the occlusion test.
     Writes ``cam`` (N, 16, 3) and ``visible`` (N, 16).
     """
@@ -249,8 +273,8 @@ def _visibility(joints, origin, rot, fx, fy, cx, cy, width, height, zmin, zmax, 
             ey = joints[p, j, 1] - centre[p, 1]
             rmax = max(rmax, ex * ex + ey * ey)
         rr = 0.0
-        for b in range(radii.shape[1]):
-            rr = max(rr, radii[p, b])
+        for b in range(geoms.shape[1]):
+            rr = max(rr, geom_size[geoms[p, b], 0])
         bound[p] = math.sqrt(rmax) + rr
         zlo[p] -= rr
         zhi[p] += rr
@@ -275,15 +299,15 @@ def _visibility(joints, origin, rot, fx, fy, cx, cy, width, height, zmin, zmax, 
                     continue
                 for b in range(nb):
                     a0, a1 = parent[b], child[b]
-                    r = radii[q, b]
+                    r = geom_size[geoms[q, b], 0]
                     # The scene's capsule: centred between the joints along the bone, with the
                     # segment half-length the scene gives it (the bone minus its round ends).
                     vx = joints[q, a1, 0] - joints[q, a0, 0]
                     vy = joints[q, a1, 1] - joints[q, a0, 1]
                     vz = joints[q, a1, 2] - joints[q, a0, 2]
                     bone = math.sqrt(vx * vx + vy * vy + vz * vz)
-                    scale = half[q, b] / bone if bone > 1e-9 else 0.0
-                    shift = 0.5 * extension[q, b] / bone if bone > 1e-9 else 0.0
+                    scale = geom_size[geoms[q, b], 1] / bone if bone > 1e-9 else 0.0
+                    shift = 0.5 * (shin_extension[q] * shin_bones[b]) / bone if bone > 1e-9 else 0.0
                     qx = 0.5 * (joints[q, a0, 0] + joints[q, a1, 0]) + (shift - scale) * vx
                     qy = 0.5 * (joints[q, a0, 1] + joints[q, a1, 1]) + (shift - scale) * vy
                     qz = 0.5 * (joints[q, a0, 2] + joints[q, a1, 2]) + (shift - scale) * vz
@@ -304,7 +328,7 @@ def _visibility(joints, origin, rot, fx, fy, cx, cy, width, height, zmin, zmax, 
                     hz = joints[q, head, 2] + k * nz - oz
                     s = min(max((hx * ux + hy * uy + hz * uz) / (length * length), 0.0), 1.0)
                     ex, ey, ez = hx - s * ux, hy - s * uy, hz - s * uz
-                    r = radii[q, nb]
+                    r = geom_size[geoms[q, nb], 0]
                     blocked = ex * ex + ey * ey + ez * ez < r * r
                 if blocked:
                     break
@@ -334,6 +358,29 @@ def _visibility(joints, origin, rot, fx, fy, cx, cy, width, height, zmin, zmax, 
 
 
 _NO_DRAWS = np.zeros((0, N_JOINTS, 3))
+
+
+@numba.njit(cache=True)
+def _detected(visible, min_joints):
+    """Rows of ``visible`` (D, 16) with at least ``min_joints`` visible joints, ascending."""
+    out = np.empty(visible.shape[0], dtype=np.int64)
+    n = 0
+    for d in range(visible.shape[0]):
+        count = 0
+        for j in range(visible.shape[1]):
+            count += visible[d, j]
+        if count >= min_joints:
+            out[n] = d
+            n += 1
+    return out[:n]
+
+
+@numba.njit(cache=True)
+def _all_finite(x):
+    for v in x.ravel():
+        if not math.isfinite(v):
+            return False
+    return True
 
 
 @numba.njit(cache=True)
@@ -450,8 +497,6 @@ class SkeletonCamera:
 
     def _visibility(self, data, joints, n, position, rotation) -> tuple[np.ndarray, np.ndarray]:
         cfg = self.config
-        size = self.model.geom_size[self.pedestrian_geoms[:n]]
-        radii, half = size[..., 0], size[..., 1]
         cam = np.empty((n, N_JOINTS, 3))
         visible = np.empty((n, N_JOINTS), dtype=np.bool_)
         if cfg.view_limits:
@@ -460,14 +505,10 @@ class SkeletonCamera:
             width = height = zmax = math.inf
             zmin = 0.0
         _visibility(joints, position, rotation, self.fx, self.fy, self.cx, self.cy, width,
-                    height, zmin, zmax, radii, half, self._head_offset(n), self._extension(n),
-                    _PARENT, _CHILD, _HEAD, _NECK, *self._arena_pose(data), self._arena_size,
-                    self._arena_type, self._arena_rbound, bool(cfg.occlusion), cam, visible)
+                    height, zmin, zmax, self.model.geom_size, self.pedestrian_geoms, self._head_offset(n),
+                    self.bodies.shin_extension, SHIN_BONES, _PARENT, _CHILD, _HEAD, _NECK, *self._arena_pose(data),
+                    self._arena_size, self._arena_type, self._arena_rbound, bool(cfg.occlusion), cam, visible)
         return cam, visible
-
-    def _extension(self, n: int) -> np.ndarray:
-        """(n, 15) how far each bone's capsule reaches beyond its child joint (PedestrianBodies.shin_extension)."""
-        return self.bodies.shin_extension[:n, None] * SHIN_BONES
 
     def _head_offset(self, n: int) -> np.ndarray:
         offset = getattr(self.bodies, "head_offset", None)  # set per person by PedestrianBodies.set_bodies
@@ -492,7 +533,7 @@ class SkeletonCamera:
         cam, visible = self._visibility(data, joints, n, position, rotation)
         if rng is not None and cfg.joint_dropout > 0:
             visible &= rng.random(visible.shape) >= cfg.joint_dropout
-        detected = np.flatnonzero(np.count_nonzero(visible, axis=1) >= cfg.min_joints)
+        detected = _detected(visible, cfg.min_joints)
         cam, visible = cam[detected], visible[detected]
         draw = rng.standard_normal(cam.shape) if rng is not None and len(detected) else _NO_DRAWS
         _measure(cam, visible, draw, self.fx, self.fy, cfg.pixel_noise,
@@ -512,7 +553,7 @@ class SkeletonCamera:
         if n > len(self.pedestrian_geoms):
             raise ValueError(f"{n} pedestrians' joints given but the scene has bodies for "
                              f"{len(self.pedestrian_geoms)}")
-        if not np.all(np.isfinite(joints)):
+        if not _all_finite(joints):
             raise ValueError("pedestrian joints contain NaN or inf; expected finite world positions")
         return n
 
