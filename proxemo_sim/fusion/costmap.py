@@ -153,11 +153,11 @@ def _stamp_discs(field, xs, ys, use, radius, group, n_groups, cap, resolution, h
     """field = min(field, |cell - point cell| - radius) over the disc of radius + cap of each used point.
 
     Points are rasterised to their cell and taken group by group (one radius per group); a cell
-    already stamped by its group is skipped. Each point stamps the whole square of side 2k + 1 around
-    its cell (k = ceil((radius + cap) / resolution)), from a table of distances: a cell of the square
-    beyond the disc gets a value above ``cap``, and ``field`` is never above ``cap``, so the square
-    gives the disc's result exactly, with a fixed row length the compiler vectorises and no square
-    root per row.
+    already stamped by its group is skipped. Each point lowers the whole square of side 2k + 1 around
+    its cell (k = ceil((radius + cap) / resolution)) to a table of distances minus the radius, in one
+    array minimum (which the compiler vectorises, unlike a loop over the disc's rows): a cell of the
+    square beyond the disc gets a value above ``cap``, and ``field`` is never above ``cap``, so the
+    square gives the disc's result exactly.
     """
     n_rows, n_cols = field.shape
     k_max = 0
@@ -169,6 +169,9 @@ def _stamp_discs(field, xs, ys, use, radius, group, n_groups, cap, resolution, h
     for a in range(side):
         for b in range(side):
             table[a, b] = math.sqrt((a - k_max) ** 2 + (b - k_max) ** 2) * resolution
+    shifted = np.empty((side, side), dtype=np.float32)  # table - the current radius
+    shifted_for = np.float32(-1.0)  # the radius ``shifted`` holds (none yet; radii are >= 0, and no NaN test
+    # under fastmath)
     seen = np.full((n_rows, n_cols), -1, dtype=np.int32)
     for g in range(n_groups):
         for p in range(xs.size):
@@ -184,14 +187,15 @@ def _stamp_discs(field, xs, ys, use, radius, group, n_groups, cap, resolution, h
                 if seen[r0, c0] == g:
                     continue
                 seen[r0, c0] = g
+            if rad != shifted_for:
+                for a in range(side):
+                    for b in range(side):
+                        shifted[a, b] = table[a, b] - rad
+                shifted_for = rad
+            i0, i1 = max(r0 - k, 0), min(r0 + k, n_rows - 1)
             j0, j1 = max(c0 - k, 0), min(c0 + k, n_cols - 1)
-            n = j1 - j0 + 1
-            b0 = j0 - c0 + k_max
-            for i in range(max(r0 - k, 0), min(r0 + k, n_rows - 1) + 1):
-                frow = field[i, j0:j1 + 1]
-                trow = table[i - r0 + k_max, b0:b0 + n]
-                for t in range(n):  # non-negative offsets into row views: no wrap-around test, vectorised
-                    frow[t] = min(frow[t], trow[t] - rad)
+            block = field[i0:i1 + 1, j0:j1 + 1]
+            np.minimum(block, shifted[i0 - r0 + k_max:i1 - r0 + k_max + 1, j0 - c0 + k_max:j1 - c0 + k_max + 1], block)
 
 
 @numba.njit(cache=True, fastmath=True)
