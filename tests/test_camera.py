@@ -232,7 +232,7 @@ def test_detection_centres_are_the_mean_of_the_visible_root_and_hips():
     rng = np.random.default_rng(3)
     joints = rng.normal(size=(200, 16, 3))
     joints[rng.random((200, 16)) < 0.4] = np.nan
-    joints[0, list(_HIPS)] = np.nan  # none of them: the mean of what is seen
+    joints[:60, list(_HIPS)] = np.nan  # none of them: the mean of what is seen
     centres = detection_centres(joints)
     with np.errstate(invalid="ignore"):
         hips = joints[:, list(_HIPS)]
@@ -240,5 +240,5 @@ def test_detection_centres_are_the_mean_of_the_visible_root_and_hips():
         expected = np.where(ok[..., None], hips, 0.0).sum(axis=1) / np.maximum(ok.sum(axis=1), 1)[:, None]
         lost = ~ok.any(axis=1)
         expected[lost] = np.nanmean(joints[lost], axis=1)
-    assert lost[0]
+    assert lost[:60].all()
     np.testing.assert_array_equal(centres, expected)

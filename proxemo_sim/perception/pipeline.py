@@ -399,7 +399,8 @@ class Perception:
         _label_beams(local, scan.ranges, self._lidar_cos, self._lidar_sin, self._lidar_a0, self._lidar_da,
                      cfg.body_radius, math.radians(cfg.bearing_margin_deg), cfg.depth_gate, windows, label)
         beams, ends = _beams_by_track(label, windows)
-        return np.split(beams, ends[:-1])
+        bounds = [0, *ends.tolist()]
+        return [beams[bounds[k]:bounds[k + 1]] for k in range(len(tracks))]
 
 
 @numba.njit(cache=True)

@@ -180,21 +180,21 @@ class CameraFrame:
 
 def detection_centres(joints_cam: np.ndarray) -> np.ndarray:
     """(D, 16, 3) joints with NaN for missing -> (D, 3): mean of the visible root and hips, or of
-    all visible joints where none of those is visible."""
+    all visible joints where none of those is visible (NaN where no joint is)."""
     joints_cam = np.ascontiguousarray(joints_cam, dtype=np.float64)
     centre = np.empty((len(joints_cam), 3))
-    if _hip_centres(joints_cam, np.array(_HIPS), centre):
-        lost = ~np.isfinite(joints_cam[:, list(_HIPS), 0]).any(axis=1)
-        with np.errstate(invalid="ignore"):
-            centre[lost] = np.nanmean(joints_cam[lost], axis=1)
+    _detection_centres(joints_cam, _HIPS_ARRAY, centre)
     return centre
 
 
+_HIPS_ARRAY = np.array(_HIPS)
+
+
 @numba.njit(cache=True)
-def _hip_centres(joints, hips, centre):
-    """centre[d] = the mean of detection d's root and hips whose x is finite (added in that order, a missing one
-    as 0.0, as numpy's masked sum does); True if some detection has none of them (its row is left unset)."""
-    lost = False
+def _detection_centres(joints, hips, centre):
+    """centre[d] = the mean of detection d's root and hips whose x is finite, or else of every finite joint
+    coordinate. The sums run in the order numpy's masked sum and ``nanmean`` add (tested to the bit), a
+    missing value counted as 0.0."""
     for d in range(joints.shape[0]):
         n = 0
         sx = sy = sz = 0.0
@@ -209,18 +209,40 @@ def _hip_centres(joints, hips, centre):
             else:
                 sx, sy, sz = sx + vx, sy + vy, sz + vz
             n += ok
-        if n == 0:
-            lost = True
+        if n > 0:
+            centre[d, 0], centre[d, 1], centre[d, 2] = sx / n, sy / n, sz / n
             continue
-        centre[d, 0], centre[d, 1], centre[d, 2] = sx / n, sy / n, sz / n
-    return lost
+        for c in range(3):  # nanmean over the joints
+            total = 0.0
+            count = 0
+            for j in range(joints.shape[1]):
+                v = joints[d, j, c]
+                if math.isnan(v):
+                    v = 0.0
+                else:
+                    count += 1
+                total = v if j == 0 else total + v
+            centre[d, c] = total / count if count else np.nan
 
 
 def world_to_robot_xy(points_xy: np.ndarray, base_pose: np.ndarray) -> np.ndarray:
     """(..., 2) world points -> the robot frame of ``base_pose`` (x, y, yaw)."""
     c, s = math.cos(base_pose[2]), math.sin(base_pose[2])
-    rel = np.asarray(points_xy) - base_pose[:2]
+    points = np.asarray(points_xy, dtype=np.float64)
+    if points.ndim == 2 and points.shape[1] == 2:  # the common case, compiled: the same operations, so the same bits
+        return _to_robot_xy(np.ascontiguousarray(points), float(base_pose[0]), float(base_pose[1]), c, s)
+    rel = points - base_pose[:2]
     return np.stack([c * rel[..., 0] + s * rel[..., 1], -s * rel[..., 0] + c * rel[..., 1]], axis=-1)
+
+
+@numba.njit(cache=True)
+def _to_robot_xy(points, bx, by, c, s):
+    out = np.empty_like(points)
+    for i in range(points.shape[0]):
+        rx, ry = points[i, 0] - bx, points[i, 1] - by
+        out[i, 0] = c * rx + s * ry
+        out[i, 1] = -s * rx + c * ry
+    return out
 
 
 # ---------------------------------------------------------------------------------------------
