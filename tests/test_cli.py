@@ -2,6 +2,7 @@
 
 import json
 
+import numpy as np
 import pytest
 
 from proxemo_sim.cli import main
@@ -55,8 +56,8 @@ def test_bench_writes_json(tmp_path):
             assert sum(figures[f"share_{s}"] for s in stages) == pytest.approx(1.0)
             assert all(figures[f"{s}_us"] >= 0 for s in stages if s != "other")
     rounds = data["full_over_lidar_rounds"]
-    assert data["full_over_lidar"] == pytest.approx(rounds["full_step_us"] / rounds["lidar_step_us"])
-    assert rounds["rounds"] == 2 and rounds["full_step_us"] > 0
+    assert data["full_over_lidar"] == pytest.approx(float(np.median(rounds["round_ratios"])), abs=1e-3)
+    assert rounds["rounds"] == 2 == len(rounds["round_ratios"]) and rounds["full_step_us"] > 0
     assert not list(tmp_path.glob("*.tmp"))
 
 

@@ -210,8 +210,11 @@ def bench_full_over_lidar(scenario: str, pedestrians: int, steps: int, warmup: i
         for env in envs.values():
             env.close()
     lidar, full = float(np.median(rounds_us["lidar"])), float(np.median(rounds_us["full"]))
-    return {"lidar_step_us": lidar, "full_step_us": full, "full_over_lidar": full / lidar, "rounds": rounds,
-            "steps_per_round": steps}
+    # Each round's two configurations ran side by side, in the same spell of the machine: the ratio is the
+    # median of the rounds' ratios.
+    ratios = np.array(rounds_us["full"]) / np.array(rounds_us["lidar"])
+    return {"lidar_step_us": lidar, "full_step_us": full, "full_over_lidar": float(np.median(ratios)),
+            "round_ratios": [round(float(r), 3) for r in ratios], "rounds": rounds, "steps_per_round": steps}
 
 
 def _env_factory(env_id: str, pedestrians: int):

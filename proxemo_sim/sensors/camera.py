@@ -493,6 +493,7 @@ class SkeletonCamera:
             mujoco.mju_quat2Mat(self._arena_mat[row], model.geom_quat[g])
         self._renderer: mujoco.Renderer | None = None
         self._views: tuple | None = None  # (data, cam_xpos, cam_xmat, xpos, xmat) views of the last data
+        self._pose_cache: tuple | None = None  # (the poses' bytes, pose()'s result)
 
     # -----------------------------------------------------------------------------------------
     def pose(self, data: mujoco.MjData) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -503,11 +504,19 @@ class SkeletonCamera:
             views = self._views = (data, data.cam_xpos[self.camera], data.cam_xmat[self.camera],
                                    data.xpos[self.base_body], data.xmat[self.base_body])
         _, cam_pos, cam_mat, base_pos, base_mat = views
+        # The camera's frames of one control step share one pose: reuse it while the poses' values are the same
+        # (read-only arrays, since frames share them).
+        key = cam_pos.tobytes() + cam_mat.tobytes() + base_pos.tobytes() + base_mat.tobytes()
+        if self._pose_cache is not None and self._pose_cache[0] == key:
+            return self._pose_cache[1]
         position = cam_pos.copy()
         # MuJoCo cameras look along their -z with +y up; the gait camera frame looks along +z.
         rotation = cam_mat.reshape(3, 3).T.copy()
         rotation[2] *= -1.0
         base_pose = np.array([base_pos[0], base_pos[1], math.atan2(base_mat[3], base_mat[0])])
+        for array in (position, rotation, base_pose):
+            array.flags.writeable = False
+        self._pose_cache = (key, (position, rotation, base_pose))
         return position, rotation, base_pose
 
     def visibility(self, data: mujoco.MjData, joints_world: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
