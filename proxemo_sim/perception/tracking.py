@@ -72,9 +72,6 @@ class Track:
     missed: int = 0  # consecutive frames without a detection
     last_time: float = 0.0  # s, time of the last detection
     world_position: np.ndarray = field(default_factory=lambda: np.zeros(2))  # at the last detection
-    world_velocity: np.ndarray = field(default_factory=lambda: np.zeros(2))
-    position: np.ndarray = field(default_factory=lambda: np.zeros(2))  # robot frame, at the last detection
-    velocity: np.ndarray = field(default_factory=lambda: np.zeros(2))  # robot-frame axes
     last_joints: np.ndarray = field(default_factory=lambda: np.full((N_JOINTS, 3), np.nan))  # camera frame
     emotion_probs: np.ndarray | None = None  # (4, G) from the last classifier run, None before
     classified_at: float | None = None  # s, time of that run
@@ -87,6 +84,45 @@ class Track:
     def __post_init__(self) -> None:
         if self.world_ring is None:
             self.world_ring = np.full_like(self.ring, np.nan)
+        # Computed when read (a step's three frames would otherwise compute them three times): the velocity
+        # fit of the history as it is (it changes only with a detection), and the robot-frame position and
+        # velocity in the pose of the last frame the track was alive in.
+        self._world_velocity = np.zeros(2)
+        self._velocity_stale = False
+        self._robot_frame: tuple[float, float, float, float] | None = None  # (cos, sin, x, y) of the base pose
+        self._robot_xy = (np.zeros(2), np.zeros(2))
+
+    @property
+    def world_velocity(self) -> np.ndarray:
+        """(2,) ground velocity in the world, m/s: the least-squares slope of the last detections."""
+        if self._velocity_stale:
+            self._world_velocity = _slope(self.history, min(self.n_history, len(self.history)))
+            self._velocity_stale = False
+        return self._world_velocity
+
+    @world_velocity.setter
+    def world_velocity(self, value: np.ndarray) -> None:
+        self._world_velocity, self._velocity_stale = value, False
+
+    @property
+    def position(self) -> np.ndarray:
+        """(2,) robot frame, m: the last detection, in the base pose of the last frame the track was alive in."""
+        return self._robot_values()[0]
+
+    @property
+    def velocity(self) -> np.ndarray:
+        """(2,) the ground velocity in the robot frame's axes, m/s (that frame's)."""
+        return self._robot_values()[1]
+
+    def _robot_values(self) -> tuple[np.ndarray, np.ndarray]:
+        if self._robot_frame is not None:
+            c, sn, bx, by = self._robot_frame
+            wp, wv = self.world_position, self.world_velocity
+            px, py, vx, vy = float(wp[0]) - bx, float(wp[1]) - by, float(wv[0]), float(wv[1])
+            self._robot_xy = (np.array([c * px + sn * py, -sn * px + c * py]),
+                              np.array([c * vx + sn * vy, -sn * vx + c * vy]))
+            self._robot_frame = None
+        return self._robot_xy
 
     @property
     def window_length(self) -> int:
@@ -184,11 +220,11 @@ class Tracker:
             slot = track.n_history % len(track.history)
             track.history[slot] = (frame.time, centres[row, 0], centres[row, 1])
             track.n_history += 1
-            track.world_velocity = _slope(track.history, min(track.n_history, len(track.history)))
+            track._velocity_stale = True  # the slope of the new history, when read
             seen.add(track.track_id)
         alive = []
         c, sn = math.cos(frame.base_pose[2]), math.sin(frame.base_pose[2])
-        bx, by = float(frame.base_pose[0]), float(frame.base_pose[1])
+        robot_frame = (c, sn, float(frame.base_pose[0]), float(frame.base_pose[1]))
         for track in tracks:
             if track.track_id not in seen:
                 track.push(None)
@@ -197,10 +233,7 @@ class Tracker:
                     if cfg.reid_seconds > 0:
                         self.lost[track.true_index] = (track, frame.time)
                     continue
-            wp, wv = track.world_position, track.world_velocity
-            px, py, vx, vy = float(wp[0]) - bx, float(wp[1]) - by, float(wv[0]), float(wv[1])
-            track.position = np.array([c * px + sn * py, -sn * px + c * py])
-            track.velocity = np.array([c * vx + sn * vy, -sn * vx + c * vy])
+            track._robot_frame = robot_frame  # position and velocity in this frame's pose, when read
             alive.append(track)
         alive.sort(key=lambda t: t.track_id)
         self.tracks = alive
