@@ -260,10 +260,15 @@ def _stamp_capsules(field, rows, cols, sweep_rows, sweep_cols, radius, cap, reso
 
 
 @numba.njit(cache=True)
-def _costs_from_clearance(field, grid, margin, band, decay, lethal, inscribed):
+def _costs_from_clearance(field, bits, grid, margin, band, decay, lethal, inscribed):
+    """grid from the clearance field (the module table). ``bits`` is ``field`` viewed as int32: a band cell's
+    cost is remembered by its clearance's exact bits (a clearance takes few distinct values: a table distance
+    less a group's radius), so the exponential runs once per value, not once per cell."""
     top = inscribed - 1
+    keys = np.full(4096, -1, dtype=np.int32)  # -1: the bits of a NaN, which no clearance is
+    costs = np.zeros(4096, dtype=np.uint8)
     for i in range(field.shape[0]):
-        frow, grow = field[i], grid[i]
+        frow, brow, grow = field[i], bits[i], grid[i]
         for j in range(field.shape[1]):
             e = frow[j]
             if e > band:  # most cells: free (e > band >= margin >= 0), tested first
@@ -273,7 +278,12 @@ def _costs_from_clearance(field, grid, margin, band, decay, lethal, inscribed):
             elif e <= margin:
                 grow[j] = inscribed
             else:
-                grow[j] = max(1, min(top, int(round(top * math.exp(-decay * (e - margin))))))
+                b = brow[j]
+                h = (b ^ (b >> 12)) & 4095
+                if keys[h] != b:
+                    keys[h] = b
+                    costs[h] = max(1, min(top, int(round(top * math.exp(-decay * (e - margin))))))
+                grow[j] = costs[h]
 
 
 @numba.njit(cache=True)
@@ -383,8 +393,9 @@ def build_costmap(ranges: np.ndarray, angles: np.ndarray, humans: Sequence[tuple
     _stamp_discs(field, xy[:, 0], xy[:, 1], has_return, radius.astype(np.float32), group, len(humans) + 1,
                  np.float32(cap), np.float32(res), h)
     grid = np.empty((side, side), dtype=np.uint8)
-    _costs_from_clearance(field, grid, np.float32(cfg.inscribed_margin), np.float32(cfg.inflation_radius),
-                          np.float32(cfg.decay), np.uint8(cfg.lethal), np.uint8(cfg.inscribed))
+    _costs_from_clearance(field, field.view(np.int32), grid, np.float32(cfg.inscribed_margin),
+                          np.float32(cfg.inflation_radius), np.float32(cfg.decay), np.uint8(cfg.lethal),
+                          np.uint8(cfg.inscribed))
     if comfort_field is not None:
         people = group > 0
         _stamp_discs(comfort_field, xy[:, 0], xy[:, 1], has_return & people, soft.astype(np.float32), group,

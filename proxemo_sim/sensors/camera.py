@@ -300,6 +300,34 @@ def _visibility(joints, origin, rot, fx, fy, cx, cy, width, height, zmin, zmax, 
         bound[p] = math.sqrt(rmax) + rr
         zlo[p] -= rr
         zhi[p] += rr
+    # Each body's capsules (the scene's: centred between the joints along the bone, with the segment
+    # half-length the scene gives it, the bone minus its round ends) and head sphere, once per frame.
+    seg_start = np.empty((n, nb, 3))
+    seg_dir = np.empty((n, nb, 3))
+    head_rel = np.empty((n, 3))  # the head sphere's centre, from the camera
+    if occlude:
+        for q in range(n):
+            for b in range(nb):
+                a0, a1 = parent[b], child[b]
+                vx = joints[q, a1, 0] - joints[q, a0, 0]
+                vy = joints[q, a1, 1] - joints[q, a0, 1]
+                vz = joints[q, a1, 2] - joints[q, a0, 2]
+                bone = math.sqrt(vx * vx + vy * vy + vz * vz)
+                scale = geom_size[geoms[q, b], 1] / bone if bone > 1e-9 else 0.0
+                shift = 0.5 * (shin_extension[q] * shin_bones[b]) / bone if bone > 1e-9 else 0.0
+                seg_start[q, b, 0] = 0.5 * (joints[q, a0, 0] + joints[q, a1, 0]) + (shift - scale) * vx
+                seg_start[q, b, 1] = 0.5 * (joints[q, a0, 1] + joints[q, a1, 1]) + (shift - scale) * vy
+                seg_start[q, b, 2] = 0.5 * (joints[q, a0, 2] + joints[q, a1, 2]) + (shift - scale) * vz
+                seg_dir[q, b, 0], seg_dir[q, b, 1], seg_dir[q, b, 2] = 2 * scale * vx, 2 * scale * vy, 2 * scale * vz
+            # The head sphere sits ``head_offset`` beyond the head joint along the neck.
+            nx = joints[q, head, 0] - joints[q, neck, 0]
+            ny = joints[q, head, 1] - joints[q, neck, 1]
+            nz = joints[q, head, 2] - joints[q, neck, 2]
+            nn = math.sqrt(nx * nx + ny * ny + nz * nz)
+            k = head_offset[q] / nn if nn > 1e-9 else 0.0
+            head_rel[q, 0] = joints[q, head, 0] + k * nx - ox
+            head_rel[q, 1] = joints[q, head, 1] + k * ny - oy
+            head_rel[q, 2] = joints[q, head, 2] + k * nz - oz
     for p in range(n):
         for j in range(nj):
             if not visible[p, j] or not occlude:
@@ -320,34 +348,14 @@ def _visibility(joints, origin, rot, fx, fy, cx, cy, width, height, zmin, zmax, 
                 if max(oz, oz + uz) < zlo[q] or min(oz, oz + uz) > zhi[q]:
                     continue
                 for b in range(nb):
-                    a0, a1 = parent[b], child[b]
                     r = geom_size[geoms[q, b], 0]
-                    # The scene's capsule: centred between the joints along the bone, with the
-                    # segment half-length the scene gives it (the bone minus its round ends).
-                    vx = joints[q, a1, 0] - joints[q, a0, 0]
-                    vy = joints[q, a1, 1] - joints[q, a0, 1]
-                    vz = joints[q, a1, 2] - joints[q, a0, 2]
-                    bone = math.sqrt(vx * vx + vy * vy + vz * vz)
-                    scale = geom_size[geoms[q, b], 1] / bone if bone > 1e-9 else 0.0
-                    shift = 0.5 * (shin_extension[q] * shin_bones[b]) / bone if bone > 1e-9 else 0.0
-                    qx = 0.5 * (joints[q, a0, 0] + joints[q, a1, 0]) + (shift - scale) * vx
-                    qy = 0.5 * (joints[q, a0, 1] + joints[q, a1, 1]) + (shift - scale) * vy
-                    qz = 0.5 * (joints[q, a0, 2] + joints[q, a1, 2]) + (shift - scale) * vz
-                    d2 = segment_distance2(ox, oy, oz, ux, uy, uz, qx, qy, qz,
-                                            2 * scale * vx, 2 * scale * vy, 2 * scale * vz)
+                    d2 = segment_distance2(ox, oy, oz, ux, uy, uz, seg_start[q, b, 0], seg_start[q, b, 1],
+                                            seg_start[q, b, 2], seg_dir[q, b, 0], seg_dir[q, b, 1], seg_dir[q, b, 2])
                     if d2 < r * r:
                         blocked = True
                         break
                 if not blocked:
-                    # The head sphere sits ``head_offset`` beyond the head joint along the neck.
-                    nx = joints[q, head, 0] - joints[q, neck, 0]
-                    ny = joints[q, head, 1] - joints[q, neck, 1]
-                    nz = joints[q, head, 2] - joints[q, neck, 2]
-                    nn = math.sqrt(nx * nx + ny * ny + nz * nz)
-                    k = head_offset[q] / nn if nn > 1e-9 else 0.0
-                    hx = joints[q, head, 0] + k * nx - ox
-                    hy = joints[q, head, 1] + k * ny - oy
-                    hz = joints[q, head, 2] + k * nz - oz
+                    hx, hy, hz = head_rel[q, 0], head_rel[q, 1], head_rel[q, 2]
                     s = min(max((hx * ux + hy * uy + hz * uz) / (length * length), 0.0), 1.0)
                     ex, ey, ez = hx - s * ux, hy - s * uy, hz - s * uz
                     r = geom_size[geoms[q, nb], 0]
