@@ -126,17 +126,38 @@ def _step_truth_kernel(pos, vel, heading, emotions, site_xpos, cam_site, x, y, y
 
 
 def marginals(probs: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """(emotion marginal (4,), view-group marginal (G,)) of a classifier table; zeros for none."""
     if probs is None:
         return np.zeros(4), np.zeros(4)
-    p = np.asarray(probs, dtype=np.float64)
-    return p.sum(axis=1), p.sum(axis=0)
+    return _table_terms(probs)[:2]
 
 
 def estimate_comfort(probs: np.ndarray | None) -> float:
     """The comfort radius the robot believes in: from the classifier's table, else the fixed space."""
     if probs is None:
         return FIXED_INNER_SPACE
-    return float(comfort_space(np.asarray(probs, dtype=np.float64)))
+    return _table_terms(probs)[2]
+
+
+# A track keeps its classifier table for the 0.5 s between runs, and every step reads its marginals and
+# comfort: they are remembered per table, by the array and its values (a table changed in place is
+# computed again). The entries hold the arrays, so an id is not reused while it is remembered.
+_TABLE_MEMO: dict[int, tuple] = {}
+
+
+def _table_terms(probs: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
+    key = id(probs)
+    hit = _TABLE_MEMO.get(key)
+    if hit is not None and hit[0] is probs and hit[1] == probs.tobytes():
+        return hit[2]
+    p = np.asarray(probs, dtype=np.float64)
+    terms = (p.sum(axis=1), p.sum(axis=0), float(comfort_space(p)))
+    terms[0].flags.writeable = terms[1].flags.writeable = False  # shared by every reader of the table
+    if isinstance(probs, np.ndarray):
+        if len(_TABLE_MEMO) >= 256:
+            _TABLE_MEMO.clear()
+        _TABLE_MEMO[key] = (probs, probs.tobytes(), terms)
+    return terms
 
 
 def estimate_terms(estimates: list) -> list[tuple[float, float]]:
