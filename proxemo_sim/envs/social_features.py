@@ -163,8 +163,37 @@ def _table_terms(probs: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
 def estimate_terms(estimates: list) -> list[tuple[float, float]]:
     """(comfort radius the robot believes in, lidar depth spread of the person's beams) per estimate, in m:
     what the pedestrians table and the costmap both read, computed once a step."""
-    return [(estimate_comfort(est.emotion_probs), float(np.ptp(est.dh)) if len(est.dh) else 0.0)
-            for est in estimates]
+    return [(estimate_comfort(est.emotion_probs), _spread(est.dh)) for est in estimates]
+
+
+def _spread(dh) -> float:
+    """max - min of a person's beam ranges (np.ptp), 0 for none."""
+    dh = np.asarray(dh)
+    if not dh.size:
+        return 0.0
+    return float(_ptp(dh)) if dh.ndim == 1 and dh.dtype.kind == "f" else float(np.ptp(dh))
+
+
+@numba.njit(cache=True)
+def _ptp(x):
+    """np.ptp of a 1-D float array, in its own precision (NaN if any value is)."""
+    lo = hi = x[0]
+    for v in x:
+        if math.isnan(v):
+            return v
+        lo, hi = min(lo, v), max(hi, v)
+    return hi - lo
+
+
+@numba.njit(cache=True)
+def _beam_span(beams):
+    """(first, last) beam index of a person: the smallest and the largest, (-1, -1) for none."""
+    if beams.size == 0:
+        return -1, -1
+    lo = hi = beams[0]
+    for b in beams:
+        lo, hi = min(lo, b), max(hi, b)
+    return lo, hi
 
 
 def pedestrian_table(estimates: list, max_tracked: int, terms: list[tuple[float, float]] | None = None) -> np.ndarray:
@@ -179,10 +208,9 @@ def pedestrian_table(estimates: list, max_tracked: int, terms: list[tuple[float,
     for row, i in enumerate(order):
         est = estimates[i]
         emo, grp = marginals(est.emotion_probs)
-        beams = np.asarray(est.beams)
+        first, last = _beam_span(np.asarray(est.beams, dtype=np.int64))
         comfort, spread = terms[i]
-        table[row] = (*est.position, *est.velocity, *emo, *grp, comfort,
-                      beams.min() if beams.size else -1, beams.max() if beams.size else -1, spread, 1.0)
+        table[row] = (*est.position, *est.velocity, *emo, *grp, comfort, first, last, spread, 1.0)
     return table
 
 
@@ -197,7 +225,7 @@ def proxemic_humans(estimates: list, use_emotions: bool,
             continue
         if terms is None:
             comfort = estimate_comfort(est.emotion_probs if use_emotions else None)
-            spread = float(np.ptp(est.dh)) if len(est.dh) else 0.0
+            spread = _spread(est.dh)
         else:
             comfort, spread = terms[i] if use_emotions else (FIXED_INNER_SPACE, terms[i][1])
         if not (math.isfinite(comfort) and comfort >= 0 and math.isfinite(spread) and spread >= 0):

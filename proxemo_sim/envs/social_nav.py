@@ -21,7 +21,7 @@ from proxemo_sim.envs.config import (  # noqa: F401  (names re-exported from her
     SocialNavConfig,
 )
 from proxemo_sim.envs.observations import OBSERVATION_KEYS, PEDESTRIAN_FIELDS  # noqa: F401
-from proxemo_sim.envs.social_features import StepTruth
+from proxemo_sim.envs.social_features import StepTruth, marginals
 from proxemo_sim.sensors.lidar import Lidar, LidarConfig
 from proxemo_sim.sim import jackal
 from proxemo_sim.sim.arena import PHYSICS_TIMESTEP, WHEEL_ARMATURE
@@ -477,7 +477,7 @@ class SocialNavEnv(gym.Env, EzPickle):
         predicted, confidence = ints[2], reals[2]
         for est in self.estimates:
             if est.emotion_probs is not None and 0 <= est.true_index < n:
-                emo = np.asarray(est.emotion_probs).sum(axis=1)
+                emo = marginals(est.emotion_probs)[0]
                 predicted[est.true_index] = int(np.argmax(emo))
                 confidence[est.true_index] = float(emo.max())
         return {
