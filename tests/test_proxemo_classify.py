@@ -68,6 +68,12 @@ def test_fill_missing_is_np_interp_bit_for_bit():
                 if 0 < ok.sum() < 75:
                     for c in range(3):
                         np.testing.assert_array_equal(filled[b, :, j, c], np.interp(t, t[ok], x[b, ok, j, c]))
+    x = rng.normal(size=(1, 75, 16, 3))
+    x[0, :, 5] = np.nan  # never seen: each frame's mean of the joints there, as numpy's mean gives it
+    x[0, 10:20, 2] = np.nan
+    filled, _ = fill_missing(x)
+    for f in range(75):
+        np.testing.assert_array_equal(filled[0, f, 5], filled[0, f, np.arange(16) != 5].mean(axis=0))
 
 
 def test_predict_proba_handles_nan_and_empty_windows(tmp_path):

@@ -346,8 +346,7 @@ class Perception:
         world = track.world_window()
         position = self.last_frame.position if self.last_frame is not None else self.camera.pose(
             self.inputs.data)[0]
-        with np.errstate(invalid="ignore"):
-            centre = np.nanmean(world[..., :2].reshape(-1, 2), axis=0)
+        centre = _nanmean_xy(np.ascontiguousarray(world[..., :2].reshape(-1, 2)))
         yaw = math.atan2(centre[1] - position[1], centre[0] - position[0])
         return (world - position) @ world_to_camera_matrix(yaw).T
 
@@ -401,6 +400,24 @@ class Perception:
         beams, ends = _beams_by_track(label, windows)
         bounds = [0, *ends.tolist()]
         return [beams[bounds[k]:bounds[k + 1]] for k in range(len(tracks))]
+
+
+@numba.njit(cache=True)
+def _nanmean_xy(points):
+    """np.nanmean(points, axis=0) of (n, 2) points, summed in numpy's order (NaN where none is finite)."""
+    out = np.empty(2)
+    for c in range(2):
+        total = 0.0
+        count = 0
+        for i in range(points.shape[0]):
+            v = points[i, c]
+            if math.isnan(v):
+                v = 0.0
+            else:
+                count += 1
+            total = v if i == 0 else total + v
+        out[c] = total / count if count else np.nan
+    return out
 
 
 @numba.njit(cache=True)

@@ -6,6 +6,7 @@ argument is a model folder written by ``proxemo-sim train-proxemo``.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 
 import numba
@@ -46,12 +47,7 @@ def fill_missing(joints: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     empty = bad.all(axis=(1, 2))
     _interpolate_gaps(x, bad)
     # Joints missing in every frame: the mean of the joints present in that frame.
-    still = ~np.isfinite(x).all(axis=3)
-    for b in np.nonzero(still.any(axis=(1, 2)) & ~empty)[0]:
-        frame_ok = ~still[b]
-        for f in range(x.shape[1]):
-            if frame_ok[f].any():
-                x[b, f, still[b, f]] = x[b, f, frame_ok[f]].mean(axis=0)
+    _fill_unseen_joints(x, empty)
     x[empty] = 0.0
     return x, empty
 
@@ -89,6 +85,35 @@ def _interpolate_gaps(x, bad):
                         y0, y1 = x[b, t0, j, c], x[b, t1, j, c]
                         slope = (y1 - y0) / (float(t1) - float(t0))
                         x[b, t, j, c] = slope * (float(t) - float(t0)) + y0
+
+
+@numba.njit(cache=True)
+def _fill_unseen_joints(x, empty):
+    """In place: in each frame of a window that is not ``empty``, the joints still missing (any coordinate not
+    finite) take the mean of the frame's complete joints, summed in order as numpy's ``mean(axis=0)`` does."""
+    n_b, n_t, n_j, _ = x.shape
+    ok = np.empty(n_j, dtype=np.bool_)
+    for b in range(n_b):
+        if empty[b]:
+            continue
+        for t in range(n_t):
+            n_ok = 0
+            for j in range(n_j):
+                ok[j] = math.isfinite(x[b, t, j, 0]) and math.isfinite(x[b, t, j, 1]) and math.isfinite(x[b, t, j, 2])
+                n_ok += ok[j]
+            if n_ok == 0 or n_ok == n_j:
+                continue
+            for c in range(3):
+                total = 0.0
+                first = True
+                for j in range(n_j):
+                    if ok[j]:
+                        total = x[b, t, j, c] if first else total + x[b, t, j, c]
+                        first = False
+                mean = total / n_ok
+                for j in range(n_j):
+                    if not ok[j]:
+                        x[b, t, j, c] = mean
 
 
 class EmotionClassifier:
