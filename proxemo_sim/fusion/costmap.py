@@ -165,11 +165,15 @@ def _stamp_discs(field, xs, ys, use, radius, group, n_groups, cap, resolution, h
         if use[p]:
             k_max = max(k_max, int(math.ceil((radius[p] + cap) / resolution)))
     side = 2 * k_max + 1
+    quadrant = np.empty((k_max + 1, k_max + 1), dtype=np.float32)
+    for a in range(k_max + 1):
+        for b in range(k_max + 1):
+            quadrant[a, b] = math.sqrt(a * a + b * b) * resolution
     table = np.empty((side, side), dtype=np.float32)  # table[a, b]: the distance of offset (a - k_max, b - k_max)
     for a in range(side):
         for b in range(side):
-            table[a, b] = math.sqrt((a - k_max) ** 2 + (b - k_max) ** 2) * resolution
-    shifted = np.empty((side, side), dtype=np.float32)  # table - the current radius
+            table[a, b] = quadrant[abs(a - k_max), abs(b - k_max)]
+    shifted = np.empty((side, side), dtype=np.float32)  # table - the current radius, where that radius reaches
     shifted_for = np.float32(-1.0)  # the radius ``shifted`` holds (none yet; radii are >= 0, and no NaN test
     # under fastmath)
     seen = np.full((n_rows, n_cols), -1, dtype=np.int32)
@@ -188,8 +192,8 @@ def _stamp_discs(field, xs, ys, use, radius, group, n_groups, cap, resolution, h
                     continue
                 seen[r0, c0] = g
             if rad != shifted_for:
-                for a in range(side):
-                    for b in range(side):
+                for a in range(k_max - k, k_max + k + 1):
+                    for b in range(k_max - k, k_max + k + 1):
                         shifted[a, b] = table[a, b] - rad
                 shifted_for = rad
             i0, i1 = max(r0 - k, 0), min(r0 + k, n_rows - 1)
