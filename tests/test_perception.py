@@ -359,3 +359,33 @@ def test_perception_works_from_explicit_handles_as_from_a_world():
         assert ta == tb and len(xa) == len(xb)
         for p, q in zip(xa, xb, strict=True):
             assert np.array_equal(p.position, q.position) and (p.emotion_probs is None) == (q.emotion_probs is None)
+
+
+def test_a_steps_frames_at_once_are_the_frames_one_by_one():
+    """camera_frames (one visibility pass for the step's frames) tracks exactly as camera_frame does frame by
+    frame, with the same draws."""
+    import gymnasium as gym
+
+    import proxemo_sim  # noqa: F401
+
+    runs = []
+    for together in (True, False):
+        env = gym.make("proxemo_sim/SocialNav-v6", num_pedestrians=8, observations=("lidar", "pedestrians")).unwrapped
+        env.reset(seed=7)
+        if not together:  # the frame-by-frame path, as before camera_frames existed
+            perception = env.perception
+
+            def one_by_one(data, frames, rng, times, perception=perception):
+                for joints, t in zip(frames, times, strict=True):
+                    perception.camera_frame(data, joints, rng, float(t))
+
+            perception.camera_frames = one_by_one
+        out = []
+        for _ in range(40):
+            obs, *_ = env.step(np.array([0.2, 0.1], np.float32))
+            out.append(obs["pedestrians"].copy())
+        runs.append((np.array(out), env.np_random.random()))
+        env.close()
+    np.testing.assert_array_equal(runs[0][0], runs[1][0])
+    assert runs[0][1] == runs[1][1]  # the generator drew the same numbers
+    assert np.abs(runs[0][0]).sum() > 0

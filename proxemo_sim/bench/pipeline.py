@@ -124,7 +124,7 @@ def _instrument(env) -> StageClock:
     clock.wrap(env.lidar, "scan", "lidar")
     clock.wrap(env, "_info", "info")
     if env.perception is not None:
-        clock.wrap(env.perception, "camera_frame", "camera")
+        clock.wrap(env.perception, "camera_frames", "camera")  # the step's 30 Hz frames, with their tracking
         clock.wrap(env.perception, "update", "perception_update")
         if env.perception.classifier is not None:
             clock.wrap(env.perception.classifier, "predict_proba", "proxemo")

@@ -438,8 +438,7 @@ class SocialNavEnv(gym.Env, EzPickle):
         self.last_scan = scan
         self.estimates = []
         if self.perception is not None:
-            for frame_time, joints in zip(world.frame_times, world.joint_frames, strict=True):
-                self.perception.camera_frame(world.data, joints, self.np_random, float(frame_time))
+            self.perception.camera_frames(world.data, world.joint_frames, self.np_random, world.frame_times)
             self.estimates = self.perception.update(scan, float(world.data.time), self.np_random)
         vel = self._velocity
         obs = {

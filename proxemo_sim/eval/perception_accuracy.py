@@ -212,8 +212,7 @@ def _observe(world, lidar, probes: dict, episode: int, on_run) -> None:
     emotions = np.asarray(world.pedestrians.emotions)
     positions = np.asarray(world.pedestrian_positions())
     for name, (perception, rng) in probes.items():
-        for frame_time, joints in zip(world.frame_times, world.joint_frames, strict=True):
-            perception.camera_frame(world.data, joints, rng, float(frame_time))
+        perception.camera_frames(world.data, world.joint_frames, rng, world.frame_times)
         perception.update(scan, now)
         run = perception.last_run
         if run is None:

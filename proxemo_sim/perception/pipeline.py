@@ -252,11 +252,23 @@ class Perception:
         return np.arange(first, last + 1) / rate
 
     def camera_frame(self, data, joints_world: np.ndarray, rng: np.random.Generator | None,
-                     sim_time: float) -> None:
-        """One camera frame (call at the camera's rate) with the world joints (N, 16, 3) of that instant."""
-        frame = self.camera.observe(data, joints_world, rng, time=sim_time)
+                     sim_time: float, seen: tuple[np.ndarray, np.ndarray] | None = None) -> None:
+        """One camera frame (call at the camera's rate) with the world joints (N, 16, 3) of that instant
+        (``seen``: its part of :meth:`SkeletonCamera.visibility_frames`, see :meth:`camera_frames`)."""
+        frame = self.camera.observe(data, joints_world, rng, time=sim_time, seen=seen)
         self.tracker.update(frame, rng)
         self.last_frame = frame
+
+    def camera_frames(self, data, joint_frames: np.ndarray, rng: np.random.Generator | None,
+                      times: np.ndarray) -> None:
+        """A control step's camera frames, (F, N, 16, 3) world joints at ``times``, all seen from the camera's
+        pose in ``data``: the same as :meth:`camera_frame` for each in turn (the same draws, in the same order),
+        with the deterministic visibility pass of all of them in one call."""
+        if len(joint_frames) != len(times):
+            raise ValueError(f"{len(joint_frames)} frames of joints but {len(times)} frame times")
+        cam, visible = self.camera.visibility_frames(data, joint_frames)
+        for f, (joints, sim_time) in enumerate(zip(joint_frames, times, strict=True)):
+            self.camera_frame(data, joints, rng, float(sim_time), seen=(cam[f], visible[f]))
 
     def update(self, scan: LidarScan, sim_time: float, rng: np.random.Generator | None = None,
                true_view: np.ndarray | None = None) -> list[PedestrianEstimate]:

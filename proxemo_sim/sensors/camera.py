@@ -391,6 +391,17 @@ _NO_DRAWS = np.zeros((0, N_JOINTS, 3))
 
 
 @numba.njit(cache=True)
+def _visibility_frames(frames, origin, rot, fx, fy, cx, cy, width, height, zmin, zmax, geom_size, geoms, head_offset,
+                       shin_extension, shin_bones, parent, child, head, neck, a_pos, a_mat, a_size, a_type, a_rbound,
+                       occlude, cam, visible):
+    """:func:`_visibility` of each frame of (F, N, 16, 3) world joints, into (F, N, 16, 3) and (F, N, 16)."""
+    for f in range(frames.shape[0]):
+        _visibility(frames[f], origin, rot, fx, fy, cx, cy, width, height, zmin, zmax, geom_size, geoms, head_offset,
+                    shin_extension, shin_bones, parent, child, head, neck, a_pos, a_mat, a_size, a_type, a_rbound,
+                    occlude, cam[f], visible[f])
+
+
+@numba.njit(cache=True)
 def _detected(visible, min_joints):
     """Rows of ``visible`` (D, 16) with at least ``min_joints`` visible joints, ascending."""
     out = np.empty(visible.shape[0], dtype=np.int64)
@@ -558,18 +569,49 @@ class SkeletonCamera:
             return self._arena_pos, self._arena_mat
         return data.geom_xpos[self.arena_geoms], data.geom_xmat[self.arena_geoms]
 
+    def visibility_frames(self, data: mujoco.MjData, joint_frames: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`visibility` of several frames of world joints (F, N, 16, 3) seen from one camera pose (a
+        control step's frames): (F, N, 16, 3) noise-free camera-frame joints and (F, N, 16) visibility, in one
+        compiled call. Deterministic: :meth:`observe` takes one frame's part (``seen``) and draws the rest."""
+        frames = np.ascontiguousarray(joint_frames, dtype=np.float64)
+        if frames.ndim != 4:
+            raise ValueError(f"expected frames of pedestrian joints (F, N, {N_JOINTS}, 3), got {frames.shape}")
+        for frame in frames:
+            self._check_joints(frame)
+        n = frames.shape[1]
+        position, rotation, _ = self.pose(data)
+        cfg = self.config
+        cam = np.empty((len(frames), n, N_JOINTS, 3))
+        visible = np.empty((len(frames), n, N_JOINTS), dtype=np.bool_)
+        if cfg.view_limits:
+            width, height, zmin, zmax = float(cfg.width), float(cfg.height), cfg.min_range, cfg.max_range
+        else:
+            width = height = zmax = math.inf
+            zmin = 0.0
+        _visibility_frames(frames, position, rotation, self.fx, self.fy, self.cx, self.cy, width,
+                           height, zmin, zmax, self.model.geom_size, self.pedestrian_geoms, self._head_offset(n),
+                           self.bodies.shin_extension, SHIN_BONES, _PARENT, _CHILD, _HEAD, _NECK,
+                           *self._arena_pose(data), self._arena_size, self._arena_type, self._arena_rbound,
+                           bool(cfg.occlusion), cam, visible)
+        return cam, visible
+
     def observe(self, data: mujoco.MjData, joints_world: np.ndarray, rng: np.random.Generator | None,
-                time: float | None = None) -> CameraFrame:
+                time: float | None = None, seen: tuple[np.ndarray, np.ndarray] | None = None) -> CameraFrame:
         """One camera frame of the pedestrians whose world joints (N, 16, 3) are given (row = index).
 
         ``data`` gives the camera pose and the arena; ``rng`` draws the noise and the random misses
-        (None: an ideal, noise-free tracker); ``time`` defaults to ``data.time``.
+        (None: an ideal, noise-free tracker); ``time`` defaults to ``data.time``. ``seen``: this frame's part
+        of :meth:`visibility_frames` (its camera-frame joints and visibility, which it then owns), when the
+        caller computed a step's frames at once.
         """
         cfg = self.config
-        joints = np.ascontiguousarray(joints_world, dtype=np.float64)
-        n = self._check_joints(joints)
         position, rotation, base_pose = self.pose(data)
-        cam, visible = self._visibility(data, joints, n, position, rotation)
+        if seen is None:
+            joints = np.ascontiguousarray(joints_world, dtype=np.float64)
+            n = self._check_joints(joints)
+            cam, visible = self._visibility(data, joints, n, position, rotation)
+        else:
+            cam, visible = seen
         if rng is not None and cfg.joint_dropout > 0:
             visible &= rng.random(visible.shape) >= cfg.joint_dropout
         detected = _detected(visible, cfg.min_joints)
