@@ -360,8 +360,8 @@ def build_costmap(ranges: np.ndarray, angles: np.ndarray, humans: Sequence[tuple
     field = np.full((side, side), cap, dtype=np.float32)
 
     graded = cfg.comfort == "graded"
-    radius = np.full(n, cfg.footprint_radius)
-    soft = np.zeros(n, dtype=np.float64)  # graded: the comfort disc's radius around each person point
+    radius = np.full(n, cfg.footprint_radius, dtype=np.float32)  # set from float64 values, as the kernels read them
+    soft = np.zeros(n, dtype=np.float32)  # graded: the comfort disc's radius around each person point
     group = np.zeros(n, dtype=np.int32)  # 0: ordinary obstacle points, k + 1: person k
     capsules = []  # (row, col, sweep rows, sweep cols, radius) of walking people
     for k, item in enumerate(humans):
@@ -371,7 +371,7 @@ def build_costmap(ranges: np.ndarray, angles: np.ndarray, humans: Sequence[tuple
         r_eff = float(item[1])
         if beams.ndim != 1 or (beams.size and not np.issubdtype(beams.dtype, np.integer)):
             raise ValueError(f"humans[{k}]: beam indices must be a 1-D integer array, got {beams!r}")
-        if beams.size and (beams.min() < 0 or beams.max() >= n):
+        if beams.size and not _indices_below(beams, n):
             raise ValueError(f"humans[{k}]: beam indices must lie in [0, {n}), got {beams.min()}..{beams.max()}")
         if not (math.isfinite(r_eff) and r_eff >= 0):
             raise ValueError(f"humans[{k}]: r_eff must be a finite number >= 0 (metres), got {item[1]!r}")
@@ -394,7 +394,7 @@ def build_costmap(ranges: np.ndarray, angles: np.ndarray, humans: Sequence[tuple
         _stamp_capsules(field if comfort_field is None else comfort_field, c[:, 0].astype(np.int64),
                         c[:, 1].astype(np.int64), c[:, 2].astype(np.int64), c[:, 3].astype(np.int64),
                         c[:, 4].astype(np.float32), np.float32(cap), np.float32(res))
-    _stamp_discs(field, xy[:, 0], xy[:, 1], has_return, radius.astype(np.float32), group, len(humans) + 1,
+    _stamp_discs(field, xy[:, 0], xy[:, 1], has_return, radius, group, len(humans) + 1,
                  np.float32(cap), np.float32(res), h)
     grid = np.empty((side, side), dtype=np.uint8)
     _costs_from_clearance(field, field.view(np.int32), grid, np.float32(cfg.inscribed_margin),
@@ -402,10 +402,18 @@ def build_costmap(ranges: np.ndarray, angles: np.ndarray, humans: Sequence[tuple
                           np.uint8(cfg.inscribed))
     if comfort_field is not None:
         people = group > 0
-        _stamp_discs(comfort_field, xy[:, 0], xy[:, 1], has_return & people, soft.astype(np.float32), group,
+        _stamp_discs(comfort_field, xy[:, 0], xy[:, 1], has_return & people, soft, group,
                      len(humans) + 1, np.float32(cap), np.float32(res), h)
         _comfort_costs(comfort_field, grid, np.float32(cfg.comfort_depth), np.uint8(cfg.inscribed))
     return Costmap(grid=grid, clearance=field, resolution=res, size=side * res, clearance_cap=cap)
+
+
+@numba.njit(cache=True)
+def _indices_below(indices, n):
+    for i in indices:
+        if i < 0 or i >= n:
+            return False
+    return True
 
 
 @numba.njit(cache=True)
