@@ -331,3 +331,13 @@ def test_the_shield_cuts_the_speed_only_where_the_arc_would_touch_a_lidar_point(
     np.testing.assert_array_equal(env.action(full), map_action("shielded", full, obs))
     obs, _, _, _, _ = env.step(full)
     assert env._last_obs is obs
+
+
+def test_training_logs_its_throughput_as_it_runs(tmp_path, capsys, monkeypatch):
+    import proxemo_sim.rl.train as train_module
+
+    monkeypatch.setattr(train_module, "LOG_EVERY_S", 0.0)  # a line at every step
+    assert main(["train-rl", "--algo", "ppo", "--out", str(tmp_path / "run"), "--timesteps", "128", "--n-steps",
+                 "64", "--batch-size", "64", "--eval-every", "0", "--no-progress"]) == 0
+    lines = [line for line in capsys.readouterr().out.splitlines() if "steps/s over the last" in line]
+    assert lines and "of 128 steps" in lines[-1]

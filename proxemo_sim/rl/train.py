@@ -132,21 +132,44 @@ class RLTrainConfig:
                 raise ValueError(f"--train-reward: {exc}") from None
 
 
-def progress_callback(total: int, enabled: bool = True, desc: str = "train-rl"):
-    """An SB3 callback showing a tqdm bar over environment steps (SB3's own bar needs ``rich``)."""
+LOG_EVERY_S = 60.0  # wall seconds between train-rl's throughput lines
+
+
+def progress_callback(total: int, enabled: bool = True, desc: str = "train-rl", log_every: float | None = None):
+    """An SB3 callback showing a tqdm bar over environment steps (SB3's own bar needs ``rich``; the bar's rate
+    is environment steps per second), and printing a line every ``log_every`` wall seconds, bar or not: the
+    steps so far and the steps per second over the last interval and since this process started (default
+    ``LOG_EVERY_S``)."""
+    import time
+
     from stable_baselines3.common.callbacks import BaseCallback
     from tqdm import tqdm
 
     class Progress(BaseCallback):
         bar = None
+        started = None  # (wall time, steps) when this process began training, and at the last line
+        last = None
 
         def _on_training_start(self) -> None:  # once per segment of a checkpointed run: one bar for all
             if self.bar is None:
                 self.bar = tqdm(total=total, initial=self.model.num_timesteps, desc=desc, unit="step",
                                 disable=not enabled)
+                self.started = self.last = (time.perf_counter(), self.model.num_timesteps)
 
         def _on_step(self) -> bool:
             self.bar.update(self.training_env.num_envs)
+            now = time.perf_counter()
+            if now - self.last[0] >= (LOG_EVERY_S if log_every is None else log_every):
+                steps = self.num_timesteps
+                recent = (steps - self.last[1]) / (now - self.last[0])
+                overall = (steps - self.started[1]) / max(now - self.started[0], 1e-9)
+                message = (f"train-rl: {steps:,} of {total:,} steps, {recent:.0f} steps/s over the last "
+                           f"{now - self.last[0]:.0f} s ({overall:.0f} since start)")
+                if self.bar.disable:
+                    print(message, flush=True)
+                else:
+                    self.bar.write(message)
+                self.last = (now, steps)
             return True
 
         def close(self) -> None:
