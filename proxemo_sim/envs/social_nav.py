@@ -185,16 +185,25 @@ class SocialNavEnv(gym.Env, EzPickle):
 
     ## What each observation costs
 
+    Nothing runs that no observation reads: the camera, its 30 Hz gait frames, tracking, the classifier and
+    the lidar association only when ``pedestrians`` or ``costmap`` is observed (or ``perception=True``); the
+    costmap only when it is observed (the planners build their own, graded one from the pedestrians table).
+    Within a step each thing is computed once: the camera's pose for its three frames, the visibility pass
+    of all three, each person's comfort and depth spread for both the table and the costmap, a track's
+    velocity fit when it is read.
+
     | observations          | stages that run each step                                        | x lidar |
     |-----------------------|------------------------------------------------------------------|---------|
     | lidar, goal, velocity | physics, crowd, gaits (one frame), lidar, ground truth           | 1       |
-    | + pedestrians         | + gaits at 30 Hz, camera, tracking, ProxEmo (0.5 s), association | 5.9     |
-    | + costmap             | + the proxemic costmap                                           | 9.7     |
+    | + pedestrians         | + gaits at 30 Hz, camera, tracking, ProxEmo (0.5 s), association | 3.0-3.3 |
+    | + costmap             | + the proxemic costmap                                           | 3.8-4.4 |
+    | lidar + costmap       | the perception stages and the costmap, without the table        | 4.0-4.3 |
 
-    (SocialNav-v3, 10 pedestrians, robot standing so that everyone stays in view, medians of 300 steps on the
-    2-core development machine with a training run on the other core, session 6: 585 us lidar-only.)
-    ``perception=True`` runs the middle row's stages without the pedestrians observation (for
-    ``info["predicted_emotions"]``).
+    (SocialNav-v6, 10 pedestrians, the robot standing so that everyone stays in view, medians of 150 steps,
+    seven alternating rounds, two runs, on the 2-core development machine, session 11: 371-546 us
+    lidar-only. Before session 11 the middle rows were 5.9 and 8.7. Driving, as ``proxemo-sim bench`` does,
+    the full row is about 3.0 of the lidar-only step.) ``perception=True`` runs the middle row's stages
+    without the pedestrians observation (for ``info["predicted_emotions"]``).
 
     ## Pickling
 
