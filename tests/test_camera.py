@@ -242,3 +242,29 @@ def test_detection_centres_are_the_mean_of_the_visible_root_and_hips():
         expected[lost] = np.nanmean(joints[lost], axis=1)
     assert lost[:60].all()
     np.testing.assert_array_equal(centres, expected)
+
+
+def test_the_cached_pose_follows_the_robot():
+    """Frames share a pose while the camera has not moved; a moved robot gives a new one."""
+    world = _world(n=1)
+    _robot(world, -4.0, 0.0, 0.0)
+    joints = _place(world, [(-1.0, 0.3)])
+    camera = _camera(world, CameraConfig())
+    a, b = camera.observe(world.data, joints, None), camera.observe(world.data, joints, None)
+    assert a.position is b.position and not a.position.flags.writeable
+    _robot(world, -3.0, 0.5, 0.2)
+    c = camera.observe(world.data, joints, None)
+    np.testing.assert_allclose(c.base_pose, [-3.0, 0.5, 0.2], atol=1e-9)
+    assert not np.array_equal(c.joints, a.joints)
+
+
+def test_detection_centres_of_negative_zeros_are_numpys_positive_zero():
+    from proxemo_sim.sensors.camera import _HIPS, detection_centres
+
+    joints = np.full((2, 16, 3), np.nan)
+    joints[0, list(_HIPS)] = -0.0
+    joints[1, 5] = -0.0  # no hip: the mean of what is seen
+    centres = detection_centres(joints)
+    with np.errstate(invalid="ignore"):
+        expected = np.stack([joints[0, list(_HIPS)].sum(axis=0) / 3, np.nanmean(joints[1], axis=0)])
+    assert np.array_equal(np.signbit(centres), np.signbit(expected)) and not np.signbit(centres).any()

@@ -266,7 +266,7 @@ def _disc_reference(field, xs, ys, use, radius, group, cap, res, half):
 
 
 def test_the_disc_stamp_equals_the_rule_bit_for_bit():
-    """The square stamp (one table row per grid row, no chord) gives exactly what the disc rule gives, for
+    """The square stamp (one array minimum per point) gives exactly what the disc rule gives, for
     points on and off the map and several radii."""
     from proxemo_sim.fusion.costmap import _stamp_discs
 
@@ -306,3 +306,14 @@ def test_scan_points_are_numpys_formula_and_the_trig_cache_follows_the_values():
     bad[5] = -1.0
     with pytest.raises(ValueError, match=">= 0"):
         scan_points(bad, angles, 10.0)
+
+
+def test_the_trig_cache_sees_an_angles_array_changed_in_place():
+    from proxemo_sim.fusion.costmap import scan_points
+
+    angles = default_angles()
+    ranges = np.full(angles.size, 2.0)
+    scan_points(ranges, angles, 10.0)
+    angles *= 0.5  # the same array, new values
+    xy, _ = scan_points(ranges, angles, 10.0)
+    np.testing.assert_array_equal(xy[:, 1], LIDAR_OFFSET[1] + ranges * np.sin(angles))

@@ -37,3 +37,29 @@ def test_truth_matches_view_angle_view_group_and_the_footprint(from_heading):
             gap = np.hypot(*np.maximum(np.abs(local) - (jackal.FOOTPRINT_HALF_LENGTH, jackal.FOOTPRINT_HALF_WIDTH), 0))
             assert math.isclose(truth["clearance"][i], gap - PEDESTRIAN_RADIUS, abs_tol=1e-12)
             assert truth["intrusion"][i] == (gap < c)
+
+
+def test_the_table_and_the_costmap_read_the_same_terms_computed_once_or_not():
+    """pedestrian_table and proxemic_humans give the same with estimate_terms passed in as without; a classifier
+    table changed in place is read again (the remembered terms follow the values)."""
+    from types import SimpleNamespace
+
+    from proxemo_sim.envs.social_features import estimate_comfort, estimate_terms, pedestrian_table, proxemic_humans
+
+    rng = np.random.default_rng(0)
+    estimates = []
+    for k in range(5):
+        probs = rng.random((4, 4)) if k != 2 else None
+        estimates.append(SimpleNamespace(position=rng.normal(size=2) * 3, velocity=rng.normal(size=2),
+                                         emotion_probs=probs, beams=np.arange(10 * k, 10 * k + k + 1),
+                                         dh=rng.uniform(1, 3, k + 1), true_index=k))
+    terms = estimate_terms(estimates)
+    np.testing.assert_array_equal(pedestrian_table(estimates, 8, terms), pedestrian_table(estimates, 8))
+    for use in (True, False):
+        a, b = proxemic_humans(estimates, use, terms), proxemic_humans(estimates, use)
+        assert [(h[0].tolist(), h[1]) for h in a] == [(h[0].tolist(), h[1]) for h in b]
+    probs = estimates[0].emotion_probs
+    before = estimate_comfort(probs)
+    probs[:] = 0.0
+    probs[2, 0] = 1.0  # angry, walking toward the robot: its own comfort constant
+    assert estimate_comfort(probs) == pytest.approx(COMFORT_CONSTANTS["angry"]) != before

@@ -94,7 +94,7 @@ def run_bench(scenario: str = "social_nav", steps: int = 1000, pedestrians: int 
         result["full_env_step_us"] = per_size[sizes[-1]]["full"]["env_step_us"]
         result["full_steps_per_s"] = per_size[sizes[-1]]["full"]["steps_per_s"]
         # The ratio the perception target is stated in, from alternating rounds (robust to a noisy machine).
-        ratio = pipeline_bench.bench_full_over_lidar(scenario, sizes[-1], min(steps, 200), warmup,
+        ratio = pipeline_bench.bench_full_over_lidar(scenario, sizes[-1], steps, warmup,
                                                      rounds=2 if quick else 7)
         result["full_over_lidar"] = ratio["full_over_lidar"]
         result["full_over_lidar_rounds"] = ratio

@@ -19,6 +19,10 @@ calls (``World.step_impl = "staged"``: its hooks one by one, the same computatio
 ``raw_us`` is what the same scene costs in MuJoCo alone: ``mj_step`` for one control step's
 substeps (one call, no Python in between) plus one lidar scan, on the model as compiled (every
 pedestrian in collision detection). ``overhead_ratio = env_step_us / raw_us``.
+
+``full_over_lidar`` (:func:`bench_full_over_lidar`): the two configurations again, in alternating rounds of the
+same episodes, and the median of the rounds' paired ratios full / lidar; a single sequential pair moves with
+the machine's spells.
 """
 
 from __future__ import annotations
@@ -199,7 +203,8 @@ def bench_config(scenario: str, pedestrians: int, config: str, steps: int, warmu
 def bench_full_over_lidar(scenario: str, pedestrians: int, steps: int, warmup: int, rounds: int = 5) -> dict:
     """The full-perception step against the lidar-only step, timed in alternating rounds on the same two envs
     (each round drives the same episodes again), so that a slow spell of a shared machine falls on both:
-    the median of each configuration's round medians and their ratio (issue 20's figure)."""
+    each configuration's median over the rounds, and the median of the rounds' paired ratios
+    (``full_over_lidar``, issue 20's figure)."""
     envs = {config: _make_env(scenario, pedestrians, config) for config in ("lidar", "full")}
     rounds_us: dict[str, list[float]] = {config: [] for config in envs}
     try:

@@ -20,6 +20,7 @@ from proxemo_sim.fusion.proxemics import (
     FIXED_INNER_SPACE,
     VIEW_WEIGHTS,
     comfort_space,
+    inflation_radius_of,
 )
 from proxemo_sim.gait.views import view_angle_of, view_group_of
 from proxemo_sim.sim import jackal
@@ -148,7 +149,7 @@ _TABLE_MEMO: dict[int, tuple] = {}
 def _table_terms(probs: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
     key = id(probs)
     hit = _TABLE_MEMO.get(key)
-    if hit is not None and hit[0] is probs and hit[1] == probs.tobytes():
+    if hit is not None and hit[0] is probs and hit[1] == (probs.shape, probs.dtype.str, probs.tobytes()):
         return hit[2]
     p = np.asarray(probs, dtype=np.float64)
     terms = (p.sum(axis=1), p.sum(axis=0), float(comfort_space(p)))
@@ -156,7 +157,7 @@ def _table_terms(probs: np.ndarray) -> tuple[np.ndarray, np.ndarray, float]:
     if isinstance(probs, np.ndarray):
         if len(_TABLE_MEMO) >= 256:
             _TABLE_MEMO.clear()
-        _TABLE_MEMO[key] = (probs, probs.tobytes(), terms)
+        _TABLE_MEMO[key] = (probs, (probs.shape, probs.dtype.str, probs.tobytes()), terms)
     return terms
 
 
@@ -228,8 +229,5 @@ def proxemic_humans(estimates: list, use_emotions: bool,
             spread = _spread(est.dh)
         else:
             comfort, spread = terms[i] if use_emotions else (FIXED_INNER_SPACE, terms[i][1])
-        if not (math.isfinite(comfort) and comfort >= 0 and math.isfinite(spread) and spread >= 0):
-            raise ValueError(f"proxemic_humans: comfort and spread must be finite and >= 0, got {comfort!r}, "
-                             f"{spread!r}")
-        humans.append((beams, max(comfort - spread, FIXED_INNER_SPACE)))  # inflation_radius_from_spread
+        humans.append((beams, inflation_radius_of(comfort, spread)))
     return humans

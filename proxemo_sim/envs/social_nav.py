@@ -197,12 +197,12 @@ class SocialNavEnv(gym.Env, EzPickle):
     | lidar, goal, velocity | physics, crowd, gaits (one frame), lidar, ground truth           | 1       |
     | + pedestrians         | + gaits at 30 Hz, camera, tracking, ProxEmo (0.5 s), association | 3.0-3.3 |
     | + costmap             | + the proxemic costmap                                           | 3.8-4.4 |
-    | lidar + costmap       | the perception stages and the costmap, without the table        | 4.0-4.3 |
 
     (SocialNav-v6, 10 pedestrians, the robot standing so that everyone stays in view, medians of 150 steps,
     seven alternating rounds, two runs, on the 2-core development machine, session 11: 371-546 us
-    lidar-only. Before session 11 the middle rows were 5.9 and 8.7. Driving, as ``proxemo-sim bench`` does,
-    the full row is about 3.0 of the lidar-only step.) ``perception=True`` runs the middle row's stages
+    lidar-only. The code before session 11, remeasured the same way on v6: 5.9 and 8.7. The costmap without
+    the table costs the same as with it: perception runs for it either way. Driving, as ``proxemo-sim bench``
+    does, the full row is about 3.0 of the lidar-only step.) ``perception=True`` runs the middle row's stages
     without the pedestrians observation (for ``info["predicted_emotions"]``).
 
     ## Pickling

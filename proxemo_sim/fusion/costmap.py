@@ -157,13 +157,17 @@ def _stamp_discs(field, xs, ys, use, radius, group, n_groups, cap, resolution, h
     its cell (k = ceil((radius + cap) / resolution)) to a table of distances minus the radius, in one
     array minimum (which the compiler vectorises, unlike a loop over the disc's rows): a cell of the
     square beyond the disc gets a value above ``cap``, and ``field`` is never above ``cap``, so the
-    square gives the disc's result exactly.
+    square gives the disc's result exactly. (The row loop before session 11 wrote one cell too many when
+    ``(radius + cap) / resolution`` was a whole number and the largest reach: a clearance one float step under
+    ``cap`` beyond the disc, no cost; none of the registered configurations has such a radius.)
     """
     n_rows, n_cols = field.shape
+    reach = np.zeros(xs.size, dtype=np.int64)  # each point's k, computed once (so never above k_max)
     k_max = 0
     for p in range(xs.size):
         if use[p]:
-            k_max = max(k_max, int(math.ceil((radius[p] + cap) / resolution)))
+            reach[p] = int(math.ceil((radius[p] + cap) / resolution))
+            k_max = max(k_max, reach[p])
     side = 2 * k_max + 1
     quadrant = np.empty((k_max + 1, k_max + 1), dtype=np.float32)
     for a in range(k_max + 1):
@@ -184,7 +188,7 @@ def _stamp_discs(field, xs, ys, use, radius, group, n_groups, cap, resolution, h
             c0 = int(math.floor(xs[p] / resolution + 0.5)) + half
             r0 = int(math.floor(ys[p] / resolution + 0.5)) + half
             rad = radius[p]
-            k = int(math.ceil((rad + cap) / resolution))
+            k = reach[p]
             if r0 + k < 0 or r0 - k >= n_rows or c0 + k < 0 or c0 - k >= n_cols:
                 continue  # the disc misses the map
             if 0 <= r0 < n_rows and 0 <= c0 < n_cols:
@@ -266,8 +270,8 @@ def _stamp_capsules(field, rows, cols, sweep_rows, sweep_cols, radius, cap, reso
 @numba.njit(cache=True)
 def _costs_from_clearance(field, bits, grid, margin, band, decay, lethal, inscribed):
     """grid from the clearance field (the module table). ``bits`` is ``field`` viewed as int32: a band cell's
-    cost is remembered by its clearance's exact bits (a clearance takes few distinct values: a table distance
-    less a group's radius), so the exponential runs once per value, not once per cell."""
+    cost is remembered by its clearance's exact bits (most clearances take few distinct values, a table distance
+    less a group's radius; a swept capsule's are many), so the exponential runs about once per value."""
     top = inscribed - 1
     keys = np.full(4096, -1, dtype=np.int32)  # -1: the bits of a NaN, which no clearance is
     costs = np.zeros(4096, dtype=np.uint8)
@@ -306,18 +310,21 @@ def _points_of_scan(r, cos, sin, max_range, ox, oy, xy, has_return):
     return 0
 
 
-# The beam angles of the last scan and their cosines and sines: a lidar's angles do not change, and the
-# trigonometry was a fifth of a costmap's time. Keyed by the values (a copy), not by the array object.
-_TRIG_CACHE: list = [np.zeros(0), np.zeros(0), np.zeros(0)]
+# The beam angles of the last scan (their bytes) and their cosines and sines: a lidar's angles do not change,
+# and the trigonometry was a fifth of a costmap's time. Keyed by the values, not by the array object; one tuple,
+# replaced whole.
+_TRIG_CACHE: tuple = (b"", np.zeros(0), np.zeros(0))
 
 
-def _beam_trig(angles: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    last = _TRIG_CACHE[0]
-    if last.shape != angles.shape or not np.array_equal(last, angles):
+def _beam_trig(angles: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    """cos and sin of the angles (float64, 1-D), or None if an angle is not finite."""
+    global _TRIG_CACHE
+    key, cos, sin = _TRIG_CACHE
+    if key != angles.tobytes():
         if not np.all(np.isfinite(angles)):
-            raise ValueError("ranges and angles must be finite (no-return beams read max_range, not inf or NaN)")
-        _TRIG_CACHE[:] = [angles.copy(), np.cos(angles), np.sin(angles)]
-    return _TRIG_CACHE[1], _TRIG_CACHE[2]
+            return None
+        key, cos, sin = _TRIG_CACHE = (angles.tobytes(), np.cos(angles), np.sin(angles))
+    return cos, sin
 
 
 def scan_points(ranges: np.ndarray, angles: np.ndarray, max_range: float) -> tuple[np.ndarray, np.ndarray]:
@@ -326,16 +333,18 @@ def scan_points(ranges: np.ndarray, angles: np.ndarray, max_range: float) -> tup
     a = np.asarray(angles, dtype=np.float64)
     if r.ndim != 1 or a.shape != r.shape:
         raise ValueError(f"ranges and angles must be 1-D of the same length, got shapes {r.shape} and {a.shape}")
-    if not (math.isfinite(max_range) and max_range > 0):
-        raise ValueError(f"max_range must be a positive finite number, got {max_range!r}")
-    cos, sin = _beam_trig(a)
+    trig = _beam_trig(a)
     xy = np.empty((r.size, 2))
     has_return = np.empty(r.size, dtype=np.bool_)
-    code = _points_of_scan(r, cos, sin, float(max_range), LIDAR_OFFSET[0], LIDAR_OFFSET[1], xy, has_return)
-    if code == 1:
+    code = _points_of_scan(r, *trig, float(max_range), LIDAR_OFFSET[0], LIDAR_OFFSET[1], xy, has_return) \
+        if trig is not None else 1
+    # The checks in their old order: anything not finite, then a negative range, then max_range.
+    if code == 1 or (code == 2 and not np.all(np.isfinite(r))):
         raise ValueError("ranges and angles must be finite (no-return beams read max_range, not inf or NaN)")
     if code == 2:
         raise ValueError("ranges must be >= 0")
+    if not (math.isfinite(max_range) and max_range > 0):
+        raise ValueError(f"max_range must be a positive finite number, got {max_range!r}")
     return xy, has_return
 
 

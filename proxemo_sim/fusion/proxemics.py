@@ -18,6 +18,8 @@ inflation radius). So a walker seen from behind (``v_g = 0``) still keeps ``r_fi
 
 from __future__ import annotations
 
+import math
+
 import numpy as np
 
 from proxemo_sim.gait.skeleton import EMOTIONS
@@ -70,6 +72,15 @@ def inflation_radius_from_spread(comfort: float | np.ndarray, spread: float | np
     _check_nonnegative("the range spread", s)
     _check_nonnegative("r_fixed", np.asarray(r_fixed, dtype=np.float64))
     return np.maximum(c - s, r_fixed)
+
+
+def inflation_radius_of(comfort: float, spread: float, r_fixed: float = FIXED_INNER_SPACE) -> float:
+    """:func:`inflation_radius_from_spread` of one person, in Python floats (the same checks, messages and
+    value, without numpy's per-call cost: the costmap asks for it for every tracked person every step)."""
+    for name, value in (("comfort", comfort), ("the range spread", spread), ("r_fixed", r_fixed)):
+        if not (math.isfinite(value) and value >= 0):
+            raise ValueError(f"inflation_radius: {name} must be finite and >= 0, got {np.asarray(value)!r}")
+    return max(comfort - spread, r_fixed)
 
 
 def inflation_radius(comfort: float | np.ndarray, dh: np.ndarray | float,

@@ -427,7 +427,7 @@ def _nanmean_xy(points):
                 v = 0.0
             else:
                 count += 1
-            total = v if i == 0 else total + v
+            total = total + v  # from +0.0, as numpy's sum
         out[c] = total / count if count else np.nan
     return out
 
@@ -441,7 +441,7 @@ def _beams_by_track(label, windows):
     out = np.empty(label.size, dtype=np.int64)
     n = 0
     for k in range(k_tracks):
-        for i in range(max(windows[k, 0], 0), windows[k, 1] + 1):
+        for i in range(windows[k, 0], windows[k, 1] + 1):  # _label_beams keeps the windows inside the scan
             if label[i] == k:
                 out[n] = i
                 n += 1

@@ -109,10 +109,18 @@ class Track:
         """(2,) robot frame, m: the last detection, in the base pose of the last frame the track was alive in."""
         return self._robot_values()[0]
 
+    @position.setter
+    def position(self, value: np.ndarray) -> None:
+        self._robot_xy, self._robot_frame = (value, self._robot_values()[1]), None
+
     @property
     def velocity(self) -> np.ndarray:
         """(2,) the ground velocity in the robot frame's axes, m/s (that frame's)."""
         return self._robot_values()[1]
+
+    @velocity.setter
+    def velocity(self, value: np.ndarray) -> None:
+        self._robot_xy, self._robot_frame = (self._robot_values()[0], value), None
 
     def _robot_values(self) -> tuple[np.ndarray, np.ndarray]:
         if self._robot_frame is not None:

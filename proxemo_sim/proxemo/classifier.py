@@ -104,12 +104,10 @@ def _fill_unseen_joints(x, empty):
             if n_ok == 0 or n_ok == n_j:
                 continue
             for c in range(3):
-                total = 0.0
-                first = True
+                total = 0.0  # from +0.0, as numpy's sum
                 for j in range(n_j):
                     if ok[j]:
-                        total = x[b, t, j, c] if first else total + x[b, t, j, c]
-                        first = False
+                        total = total + x[b, t, j, c]
                 mean = total / n_ok
                 for j in range(n_j):
                     if not ok[j]:

@@ -135,11 +135,10 @@ class RLTrainConfig:
 LOG_EVERY_S = 60.0  # wall seconds between train-rl's throughput lines
 
 
-def progress_callback(total: int, enabled: bool = True, desc: str = "train-rl", log_every: float | None = None):
+def progress_callback(total: int, enabled: bool = True, desc: str = "train-rl"):
     """An SB3 callback showing a tqdm bar over environment steps (SB3's own bar needs ``rich``; the bar's rate
-    is environment steps per second), and printing a line every ``log_every`` wall seconds, bar or not: the
-    steps so far and the steps per second over the last interval and since this process started (default
-    ``LOG_EVERY_S``)."""
+    is environment steps per second), and printing a line every ``LOG_EVERY_S`` wall seconds, bar or not: the
+    steps so far and the steps per second over the last interval and since this process started."""
     import time
 
     from stable_baselines3.common.callbacks import BaseCallback
@@ -159,9 +158,9 @@ def progress_callback(total: int, enabled: bool = True, desc: str = "train-rl", 
         def _on_step(self) -> bool:
             self.bar.update(self.training_env.num_envs)
             now = time.perf_counter()
-            if now - self.last[0] >= (LOG_EVERY_S if log_every is None else log_every):
+            if now - self.last[0] >= LOG_EVERY_S:
                 steps = self.num_timesteps
-                recent = (steps - self.last[1]) / (now - self.last[0])
+                recent = (steps - self.last[1]) / max(now - self.last[0], 1e-9)
                 overall = (steps - self.started[1]) / max(now - self.started[0], 1e-9)
                 message = (f"train-rl: {steps:,} of {total:,} steps, {recent:.0f} steps/s over the last "
                            f"{now - self.last[0]:.0f} s ({overall:.0f} since start)")

@@ -193,8 +193,8 @@ _HIPS_ARRAY = np.array(_HIPS)
 @numba.njit(cache=True)
 def _detection_centres(joints, hips, centre):
     """centre[d] = the mean of detection d's root and hips whose x is finite, or else of every finite joint
-    coordinate. The sums run in the order numpy's masked sum and ``nanmean`` add (tested to the bit), a
-    missing value counted as 0.0."""
+    coordinate. The sums run in the order numpy's masked sum and ``nanmean`` add, from +0.0 (tested to the bit),
+    a missing value counted as 0.0."""
     for d in range(joints.shape[0]):
         n = 0
         sx = sy = sz = 0.0
@@ -204,10 +204,7 @@ def _detection_centres(joints, hips, centre):
             vx = joints[d, h, 0] if ok else 0.0
             vy = joints[d, h, 1] if ok else 0.0
             vz = joints[d, h, 2] if ok else 0.0
-            if k == 0:
-                sx, sy, sz = vx, vy, vz
-            else:
-                sx, sy, sz = sx + vx, sy + vy, sz + vz
+            sx, sy, sz = sx + vx, sy + vy, sz + vz  # from +0.0, as numpy's sum (so -0.0 terms give +0.0)
             n += ok
         if n > 0:
             centre[d, 0], centre[d, 1], centre[d, 2] = sx / n, sy / n, sz / n
@@ -221,7 +218,7 @@ def _detection_centres(joints, hips, centre):
                     v = 0.0
                 else:
                     count += 1
-                total = v if j == 0 else total + v
+                total = total + v
             centre[d, c] = total / count if count else np.nan
 
 
