@@ -1,7 +1,8 @@
 """The robot's perception of people: skeleton camera -> tracks -> ProxEmo -> lidar association.
 
 Call :meth:`Perception.camera_frame` once per camera frame (30 Hz) with that frame's pedestrian
-joints, and :meth:`Perception.update` once per control step after the lidar scan. ``update``
+joints (or :meth:`Perception.camera_frames` with a control step's frames at once, as the env does: the same
+result, one visibility pass), and :meth:`Perception.update` once per control step after the lidar scan. ``update``
 
 1. takes the alive tracks, nearest first, at most ``max_tracks`` of them;
 2. when the classifier period has elapsed (a fixed grid of ``period`` s from the first update),
