@@ -460,7 +460,9 @@ class SocialNavEnv(gym.Env, EzPickle):
             return obs
         from proxemo_sim.envs.social_features import estimate_terms, pedestrian_table, proxemic_humans
 
-        terms = estimate_terms(self.estimates)  # each person's comfort and depth spread, once for both readers
+        # Each person's comfort and depth spread, once for both readers (none when neither is observed).
+        needs_terms = "pedestrians" in self.observation_keys or self.costmap_config is not None
+        terms = estimate_terms(self.estimates) if needs_terms else None
         if "pedestrians" in self.observation_keys:
             obs["pedestrians"] = pedestrian_table(self.estimates, self.max_tracked, terms)
         if self.costmap_config is not None:

@@ -169,15 +169,12 @@ def _stamp_discs(field, xs, ys, use, radius, group, n_groups, cap, resolution, h
             reach[p] = int(math.ceil((radius[p] + cap) / resolution))
             k_max = max(k_max, reach[p])
     side = 2 * k_max + 1
-    quadrant = np.empty((k_max + 1, k_max + 1), dtype=np.float32)
+    quadrant = np.empty((k_max + 1, k_max + 1), dtype=np.float32)  # quadrant[a, b]: the distance of offset (a, b)
     for a in range(k_max + 1):
         for b in range(k_max + 1):
             quadrant[a, b] = math.sqrt(a * a + b * b) * resolution
-    table = np.empty((side, side), dtype=np.float32)  # table[a, b]: the distance of offset (a - k_max, b - k_max)
-    for a in range(side):
-        for b in range(side):
-            table[a, b] = quadrant[abs(a - k_max), abs(b - k_max)]
-    shifted = np.empty((side, side), dtype=np.float32)  # table - the current radius, where that radius reaches
+    # shifted[a, b]: the distance of offset (a - k_max, b - k_max) less the current radius, where it reaches
+    shifted = np.empty((side, side), dtype=np.float32)
     shifted_for = np.float32(-1.0)  # the radius ``shifted`` holds (none yet; radii are >= 0, and no NaN test
     # under fastmath)
     seen = np.full((n_rows, n_cols), -1, dtype=np.int32)
@@ -198,7 +195,7 @@ def _stamp_discs(field, xs, ys, use, radius, group, n_groups, cap, resolution, h
             if rad != shifted_for:
                 for a in range(k_max - k, k_max + k + 1):
                     for b in range(k_max - k, k_max + k + 1):
-                        shifted[a, b] = table[a, b] - rad
+                        shifted[a, b] = quadrant[abs(a - k_max), abs(b - k_max)] - rad
                 shifted_for = rad
             i0, i1 = max(r0 - k, 0), min(r0 + k, n_rows - 1)
             j0, j1 = max(c0 - k, 0), min(c0 + k, n_cols - 1)

@@ -39,7 +39,7 @@ from proxemo_sim.gait.skeleton import EMOTIONS, JOINT_INDEX
 from proxemo_sim.gait.views import N_VIEW_GROUPS, view_angle, view_angle_of, view_group, world_to_camera_matrix
 from proxemo_sim.perception.tracking import Track, Tracker, TrackerConfig
 from proxemo_sim.proxemo.config import MODEL_KINDS
-from proxemo_sim.sensors.camera import CameraConfig, CameraFrame, SkeletonCamera, world_to_robot_xy
+from proxemo_sim.sensors.camera import CameraConfig, CameraFrame, SkeletonCamera, nanmean_rows, world_to_robot_xy
 from proxemo_sim.sensors.lidar import HitKind, Lidar, LidarScan
 
 if TYPE_CHECKING:
@@ -359,7 +359,7 @@ class Perception:
         world = track.world_window()
         position = self.last_frame.position if self.last_frame is not None else self.camera.pose(
             self.inputs.data)[0]
-        centre = _nanmean_xy(np.ascontiguousarray(world[..., :2].reshape(-1, 2)))
+        centre = nanmean_rows(np.ascontiguousarray(world[..., :2].reshape(-1, 2)))
         yaw = math.atan2(centre[1] - position[1], centre[0] - position[0])
         return (world - position) @ world_to_camera_matrix(yaw).T
 
@@ -413,24 +413,6 @@ class Perception:
         beams, ends = _beams_by_track(label, windows)
         bounds = [0, *ends.tolist()]
         return [beams[bounds[k]:bounds[k + 1]] for k in range(len(tracks))]
-
-
-@numba.njit(cache=True)
-def _nanmean_xy(points):
-    """np.nanmean(points, axis=0) of (n, 2) points, summed in numpy's order (NaN where none is finite)."""
-    out = np.empty(2)
-    for c in range(2):
-        total = 0.0
-        count = 0
-        for i in range(points.shape[0]):
-            v = points[i, c]
-            if math.isnan(v):
-                v = 0.0
-            else:
-                count += 1
-            total = total + v  # from +0.0, as numpy's sum
-        out[c] = total / count if count else np.nan
-    return out
 
 
 @numba.njit(cache=True)

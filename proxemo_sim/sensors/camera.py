@@ -208,18 +208,27 @@ def _detection_centres(joints, hips, centre):
             n += ok
         if n > 0:
             centre[d, 0], centre[d, 1], centre[d, 2] = sx / n, sy / n, sz / n
-            continue
-        for c in range(3):  # nanmean over the joints
-            total = 0.0
-            count = 0
-            for j in range(joints.shape[1]):
-                v = joints[d, j, c]
-                if math.isnan(v):
-                    v = 0.0
-                else:
-                    count += 1
-                total = total + v
-            centre[d, c] = total / count if count else np.nan
+        else:
+            centre[d] = nanmean_rows(joints[d])
+
+
+@numba.njit(cache=True)
+def nanmean_rows(points):
+    """``np.nanmean(points, axis=0)`` of a 2-D array, summed in numpy's order from +0.0 (the same bits; NaN in a
+    column with no number)."""
+    out = np.empty(points.shape[1])
+    for c in range(points.shape[1]):
+        total = 0.0
+        count = 0
+        for i in range(points.shape[0]):
+            v = points[i, c]
+            if math.isnan(v):
+                v = 0.0
+            else:
+                count += 1
+            total = total + v
+        out[c] = total / count if count else np.nan
+    return out
 
 
 def world_to_robot_xy(points_xy: np.ndarray, base_pose: np.ndarray) -> np.ndarray:
@@ -543,18 +552,24 @@ class SkeletonCamera:
         return self._visibility(data, joints, n, position, rotation)
 
     def _visibility(self, data, joints, n, position, rotation) -> tuple[np.ndarray, np.ndarray]:
+        cam, visible = self._visibility_of(data, joints[None], n, position, rotation)
+        return cam[0], visible[0]
+
+    def _visibility_of(self, data, frames, n, position, rotation) -> tuple[np.ndarray, np.ndarray]:
+        """The compiled visibility pass over (F, N, 16, 3) checked world joints."""
         cfg = self.config
-        cam = np.empty((n, N_JOINTS, 3))
-        visible = np.empty((n, N_JOINTS), dtype=np.bool_)
+        cam = np.empty((len(frames), n, N_JOINTS, 3))
+        visible = np.empty((len(frames), n, N_JOINTS), dtype=np.bool_)
         if cfg.view_limits:
             width, height, zmin, zmax = float(cfg.width), float(cfg.height), cfg.min_range, cfg.max_range
         else:  # any joint in front of the camera, whatever its pixel or depth (the intrinsics stay)
             width = height = zmax = math.inf
             zmin = 0.0
-        _visibility(joints, position, rotation, self.fx, self.fy, self.cx, self.cy, width,
-                    height, zmin, zmax, self.model.geom_size, self.pedestrian_geoms, self._head_offset(n),
-                    self.bodies.shin_extension, SHIN_BONES, _PARENT, _CHILD, _HEAD, _NECK, *self._arena_pose(data),
-                    self._arena_size, self._arena_type, self._arena_rbound, bool(cfg.occlusion), cam, visible)
+        _visibility_frames(frames, position, rotation, self.fx, self.fy, self.cx, self.cy, width,
+                           height, zmin, zmax, self.model.geom_size, self.pedestrian_geoms, self._head_offset(n),
+                           self.bodies.shin_extension, SHIN_BONES, _PARENT, _CHILD, _HEAD, _NECK,
+                           *self._arena_pose(data), self._arena_size, self._arena_type, self._arena_rbound,
+                           bool(cfg.occlusion), cam, visible)
         return cam, visible
 
     def _head_offset(self, n: int) -> np.ndarray:
@@ -575,22 +590,8 @@ class SkeletonCamera:
             raise ValueError(f"expected frames of pedestrian joints (F, N, {N_JOINTS}, 3), got {frames.shape}")
         for frame in frames:
             self._check_joints(frame)
-        n = frames.shape[1]
         position, rotation, _ = self.pose(data)
-        cfg = self.config
-        cam = np.empty((len(frames), n, N_JOINTS, 3))
-        visible = np.empty((len(frames), n, N_JOINTS), dtype=np.bool_)
-        if cfg.view_limits:
-            width, height, zmin, zmax = float(cfg.width), float(cfg.height), cfg.min_range, cfg.max_range
-        else:
-            width = height = zmax = math.inf
-            zmin = 0.0
-        _visibility_frames(frames, position, rotation, self.fx, self.fy, self.cx, self.cy, width,
-                           height, zmin, zmax, self.model.geom_size, self.pedestrian_geoms, self._head_offset(n),
-                           self.bodies.shin_extension, SHIN_BONES, _PARENT, _CHILD, _HEAD, _NECK,
-                           *self._arena_pose(data), self._arena_size, self._arena_type, self._arena_rbound,
-                           bool(cfg.occlusion), cam, visible)
-        return cam, visible
+        return self._visibility_of(data, frames, frames.shape[1], position, rotation)
 
     def observe(self, data: mujoco.MjData, joints_world: np.ndarray, rng: np.random.Generator | None,
                 time: float | None = None, seen: tuple[np.ndarray, np.ndarray] | None = None) -> CameraFrame:
