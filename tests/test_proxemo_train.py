@@ -230,3 +230,44 @@ def test_the_gpu_training_script_runs_on_the_cpu_on_a_tiny_budget(tmp_path):
     card = (tmp_path / "out" / "MODEL_CARD.md").read_text()
     assert "scripts/train_full_gpu.sh" in card and "emotion accuracy" in card
     load_classifier(tmp_path / "out")
+
+
+def test_convention_shift_moves_only_its_joints_and_keeps_the_motion():
+    from proxemo_sim.gait.skeleton import JOINT_INDEX as J
+    from proxemo_sim.proxemo.augment import CONVENTION_RANGES, shift_conventions
+
+    gaits, _ = synthesize_gaits(2, seed=5, n_frames=75)
+    clean = torch.as_tensor(np.stack([g.joints for g in gaits]), dtype=torch.float64)
+    assert torch.equal(shift_conventions(clean, torch.Generator().manual_seed(0), 0.0), clean)  # amount 0: as is
+    shifted = shift_conventions(clean, torch.Generator().manual_seed(0), 1.0)
+    moved = {"spine", "neck", "head", "l_hip", "r_hip", "l_shoulder", "r_shoulder"}
+    for name, j in J.items():
+        assert torch.equal(shifted[:, :, j], clean[:, :, j]) == (name not in moved), name
+    # Each placement is one constant per window: the hips stay on the root's line to the old hip joint, at a
+    # ratio inside the range, the same in every frame.
+    root, hip = clean[:, :, J["root"]], clean[:, :, J["l_hip"]]
+    ratio = (shifted[:, :, J["l_hip"]] - root).norm(dim=-1) / (hip - root).norm(dim=-1)
+    lo, hi = CONVENTION_RANGES["hip_width"]
+    assert torch.allclose(ratio, ratio[:, :1].expand_as(ratio)) and ((ratio >= lo) & (ratio <= hi)).all()
+    # The head's bone is scaled and turned about the shoulder axis: its length ratio is constant too.
+    bone_ratio = (shifted[:, :, J["head"]] - shifted[:, :, J["neck"]]).norm(dim=-1) / \
+        (clean[:, :, J["head"]] - clean[:, :, J["neck"]]).norm(dim=-1)
+    assert torch.allclose(bone_ratio, bone_ratio[:, :1].expand_as(bone_ratio))
+    with pytest.raises(ValueError, match="from 0 to 2"):
+        shift_conventions(clean, torch.Generator(), 3.0)
+
+
+def test_training_with_convention_augmentation_and_resuming_an_older_run(data_dir, tmp_path):
+    augment = {**TrainConfig().augment_config, "convention": 1.0}
+    config = train(_cfg(data_dir, tmp_path / "conv", model="lstm", augment_config=augment), progress=False)
+    assert config["train"]["augment_config"]["convention"] == 1.0
+    train(_cfg(data_dir, tmp_path / "plain", model="lstm"), progress=False)
+    a = load_file(str(tmp_path / "conv" / "model.safetensors"))
+    b = load_file(str(tmp_path / "plain" / "model.safetensors"))
+    assert any(not torch.equal(a[k], b[k]) for k in a)  # the augmentation changed what was learnt
+    # A run written before the setting existed (no "convention" in its augment_config) still resumes.
+    state_path = tmp_path / "plain" / "checkpoint.json"
+    state = json.loads(state_path.read_text())
+    del state["config"]["augment_config"]["convention"]
+    state_path.write_text(json.dumps(state))
+    train(_cfg(data_dir, tmp_path / "plain", model="lstm", epochs=3), resume=True, progress=False)

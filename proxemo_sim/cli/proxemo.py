@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import math
 from pathlib import Path
 
 
@@ -56,6 +57,10 @@ def register(subparsers) -> None:
                     help="add the robot camera's imperfections to the training views: keypoint and depth noise "
                          "at a random distance, joint misses (up to 10%%), body parts hidden for a run of "
                          "frames (30%% of windows)")
+    tr.add_argument("--convention-augment", type=float, default=0.0, metavar="AMOUNT",
+                    help="move the spine, neck, head, hip and shoulder joints as other skeletons place them "
+                         "(0: off, the default; 1: the spread between our skeleton and the CMU files'; "
+                         "docs/gaits.md)")
     tr.add_argument("--model-kwargs", type=json.loads, default={},
                     help='the network\'s size arguments as JSON, e.g. \'{"per_group": 16}\' for a wider fast model')
     tr.add_argument("--loop-data", type=Path, default=None,
@@ -117,14 +122,18 @@ def register(subparsers) -> None:
     cl.set_defaults(func=_classify)
 
 
-def _augment_config(camera: bool) -> dict:
+def _augment_config(camera: bool, convention: float = 0.0) -> dict:
     import dataclasses
 
     from proxemo_sim.proxemo.config import AugmentConfig
 
+    if not (math.isfinite(convention) and 0.0 <= convention <= 2.0):
+        raise ValueError(f"--convention-augment must be from 0 to 2, got {convention!r}")
     base = AugmentConfig()
     if camera:
         base = dataclasses.replace(base, camera_noise=True, dropout_max=0.1, occlusion_prob=0.3)
+    if convention > 0:
+        base = dataclasses.replace(base, convention=float(convention))
     return dataclasses.asdict(base)
 
 
@@ -140,7 +149,7 @@ def _train(args: argparse.Namespace) -> int:
         test_angles=args.test_angles, train_distances=args.train_distances,
         test_distances=args.test_distances,
         augment=not args.no_augment, val_samples=args.val_samples, checkpoint_every=args.checkpoint_every,
-        augment_config=_augment_config(args.camera_augment), model_kwargs=args.model_kwargs,
+        augment_config=_augment_config(args.camera_augment, args.convention_augment), model_kwargs=args.model_kwargs,
         loop_data=str(args.loop_data or ""), loop_share=args.loop_share,
         loop_val_data=str(args.loop_val_data or ""),
         time_limit_min=args.time_limit_min, threads=args.threads, precision=args.precision,

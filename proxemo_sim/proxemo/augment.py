@@ -10,7 +10,10 @@ On top of the paper's view augmentation (``gait.dataset.AugmentedGaits``) each t
 * joint noise: a constant per-joint offset (marker / keypoint placement) plus white noise per frame;
 * optionally what the robot's camera adds (:func:`camera_imperfections`): its keypoint and stereo
   depth noise at a random distance, random joint misses and body parts hidden for a run of frames,
-  then filled the way the classifier fills them in the loop.
+  then filled the way the classifier fills them in the loop;
+* optionally other skeleton conventions (:func:`shift_conventions`): where a pose tracker or a motion
+  capture file puts the spine, neck, head, hip and shoulder joints differs more between skeletons than
+  between people, and a classifier that reads those placements as posture misreads real walkers.
 
 All randomness comes from a ``torch.Generator`` passed in.
 """
@@ -137,4 +140,64 @@ def camera_imperfections(joints: torch.Tensor, gen: torch.Generator, config: Aug
             s, n = int(start[i]), int(length[i])
             missing[i, s:s + n, cols] = True
     x[missing] = float("nan")
+    return x
+
+
+# The ranges of shift_conventions at convention = 1, from our skeleton against the two conventions of the
+# CMU files (mean bone length / leg length; docs/gaits.md, "Skeleton conventions"): the spine joint sits at
+# 54% of the root -> neck chain in ours, 59% (daz: chest) to 72% (CMU: Spine1) in theirs; hip joints 0.11 of
+# the leg from the root in ours, 0.11-0.21 in theirs; shoulders 0.21, 0.15-0.30; neck -> head 0.12, 0.09-0.13
+# (and trackers that give the head's centre, not the skull base, make it longer); the head joint's pitch about
+# the neck differs by about 20 deg between the two conventions.
+CONVENTION_RANGES = {
+    "spine_shift": (-0.25, 0.45),    # the spine joint moves this fraction of spine -> neck
+    "neck_shift": (-0.25, 0.35),     # the neck joint moves this fraction of neck -> head
+    "head_length": (0.7, 1.6),       # neck -> head scaled
+    "head_pitch_deg": (-12.0, 12.0),  # neck -> head turned about the body's left-right axis
+    "hip_width": (0.85, 1.9),        # root -> hip joints scaled
+    "shoulder_width": (0.7, 1.45),   # neck -> shoulder joints scaled
+}
+
+
+def shift_conventions(joints: torch.Tensor, gen: torch.Generator, amount: float = 1.0) -> torch.Tensor:
+    """(B, T, 16, 3) joints with other skeleton conventions, one per sample for its whole window.
+
+    Each placement moves only its own joint (the bones' children stay where they are, as when another skeleton
+    labels the same body): the spine along spine -> neck, the neck along neck -> head, the head about the neck
+    (scaled and pitched about the left-right axis of the shoulders), the hip joints out from the root and the
+    shoulder joints out from the neck. ``amount`` scales every range about its identity value (0: unchanged).
+    """
+    if joints.ndim != 4 or joints.shape[2:] != (N_JOINTS, 3):
+        raise ValueError(f"shift_conventions expects (B, T, {N_JOINTS}, 3) joints, got {tuple(joints.shape)}")
+    if not (0.0 <= amount <= 2.0):
+        raise ValueError(f"the convention amount must be from 0 to 2, got {amount!r}")
+    b = joints.shape[0]
+    draws = {}
+    for name, (lo, hi) in CONVENTION_RANGES.items():
+        centre = 0.0 if name.endswith(("shift", "deg")) else 1.0
+        draws[name] = _uniform((b,), centre + amount * (lo - centre), centre + amount * (hi - centre), gen)
+    j = {name: JOINT_INDEX[name] for name in ("root", "spine", "neck", "head", "l_hip", "r_hip",
+                                               "l_shoulder", "r_shoulder")}
+    x = joints.clone()
+
+    def per_sample(v: torch.Tensor) -> torch.Tensor:
+        return v.to(joints.dtype)[:, None, None]
+
+    spine, neck, head, root = (joints[:, :, j[k]] for k in ("spine", "neck", "head", "root"))
+    x[:, :, j["spine"]] = spine + per_sample(draws["spine_shift"]) * (neck - spine)
+    x[:, :, j["neck"]] = neck + per_sample(draws["neck_shift"]) * (head - neck)
+    # The head about the new neck: the old bone, scaled, turned about the shoulders' axis (Rodrigues).
+    axis = (joints[:, :, j["l_shoulder"]] - joints[:, :, j["r_shoulder"]]).mean(dim=1)  # (B, 3)
+    axis = axis / axis.norm(dim=1, keepdim=True).clamp_min(1e-6)
+    angle = torch.deg2rad(draws["head_pitch_deg"]).to(joints.dtype)
+    bone = (head - neck) * per_sample(draws["head_length"])
+    k = axis[:, None, :].to(joints.dtype)
+    cos, sin = torch.cos(angle)[:, None, None], torch.sin(angle)[:, None, None]
+    turned = bone * cos + torch.cross(k.expand_as(bone), bone, dim=-1) * sin \
+        + k * (k * bone).sum(dim=-1, keepdim=True) * (1.0 - cos)
+    x[:, :, j["head"]] = x[:, :, j["neck"]] + turned
+    for side in ("l_hip", "r_hip"):
+        x[:, :, j[side]] = root + per_sample(draws["hip_width"]) * (joints[:, :, j[side]] - root)
+    for side in ("l_shoulder", "r_shoulder"):
+        x[:, :, j[side]] = neck + per_sample(draws["shoulder_width"]) * (joints[:, :, j[side]] - neck)
     return x

@@ -31,6 +31,9 @@ class AugmentConfig:
     camera_noise: bool = False   # keypoint and stereo-depth noise of the camera at a distance U(1, 8) m
     dropout_max: float = 0.0     # per joint and frame miss probability drawn per sample from U(0, dropout_max)
     occlusion_prob: float = 0.0  # chance that a body part is hidden for a run of frames (filled as in the loop)
+    # Where a skeleton puts its joints (augment.shift_conventions): 0 off (the recipes before session 13); 1 the
+    # spread measured between our skeleton and the CMU files' two conventions.
+    convention: float = 0.0
 
 
 

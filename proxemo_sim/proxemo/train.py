@@ -28,7 +28,7 @@ from proxemo_sim.files import read_json, read_safetensors, write_safetensors
 from proxemo_sim.gait.dataset import generator_fingerprint
 from proxemo_sim.provenance import git_revision
 
-from .augment import augment, camera_imperfections
+from .augment import augment, camera_imperfections, shift_conventions
 from .checkpoint import (
     CONFIG_FILE,
     WEIGHTS_FILE,
@@ -248,9 +248,11 @@ def _train(cfg: TrainConfig, resume: bool, progress: bool) -> dict:
              "history": []}
     if resume:
         state = _read_state(state_path, steps_per_epoch)
-        old = state["config"]
-        # A setting added after the run started counts as its default there.
+        old = dict(state["config"])
+        # A setting added after the run started counts as its default there (an augmentation setting too).
         defaults = _resolved(TrainConfig())
+        if isinstance(old.get("augment_config"), dict):
+            old["augment_config"] = {**dataclasses.asdict(AugmentConfig()), **old["augment_config"]}
         changed = [k for k in resolved if k not in _RESUMABLE_CHANGES and old.get(k, defaults[k]) != resolved[k]]
         if changed:
             raise ValueError(f"--resume: settings {changed} differ from the run in {out}; only "
@@ -331,6 +333,10 @@ def _train(cfg: TrainConfig, resume: bool, progress: bool) -> dict:
                 joints = torch.cat([torch.as_tensor(joints, dtype=torch.float32), torch.as_tensor(loop_joints)])
                 target = torch.cat([target, loop_target])
                 idx = np.concatenate([idx, loop_idx])
+            if cfg.augment and augment_cfg.convention > 0:  # its own stream: the other draws stay as they were
+                joints = shift_conventions(torch.as_tensor(joints, dtype=torch.float32),
+                                           torch.Generator().manual_seed(_seed(cfg.seed, 7, epoch, step)),
+                                           augment_cfg.convention)
             torch.manual_seed(_seed(cfg.seed, 4, epoch, step))  # dropout
             with torch.autocast(device.type, dtype=torch.bfloat16, enabled=bf16):
                 logits = model(embed_for(cfg.model, joints, cfg.model_input()).to(device))
