@@ -1,5 +1,19 @@
-"""Test-wide set-up: headless rendering must be chosen before anything imports mujoco."""
+"""Test-wide set-up: headless rendering must be chosen before anything imports mujoco, and the property
+tests' examples.
+
+Hypothesis draws new examples on every run unless told otherwise, and a clean clone has no example database,
+so a CI run could fail on an input no earlier run tried (session 12's did). The default profile, ``gate``, is
+derandomised: every run, on every machine, tries the same examples. ``HYPOTHESIS_PROFILE=explore`` draws fresh
+ones (and prints the seed of a failure, to replay it with ``--hypothesis-seed``); add what it finds as a named
+example test.
+"""
 
 import os
 
+from hypothesis import settings
+
 os.environ.setdefault("MUJOCO_GL", "egl")
+
+settings.register_profile("gate", derandomize=True, database=None, print_blob=True)
+settings.register_profile("explore", derandomize=False, print_blob=True)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "gate"))
