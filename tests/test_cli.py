@@ -126,3 +126,26 @@ def test_no_user_error_ends_in_a_traceback(tmp_path, capsys):
             assert code == 2, (argv, code, err[-3:])
             assert err and "Traceback" not in "\n".join(err), (argv, err[-5:])
             assert err[-1].startswith(("proxemo-sim", "usage:")) or "error" in err[-1], (argv, err[-1])
+
+
+def test_sigterm_ends_a_command_as_ctrl_c_does(tmp_path):
+    """``kill PID`` (SIGTERM) on a long command: it ends as after Ctrl-C (one line, no traceback, the finished
+    episodes kept in the journal, no half-written report), with exit code 143."""
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    out = tmp_path / "eval.json"
+    proc = subprocess.Popen([sys.executable, "-m", "proxemo_sim.cli", "eval", "--policy", "greedy", "--episodes",
+                             "100000", "--json", str(out)], stderr=subprocess.PIPE, text=True)
+    journal = out.with_name(out.name + ".episodes.jsonl")
+    deadline = time.monotonic() + 120
+    while not (journal.exists() and journal.read_text().strip()) and time.monotonic() < deadline:
+        time.sleep(0.5)  # until the first episode is in the journal
+    assert proc.poll() is None, proc.stderr.read()
+    proc.send_signal(signal.SIGTERM)
+    _, err = proc.communicate(timeout=60)
+    assert proc.returncode == 128 + signal.SIGTERM, err
+    assert "Traceback" not in err and err.strip().splitlines()[-1] == "proxemo-sim eval: terminated"
+    assert not out.exists() and journal.read_text().strip()

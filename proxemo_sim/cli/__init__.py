@@ -10,7 +10,9 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import signal
 import sys
+import threading
 from os import PathLike
 
 # Modules that contribute sub-commands, in the order they appear in --help.
@@ -28,6 +30,16 @@ COMMAND_MODULES = (
 
 class CliError(Exception):
     """A user error: printed as one line, exit code 2."""
+
+
+class Terminated(KeyboardInterrupt):
+    """SIGTERM (``kill PID``), raised where the command is, so that it ends as after Ctrl-C: what it had
+    finished is kept (a background job started from a script ignores Ctrl-C's SIGINT, so ``kill`` is how such
+    jobs are stopped)."""
+
+
+def _raise_terminated(signum, frame):
+    raise Terminated()
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -67,6 +79,8 @@ def main(argv: list[str] | None = None) -> int:
     if not getattr(args, "func", None):
         parser.print_help()
         return 2
+    main_thread = threading.current_thread() is threading.main_thread()  # (signal handlers live there only)
+    previous = signal.signal(signal.SIGTERM, _raise_terminated) if main_thread else None
     try:
         check_outputs(args)
         return int(args.func(args) or 0)
@@ -76,9 +90,15 @@ def main(argv: list[str] | None = None) -> int:
     except OSError as exc:  # a path the system refuses, a full disk: one line, nothing half-written left
         print(f"proxemo-sim {args.command}: error: {exc}", file=sys.stderr)
         return 2
+    except Terminated:
+        print(f"proxemo-sim {args.command}: terminated", file=sys.stderr)
+        return 128 + signal.SIGTERM
     except KeyboardInterrupt:  # Ctrl-C: what the command had finished is kept (its help says what resumes)
         print(f"proxemo-sim {args.command}: interrupted", file=sys.stderr)
         return 130
+    finally:
+        if main_thread:
+            signal.signal(signal.SIGTERM, previous)
 
 
 if __name__ == "__main__":
