@@ -38,8 +38,9 @@ def record(path: Path) -> int:
     calls = []
     build = costmap_module.build_costmap
 
-    def recording(ranges, angles, humans=(), config=None, max_range=30.0, keep_comfort=False):
-        result = build(ranges, angles, humans, config, max_range, keep_comfort=keep_comfort)
+    def recording(ranges, angles, humans=(), config=None, max_range=30.0, keep_comfort=False, keep_obstacles=False):
+        result = build(ranges, angles, humans, config, max_range, keep_comfort=keep_comfort,
+                       keep_obstacles=keep_obstacles)
         calls.append((np.array(ranges, dtype=np.float64), np.array(angles, dtype=np.float64),
                       [(np.asarray(h[0], dtype=np.int64), float(h[1]),
                         np.asarray(h[2], dtype=np.float64) if len(h) == 3 else None) for h in humans],

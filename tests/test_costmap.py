@@ -317,3 +317,22 @@ def test_the_trig_cache_sees_an_angles_array_changed_in_place():
     angles *= 0.5  # the same array, new values
     xy, _ = scan_points(ranges, angles, 10.0)
     np.testing.assert_array_equal(xy[:, 1], LIDAR_OFFSET[1] + ranges * np.sin(angles))
+
+
+@pytest.mark.parametrize("comfort", ["lethal", "graded"])
+def test_the_obstacles_apart_are_the_costs_without_the_people(comfort):
+    angles = default_angles()
+    walls = room_segments(-3.0, 9.0, -2.0, 2.0)
+    circles = np.concatenate([legs(2.5, 0.4, np.pi), legs(4.0, -1.0, 0.0)])
+    ranges, hit = synthetic_scan(angles, circles, walls)
+    humans = [(np.flatnonzero(hit // 2 == k), 0.9, np.array([-1.0, 0.2]) * k) for k in range(2)]
+    cfg = CostmapConfig(comfort=comfort)
+    plain = build_costmap(ranges, angles, humans, cfg)
+    kept = build_costmap(ranges, angles, humans, cfg, keep_obstacles=True)
+    assert plain.obstacles is None
+    np.testing.assert_array_equal(kept.grid, plain.grid)  # the same map: only the order of the minima differs
+    np.testing.assert_array_equal(kept.clearance.view(np.int32), plain.clearance.view(np.int32))
+    # The obstacles alone: the map of the same scan with the people's beams returning nothing.
+    blind = np.where(hit >= 0, 30.0, ranges)
+    np.testing.assert_array_equal(kept.obstacles, build_costmap(blind, angles, (), cfg).grid)
+    assert (kept.grid >= 253).sum() > (kept.obstacles >= 253).sum()  # the people forbid cells of their own

@@ -487,3 +487,21 @@ def test_comfort_weight_needs_graded_comfort_costs():
     with pytest.raises(ValueError, match="comfort_weight"):
         DWAPolicy(config=DWAConfig(comfort_weight=1.0), costmap=CostmapConfig())
     DWAPolicy(config=DWAConfig(comfort_weight=1.0))  # the default costmap is graded
+
+
+def test_a_persons_cells_can_cost_less_than_a_walls_in_the_navigation_function():
+    angles = default_angles()
+    walls = np.array([[-2.0, -0.8, 12.0, -0.8], [-2.0, 0.8, 12.0, 0.8]])  # a 1.6 m corridor
+    ranges, hit = synthetic_scan(angles, legs(2.5, 0.0, np.pi), walls)  # someone in its middle, facing us
+    person = [(np.flatnonzero(hit >= 0), 0.9)]
+    goal = np.array([8.0, 0.0])
+    cfg = CostmapConfig(comfort="graded")
+    costmap = build_costmap(ranges, angles, person, cfg, keep_obstacles=True)
+    same, _ = DWAPlanner().navigation_function(costmap, goal)
+    np.testing.assert_array_equal(same, DWAPlanner().navigation_function(build_costmap(ranges, angles, person, cfg),
+                                                                         goal)[0])  # by default: as before
+    cheap, _ = DWAPlanner(DWAConfig(person_blocked_factor=2.0)).navigation_function(costmap, goal)
+    assert cheap[25, 25] < same[25, 25] - 1.0  # the way past the person is no longer priced as a wall
+    assert np.all(cheap <= same + 1e-9)
+    with pytest.raises(ValueError, match="person_blocked_factor"):
+        DWAConfig(person_blocked_factor=0.5)

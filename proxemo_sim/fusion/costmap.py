@@ -116,6 +116,10 @@ class Costmap:
     # own cost (0 outside them; ``grid`` holds the larger of it and the obstacle cost), for a planner that scores
     # how deep a path goes into people's spaces. None otherwise (no comfort cost anywhere).
     comfort: np.ndarray | None = None
+    # (H, W) uint8, only from a build with ``keep_obstacles``: the costs of the points that are no tracked
+    # person's (walls, obstacles, untracked people) alone, so that a planner can tell a cell forbidden by a
+    # person, who will move, from one forbidden by a wall. None otherwise.
+    obstacles: np.ndarray | None = None
 
     @property
     def half_cells(self) -> int:
@@ -350,7 +354,8 @@ def scan_points(ranges: np.ndarray, angles: np.ndarray, max_range: float) -> tup
 
 
 def build_costmap(ranges: np.ndarray, angles: np.ndarray, humans: Sequence[tuple] = (),
-                  config: CostmapConfig | None = None, max_range: float = 30.0, keep_comfort: bool = False) -> Costmap:
+                  config: CostmapConfig | None = None, max_range: float = 30.0, keep_comfort: bool = False,
+                  keep_obstacles: bool = False) -> Costmap:
     """Costmap of one scan: ``humans`` lists ``(beam indices, r_eff)`` per person (r_eff in metres).
 
     A person's beams are taken out of the ordinary obstacle points and dilated by
@@ -363,6 +368,9 @@ def build_costmap(ranges: np.ndarray, angles: np.ndarray, humans: Sequence[tuple
 
     ``keep_comfort``: with graded comfort spaces and at least one person, also return their own cost
     (``Costmap.comfort``; a DWA comfort critic reads it), one more pass over the grid.
+    ``keep_obstacles``: also return the costs of the points that belong to no person (``Costmap.obstacles``):
+    the ordinary points are stamped first (the same field either way, a minimum in any order), the field is
+    kept, and one more cost pass turns it into costs.
     """
     cfg = CostmapConfig() if config is None else config
     xy, has_return = scan_points(ranges, angles, max_range)
@@ -400,8 +408,21 @@ def build_costmap(ranges: np.ndarray, angles: np.ndarray, humans: Sequence[tuple
         _stamp_capsules(field if comfort_field is None else comfort_field, c[:, 0].astype(np.int64),
                         c[:, 1].astype(np.int64), c[:, 2].astype(np.int64), c[:, 3].astype(np.int64),
                         c[:, 4].astype(np.float32), np.float32(cap), np.float32(res))
-    _stamp_discs(field, xy[:, 0], xy[:, 1], has_return, radius, group, len(humans) + 1,
-                 np.float32(cap), np.float32(res), h)
+    obstacles = None
+    if keep_obstacles:  # the ordinary points in a field of their own, then into the main one (a minimum: the same)
+        ordinary = has_return & (group == 0)
+        walls = np.full((side, side), cap, dtype=np.float32)
+        _stamp_discs(walls, xy[:, 0], xy[:, 1], ordinary, radius, group, 1, np.float32(cap), np.float32(res), h)
+        obstacles = np.empty((side, side), dtype=np.uint8)
+        _costs_from_clearance(walls, walls.view(np.int32), obstacles, np.float32(cfg.inscribed_margin),
+                              np.float32(cfg.inflation_radius), np.float32(cfg.decay), np.uint8(cfg.lethal),
+                              np.uint8(cfg.inscribed))
+        np.minimum(field, walls, out=field)
+        _stamp_discs(field, xy[:, 0], xy[:, 1], has_return & ~ordinary, radius, group, len(humans) + 1,
+                     np.float32(cap), np.float32(res), h)
+    else:
+        _stamp_discs(field, xy[:, 0], xy[:, 1], has_return, radius, group, len(humans) + 1,
+                     np.float32(cap), np.float32(res), h)
     grid = np.empty((side, side), dtype=np.uint8)
     _costs_from_clearance(field, field.view(np.int32), grid, np.float32(cfg.inscribed_margin),
                           np.float32(cfg.inflation_radius), np.float32(cfg.decay), np.uint8(cfg.lethal),
@@ -415,7 +436,8 @@ def build_costmap(ranges: np.ndarray, angles: np.ndarray, humans: Sequence[tuple
         if keep_comfort:
             comfort = np.zeros((side, side), dtype=np.uint8)
             _comfort_costs(comfort_field, comfort, np.float32(cfg.comfort_depth), np.uint8(cfg.inscribed))
-    return Costmap(grid=grid, clearance=field, resolution=res, size=side * res, clearance_cap=cap, comfort=comfort)
+    return Costmap(grid=grid, clearance=field, resolution=res, size=side * res, clearance_cap=cap, comfort=comfort,
+                   obstacles=obstacles)
 
 
 def _checked_person(k: int, item, n: int) -> tuple[np.ndarray, float, np.ndarray | None]:

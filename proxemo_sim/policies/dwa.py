@@ -12,7 +12,9 @@ pass; :func:`rollout` is the same arcs in numpy), and scores the arcs:
   length is a navigation function over the costmap (as ROS's base_local_planner floods its local
   map): a wavefront on a coarser grid (``wavefront_cells`` costmap cells a side) from the goal and
   from the map's border (beyond which nothing is known, so the straight line counts), each cell
-  costing its size times ``1 + band_weight * cost / 252``, or ``blocked_factor`` when forbidden.
+  costing its size times ``1 + band_weight * cost / 252``, or ``blocked_factor`` when forbidden
+  (``person_blocked_factor`` when only a tracked person forbids it: with a smaller one, the way past someone in
+  a corridor stays cheaper than a way through its walls, so the robot keeps closing in while they step aside).
   Without it, a person standing on the straight line to the goal is a local minimum where
   stopping scores best; with it, going around them is progress;
 - **clearance**: the smallest costmap clearance along the arc, per the costmap's clearance cap;
@@ -68,6 +70,9 @@ class DWAConfig:
     wavefront_cells: int = 4  # costmap cells per wavefront cell side (0.2 m at 0.05 m)
     band_weight: float = 2.0  # extra path cost per metre through the inflation band, at cost 252
     blocked_factor: float = 30.0  # path cost per metre through forbidden cells (dear, not impossible)
+    # ... through cells forbidden only by a tracked person, who will move (the policy then builds its costmap
+    # with the obstacles apart); blocked_factor by default, the same for all
+    person_blocked_factor: float = 30.0
     max_sweeps: int = 30  # wavefront rounds at most (each a forward and a backward raster pass)
 
     def __post_init__(self) -> None:
@@ -90,8 +95,9 @@ class DWAConfig:
                 raise ValueError(f"DWAConfig.{name} must be a positive integer, got {getattr(self, name)!r}")
         if self.time_step > self.horizon:
             raise ValueError(f"DWAConfig.time_step ({self.time_step}) must not exceed horizon ({self.horizon})")
-        if self.blocked_factor < 1:
-            raise ValueError(f"DWAConfig.blocked_factor must be >= 1, got {self.blocked_factor!r}")
+        for name in ("blocked_factor", "person_blocked_factor"):
+            if getattr(self, name) < 1:
+                raise ValueError(f"DWAConfig.{name} must be >= 1, got {getattr(self, name)!r}")
         for name in ("heading_weight", "progress_weight", "clearance_weight", "speed_weight", "arrival_distance",
                      "band_weight", "comfort_weight"):
             if getattr(self, name) < 0:
@@ -178,6 +184,26 @@ def _coarse_factors(grid, lut, k, m):
             for i in range(bi * k, bi * k + k):
                 for j in range(bj * k, bj * k + k):
                     total += lut[grid[i, j]] if i < n and j < n else 1.0
+            out[bi, bj] = total / (k * k)
+    return out
+
+
+@numba.njit(cache=True)
+def _coarse_factors_apart(grid, obstacles, lut, forbidden, person_factor, k, m):
+    """:func:`_coarse_factors` where a cell forbidden in ``grid`` but not in ``obstacles`` (a person's alone)
+    costs ``person_factor``."""
+    n = grid.shape[0]
+    out = np.empty((m, m))
+    for bi in range(m):
+        for bj in range(m):
+            total = 0.0
+            for i in range(bi * k, bi * k + k):
+                for j in range(bj * k, bj * k + k):
+                    if i < n and j < n:
+                        c = grid[i, j]
+                        total += person_factor if c >= forbidden and obstacles[i, j] < forbidden else lut[c]
+                    else:
+                        total += 1.0
             out[bi, bj] = total / (k * k)
     return out
 
@@ -303,7 +329,13 @@ class DWAPlanner:
         k = self.config.wavefront_cells
         n = costmap.grid.shape[0]
         m = -(-n // k)
-        factor = _coarse_factors(costmap.grid, self._cell_factors(self.config.forbidden_cost), k, m)
+        cfg = self.config
+        lut = self._cell_factors(cfg.forbidden_cost)
+        if costmap.obstacles is not None and cfg.person_blocked_factor != cfg.blocked_factor:
+            factor = _coarse_factors_apart(costmap.grid, costmap.obstacles, lut, cfg.forbidden_cost,
+                                           float(cfg.person_blocked_factor), k, m)
+        else:
+            factor = _coarse_factors(costmap.grid, lut, k, m)
         cell = k * costmap.resolution
         origin = ((k - 1) / 2 - costmap.half_cells) * costmap.resolution  # centre of wavefront cell 0
         row, col = costmap.world_to_cell(goal_xy)

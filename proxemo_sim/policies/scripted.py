@@ -230,8 +230,10 @@ class DWAPolicy:
             if not np.all(np.isfinite(peds)):
                 raise ValueError("observation['pedestrians'] must be finite")
         humans = self.humans(ranges, angles, peds)
+        planner = self.planner.config
         costmap = build_costmap(ranges, angles, humans, self.costmap_config, self.lidar_max_range,
-                                keep_comfort=self.planner.config.comfort_weight > 0)
+                                keep_comfort=planner.comfort_weight > 0,
+                                keep_obstacles=planner.person_blocked_factor != planner.blocked_factor)
         command, plan = self.planner.plan(costmap, np.asarray(goal, dtype=np.float64),
                                           np.asarray(velocity, dtype=np.float64))
         self.last_costmap, self.last_plan = costmap, plan
