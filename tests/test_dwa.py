@@ -505,3 +505,26 @@ def test_a_persons_cells_can_cost_less_than_a_walls_in_the_navigation_function()
     assert np.all(cheap <= same + 1e-9)
     with pytest.raises(ValueError, match="person_blocked_factor"):
         DWAConfig(person_blocked_factor=0.5)
+
+
+def test_the_way_ahead_is_measured_between_obstacles_and_picks_the_open_settings():
+    angles = default_angles()
+    corridor = np.array([[-2.0, -1.5, 12.0, -1.5], [-2.0, 1.5, 12.0, 1.5]])  # 3 m wide
+    door = np.array([[2.0, -4.0, 2.0, -0.7], [2.0, 0.7, 2.0, 4.0]])  # a wall across the way, 1.4 m open
+    policy = make_policy("dwa-proxemo", open_width=2.0, open_hard_radius=0.1)
+    goal = np.array([6.0, 0.0])
+    for walls, expected in ((corridor, 3.0), (door, 1.4)):
+        ranges, hit = synthetic_scan(angles, legs(3.0, 0.8, math.pi), walls)
+        person = [(np.flatnonzero(hit >= 0), 0.9)]
+        assert policy.passage_width(ranges, angles, person, goal) == pytest.approx(expected, abs=0.1)
+        # The person's own beams are not an obstacle: counted, they would narrow the corridor to about 2.3 m.
+        assert policy.passage_width(ranges, angles, [], goal) < expected - 0.5 or walls is door
+        beams = np.flatnonzero(hit >= 0)
+        peds = np.zeros((1, len(PEDESTRIAN_FIELDS)), np.float32)
+        peds[0] = pedestrian_row(ranges, angles, beams, np.array([0, 0, 1, 0]), np.eye(4)[0], (3.0, 0.8))
+        policy.predict({"lidar": ranges.astype(np.float32), "goal": goal.astype(np.float32),
+                        "velocity": np.zeros(2, np.float32), "pedestrians": peds})
+        assert policy.open_way == (walls is corridor)
+    assert make_policy("dwa-proxemo").open_way is False  # never, by default
+    with pytest.raises(ValueError, match="open_width"):
+        make_policy("dwa-proxemo", open_width=0.0)

@@ -51,11 +51,22 @@ obstacle), nobody moves until the episode ends. So a social mode that has kept t
 or sweeps): it goes, as a driver does whom the others wait for. ``bold_time = 0`` never does (before session
 10). The clocks are the policy's recurrent state (``predict``'s ``state``, reset by ``episode_start``), one
 pair per environment; a caller that passes no state gets a planner that never grows bold.
+
+Open ways (off by default, ``open_width`` inf): the margin that keeps the robot out of a door's standoffs
+(``CostmapConfig.hard_radius``, 0.30 m) also closes a 3 m corridor when an oncoming person and their comfort
+space fill its middle, and the robot stands before them. With ``open_width`` set, the policy measures the way
+toward the goal (:meth:`DWAPolicy.passage_width`: the narrowest gap between obstacle points, the tracked
+people's beams left out, over the next 6 m) and, where it is at least that wide, plans with
+``open_hard_radius`` and ``open_person_blocked_factor`` (``DWAConfig.person_blocked_factor``) instead. Measured
+with ``scripts/planner_variants.py`` (``dwa-proxemo``, seeds 1000-1049; docs/NOTES.md, session 13): at 2.0 m
+and a 0.15 m hard radius, Corridor intrusions 0.100 -> 0.068 and ShoppingStreet 0.074 -> 0.052 with Doorway's
+success 0.90 -> 0.88, but Plaza 0.078 -> 0.089 (and one collision) and Crossing 0.081 -> 0.089: not the default.
 """
 
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 
 import numpy as np
 
@@ -111,7 +122,8 @@ class DWAPolicy:
                  max_angular_speed: float = 4.0, lidar_fov_deg: float = 270.0, lidar_max_range: float = 30.0,
                  r_fixed: float = FIXED_INNER_SPACE, person_point_radius: float = 0.6,
                  prediction_horizon: float = 1.5, min_walking_speed: float = 0.1, patience: float = 1.0,
-                 bold_time: float = 10.0):
+                 bold_time: float = 10.0, open_width: float = math.inf, open_hard_radius: float | None = None,
+                 open_person_blocked_factor: float | None = None):
         if mode not in MODES:
             raise ValueError(f"unknown DWA policy mode {mode!r}; expected one of {', '.join(MODES)}")
         for name, value in (("fixed_comfort", fixed_comfort), ("max_linear_speed", max_linear_speed),
@@ -148,6 +160,17 @@ class DWAPolicy:
         self.patience = float(patience)
         self.bold_time = float(bold_time)
         self.bold = False  # planning as plain dwa in this call (a standoff; see the module docstring)
+        # Open ways: where the way toward the goal is at least open_width wide between obstacle points (people
+        # left out), as in a corridor with room to pass, the policy plans with a smaller hard margin and cheaper
+        # people (the open_ settings); where it is narrower, as at a door, with the settings above.
+        if not (isinstance(open_width, (int, float)) and open_width > 0 and not math.isnan(open_width)):
+            raise ValueError(f"DWAPolicy: open_width must be a number of metres > 0 (inf: never), got {open_width!r}")
+        self.open_width = float(open_width)
+        self.open_costmap_config = self.costmap_config if open_hard_radius is None else replace(
+            self.costmap_config, hard_radius=float(open_hard_radius))
+        self.open_planner = self.planner if open_person_blocked_factor is None else DWAPlanner(replace(
+            self.planner.config, person_blocked_factor=float(open_person_blocked_factor)))
+        self.open_way = False  # this call planned with the open settings
         self.last_plan: PlanInfo | None = None
         self.last_costmap: Costmap | None = None
         self._angles: np.ndarray | None = None
@@ -205,6 +228,29 @@ class DWAPolicy:
             people.append((beams[near], float(r)) if sweep is None else (beams[near], float(r), sweep))
         return people
 
+    def passage_width(self, ranges: np.ndarray, angles: np.ndarray, humans: list, goal: np.ndarray,
+                      lookahead: float = 6.0, step: float = 0.4, strip: float = 0.2) -> float:
+        """The narrowest width (m) of the way toward ``goal`` = (distance, bearing) over the next ``lookahead`` m:
+        at every ``step`` along the straight line, the gap between the nearest obstacle points left and right of
+        it within ``strip`` m along the line (the tracked people's beams left out; 2 * lidar range where a side
+        has none)."""
+        xy, has_return = scan_points(ranges, angles, self.lidar_max_range)
+        ordinary = has_return.copy()
+        for person in humans:
+            ordinary[person[0]] = False
+        pts = xy[ordinary]
+        distance, bearing = float(goal[0]), float(goal[1])
+        u = np.array([math.cos(bearing), math.sin(bearing)])
+        along, lateral = pts @ u, pts @ np.array([-u[1], u[0]])
+        far = self.lidar_max_range
+        narrowest = 2 * far
+        for s in np.arange(step, min(distance, lookahead) + 1e-9, step):
+            near = np.abs(along - s) <= strip
+            left, right = lateral[near & (lateral > 0)], -lateral[near & (lateral < 0)]
+            width = (left.min() if left.size else far) + (right.min() if right.size else far)
+            narrowest = min(narrowest, width)
+        return float(narrowest)
+
     def predicted_sweep(self, vx: float, vy: float) -> np.ndarray | None:
         """Displacement (2,) of a walking person over ``prediction_horizon``; None if standing or disabled."""
         if self.prediction_horizon <= 0 or math.hypot(vx, vy) < self.min_walking_speed:
@@ -230,12 +276,16 @@ class DWAPolicy:
             if not np.all(np.isfinite(peds)):
                 raise ValueError("observation['pedestrians'] must be finite")
         humans = self.humans(ranges, angles, peds)
-        planner = self.planner.config
-        costmap = build_costmap(ranges, angles, humans, self.costmap_config, self.lidar_max_range,
-                                keep_comfort=planner.comfort_weight > 0,
-                                keep_obstacles=planner.person_blocked_factor != planner.blocked_factor)
-        command, plan = self.planner.plan(costmap, np.asarray(goal, dtype=np.float64),
-                                          np.asarray(velocity, dtype=np.float64))
+        goal = np.asarray(goal, dtype=np.float64)
+        self.open_way = bool(humans) and math.isfinite(self.open_width) and self.passage_width(
+            ranges, angles, humans, goal) >= self.open_width
+        planner, costmap_config = (self.open_planner, self.open_costmap_config) if self.open_way else (
+            self.planner, self.costmap_config)
+        settings = planner.config
+        costmap = build_costmap(ranges, angles, humans, costmap_config, self.lidar_max_range,
+                                keep_comfort=settings.comfort_weight > 0,
+                                keep_obstacles=settings.person_blocked_factor != settings.blocked_factor)
+        command, plan = planner.plan(costmap, goal, np.asarray(velocity, dtype=np.float64))
         self.last_costmap, self.last_plan = costmap, plan
         return np.clip(command / np.array([self.max_linear_speed, self.max_angular_speed]), -1, 1).astype(np.float32)
 
