@@ -174,24 +174,10 @@ def _sweep_wavefront(factor, dist, cell, max_rounds):
 
 
 @numba.njit(cache=True)
-def _coarse_factors(grid, lut, k, m):
-    """Mean of ``lut[grid]`` over k x k blocks of an (m k)-padded grid; padding cells count as factor 1."""
-    n = grid.shape[0]
-    out = np.empty((m, m))
-    for bi in range(m):
-        for bj in range(m):
-            total = 0.0
-            for i in range(bi * k, bi * k + k):
-                for j in range(bj * k, bj * k + k):
-                    total += lut[grid[i, j]] if i < n and j < n else 1.0
-            out[bi, bj] = total / (k * k)
-    return out
-
-
-@numba.njit(cache=True)
-def _coarse_factors_apart(grid, obstacles, lut, forbidden, person_factor, k, m):
-    """:func:`_coarse_factors` where a cell forbidden in ``grid`` but not in ``obstacles`` (a person's alone)
-    costs ``person_factor``."""
+def _coarse_factors(grid, obstacles, lut, forbidden, person_factor, k, m):
+    """Mean of ``lut[grid]`` over k x k blocks of an (m k)-padded grid (padding cells count as factor 1), where
+    a cell forbidden in ``grid`` but not in ``obstacles`` (a person's alone) costs ``person_factor`` instead
+    (``obstacles`` = ``grid``: none is)."""
     n = grid.shape[0]
     out = np.empty((m, m))
     for bi in range(m):
@@ -331,11 +317,9 @@ class DWAPlanner:
         m = -(-n // k)
         cfg = self.config
         lut = self._cell_factors(cfg.forbidden_cost)
-        if costmap.obstacles is not None and cfg.person_blocked_factor != cfg.blocked_factor:
-            factor = _coarse_factors_apart(costmap.grid, costmap.obstacles, lut, cfg.forbidden_cost,
-                                           float(cfg.person_blocked_factor), k, m)
-        else:
-            factor = _coarse_factors(costmap.grid, lut, k, m)
+        apart = costmap.obstacles is not None and cfg.person_blocked_factor != cfg.blocked_factor
+        factor = _coarse_factors(costmap.grid, costmap.obstacles if apart else costmap.grid, lut, cfg.forbidden_cost,
+                                 float(cfg.person_blocked_factor), k, m)
         cell = k * costmap.resolution
         origin = ((k - 1) / 2 - costmap.half_cells) * costmap.resolution  # centre of wavefront cell 0
         row, col = costmap.world_to_cell(goal_xy)
