@@ -4,8 +4,8 @@ tests' examples.
 Hypothesis draws new examples on every run unless told otherwise, and a clean clone has no example database,
 so a CI run could fail on an input no earlier run tried (session 12's did). The default profile, ``gate``, is
 derandomised: every run, on every machine, tries the same examples. ``HYPOTHESIS_PROFILE=explore`` draws fresh
-ones (and prints the seed of a failure, to replay it with ``--hypothesis-seed``); add what it finds as a named
-example test.
+ones for the tests that do not fix ``derandomize`` in their own settings (the crowd's and the hostile-file fuzz
+do), and a failure prints its example and a ``@reproduce_failure`` blob; add what it finds as a named example.
 """
 
 import os

@@ -94,7 +94,8 @@ def _bad_invocations(tmp_path):
         "train-proxemo": [["--data", str(tmp_path / "missing"), "--out", str(tmp_path / "m")],
                           ["--data", str(tmp_path), "--out", str(tmp_path / "m"), "--init-from", str(tmp_path / "x")],
                           ["--data", str(tmp_path), "--out", under],
-                          ["--data", str(tmp_path), "--out", str(tmp_path / "c"), "--convention-augment", "nan"]],
+                          ["--model", "lstm", "--data", str(tmp_path), "--out", str(tmp_path / "c"),
+                           "--convention-augment", "nan"]],
         "eval-proxemo": [["--model", "no_such_model", "--data", str(tmp_path)]],
         "classify": [[str(tmp_path / "missing.bvh")], [str(garbage)], [str(a_file)]],
         "train-rl": [["--timesteps", "0", "--out", str(tmp_path / "r")], ["--out", under],
@@ -140,12 +141,16 @@ def test_sigterm_ends_a_command_as_ctrl_c_does(tmp_path):
     proc = subprocess.Popen([sys.executable, "-m", "proxemo_sim.cli", "eval", "--policy", "greedy", "--episodes",
                              "100000", "--json", str(out)], stderr=subprocess.PIPE, text=True)
     journal = out.with_name(out.name + ".episodes.jsonl")
-    deadline = time.monotonic() + 120
-    while not (journal.exists() and journal.read_text().strip()) and time.monotonic() < deadline:
-        time.sleep(0.5)  # until the first episode is in the journal
-    assert proc.poll() is None, proc.stderr.read()
-    proc.send_signal(signal.SIGTERM)
-    _, err = proc.communicate(timeout=60)
+    try:
+        deadline = time.monotonic() + 120
+        while not (journal.exists() and journal.read_text().strip()) and time.monotonic() < deadline:
+            time.sleep(0.5)  # until the first episode is in the journal
+        assert proc.poll() is None, proc.stderr.read()
+        proc.send_signal(signal.SIGTERM)
+        _, err = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
     assert proc.returncode == 128 + signal.SIGTERM, err
     assert "Traceback" not in err and err.strip().splitlines()[-1] == "proxemo-sim eval: terminated"
     assert not out.exists() and journal.read_text().strip()

@@ -528,3 +528,19 @@ def test_the_way_ahead_is_measured_between_obstacles_and_picks_the_open_settings
     assert make_policy("dwa-proxemo").open_way is False  # never, by default
     with pytest.raises(ValueError, match="open_width"):
         make_policy("dwa-proxemo", open_width=0.0)
+
+
+def test_a_persons_cell_costs_at_least_what_the_wall_there_costs():
+    from proxemo_sim.policies.dwa import _coarse_factors
+
+    planner = DWAPlanner(DWAConfig(person_blocked_factor=1.0))
+    lut = planner._cell_factors(253)
+    grid = np.array([[254, 254], [0, 200]], np.uint8)  # a person's lethal cells over a wall's band and free floor
+    obstacles = np.array([[200, 0], [0, 200]], np.uint8)
+    factor = _coarse_factors(grid, obstacles, lut, 253, 1.0, 1, 2)
+    assert factor[0, 0] == lut[200]  # the wall's band stays as dear as with nobody there
+    assert factor[0, 1] == 1.0 and factor[1, 1] == lut[200]
+    np.testing.assert_array_equal(_coarse_factors(grid, grid, lut, 253, 1.0, 1, 2), lut[grid])  # nobody apart
+    # Unset, the person's price follows blocked_factor, whatever it is.
+    walls_only = DWAConfig(blocked_factor=10.0)
+    assert walls_only.person_factor == 10.0 and not walls_only.prices_people_apart

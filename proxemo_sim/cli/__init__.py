@@ -97,8 +97,8 @@ def main(argv: list[str] | None = None) -> int:
         print(f"proxemo-sim {args.command}: interrupted", file=sys.stderr)
         return 130
     finally:
-        if main_thread:
-            signal.signal(signal.SIGTERM, previous)
+        if main_thread:  # (None: a handler set outside Python; the default then)
+            signal.signal(signal.SIGTERM, signal.SIG_DFL if previous is None else previous)
 
 
 if __name__ == "__main__":

@@ -71,13 +71,15 @@ class DWAConfig:
     band_weight: float = 2.0  # extra path cost per metre through the inflation band, at cost 252
     blocked_factor: float = 30.0  # path cost per metre through forbidden cells (dear, not impossible)
     # ... through cells forbidden only by a tracked person, who will move (the policy then builds its costmap
-    # with the obstacles apart); blocked_factor by default, the same for all
-    person_blocked_factor: float = 30.0
+    # with the obstacles apart); None: blocked_factor, the same for all
+    person_blocked_factor: float | None = None
     max_sweeps: int = 30  # wavefront rounds at most (each a forward and a backward raster pass)
 
     def __post_init__(self) -> None:
         for f in fields(self):
             value = getattr(self, f.name)
+            if value is None and f.name == "person_blocked_factor":
+                continue
             if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
                 raise ValueError(f"DWAConfig.{f.name} must be a finite number, got {value!r}")
         positive = ("max_speed", "max_yaw_rate", "max_accel", "max_yaw_accel", "control_period", "horizon",
@@ -96,7 +98,7 @@ class DWAConfig:
         if self.time_step > self.horizon:
             raise ValueError(f"DWAConfig.time_step ({self.time_step}) must not exceed horizon ({self.horizon})")
         for name in ("blocked_factor", "person_blocked_factor"):
-            if getattr(self, name) < 1:
+            if getattr(self, name) is not None and getattr(self, name) < 1:
                 raise ValueError(f"DWAConfig.{name} must be >= 1, got {getattr(self, name)!r}")
         for name in ("heading_weight", "progress_weight", "clearance_weight", "speed_weight", "arrival_distance",
                      "band_weight", "comfort_weight"):
@@ -104,6 +106,16 @@ class DWAConfig:
                 raise ValueError(f"DWAConfig.{name} must be >= 0, got {getattr(self, name)!r}")
         if not (isinstance(self.forbidden_cost, int) and 1 <= self.forbidden_cost <= 255):
             raise ValueError(f"DWAConfig.forbidden_cost must be an integer in [1, 255], got {self.forbidden_cost!r}")
+
+    @property
+    def person_factor(self) -> float:
+        """The path cost per metre through a cell only a tracked person forbids."""
+        return self.blocked_factor if self.person_blocked_factor is None else float(self.person_blocked_factor)
+
+    @property
+    def prices_people_apart(self) -> bool:
+        """Whether a person's forbidden cells cost other than a wall's (the costmap must keep the obstacles)."""
+        return self.person_factor != self.blocked_factor
 
     @property
     def n_poses(self) -> int:
@@ -176,8 +188,8 @@ def _sweep_wavefront(factor, dist, cell, max_rounds):
 @numba.njit(cache=True)
 def _coarse_factors(grid, obstacles, lut, forbidden, person_factor, k, m):
     """Mean of ``lut[grid]`` over k x k blocks of an (m k)-padded grid (padding cells count as factor 1), where
-    a cell forbidden in ``grid`` but not in ``obstacles`` (a person's alone) costs ``person_factor`` instead
-    (``obstacles`` = ``grid``: none is)."""
+    a cell forbidden in ``grid`` but not in ``obstacles`` (a person's alone) costs ``person_factor`` or what the
+    obstacles alone make it cost, whichever is more (``obstacles`` = ``grid``: no cell is a person's alone)."""
     n = grid.shape[0]
     out = np.empty((m, m))
     for bi in range(m):
@@ -187,7 +199,8 @@ def _coarse_factors(grid, obstacles, lut, forbidden, person_factor, k, m):
                 for j in range(bj * k, bj * k + k):
                     if i < n and j < n:
                         c = grid[i, j]
-                        total += person_factor if c >= forbidden and obstacles[i, j] < forbidden else lut[c]
+                        o = obstacles[i, j]
+                        total += max(person_factor, lut[o]) if c >= forbidden and o < forbidden else lut[c]
                     else:
                         total += 1.0
             out[bi, bj] = total / (k * k)
@@ -317,9 +330,9 @@ class DWAPlanner:
         m = -(-n // k)
         cfg = self.config
         lut = self._cell_factors(cfg.forbidden_cost)
-        apart = costmap.obstacles is not None and cfg.person_blocked_factor != cfg.blocked_factor
+        apart = costmap.obstacles is not None and cfg.prices_people_apart
         factor = _coarse_factors(costmap.grid, costmap.obstacles if apart else costmap.grid, lut, cfg.forbidden_cost,
-                                 float(cfg.person_blocked_factor), k, m)
+                                 cfg.person_factor, k, m)
         cell = k * costmap.resolution
         origin = ((k - 1) / 2 - costmap.half_cells) * costmap.resolution  # centre of wavefront cell 0
         row, col = costmap.world_to_cell(goal_xy)

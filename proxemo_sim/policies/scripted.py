@@ -232,8 +232,9 @@ class DWAPolicy:
                       lookahead: float = 6.0, step: float = 0.4, strip: float = 0.2) -> float:
         """The narrowest width (m) of the way toward ``goal`` = (distance, bearing) over the next ``lookahead`` m:
         at every ``step`` along the straight line, the gap between the nearest obstacle points left and right of
-        it within ``strip`` m along the line (the tracked people's beams left out; 2 * lidar range where a side
-        has none)."""
+        it within ``strip`` m along the line. The tracked people's beams are left out, and a side with no point
+        counts as the lidar's range, so what a person hides (a door frame behind them) reads as open; with the
+        goal nearer than ``step`` nothing is measured and the way counts as open (2 x the lidar's range)."""
         xy, has_return = scan_points(ranges, angles, self.lidar_max_range)
         ordinary = has_return.copy()
         for person in humans:
@@ -284,7 +285,7 @@ class DWAPolicy:
         settings = planner.config
         costmap = build_costmap(ranges, angles, humans, costmap_config, self.lidar_max_range,
                                 keep_comfort=settings.comfort_weight > 0,
-                                keep_obstacles=settings.person_blocked_factor != settings.blocked_factor)
+                                keep_obstacles=settings.prices_people_apart)
         command, plan = planner.plan(costmap, goal, np.asarray(velocity, dtype=np.float64))
         self.last_costmap, self.last_plan = costmap, plan
         return np.clip(command / np.array([self.max_linear_speed, self.max_angular_speed]), -1, 1).astype(np.float32)

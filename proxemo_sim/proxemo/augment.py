@@ -162,10 +162,13 @@ CONVENTION_RANGES = {
 def shift_conventions(joints: torch.Tensor, gen: torch.Generator, amount: float = 1.0) -> torch.Tensor:
     """(B, T, 16, 3) joints with other skeleton conventions, one per sample for its whole window.
 
-    Each placement moves only its own joint (the bones' children stay where they are, as when another skeleton
-    labels the same body): the spine along spine -> neck, the neck along neck -> head, the head about the neck
-    (scaled and pitched about the left-right axis of the shoulders), the hip joints out from the root and the
-    shoulder joints out from the neck. ``amount`` scales every range about its identity value (0: unchanged).
+    The placements, as another skeleton labels the same body: the spine moves along spine -> neck, the neck along
+    neck -> head, the hip joints out from the root and the shoulder joints out from the old neck, and no other
+    joint moves with them; the head is the old neck -> head bone, scaled and pitched about the left-right axis
+    of the shoulders, set on the *new* neck (so the neck's move carries the head: at amount 1 the head ends
+    0.45-1.95 old bone lengths from the old neck). ``amount`` scales every range about its identity value (0:
+    unchanged, up to float rounding). In training it runs after the camera's noise and the fill of missing
+    joints, on the loop windows too (they come with their noise), so the noise of a moved joint is scaled with it.
     """
     if joints.ndim != 4 or joints.shape[2:] != (N_JOINTS, 3):
         raise ValueError(f"shift_conventions expects (B, T, {N_JOINTS}, 3) joints, got {tuple(joints.shape)}")

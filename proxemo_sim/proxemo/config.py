@@ -35,6 +35,11 @@ class AugmentConfig:
     # spread measured between our skeleton and the CMU files' two conventions.
     convention: float = 0.0
 
+    def __post_init__(self) -> None:
+        value = self.convention
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= value <= 2.0:
+            raise ValueError(f"AugmentConfig.convention must be a number from 0 to 2, got {value!r}")
+
 
 
 def _angles(start: float, step: float) -> list[float]:
@@ -107,6 +112,10 @@ class TrainConfig:
             raise ValueError(f"--precision must be one of {PRECISIONS}, got {self.precision!r}")
         if not 0.0 <= self.loop_share <= 1.0:
             raise ValueError(f"--loop-share must be in [0, 1], got {self.loop_share}")
+        try:
+            AugmentConfig(**self.augment_config)  # its own checks, before any data is read
+        except TypeError as exc:
+            raise ValueError(f"augment_config: {exc}") from None
         split = self.split
         if len(split) != 3 or min(split) < 0 or abs(sum(split) - 1) > 1e-6 or split[2] == 0:
             raise ValueError(f"split must be three fractions (train, val, test) summing to 1, got {split}")

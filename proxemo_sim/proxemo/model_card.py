@@ -166,9 +166,12 @@ def write_card(model_dir: str | Path, name: str, offline: list[tuple[str, str]],
         lines.append(f"- Windows of the robot's camera: `{train['loop_data']}` (`proxemo-sim harvest-windows`), "
                      f"{100 * train.get('loop_share', 0):.0f}% of each batch, drawn with the four emotions equally "
                      "likely; labels are the tracked person's emotion and view group at the classifier run.")
+    convention = float(augment.get("convention", 0.0)) if train.get("augment", True) else 0.0
     lines += ["- Augmentation: speed / frame-rate jitter, bone lengths, camera tilt, joint offsets and noise"
               + ("; the camera's keypoint and depth noise at 1-8 m, joint misses and hidden body parts, filled "
-                 "as in the loop" if camera_aug else "") + ".", "",
+                 "as in the loop" if camera_aug else "")
+              + (f"; other skeletons' joint placements (spine, neck, head, hips, shoulders; amount {convention:g}, "
+                 "`augment.shift_conventions`)" if convention > 0 else "") + ".", "",
               "## Training", "",
               f"Adam, lr {train.get('lr')}, batch {train.get('batch_size')}, {100 * train.get('lr_decay', 0):.0f}% lr "
               f"decay every {train.get('decay_every')} epochs of {train.get('samples_per_epoch')} views, grad clip "

@@ -249,11 +249,15 @@ def _train(cfg: TrainConfig, resume: bool, progress: bool) -> dict:
     if resume:
         state = _read_state(state_path, steps_per_epoch)
         old = dict(state["config"])
-        # A setting added after the run started counts as its default there (an augmentation setting too).
+        # A setting added after the run started counts as its default there (an augmentation setting too, on
+        # both sides: a partial augment_config means the defaults for the rest).
         defaults = _resolved(TrainConfig())
+        augment_defaults = dataclasses.asdict(AugmentConfig())
         if isinstance(old.get("augment_config"), dict):
-            old["augment_config"] = {**dataclasses.asdict(AugmentConfig()), **old["augment_config"]}
-        changed = [k for k in resolved if k not in _RESUMABLE_CHANGES and old.get(k, defaults[k]) != resolved[k]]
+            old["augment_config"] = {**augment_defaults, **old["augment_config"]}
+        now = {**resolved, "augment_config": {**augment_defaults, **resolved["augment_config"]}} \
+            if isinstance(resolved.get("augment_config"), dict) else resolved
+        changed = [k for k in now if k not in _RESUMABLE_CHANGES and old.get(k, defaults[k]) != now[k]]
         if changed:
             raise ValueError(f"--resume: settings {changed} differ from the run in {out}; only "
                              f"{_RESUMABLE_CHANGES} may change")
