@@ -21,6 +21,7 @@ import sys
 from pathlib import Path
 
 import numpy as np
+from scipy.spatial.transform import Rotation
 
 from proxemo_sim.gait.compare import MOCAP_DIR, bone_proportions, gait_metrics, walking_direction
 from proxemo_sim.gait.skeleton import BONES, JOINT_INDEX, JOINT_NAMES, sample_body, standing_pose
@@ -35,10 +36,7 @@ def turn_head(joints: np.ndarray, degrees: float) -> np.ndarray:
     """The walk with its neck -> head bone turned forward (down) by ``degrees`` about the left-right axis."""
     direction = walking_direction(joints)
     axis = np.array([-direction[1], direction[0], 0.0])  # the walker's left
-    axis /= np.linalg.norm(axis)
-    cross = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
-    a = math.radians(degrees)
-    rotation = np.eye(3) + math.sin(a) * cross + (1.0 - math.cos(a)) * cross @ cross
+    rotation = Rotation.from_rotvec(math.radians(degrees) * axis / np.linalg.norm(axis)).as_matrix()
     out = joints.copy()
     neck, head = JOINT_INDEX["neck"], JOINT_INDEX["head"]
     out[:, head] = joints[:, neck] + (joints[:, head] - joints[:, neck]) @ rotation.T

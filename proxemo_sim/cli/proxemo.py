@@ -4,7 +4,6 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
 from pathlib import Path
 
 
@@ -127,13 +126,9 @@ def _augment_config(camera: bool, convention: float = 0.0) -> dict:
 
     from proxemo_sim.proxemo.config import AugmentConfig
 
-    if not (math.isfinite(convention) and 0.0 <= convention <= 2.0):
-        raise ValueError(f"--convention-augment must be from 0 to 2, got {convention!r}")
-    base = AugmentConfig()
+    base = dataclasses.replace(AugmentConfig(), convention=float(convention))  # checked there
     if camera:
         base = dataclasses.replace(base, camera_noise=True, dropout_max=0.1, occlusion_prob=0.3)
-    if convention > 0:
-        base = dataclasses.replace(base, convention=float(convention))
     return dataclasses.asdict(base)
 
 

@@ -38,7 +38,8 @@ class AugmentConfig:
     def __post_init__(self) -> None:
         value = self.convention
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not 0.0 <= value <= 2.0:
-            raise ValueError(f"AugmentConfig.convention must be a number from 0 to 2, got {value!r}")
+            raise ValueError(f"AugmentConfig.convention (--convention-augment) must be a number from 0 to 2, got "
+                             f"{value!r}")
 
 
 
