@@ -544,3 +544,75 @@ def test_a_persons_cell_costs_at_least_what_the_wall_there_costs():
     # Unset, the person's price follows blocked_factor, whatever it is.
     walls_only = DWAConfig(blocked_factor=10.0)
     assert walls_only.person_factor == 10.0 and not walls_only.prices_people_apart
+
+
+def test_the_passing_side_makes_the_way_on_an_oncoming_walkers_right_dearer():
+    policy = make_policy("dwa-proxemo", pass_side_cost=2.0, pass_lane_width=2.0)
+    m, cell, origin = DWAPlanner().wavefront_grid(EMPTY)
+    peds = np.zeros((2, len(PEDESTRIAN_FIELDS)))
+    peds[0, :4] = [3.0, 0.0, -1.2, 0.0]  # 3 m ahead, walking at the robot
+    peds[0, -1] = 1.0
+    extra = policy.passing_costs(peds, m, cell, origin)
+
+    def at(x, y):
+        return extra[int(round((y - origin) / cell)), int(round((x - origin) / cell))]
+
+    assert at(1.5, 1.0) == pytest.approx(2.0)  # on their right (the robot's left): the full cost
+    assert at(1.5, -1.0) == pytest.approx(1.0, abs=0.15)  # 1 m on their left: half of it
+    assert at(1.5, -2.6) == 0.0  # beyond the lane width
+    assert at(4.5, 1.0) == 0.0 and at(-1.5, 1.0) == 0.0  # behind them, and behind the robot
+    away = peds.copy()
+    away[0, 2] = 1.2  # walking away from the robot
+    assert policy.passing_costs(away, m, cell, origin) is None
+    far = peds.copy()
+    far[0, 0] = 9.0  # beyond pass_range (8 m)
+    assert policy.passing_costs(far, m, cell, origin) is None
+    invalid = peds.copy()
+    invalid[0, -1] = 0.0  # a padding row
+    assert policy.passing_costs(invalid, m, cell, origin) is None
+
+
+def test_with_the_passing_side_the_robot_passes_an_oncoming_walker_on_their_left():
+    obs, ranges, angles, beams = angry_observation(group=0)  # 3 m ahead, facing the robot
+    obs["pedestrians"][0, 2] = -1.2  # walking at it
+    obs["goal"] = np.array([8.0, 0.0], np.float32)
+    goal_xy = np.array([8.0, 0.0])
+    navs = {}
+    for cost in (0.0, 1.5):
+        policy = make_policy("dwa-proxemo", pass_side_cost=cost)
+        policy.predict(obs)
+        assert policy.passing == (cost > 0)
+        extra = policy.passing_costs(obs["pedestrians"], *policy.planner.wavefront_grid(policy.last_costmap))
+        navs[cost], cell = policy.planner.navigation_function(policy.last_costmap, goal_xy,
+                                                             extra if cost > 0 else None)
+    m = navs[0.0].shape[0]
+    left, right = (m // 2 + int(1.0 / cell), m // 2), (m // 2 - int(1.0 / cell), m // 2)  # 1 m to either side
+    assert navs[0.0][left] == pytest.approx(navs[0.0][right], rel=0.05)  # symmetric without it
+    assert navs[1.5][left] > navs[1.5][right] + 0.5  # the robot's right is the cheaper way past
+    with pytest.raises(ValueError, match="extra_factor"):
+        DWAPlanner().navigation_function(EMPTY, goal_xy, np.zeros((3, 3)))
+    with pytest.raises(ValueError, match="extra_factor"):
+        DWAPlanner().navigation_function(EMPTY, goal_xy, -np.ones((m, m)))
+    with pytest.raises(ValueError, match="pass_lane_width"):
+        make_policy("dwa-proxemo", pass_lane_width=0.0)
+    with pytest.raises(ValueError, match="pass_side_cost"):
+        make_policy("dwa-proxemo", pass_side_cost=-1.0)
+
+
+def test_the_passing_side_can_be_kept_to_open_ways():
+    angles = default_angles()
+    door = np.array([[2.0, -4.0, 2.0, -0.7], [2.0, 0.7, 2.0, 4.0]])  # 1.4 m open
+    ranges, hit = synthetic_scan(angles, legs(3.0, 0.0, math.pi), door)
+    beams = np.flatnonzero(hit >= 0)
+    peds = np.zeros((1, len(PEDESTRIAN_FIELDS)), np.float32)
+    peds[0] = pedestrian_row(ranges, angles, beams, np.array([0, 0, 1, 0]), np.eye(4)[0], (3.0, 0.0))
+    peds[0, 2] = -1.2
+    obs = {"lidar": ranges.astype(np.float32), "goal": np.array([6.0, 0.0], np.float32),
+           "velocity": np.zeros(2, np.float32), "pedestrians": peds}
+    gated = make_policy("dwa-proxemo", pass_side_cost=1.0, pass_min_width=2.0)
+    gated.predict(obs)
+    assert not gated.passing  # at a door there is no side to choose
+    everywhere = make_policy("dwa-proxemo", pass_side_cost=1.0)
+    everywhere.predict(obs)
+    assert everywhere.passing
+    assert not make_policy("dwa", pass_side_cost=1.0).passing

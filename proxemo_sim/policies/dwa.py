@@ -319,22 +319,36 @@ class DWAPlanner:
             self._factor_lut = (forbidden, lut)
         return self._factor_lut[1]
 
-    def navigation_function(self, costmap: Costmap, goal_xy: np.ndarray) -> tuple[np.ndarray, float]:
+    def wavefront_grid(self, costmap: Costmap) -> tuple[int, float, float]:
+        """(m, cell, origin) of the navigation function's grid over ``costmap``: m x m cells of ``cell`` m, the
+        centre of cell (0, 0) at robot-frame (``origin``, ``origin``); cell (I, J) is x = origin + J cell, y =
+        origin + I cell."""
+        k = self.config.wavefront_cells
+        m = -(-costmap.grid.shape[0] // k)
+        return m, k * costmap.resolution, ((k - 1) / 2 - costmap.half_cells) * costmap.resolution
+
+    def navigation_function(self, costmap: Costmap, goal_xy: np.ndarray,
+                            extra_factor: np.ndarray | None = None) -> tuple[np.ndarray, float]:
         """Path lengths to the goal (m) on the wavefront grid, and the grid's cell size (m).
 
         Wavefront cell (I, J) covers costmap cells [k I, k I + k) x [k J, k J + k), k = ``wavefront_cells``
         (the map is padded with free cells to a multiple of k); its factor is the mean over them.
+        ``extra_factor`` (m, m) >= 0, optional: added to each cell's factor (a policy's own path costs, such as
+        the passing side of ``DWAPolicy``).
         """
         k = self.config.wavefront_cells
-        n = costmap.grid.shape[0]
-        m = -(-n // k)
+        m, cell, origin = self.wavefront_grid(costmap)
         cfg = self.config
         lut = self._cell_factors(cfg.forbidden_cost)
         apart = costmap.obstacles is not None and cfg.prices_people_apart
         factor = _coarse_factors(costmap.grid, costmap.obstacles if apart else costmap.grid, lut, cfg.forbidden_cost,
                                  cfg.person_factor, k, m)
-        cell = k * costmap.resolution
-        origin = ((k - 1) / 2 - costmap.half_cells) * costmap.resolution  # centre of wavefront cell 0
+        if extra_factor is not None:
+            extra = np.asarray(extra_factor, dtype=np.float64)
+            if extra.shape != (m, m) or not np.all(np.isfinite(extra)) or np.any(extra < 0):
+                raise ValueError(f"extra_factor must be a finite ({m}, {m}) array >= 0 (the wavefront grid), got "
+                                 f"shape {extra.shape}")
+            factor += extra
         row, col = costmap.world_to_cell(goal_xy)
         goal_cell = (int(row) // k, int(col) // k) if costmap.inside(row, col) else (-1, -1)
         dist = _seed_wavefront(m, origin, cell, float(goal_xy[0]), float(goal_xy[1]), goal_cell[0], goal_cell[1])
@@ -356,8 +370,10 @@ class DWAPlanner:
             self._window_cache = (bounds, np.stack([vv.ravel(), ww.ravel()], axis=-1))
         return self._window_cache[1].copy()
 
-    def plan(self, costmap: Costmap, goal: np.ndarray, velocity: np.ndarray) -> tuple[np.ndarray, PlanInfo]:
-        """Pick (v, omega) toward ``goal`` = (distance m, bearing rad) given the measured (v, omega)."""
+    def plan(self, costmap: Costmap, goal: np.ndarray, velocity: np.ndarray,
+             extra_factor: np.ndarray | None = None) -> tuple[np.ndarray, PlanInfo]:
+        """Pick (v, omega) toward ``goal`` = (distance m, bearing rad) given the measured (v, omega);
+        ``extra_factor``: see :meth:`navigation_function`."""
         cfg = self.config
         g = np.asarray(goal, dtype=np.float64)
         vel = np.asarray(velocity, dtype=np.float64)
@@ -369,7 +385,7 @@ class DWAPlanner:
             raise ValueError(f"costmap.clearance_cap must be > 0, got {costmap.clearance_cap!r}")
         pairs = self.candidates(vel)
         goal_xy = g[0] * np.array([math.cos(g[1]), math.sin(g[1])])
-        nav, cell = self.navigation_function(costmap, goal_xy)
+        nav, cell = self.navigation_function(costmap, goal_xy, extra_factor)
         nav_origin = ((cfg.wavefront_cells - 1) / 2 - costmap.half_cells) * costmap.resolution
         xy = np.empty((len(pairs), len(self.times), 2))
         score, admissible, worst, end_clearance = _score_arcs(

@@ -61,6 +61,17 @@ people's beams left out, over the next 6 m) and, where it is at least that wide,
 with ``scripts/planner_variants.py`` (``dwa-proxemo``, seeds 1000-1049; docs/NOTES.md, session 13): at 2.0 m
 and a 0.15 m hard radius, Corridor intrusions 0.100 -> 0.068 and ShoppingStreet 0.074 -> 0.052 with Doorway's
 success 0.90 -> 0.88, but Plaza 0.078 -> 0.089 (and one collision) and Crossing 0.081 -> 0.089: not the default.
+
+Passing side (off by default, ``pass_side_cost`` 0): people walking toward each other keep to their right and
+pass on the other's left, and move over early, long before their comfort spaces meet. With ``pass_side_cost`` set,
+each tracked walker coming toward the robot (:meth:`DWAPolicy.passing_costs`) adds that much to the navigation
+function's path cost per metre on their right, and less with the distance on their left, down to nothing
+``pass_lane_width`` away, along their way from 1 m behind them to 1 m past the robot; ``pass_min_width`` keeps
+the rule to ways at least that wide (``passage_width``), since a door leaves no side to choose. Measured with
+``scripts/planner_variants.py`` (``dwa-proxemo``, cost 1.0, min width 2.0 m; docs/NOTES.md, session 14): fewer
+intrusions in the open scenes on two sets of 50 seeds (SocialNav 0.088 -> 0.066 and 0.086 -> 0.063, Plaza 0.078
+-> 0.061 and 0.084 -> 0.059), but Doorway's success 0.90 -> 0.86 and 0.74 -> 0.68 and ShoppingStreet's
+intrusions 0.069 -> 0.083 on the second set: not the default.
 """
 
 from __future__ import annotations
@@ -123,7 +134,9 @@ class DWAPolicy:
                  r_fixed: float = FIXED_INNER_SPACE, person_point_radius: float = 0.6,
                  prediction_horizon: float = 1.5, min_walking_speed: float = 0.1, patience: float = 1.0,
                  bold_time: float = 10.0, open_width: float = math.inf, open_hard_radius: float | None = None,
-                 open_person_blocked_factor: float | None = None):
+                 open_person_blocked_factor: float | None = None, pass_side_cost: float = 0.0,
+                 pass_lane_width: float = 2.0, pass_range: float = 8.0, pass_when_bold: bool = True,
+                 pass_min_width: float = 0.0):
         if mode not in MODES:
             raise ValueError(f"unknown DWA policy mode {mode!r}; expected one of {', '.join(MODES)}")
         for name, value in (("fixed_comfort", fixed_comfort), ("max_linear_speed", max_linear_speed),
@@ -131,7 +144,9 @@ class DWAPolicy:
                             ("lidar_max_range", lidar_max_range), ("r_fixed", r_fixed),
                             ("person_point_radius", person_point_radius), ("prediction_horizon", prediction_horizon),
                             ("min_walking_speed", min_walking_speed), ("patience", patience),
-                            ("bold_time", bold_time)):
+                            ("bold_time", bold_time), ("pass_side_cost", pass_side_cost),
+                            ("pass_lane_width", pass_lane_width), ("pass_range", pass_range),
+                            ("pass_min_width", pass_min_width)):
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise ValueError(f"DWAPolicy: {name} must be a finite number >= 0, got {value!r}")
         if max_linear_speed <= 0 or max_angular_speed <= 0 or lidar_max_range <= 0 or not 0 < lidar_fov_deg <= 360:
@@ -171,6 +186,17 @@ class DWAPolicy:
         self.open_planner = self.planner if open_person_blocked_factor is None else DWAPlanner(replace(
             self.planner.config, person_blocked_factor=float(open_person_blocked_factor)))
         self.open_way = False  # this call planned with the open settings
+        # Passing side (off by default, pass_side_cost 0): each walker coming toward the robot makes the way on
+        # their right, and the lane_width on their left nearest them, dearer in the navigation function, so that
+        # the robot moves over early and passes on their left, as people keeping to the right do.
+        if pass_lane_width <= 0:
+            raise ValueError(f"DWAPolicy: pass_lane_width must be > 0 m, got {pass_lane_width!r}")
+        self.pass_side_cost = float(pass_side_cost)
+        self.pass_lane_width = float(pass_lane_width)
+        self.pass_range = float(pass_range)
+        self.pass_when_bold = bool(pass_when_bold)
+        self.pass_min_width = float(pass_min_width)  # m: only where the way ahead is this wide (0: everywhere)
+        self.passing = False  # this call planned with the passing side's costs
         self.last_plan: PlanInfo | None = None
         self.last_costmap: Costmap | None = None
         self._angles: np.ndarray | None = None
@@ -252,6 +278,33 @@ class DWAPolicy:
             narrowest = min(narrowest, width)
         return float(narrowest)
 
+    def passing_costs(self, pedestrians: np.ndarray, m: int, cell: float, origin: float) -> np.ndarray | None:
+        """The passing side's path costs (m, m) on the navigation function's grid (``DWAPlanner.wavefront_grid``),
+        or None when nobody comes toward the robot.
+
+        A tracked walker (at least ``min_walking_speed`` x 3) within ``pass_range`` whose walking direction is
+        within 60 degrees of the line to the robot is coming toward it. Along their way from 1 m behind them to 1 m
+        past the robot, a cell on their right costs ``pass_side_cost`` more, and a cell on their left less with
+        its distance from their line, down to nothing ``pass_lane_width`` away."""
+        rows = pedestrians[pedestrians[:, _COL["valid"]] > 0.5] if len(pedestrians) else pedestrians
+        extra = None
+        axis = origin + cell * np.arange(m)
+        gx, gy = np.meshgrid(axis, axis)  # gx[i, j] = x of column j, gy[i, j] = y of row i
+        for row in rows:
+            px, py, vx, vy = (float(row[_COL[k]]) for k in ("x", "y", "vx", "vy"))
+            speed, distance = math.hypot(vx, vy), math.hypot(px, py)
+            if speed < 3 * self.min_walking_speed or not 0 < distance <= self.pass_range:
+                continue
+            ux, uy = vx / speed, vy / speed
+            if -(ux * px + uy * py) / distance < 0.5:  # not walking toward the robot (within 60 degrees)
+                continue
+            along = (gx - px) * ux + (gy - py) * uy
+            right = (gx - px) * uy - (gy - py) * ux  # > 0: on the walker's right
+            weight = np.clip(1.0 + right / self.pass_lane_width, 0.0, 1.0)
+            weight[(along < -1.0) | (along > distance + 1.0)] = 0.0
+            extra = self.pass_side_cost * weight if extra is None else extra + self.pass_side_cost * weight
+        return extra
+
     def predicted_sweep(self, vx: float, vy: float) -> np.ndarray | None:
         """Displacement (2,) of a walking person over ``prediction_horizon``; None if standing or disabled."""
         if self.prediction_horizon <= 0 or math.hypot(vx, vy) < self.min_walking_speed:
@@ -278,15 +331,19 @@ class DWAPolicy:
                 raise ValueError("observation['pedestrians'] must be finite")
         humans = self.humans(ranges, angles, peds)
         goal = np.asarray(goal, dtype=np.float64)
-        self.open_way = bool(humans) and math.isfinite(self.open_width) and self.passage_width(
-            ranges, angles, humans, goal) >= self.open_width
+        width = self.passage_width(ranges, angles, humans, goal) if humans and (
+            math.isfinite(self.open_width) or self.pass_min_width > 0) else None
+        self.open_way = width is not None and width >= self.open_width
         planner, costmap_config = (self.open_planner, self.open_costmap_config) if self.open_way else (
             self.planner, self.costmap_config)
         settings = planner.config
         costmap = build_costmap(ranges, angles, humans, costmap_config, self.lidar_max_range,
                                 keep_comfort=settings.comfort_weight > 0,
                                 keep_obstacles=settings.prices_people_apart)
-        command, plan = planner.plan(costmap, goal, np.asarray(velocity, dtype=np.float64))
+        self.passing = (self.pass_side_cost > 0 and self.mode != "dwa" and (self.pass_when_bold or not self.bold)
+                        and (self.pass_min_width <= 0 or (width is not None and width >= self.pass_min_width)))
+        extra = self.passing_costs(peds, *planner.wavefront_grid(costmap)) if self.passing else None
+        command, plan = planner.plan(costmap, goal, np.asarray(velocity, dtype=np.float64), extra)
         self.last_costmap, self.last_plan = costmap, plan
         return np.clip(command / np.array([self.max_linear_speed, self.max_angular_speed]), -1, 1).astype(np.float32)
 
