@@ -616,3 +616,16 @@ def test_the_passing_side_can_be_kept_to_open_ways():
     everywhere.predict(obs)
     assert everywhere.passing
     assert not make_policy("dwa", pass_side_cost=1.0).passing
+
+
+def test_a_bold_planner_has_no_passing_side():
+    obs, _, _, _ = angry_observation(group=0)
+    obs["pedestrians"][0, 2] = -1.2  # walking at the robot, which stands
+    obs = {**obs, "velocity": np.zeros(2, np.float32)}
+    policy = make_policy("dwa-proxemo", pass_side_cost=1.0, patience=1.0, bold_time=2.0)
+    state, flags = None, []
+    for _ in range(15):
+        _, state = policy.predict(obs, state=state, episode_start=np.zeros(1, bool))
+        flags.append((policy.bold, policy.passing))
+    assert flags[:10] == [(False, True)] * 10  # 1 s of standing, with the passing side
+    assert flags[10:] == [(True, False)] * 5  # then as plain dwa: no comfort spaces, no passing side

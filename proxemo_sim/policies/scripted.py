@@ -66,12 +66,13 @@ Passing side (off by default, ``pass_side_cost`` 0): people walking toward each 
 pass on the other's left, and move over early, long before their comfort spaces meet. With ``pass_side_cost`` set,
 each tracked walker coming toward the robot (:meth:`DWAPolicy.passing_costs`) adds that much to the navigation
 function's path cost per metre on their right, and less with the distance on their left, down to nothing
-``pass_lane_width`` away, along their way from 1 m behind them to 1 m past the robot; ``pass_min_width`` keeps
-the rule to ways at least that wide (``passage_width``), since a door leaves no side to choose. Measured with
-``scripts/planner_variants.py`` (``dwa-proxemo``, cost 1.0, min width 2.0 m; docs/NOTES.md, session 14): fewer
-intrusions in the open scenes on two sets of 50 seeds (SocialNav 0.088 -> 0.066 and 0.086 -> 0.063, Plaza 0.078
--> 0.061 and 0.084 -> 0.059), but Doorway's success 0.90 -> 0.86 and 0.74 -> 0.68 and ShoppingStreet's
-intrusions 0.069 -> 0.083 on the second set: not the default.
+``pass_lane_width`` away, along their way from 1 m behind them to 1 m past the robot; never while the robot is
+bold, and with ``pass_min_width`` only where the way ahead is at least that wide (``passage_width``), since a
+door leaves no side to choose. Measured with ``scripts/planner_variants.py`` (``dwa-proxemo``, cost 1.0, min width
+2.0 m; docs/NOTES.md, session 14), intrusions without -> with it: SocialNav 0.088 -> 0.066 and 0.086 -> 0.063 (seeds
+1000-1049 and 2000-2049), Plaza 0.078 -> 0.061 and 0.084 -> 0.059; Doorway as often successful over 150 seeds
+(0.81 either way); but ShoppingStreet, where people come from ahead on both sides of the robot, 0.074 -> 0.073,
+0.069 -> 0.083 and, over 150 seeds, 0.060 -> 0.080: not the default.
 """
 
 from __future__ import annotations
@@ -135,8 +136,7 @@ class DWAPolicy:
                  prediction_horizon: float = 1.5, min_walking_speed: float = 0.1, patience: float = 1.0,
                  bold_time: float = 10.0, open_width: float = math.inf, open_hard_radius: float | None = None,
                  open_person_blocked_factor: float | None = None, pass_side_cost: float = 0.0,
-                 pass_lane_width: float = 2.0, pass_range: float = 8.0, pass_when_bold: bool = True,
-                 pass_min_width: float = 0.0):
+                 pass_lane_width: float = 2.0, pass_range: float = 8.0, pass_min_width: float = 0.0):
         if mode not in MODES:
             raise ValueError(f"unknown DWA policy mode {mode!r}; expected one of {', '.join(MODES)}")
         for name, value in (("fixed_comfort", fixed_comfort), ("max_linear_speed", max_linear_speed),
@@ -194,7 +194,6 @@ class DWAPolicy:
         self.pass_side_cost = float(pass_side_cost)
         self.pass_lane_width = float(pass_lane_width)
         self.pass_range = float(pass_range)
-        self.pass_when_bold = bool(pass_when_bold)
         self.pass_min_width = float(pass_min_width)  # m: only where the way ahead is this wide (0: everywhere)
         self.passing = False  # this call planned with the passing side's costs
         self.last_plan: PlanInfo | None = None
@@ -340,7 +339,7 @@ class DWAPolicy:
         costmap = build_costmap(ranges, angles, humans, costmap_config, self.lidar_max_range,
                                 keep_comfort=settings.comfort_weight > 0,
                                 keep_obstacles=settings.prices_people_apart)
-        self.passing = (self.pass_side_cost > 0 and self.mode != "dwa" and (self.pass_when_bold or not self.bold)
+        self.passing = (self.pass_side_cost > 0 and self.mode != "dwa" and not self.bold
                         and (self.pass_min_width <= 0 or (width is not None and width >= self.pass_min_width)))
         extra = self.passing_costs(peds, *planner.wavefront_grid(costmap)) if self.passing else None
         command, plan = planner.plan(costmap, goal, np.asarray(velocity, dtype=np.float64), extra)
