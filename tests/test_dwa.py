@@ -561,6 +561,18 @@ def test_the_passing_side_makes_the_way_on_an_oncoming_walkers_right_dearer():
     assert at(1.5, -1.0) == pytest.approx(1.0, abs=0.15)  # 1 m on their left: half of it
     assert at(1.5, -2.6) == 0.0  # beyond the lane width
     assert at(4.5, 1.0) == 0.0 and at(-1.5, 1.0) == 0.0  # behind them, and behind the robot
+    behind = peds.copy()
+    behind[0, :4] = [-3.0, 0.0, 1.2, 0.0]  # catching up from behind: not coming toward it
+    assert policy.passing_costs(behind, m, cell, origin) is None
+    aside = peds.copy()
+    aside[0, :4] = [3.0, 3.0, -1.2, 0.0]  # walking at 45 degrees to the line to the robot
+    side = policy.passing_costs(aside, m, cell, origin)
+
+    def side_at(x, y):
+        return side[int(round((y - origin) / cell)), int(round((x - origin) / cell))]
+
+    assert side_at(0.0, 3.5) == pytest.approx(2.0)  # on their right, abreast of the robot
+    assert side_at(-1.6, 3.5) == 0.0  # more than 1 m past the robot's point of their way
     away = peds.copy()
     away[0, 2] = 1.2  # walking away from the robot
     assert policy.passing_costs(away, m, cell, origin) is None
@@ -580,8 +592,9 @@ def test_with_the_passing_side_the_robot_passes_an_oncoming_walker_on_their_left
     navs = {}
     for cost in (0.0, 1.5):
         policy = make_policy("dwa-proxemo", pass_side_cost=cost)
-        policy.predict(obs)
+        action, _ = policy.predict(obs)
         assert policy.passing == (cost > 0)
+        assert (action[1] < 0) == (cost > 0)  # with it, the robot turns right, toward the walker's left
         extra = policy.passing_costs(obs["pedestrians"], *policy.planner.wavefront_grid(policy.last_costmap))
         navs[cost], cell = policy.planner.navigation_function(policy.last_costmap, goal_xy,
                                                              extra if cost > 0 else None)
@@ -595,6 +608,10 @@ def test_with_the_passing_side_the_robot_passes_an_oncoming_walker_on_their_left
         DWAPlanner().navigation_function(EMPTY, goal_xy, -np.ones((m, m)))
     with pytest.raises(ValueError, match="pass_lane_width"):
         make_policy("dwa-proxemo", pass_lane_width=0.0)
+    with pytest.raises(ValueError, match="pass_range"):
+        make_policy("dwa-proxemo", pass_range=0.0)
+    with pytest.raises(ValueError, match="finite and >= 0"):
+        DWAPlanner().navigation_function(EMPTY, goal_xy, np.full((m, m), np.nan))
     with pytest.raises(ValueError, match="pass_side_cost"):
         make_policy("dwa-proxemo", pass_side_cost=-1.0)
 
@@ -611,11 +628,15 @@ def test_the_passing_side_can_be_kept_to_open_ways():
            "velocity": np.zeros(2, np.float32), "pedestrians": peds}
     gated = make_policy("dwa-proxemo", pass_side_cost=1.0, pass_min_width=2.0)
     gated.predict(obs)
+    person = [(beams, 0.9)]
+    assert gated.passage_width(ranges, angles, person, obs["goal"]) == pytest.approx(1.4, abs=0.1)
     assert not gated.passing  # at a door there is no side to choose
     everywhere = make_policy("dwa-proxemo", pass_side_cost=1.0)
     everywhere.predict(obs)
     assert everywhere.passing
-    assert not make_policy("dwa", pass_side_cost=1.0).passing
+    plain = make_policy("dwa", pass_side_cost=1.0)
+    plain.predict(obs)
+    assert not plain.passing  # plain dwa treats people as any obstacle
 
 
 def test_a_bold_planner_has_no_passing_side():

@@ -345,9 +345,12 @@ class DWAPlanner:
                                  cfg.person_factor, k, m)
         if extra_factor is not None:
             extra = np.asarray(extra_factor, dtype=np.float64)
-            if extra.shape != (m, m) or not np.all(np.isfinite(extra)) or np.any(extra < 0):
-                raise ValueError(f"extra_factor must be a finite ({m}, {m}) array >= 0 (the wavefront grid), got "
-                                 f"shape {extra.shape}")
+            if extra.shape != (m, m):
+                raise ValueError(f"extra_factor must be an ({m}, {m}) array (the wavefront grid), got shape "
+                                 f"{extra.shape}")
+            if not (np.all(np.isfinite(extra)) and extra.min() >= 0):
+                raise ValueError(f"extra_factor must be finite and >= 0, got values from {extra.min()!r} to "
+                                 f"{extra.max()!r}")
             factor += extra
         row, col = costmap.world_to_cell(goal_xy)
         goal_cell = (int(row) // k, int(col) // k) if costmap.inside(row, col) else (-1, -1)

@@ -68,11 +68,11 @@ each tracked walker coming toward the robot (:meth:`DWAPolicy.passing_costs`) ad
 function's path cost per metre on their right, and less with the distance on their left, down to nothing
 ``pass_lane_width`` away, along their way from 1 m behind them to 1 m past the robot; never while the robot is
 bold, and with ``pass_min_width`` only where the way ahead is at least that wide (``passage_width``), since a
-door leaves no side to choose. Measured with ``scripts/planner_variants.py`` (``dwa-proxemo``, cost 1.0, min width
-2.0 m; docs/NOTES.md, session 14), intrusions without -> with it: SocialNav 0.088 -> 0.066 and 0.086 -> 0.063 (seeds
-1000-1049 and 2000-2049), Plaza 0.078 -> 0.061 and 0.084 -> 0.059; Doorway as often successful over 150 seeds
-(0.81 either way); but ShoppingStreet, where people come from ahead on both sides of the robot, 0.074 -> 0.073,
-0.069 -> 0.083 and, over 150 seeds, 0.060 -> 0.080: not the default.
+door leaves no side to choose. Measured with ``scripts/planner_variants.py`` (``dwa-proxemo``, cost 1.0, min
+width 2.0 m, seeds 1000-1049; docs/NOTES.md, session 14), intrusions (success) without -> with it: Plaza 0.078 ->
+0.064, SocialNav 0.088 -> 0.077, Crossing 0.081 -> 0.071 (0.86 -> 0.88), Doorway 0.178 -> 0.146 (0.90 -> 0.84),
+but Corridor 0.100 -> 0.116 and ShoppingStreet 0.074 -> 0.078, where people come from ahead on both sides of the
+robot (over 150 seeds there an earlier form of the rule gave 0.060 -> 0.080): not the default.
 """
 
 from __future__ import annotations
@@ -145,7 +145,6 @@ class DWAPolicy:
                             ("person_point_radius", person_point_radius), ("prediction_horizon", prediction_horizon),
                             ("min_walking_speed", min_walking_speed), ("patience", patience),
                             ("bold_time", bold_time), ("pass_side_cost", pass_side_cost),
-                            ("pass_lane_width", pass_lane_width), ("pass_range", pass_range),
                             ("pass_min_width", pass_min_width)):
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value >= 0):
                 raise ValueError(f"DWAPolicy: {name} must be a finite number >= 0, got {value!r}")
@@ -189,8 +188,9 @@ class DWAPolicy:
         # Passing side (off by default, pass_side_cost 0): each walker coming toward the robot makes the way on
         # their right, and the lane_width on their left nearest them, dearer in the navigation function, so that
         # the robot moves over early and passes on their left, as people keeping to the right do.
-        if pass_lane_width <= 0:
-            raise ValueError(f"DWAPolicy: pass_lane_width must be > 0 m, got {pass_lane_width!r}")
+        for name, value in (("pass_lane_width", pass_lane_width), ("pass_range", pass_range)):
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"DWAPolicy: {name} must be a finite number of metres > 0, got {value!r}")
         self.pass_side_cost = float(pass_side_cost)
         self.pass_lane_width = float(pass_lane_width)
         self.pass_range = float(pass_range)
@@ -281,10 +281,11 @@ class DWAPolicy:
         """The passing side's path costs (m, m) on the navigation function's grid (``DWAPlanner.wavefront_grid``),
         or None when nobody comes toward the robot.
 
-        A tracked walker (at least ``min_walking_speed`` x 3) within ``pass_range`` whose walking direction is
-        within 60 degrees of the line to the robot is coming toward it. Along their way from 1 m behind them to 1 m
-        past the robot, a cell on their right costs ``pass_side_cost`` more, and a cell on their left less with
-        its distance from their line, down to nothing ``pass_lane_width`` away."""
+        A tracked walker ahead of the robot (x > 0), walking (at least ``min_walking_speed`` x 3, and above 0),
+        within ``pass_range``, whose walking direction is within 60 degrees of the line to the robot, is coming
+        toward it (one catching up from behind is not). Along their way from 1 m behind them to 1 m past the point
+        of it nearest the robot, a cell on their right costs ``pass_side_cost`` more, and a cell on their left less
+        with its distance from their line, down to nothing ``pass_lane_width`` away."""
         rows = pedestrians[pedestrians[:, _COL["valid"]] > 0.5] if len(pedestrians) else pedestrians
         extra = None
         axis = origin + cell * np.arange(m)
@@ -292,15 +293,16 @@ class DWAPolicy:
         for row in rows:
             px, py, vx, vy = (float(row[_COL[k]]) for k in ("x", "y", "vx", "vy"))
             speed, distance = math.hypot(vx, vy), math.hypot(px, py)
-            if speed < 3 * self.min_walking_speed or not 0 < distance <= self.pass_range:
+            if speed <= 0 or speed < 3 * self.min_walking_speed or px <= 0 or distance > self.pass_range:
                 continue
             ux, uy = vx / speed, vy / speed
-            if -(ux * px + uy * py) / distance < 0.5:  # not walking toward the robot (within 60 degrees)
+            reach = -(ux * px + uy * py)  # how far along their way the robot is
+            if reach / distance < 0.5:  # not walking toward the robot (within 60 degrees)
                 continue
             along = (gx - px) * ux + (gy - py) * uy
             right = (gx - px) * uy - (gy - py) * ux  # > 0: on the walker's right
             weight = np.clip(1.0 + right / self.pass_lane_width, 0.0, 1.0)
-            weight[(along < -1.0) | (along > distance + 1.0)] = 0.0
+            weight[(along < -1.0) | (along > reach + 1.0)] = 0.0
             extra = self.pass_side_cost * weight if extra is None else extra + self.pass_side_cost * weight
         return extra
 
@@ -330,18 +332,21 @@ class DWAPolicy:
                 raise ValueError("observation['pedestrians'] must be finite")
         humans = self.humans(ranges, angles, peds)
         goal = np.asarray(goal, dtype=np.float64)
-        width = self.passage_width(ranges, angles, humans, goal) if humans and (
-            math.isfinite(self.open_width) or self.pass_min_width > 0) else None
-        self.open_way = width is not None and width >= self.open_width
+        gated = self.pass_side_cost > 0 and self.pass_min_width > 0 and not self.bold
+        width = self.passage_width(ranges, angles, humans, goal) if (
+            humans and math.isfinite(self.open_width)) or gated else None
+        self.open_way = bool(humans) and width is not None and width >= self.open_width
         planner, costmap_config = (self.open_planner, self.open_costmap_config) if self.open_way else (
             self.planner, self.costmap_config)
         settings = planner.config
         costmap = build_costmap(ranges, angles, humans, costmap_config, self.lidar_max_range,
                                 keep_comfort=settings.comfort_weight > 0,
                                 keep_obstacles=settings.prices_people_apart)
-        self.passing = (self.pass_side_cost > 0 and self.mode != "dwa" and not self.bold
-                        and (self.pass_min_width <= 0 or (width is not None and width >= self.pass_min_width)))
-        extra = self.passing_costs(peds, *planner.wavefront_grid(costmap)) if self.passing else None
+        extra = None
+        if (self.pass_side_cost > 0 and self.mode != "dwa" and not self.bold
+                and (self.pass_min_width <= 0 or (width is not None and width >= self.pass_min_width))):
+            extra = self.passing_costs(peds, *planner.wavefront_grid(costmap))
+        self.passing = extra is not None
         command, plan = planner.plan(costmap, goal, np.asarray(velocity, dtype=np.float64), extra)
         self.last_costmap, self.last_plan = costmap, plan
         return np.clip(command / np.array([self.max_linear_speed, self.max_angular_speed]), -1, 1).astype(np.float32)
