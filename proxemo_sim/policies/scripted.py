@@ -62,15 +62,15 @@ with ``scripts/planner_variants.py`` (``dwa-proxemo``, seeds 1000-1049; docs/NOT
 and a 0.15 m hard radius, Corridor intrusions 0.100 -> 0.068 and ShoppingStreet 0.074 -> 0.052 with Doorway's
 success 0.90 -> 0.88, but Plaza 0.078 -> 0.089 (and one collision) and Crossing 0.081 -> 0.089: not the default.
 
-Passing side (off by default, ``pass_side_cost`` 0): people walking toward each other keep to their right and
-pass on the other's left, and move over early, long before their comfort spaces meet. With ``pass_side_cost`` set,
-each tracked walker coming toward the robot (:meth:`DWAPolicy.passing_costs`) adds that much to the navigation
+Passing side (off by default, ``pass_side_cost`` 0): people walking toward each other keep to their right and pass
+on the other's left, and move over early, long before their comfort spaces meet. With ``pass_side_cost`` set, each
+tracked walker coming toward the robot (:meth:`DWAPolicy.passing_costs`) adds that much to the navigation
 function's path cost per metre on their right, and less with the distance on their left, down to nothing
-``pass_lane_width`` away, along their way from 1 m behind them to 1 m past the robot; never while the robot is
-bold, and with ``pass_min_width`` only where the way ahead is at least that wide (``passage_width``), since a
-door leaves no side to choose. Measured with ``scripts/planner_variants.py`` (``dwa-proxemo``, cost 1.0, min
-width 2.0 m, seeds 1000-1049; docs/NOTES.md, session 14), intrusions (success) without -> with it: Plaza 0.078 ->
-0.064, SocialNav 0.088 -> 0.077, Crossing 0.081 -> 0.071 (0.86 -> 0.88), Doorway 0.178 -> 0.146 (0.90 -> 0.84),
+``pass_lane_width`` away, along their way from 1 m behind them to 1 m past its point nearest the robot; never while
+the robot is bold, and with ``pass_min_width`` only where the way ahead is at least that wide (``passage_width``),
+since a door leaves no side to choose. Measured with ``scripts/planner_variants.py`` (``dwa-proxemo``, cost 1.0,
+min width 2.0 m, seeds 1000-1049; docs/NOTES.md, session 14), intrusions (success) without -> with it: Plaza 0.078
+-> 0.064, SocialNav 0.088 -> 0.077, Crossing 0.081 -> 0.071 (0.86 -> 0.88), Doorway 0.178 -> 0.146 (0.90 -> 0.84),
 but Corridor 0.100 -> 0.116 and ShoppingStreet 0.074 -> 0.078, where people come from ahead on both sides of the
 robot (over 150 seeds there an earlier form of the rule gave 0.060 -> 0.080): not the default.
 """
