@@ -389,7 +389,7 @@ class DWAPlanner:
         pairs = self.candidates(vel)
         goal_xy = g[0] * np.array([math.cos(g[1]), math.sin(g[1])])
         nav, cell = self.navigation_function(costmap, goal_xy, extra_factor)
-        nav_origin = ((cfg.wavefront_cells - 1) / 2 - costmap.half_cells) * costmap.resolution
+        nav_origin = self.wavefront_grid(costmap)[2]
         xy = np.empty((len(pairs), len(self.times), 2))
         score, admissible, worst, end_clearance = _score_arcs(
             pairs[:, 0], pairs[:, 1], self.times, costmap.grid, costmap.clearance, costmap.half_cells,

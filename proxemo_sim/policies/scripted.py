@@ -185,9 +185,9 @@ class DWAPolicy:
         self.open_planner = self.planner if open_person_blocked_factor is None else DWAPlanner(replace(
             self.planner.config, person_blocked_factor=float(open_person_blocked_factor)))
         self.open_way = False  # this call planned with the open settings
-        # Passing side (off by default, pass_side_cost 0): each walker coming toward the robot makes the way on
-        # their right, and the lane_width on their left nearest them, dearer in the navigation function, so that
-        # the robot moves over early and passes on their left, as people keeping to the right do.
+        # Passing side (off by default, pass_side_cost 0): each walker coming toward the robot makes the way on their
+        # right dearer in the navigation function, and the pass_lane_width on their left less so with the distance,
+        # so that the robot moves over early and passes on their left, as people keeping to the right do.
         for name, value in (("pass_lane_width", pass_lane_width), ("pass_range", pass_range)):
             if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
                 raise ValueError(f"DWAPolicy: {name} must be a finite number of metres > 0, got {value!r}")
@@ -332,9 +332,9 @@ class DWAPolicy:
                 raise ValueError("observation['pedestrians'] must be finite")
         humans = self.humans(ranges, angles, peds)
         goal = np.asarray(goal, dtype=np.float64)
-        gated = self.pass_side_cost > 0 and self.pass_min_width > 0 and not self.bold
+        passing = self.pass_side_cost > 0 and self.mode != "dwa" and not self.bold
         width = self.passage_width(ranges, angles, humans, goal) if (
-            humans and math.isfinite(self.open_width)) or gated else None
+            humans and math.isfinite(self.open_width)) or (passing and self.pass_min_width > 0) else None
         self.open_way = bool(humans) and width is not None and width >= self.open_width
         planner, costmap_config = (self.open_planner, self.open_costmap_config) if self.open_way else (
             self.planner, self.costmap_config)
@@ -343,8 +343,7 @@ class DWAPolicy:
                                 keep_comfort=settings.comfort_weight > 0,
                                 keep_obstacles=settings.prices_people_apart)
         extra = None
-        if (self.pass_side_cost > 0 and self.mode != "dwa" and not self.bold
-                and (self.pass_min_width <= 0 or (width is not None and width >= self.pass_min_width))):
+        if passing and (self.pass_min_width <= 0 or (width is not None and width >= self.pass_min_width)):
             extra = self.passing_costs(peds, *planner.wavefront_grid(costmap))
         self.passing = extra is not None
         command, plan = planner.plan(costmap, goal, np.asarray(velocity, dtype=np.float64), extra)
