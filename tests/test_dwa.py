@@ -554,8 +554,11 @@ def test_the_passing_side_makes_the_way_on_an_oncoming_walkers_right_dearer():
     peds[0, -1] = 1.0
     extra = policy.passing_costs(peds, m, cell, origin)
 
+    def cost_at(costs, x, y):  # the wavefront cell holding robot-frame (x, y)
+        return costs[int(round((y - origin) / cell)), int(round((x - origin) / cell))]
+
     def at(x, y):
-        return extra[int(round((y - origin) / cell)), int(round((x - origin) / cell))]
+        return cost_at(extra, x, y)
 
     assert at(1.5, 1.0) == pytest.approx(2.0)  # on their right (the robot's left): the full cost
     assert at(1.5, -1.0) == pytest.approx(1.0, abs=0.15)  # 1 m on their left: half of it
@@ -568,11 +571,8 @@ def test_the_passing_side_makes_the_way_on_an_oncoming_walkers_right_dearer():
     aside[0, :4] = [3.0, 3.0, -1.2, 0.0]  # walking at 45 degrees to the line to the robot
     side = policy.passing_costs(aside, m, cell, origin)
 
-    def side_at(x, y):
-        return side[int(round((y - origin) / cell)), int(round((x - origin) / cell))]
-
-    assert side_at(0.0, 3.5) == pytest.approx(2.0)  # on their right, abreast of the robot
-    assert side_at(-1.6, 3.5) == 0.0  # more than 1 m past the robot's point of their way
+    assert cost_at(side, 0.0, 3.5) == pytest.approx(2.0)  # on their right, abreast of the robot
+    assert cost_at(side, -1.6, 3.5) == 0.0  # more than 1 m past the robot's point of their way
     away = peds.copy()
     away[0, 2] = 1.2  # walking away from the robot
     assert policy.passing_costs(away, m, cell, origin) is None

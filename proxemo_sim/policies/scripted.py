@@ -286,7 +286,7 @@ class DWAPolicy:
         toward it (one catching up from behind is not). Along their way from 1 m behind them to 1 m past the point
         of it nearest the robot, a cell on their right costs ``pass_side_cost`` more, and a cell on their left less
         with its distance from their line, down to nothing ``pass_lane_width`` away."""
-        rows = pedestrians[pedestrians[:, _COL["valid"]] > 0.5] if len(pedestrians) else pedestrians
+        rows = pedestrians[pedestrians[:, _COL["valid"]] > 0.5]
         extra = None
         axis = origin + cell * np.arange(m)
         gx, gy = np.meshgrid(axis, axis)  # gx[i, j] = x of column j, gy[i, j] = y of row i
