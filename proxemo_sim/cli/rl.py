@@ -34,6 +34,11 @@ def register(sub: argparse._SubParsersAction) -> None:
                     help="social: fixed scaling and a min-pooled scan; flat: raw observations")
     tr.add_argument("--lidar-pool", type=int, default=d.lidar_pool, help="social extractor: beams per group")
     tr.add_argument("--lidar-clip", type=float, default=d.lidar_clip, help="social extractor: range clip (m)")
+    tr.add_argument("--lidar-history", type=int, default=d.lidar_history, metavar="FRAMES",
+                    help="earlier lidar scans in the observation (frame stacking, so that the agent sees motion; "
+                         "0: the current scan only)")
+    tr.add_argument("--lidar-history-stride", type=int, default=d.lidar_history_stride, metavar="STEPS",
+                    help="control steps between those scans")
     tr.add_argument("--action-map", choices=("forward", "identity", "shielded"), default=d.action_map,
                     help="forward: the agent cannot reverse (the lidar looks ahead); shielded: forward, with the speed "
                          "cut where the commanded arc would touch a lidar point within 0.8 s, and the turn where "
@@ -85,6 +90,7 @@ def _train(args: argparse.Namespace) -> int:
                         n_steps=args.n_steps, batch_size=args.batch_size, net_arch=list(args.net_arch),
                         n_epochs=args.n_epochs, ent_coef=args.ent_coef, extractor=args.extractor,
                         lidar_pool=args.lidar_pool, lidar_clip=args.lidar_clip, action_map=args.action_map,
+                        lidar_history=args.lidar_history, lidar_history_stride=args.lidar_history_stride,
                         eval_every=args.eval_every, eval_episodes=args.eval_episodes, tensorboard=args.tensorboard,
                         checkpoint_every=args.checkpoint_every, resume=args.resume,
                         progress=not args.no_progress,

@@ -62,6 +62,12 @@ class SavedAgent:
         self.policy_kwargs: dict[str, Any] = description["policy_kwargs"]  # as saved (JSON values)
         # How the policy's outputs map to the env's actions (rl/actions.py); older agents: identity.
         self.action_map: str = description.get("action_map", "identity")
+        # Earlier scans beside the current one (rl/history.py), kept in predict's state; older agents: none.
+        self.history = None
+        if description.get("lidar_history") is not None:
+            from proxemo_sim.rl.history import ScanHistory
+
+            self.history = ScanHistory(**description["lidar_history"])
         if "observations" in self.env_kwargs:
             self.env_kwargs["observations"] = tuple(self.env_kwargs["observations"])
         try:
@@ -70,6 +76,10 @@ class SavedAgent:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", DeprecationWarning)
                 env = gym.make(self.env_id, **self.env_kwargs)
+            if self.history is not None:
+                from proxemo_sim.rl.history import LidarHistory
+
+                env = LidarHistory(env, self.history.frames, self.history.stride)
         except (TypeError, ValueError) as exc:  # unknown or invalid environment arguments
             raise ValueError(f"{file}: env_kwargs do not make a {self.env_id} environment "
                              f"({first_line(exc)})") from None
@@ -88,10 +98,18 @@ class SavedAgent:
         self.model.policy.load_state_dict(weights, strict=True)
 
     def predict(self, observation, state=None, episode_start=None, deterministic: bool = True):
+        """SB3's ``predict``. An agent with a lidar history keeps its earlier scans in ``state`` (pass it back, with
+        ``episode_start`` at each new episode, as for a recurrent policy)."""
         from proxemo_sim.rl.actions import map_action
 
-        action, state = self.model.predict(observation, state=state, episode_start=episode_start,
-                                           deterministic=deterministic)
+        if self.history is None:
+            action, state = self.model.predict(observation, state=state, episode_start=episode_start,
+                                               deterministic=deterministic)
+        else:
+            from proxemo_sim.rl.history import with_history
+
+            seen, state = with_history(observation, self.history, state, episode_start)
+            action, _ = self.model.predict(seen, deterministic=deterministic)
         return map_action(self.action_map, action, observation), state
 
 
@@ -151,6 +169,13 @@ def _read_description(path: Path) -> dict:
         raise ValueError(f"{file}: env_kwargs {bad} must be numbers, strings, booleans or lists of them")
     if not isinstance(data["env_kwargs"].get("observations", []), list):
         raise ValueError(f"{file}: env_kwargs.observations must be a list of observation names")
+    history = data.get("lidar_history")
+    if history is not None:
+        from proxemo_sim.rl.history import check_history
+
+        if not isinstance(history, dict) or set(history) != {"frames", "stride"}:
+            raise ValueError(f"{file}: lidar_history must be an object with frames and stride, got {history!r:.80}")
+        check_history(history["frames"], history["stride"], f"{file}: lidar_history")
     from proxemo_sim.rl.actions import ACTION_MAPS
 
     if data.get("action_map", "identity") not in ACTION_MAPS:

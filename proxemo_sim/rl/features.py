@@ -9,6 +9,7 @@ unlike VecNormalize's running statistics) and is the same at training and evalua
 | key           | features                                                               |
 |---------------|------------------------------------------------------------------------|
 | lidar         | min over groups of ``lidar_pool`` beams of min(range, ``lidar_clip``) / ``lidar_clip`` |
+| lidar_history | the same for each earlier scan (rl/history.py), oldest first                |
 | goal          | distance / ``goal_scale`` clipped to 2, cos(bearing), sin(bearing)     |
 | velocity      | forward speed / 2 m/s, yaw rate / 4 rad/s                              |
 | pedestrians   | per row: x, y / 5 m; vx, vy / 2 m/s; marginals as given; comfort / 1 m; |
@@ -22,7 +23,7 @@ import torch
 from stable_baselines3.common.torch_layers import BaseFeaturesExtractor
 from torch import nn
 
-SUPPORTED_KEYS = ("lidar", "goal", "velocity", "pedestrians")
+SUPPORTED_KEYS = ("lidar", "lidar_history", "goal", "velocity", "pedestrians")
 
 
 class SocialNavFeatures(BaseFeaturesExtractor):
@@ -44,6 +45,11 @@ class SocialNavFeatures(BaseFeaturesExtractor):
             if n_beams % lidar_pool:
                 raise ValueError(f"lidar_pool ({lidar_pool}) must divide the number of beams ({n_beams})")
             dim += n_beams // lidar_pool
+        if "lidar_history" in keys:
+            frames, history_beams = observation_space["lidar_history"].shape
+            if "lidar" not in keys or history_beams != n_beams:
+                raise ValueError(f"lidar_history needs the lidar key and its {n_beams} beams, got {history_beams}")
+            dim += frames * (n_beams // lidar_pool)
         dim += 3 * ("goal" in keys) + 2 * ("velocity" in keys)
         ped_scale = None
         if "pedestrians" in keys:
@@ -69,6 +75,9 @@ class SocialNavFeatures(BaseFeaturesExtractor):
             scan = observations["lidar"].clamp(0.0, self.lidar_clip) / self.lidar_clip
             # min-pooling keeps the nearest return of each group: -maxpool(-x)
             parts.append(-self.pool(-scan.unsqueeze(1)).squeeze(1))
+        if "lidar_history" in self.keys:  # (batch, frames, beams): each earlier scan pooled alike
+            scans = observations["lidar_history"].clamp(0.0, self.lidar_clip) / self.lidar_clip
+            parts.append(-self.pool(-scans).flatten(1))
         if "goal" in self.keys:
             goal = observations["goal"]
             parts += [(goal[:, :1] / self.goal_scale).clamp(max=2.0), torch.cos(goal[:, 1:2]), torch.sin(goal[:, 1:2])]

@@ -71,6 +71,10 @@ class RLTrainConfig:
     extractor: str = "social"  # social (fixed scaling, min-pooled scan: rl/features.py) | flat (raw values)
     lidar_pool: int = 8  # social extractor: beams per min-pooled group
     lidar_clip: float = 5.0  # social extractor: ranges clipped here (m) before scaling to [0, 1]
+    # Earlier lidar scans in the observation (rl/history.py: frame stacking, so that the agent sees motion):
+    # how many (0: none, the current scan only) and how many control steps apart.
+    lidar_history: int = 0
+    lidar_history_stride: int = 1
     action_map: str = "forward"  # forward (never reverse) | shielded (forward behind a safety shield) | identity
     eval_every: int = 20_000  # environment steps between evaluations (0: none)
     checkpoint_every: int = 50_000  # steps between resumable checkpoints (PPO: whole rollouts; 0: none)
@@ -113,6 +117,12 @@ class RLTrainConfig:
         for name in ("timesteps", "n_envs", "n_steps", "batch_size", "eval_episodes", "n_epochs", "lidar_pool"):
             if getattr(self, name) < 1:
                 raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(self, name)!r}")
+        if self.lidar_history:
+            from proxemo_sim.rl.history import check_history
+
+            check_history(self.lidar_history, self.lidar_history_stride, "--lidar-history and --lidar-history-stride")
+            if self.extractor != "social":
+                raise ValueError("--lidar-history needs the social extractor (--extractor social)")
         if self.eval_every < 0 or self.checkpoint_every < 0:
             raise ValueError(f"--eval-every and --checkpoint-every must be >= 0, got {self.eval_every!r} and "
                              f"{self.checkpoint_every!r}")
@@ -256,9 +266,7 @@ def _train(cfg: RLTrainConfig) -> dict:
     train_kwargs = training_env_kwargs(cfg, env_kwargs)
     from functools import partial
 
-    from proxemo_sim.rl.actions import MappedActions
-
-    wrap = partial(MappedActions, name=cfg.action_map)
+    wrap = partial(_wrap, action_map=cfg.action_map, history=history_description(cfg))
     if cfg.vec_env == "subproc":
         from stable_baselines3.common.vec_env import SubprocVecEnv
 
@@ -292,7 +300,7 @@ def _train(cfg: RLTrainConfig) -> dict:
         eval_env.reset(seed=cfg.seed + 10_000)
         def save(model, folder, extra):
             save_agent(model, folder, cfg.algo, cfg.env, env_kwargs, policy_kwargs,
-                       extra={"features": cfg.features, "seed": cfg.seed, "action_map": cfg.action_map, **extra})
+                       extra={**agent_extra(cfg), **extra})
 
         snapshot = snapshot_callback(out, save, clock)
         eval_cb = _evaluation_callback(cfg, eval_env, out, snapshot, reseed=segment > 0)
@@ -338,10 +346,32 @@ def _train(cfg: RLTrainConfig) -> dict:
         eval_env.close()
     venv.close()
     save_agent(model, out, cfg.algo, cfg.env, env_kwargs, policy_kwargs,
-               extra={"timesteps": cfg.timesteps, "features": cfg.features, "seed": cfg.seed,
-                      "action_map": cfg.action_map})
+               extra={"timesteps": cfg.timesteps, **agent_extra(cfg)})
     return _write_record(out, cfg, env_kwargs, eval_cb, clock(), seconds, model.num_timesteps - resumed_from,
                          resumed_from, checkpointed["steps"], stopped="done")
+
+
+def history_description(cfg: RLTrainConfig) -> dict | None:
+    """The run's lidar history as ``agent.json`` stores it (None: the current scan only)."""
+    return {"frames": cfg.lidar_history, "stride": cfg.lidar_history_stride} if cfg.lidar_history else None
+
+
+def agent_extra(cfg: RLTrainConfig) -> dict:
+    """What ``agent.json`` records of the run beside the env and the policy: what a saved agent needs to act as in
+    training (its action map, its lidar history) and where it came from."""
+    extra = {"features": cfg.features, "seed": cfg.seed, "action_map": cfg.action_map}
+    if cfg.lidar_history:
+        extra["lidar_history"] = history_description(cfg)
+    return extra
+
+
+def _wrap(env, action_map: str, history: dict | None):
+    """A training or evaluation env as the agent acts on it: its action map, then its lidar history."""
+    from proxemo_sim.rl.actions import MappedActions
+    from proxemo_sim.rl.history import LidarHistory
+
+    env = MappedActions(env, name=action_map)
+    return env if history is None else LidarHistory(env, **history)
 
 
 def _init_policy(model, cfg: RLTrainConfig, policy_kwargs: dict) -> None:

@@ -1,0 +1,112 @@
+"""Earlier lidar scans beside the current one: how a feed-forward agent sees motion.
+
+One scan tells a wall from a person only by shape, and says nothing about where a person is going; the field's
+lidar agents see motion by stacking recent scans (frame stacking) or by a recurrent policy. ``LidarHistory`` adds
+the key ``lidar_history`` to a SocialNav observation: ``frames`` earlier scans, ``stride`` control steps apart,
+oldest first, so that at step t it holds the scans of steps t - frames * stride, ..., t - stride. At a reset every
+earlier scan is the first one (the robot has not seen the scene move yet).
+
+The environment is unchanged: training wraps it (:class:`LidarHistory`), and a saved agent keeps the same scans in
+the ``state`` of its ``predict`` (:class:`ScanHistory`), so the evaluation harness, which passes ``state`` and
+``episode_start`` back as for a recurrent SB3 policy, drives it without a wrapper. Both go through
+:func:`ScanHistory.observe`, so that the agent sees at evaluation exactly what it saw in training.
+"""
+
+from __future__ import annotations
+
+import gymnasium as gym
+import numpy as np
+
+HISTORY_KEY = "lidar_history"
+MAX_FRAMES = 16  # earlier scans at most
+MAX_STRIDE = 50  # control steps between them at most (5 s at the env's 0.1 s step)
+
+
+def check_history(frames: int, stride: int, where: str = "lidar history") -> None:
+    for name, value, top in (("frames", frames, MAX_FRAMES), ("stride", stride, MAX_STRIDE)):
+        if not isinstance(value, int) or isinstance(value, bool) or not 1 <= value <= top:
+            raise ValueError(f"{where}: {name} must be an integer from 1 to {top}, got {value!r:.40}")
+
+
+class ScanHistory:
+    """The last ``frames * stride`` scans of a batch of episodes, as an array of shape (batch, frames * stride,
+    beams) whose last row is the latest scan; ``observe`` reads the earlier scans and appends the current one."""
+
+    def __init__(self, frames: int, stride: int):
+        check_history(frames, stride)
+        self.frames = frames
+        self.stride = stride
+
+    @property
+    def length(self) -> int:
+        return self.frames * self.stride
+
+    def start(self, scans: np.ndarray) -> np.ndarray:
+        """A buffer for episodes whose first scans are ``scans`` (batch, beams): every earlier scan is the first."""
+        scans = np.asarray(scans, dtype=np.float32)
+        return np.repeat(scans[:, None, :], self.length, axis=1)
+
+    def observe(self, buffer: np.ndarray | None, scans: np.ndarray,
+                starts: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+        """(earlier scans (batch, frames, beams), the buffer after ``scans``) for the current ``scans`` (batch,
+        beams). ``buffer`` None starts every episode here; ``starts`` (batch,) marks the rows that start one."""
+        scans = np.asarray(scans, dtype=np.float32)
+        if scans.ndim != 2:
+            raise ValueError(f"scans must be (batch, beams), got shape {scans.shape}")
+        fresh = self.start(scans)
+        if buffer is None:
+            buffer = fresh
+        else:
+            buffer = np.asarray(buffer, dtype=np.float32)
+            if buffer.shape != fresh.shape:
+                raise ValueError(f"lidar history state of shape {buffer.shape}; expected {fresh.shape} (batch, "
+                                 f"frames x stride, beams)")
+            if starts is not None:
+                starts = np.asarray(starts, dtype=bool).reshape(-1)
+                buffer = np.where(starts[:, None, None], fresh, buffer)
+        # rows length - stride, length - 2 stride, ...: the scans stride, 2 stride, ... steps ago, oldest first
+        earlier = buffer[:, self.length - self.stride::-self.stride][:, ::-1]
+        updated = np.concatenate([buffer[:, 1:], scans[:, None, :]], axis=1)
+        return np.ascontiguousarray(earlier), updated
+
+
+def history_space(observation_space: gym.spaces.Dict, frames: int) -> gym.spaces.Box:
+    lidar = observation_space["lidar"]
+    return gym.spaces.Box(low=np.repeat(lidar.low[None], frames, axis=0), high=np.repeat(lidar.high[None], frames,
+                          axis=0), dtype=np.float32)
+
+
+class LidarHistory(gym.ObservationWrapper):
+    """Adds ``lidar_history`` (frames, beams), the scans ``stride``, ..., ``frames * stride`` steps ago, oldest
+    first, to a Dict observation with a ``lidar`` key."""
+
+    def __init__(self, env: gym.Env, frames: int, stride: int = 1):
+        super().__init__(env)
+        space = env.observation_space
+        if not isinstance(space, gym.spaces.Dict) or "lidar" not in space.spaces:
+            raise ValueError("LidarHistory needs a Dict observation with a 'lidar' key")
+        if HISTORY_KEY in space.spaces:
+            raise ValueError(f"the observation already has a {HISTORY_KEY!r} key")
+        self.history = ScanHistory(frames, stride)
+        self.observation_space = gym.spaces.Dict({**space.spaces, HISTORY_KEY: history_space(space, frames)})
+        self._buffer = None
+
+    def reset(self, **kwargs):
+        self._buffer = None
+        return super().reset(**kwargs)
+
+    def observation(self, observation: dict) -> dict:
+        earlier, self._buffer = self.history.observe(self._buffer, np.asarray(observation["lidar"])[None])
+        return {**observation, HISTORY_KEY: earlier[0]}
+
+
+def with_history(observation: dict, history: ScanHistory, state, episode_start) -> tuple[dict, np.ndarray]:
+    """``observation`` (one or a batch) with the earlier scans of ``state`` added, and the state after it: what a
+    saved agent does in ``predict``. ``state`` None or ``episode_start`` true starts an episode."""
+    lidar = np.asarray(observation["lidar"], dtype=np.float32)
+    single = lidar.ndim == 1
+    scans = lidar[None] if single else lidar
+    starts = None if episode_start is None else np.broadcast_to(np.asarray(episode_start, dtype=bool),
+                                                                (scans.shape[0],))
+    earlier, state = history.observe(state, scans, starts)
+    return {**observation, HISTORY_KEY: earlier[0] if single else earlier}, state
