@@ -333,6 +333,24 @@ def test_the_shield_cuts_the_speed_only_where_the_arc_would_touch_a_lidar_point(
     assert env._last_obs is obs
 
 
+def test_the_braking_shield_rolls_out_from_the_robots_own_speed():
+    from proxemo_sim.rl.actions import map_action, shield_scale
+
+    wall = np.full(720, 30.0)
+    wall[350:370] = 0.6  # 0.6 m ahead of the lidar: 0.5 m/s for 0.8 s stops short, 1 m/s does not
+    assert shield_scale(0.5, 0.0, wall) == 0.5
+    # at the commanded speed already, the arc is the instant model's
+    assert shield_scale(0.25, 0.0, wall) == shield_scale(0.25, 0.0, wall, speed=0.5) == 1.0
+    # at 2 m/s, the Jackal needs 0.43 s and 0.54 m to slow to 0.5 m/s: only a stop is left
+    assert shield_scale(0.5, 0.0, wall, speed=2.0) == 0.0
+    action = np.array([0.0, 0.0], np.float32)  # forward 0.5 (1 m/s)
+    fast = map_action("shielded_braking", action, {"lidar": wall, "velocity": np.array([2.0, 0.0], np.float32)})
+    steady = map_action("shielded_braking", action, {"lidar": wall, "velocity": np.array([0.5, 0.0], np.float32)})
+    assert fast[0] == 0.0 and steady[0] == map_action("shielded", action, {"lidar": wall})[0] > 0.0
+    with pytest.raises(ValueError, match="needs the observation's lidar and velocity"):
+        map_action("shielded_braking", action, {"lidar": wall})
+
+
 def test_training_logs_its_throughput_as_it_runs(tmp_path, capsys, monkeypatch):
     import proxemo_sim.rl.train as train_module
 

@@ -39,10 +39,12 @@ def register(sub: argparse._SubParsersAction) -> None:
                          "0: the current scan only)")
     tr.add_argument("--lidar-history-stride", type=int, default=d.lidar_history_stride, metavar="STEPS",
                     help="control steps between those scans")
-    tr.add_argument("--action-map", choices=("forward", "identity", "shielded"), default=d.action_map,
+    tr.add_argument("--action-map", choices=("forward", "identity", "shielded", "shielded_braking"),
+                    default=d.action_map,
                     help="forward: the agent cannot reverse (the lidar looks ahead); shielded: forward, with the speed "
                          "cut where the commanded arc would touch a lidar point within 0.8 s, and the turn where "
-                         "it would swing a corner onto one; identity: raw actions")
+                         "it would swing a corner onto one; shielded_braking: the same, the arc starting at the "
+                         "robot's own speed and braking as the Jackal does; identity: raw actions")
     tr.add_argument("--eval-every", type=int, default=d.eval_every, help="steps between evaluations (0: none)")
     tr.add_argument("--eval-episodes", type=int, default=d.eval_episodes)
     tr.add_argument("--checkpoint-every", type=int, default=d.checkpoint_every,

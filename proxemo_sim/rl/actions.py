@@ -14,6 +14,12 @@ way, the forward speed is cut to the largest of ``SHIELD_SCALES`` that stays cle
 commanded turn sweeping a corner onto a point within the next step, the turn is cut likewise. The scan covers
 270 degrees: what lies behind the rear corners the shield cannot see.
 Lidar points are static to it: a person walking into a stopped robot is still the person's doing.
+
+``shielded_braking``: the same shield, with the robot's own speed (the observation's ``velocity``) in the rollout:
+the forward speed goes from what it is now toward the command at ``SHIELD_BRAKING`` m/s^2 (what the Jackal does
+under a step command, measured in the simulator) instead of taking the command at once. At 2 m/s the Jackal needs
+0.5 s and about 0.5 m to stop; ``shielded``, which assumes an instant stop, lets a fast robot carry on into
+someone it has already been told to stop short of.
 """
 
 from __future__ import annotations
@@ -24,11 +30,15 @@ import math
 import gymnasium as gym
 import numpy as np
 
-ACTION_MAPS = ("identity", "forward", "shielded")
+ACTION_MAPS = ("identity", "forward", "shielded", "shielded_braking")
 SHIELD_HORIZON = 0.8  # s of the commanded arc checked (0.8 m at 1 m/s; the Jackal stops in 0.1 s)
 SHIELD_MARGIN = 0.05  # m around the footprint
 SHIELD_SCALES = (1.0, 0.75, 0.5, 0.25, 0.0)  # forward-speed cuts tried, largest first
 SHIELD_STEP = 0.1  # s between checked poses
+# The Jackal's forward speed change under a step command, m/s^2: 2 -> 0 m/s in 0.5 s and 0 -> 2 in 0.6 s
+# (SocialNav-v6, no one about, control steps of 0.1 s); the controller's own limit (20 m/s^2) is not what binds.
+SHIELD_BRAKING = 3.5
+SHIELD_SUBSTEPS = 5  # integration steps per checked pose for a speed that changes along the arc
 # The env's action scaling (SocialNavEnv's max_linear_speed, max_angular_speed) and lidar field of view.
 ENV_MAX_SPEEDS = (2.0, 4.0)
 LIDAR_FOV_DEG = 270.0
@@ -39,39 +49,45 @@ def map_action(name: str, action: np.ndarray, observation: dict | None = None) -
     the agent acted on: its lidar)."""
     if name == "identity":
         return action
-    if name in ("forward", "shielded"):
+    if name in ("forward", "shielded", "shielded_braking"):
         a = np.array(action, dtype=np.float32, copy=True)
         a[..., 0] = (np.clip(a[..., 0], -1.0, 1.0) + 1.0) * 0.5
-        if name == "shielded":
-            if observation is None or "lidar" not in observation:
-                raise ValueError("the shielded action map needs the observation's lidar")
+        if name != "forward":
+            needed = ("lidar", "velocity") if name == "shielded_braking" else ("lidar",)
+            if observation is None or any(key not in observation for key in needed):
+                raise ValueError(f"the {name} action map needs the observation's {' and '.join(needed)}")
             lidar = np.asarray(observation["lidar"], dtype=np.float64)
             if lidar.shape[:-1] != a.shape[:-1]:
-                raise ValueError(f"the shielded action map needs one scan per action: actions {a.shape}, lidar "
+                raise ValueError(f"the {name} action map needs one scan per action: actions {a.shape}, lidar "
                                  f"{lidar.shape}")
             rows = a.reshape(-1, 2)
             scans = lidar.reshape(rows.shape[0], -1)
+            speeds = [None] * rows.shape[0]
+            if name == "shielded_braking":
+                speeds = np.asarray(observation["velocity"], dtype=np.float64).reshape(rows.shape[0], 2)[:, 0]
             for i in range(rows.shape[0]):
-                forward, turn = shield_scales(rows[i, 0], rows[i, 1], scans[i])
+                forward, turn = shield_scales(rows[i, 0], rows[i, 1], scans[i], speeds[i])
                 rows[i, 0] *= forward
                 rows[i, 1] *= turn
         return a
     raise ValueError(f"unknown action map {name!r}; expected one of {', '.join(ACTION_MAPS)}")
 
 
-def shield_scale(v_action: float, omega_action: float, ranges: np.ndarray) -> float:
+def shield_scale(v_action: float, omega_action: float, ranges: np.ndarray, speed: float | None = None) -> float:
     """The largest of ``SHIELD_SCALES`` by which the forward command may go on without the grown footprint
     touching a lidar point within ``SHIELD_HORIZON`` (actions normalised as the env's)."""
-    return shield_scales(v_action, omega_action, ranges)[0]
+    return shield_scales(v_action, omega_action, ranges, speed)[0]
 
 
-def shield_scales(v_action: float, omega_action: float, ranges: np.ndarray) -> tuple[float, float]:
+def shield_scales(v_action: float, omega_action: float, ranges: np.ndarray,
+                  speed: float | None = None) -> tuple[float, float]:
     """(forward, turn) scales of the shield: the largest of ``SHIELD_SCALES`` for the forward command whose arc
     keeps the footprint, grown by ``SHIELD_MARGIN``, off every lidar point for ``SHIELD_HORIZON``; where even
     stopping leaves the commanded turn sweeping a corner onto a point within the next ``SHIELD_STEP``, the turn is
     cut the same way (only the next step's, so that the robot, which cannot reverse, can always turn away slowly).
     A point already inside the margin (a wall alongside) is held to the footprint itself: the robot may drive or
-    turn beside it, not into it."""
+    turn beside it, not into it. With the robot's forward ``speed`` (m/s) the speed along each arc goes from it
+    toward the command at ``SHIELD_BRAKING`` (``shielded_braking``); without, the command holds from the start."""
     from proxemo_sim.fusion.costmap import scan_points
     from proxemo_sim.sim.jackal import FOOTPRINT_HALF_LENGTH, FOOTPRINT_HALF_WIDTH
 
@@ -79,7 +95,8 @@ def shield_scales(v_action: float, omega_action: float, ranges: np.ndarray) -> t
     omega = float(omega_action) * ENV_MAX_SPEEDS[1]
     xy, _ = scan_points(ranges, _beam_angles(len(ranges)), float(ranges.max()) + 1.0)
     hx, hy = FOOTPRINT_HALF_LENGTH + SHIELD_MARGIN, FOOTPRINT_HALF_WIDTH + SHIELD_MARGIN
-    reach = v * SHIELD_HORIZON + math.hypot(hx, hy)
+    start = None if speed is None else max(float(speed), 0.0)
+    reach = max(v, start or 0.0) * SHIELD_HORIZON + math.hypot(hx, hy)
     xy = xy[np.hypot(xy[:, 0], xy[:, 1]) < reach + 0.1]
     if len(xy) == 0:
         return 1.0, 1.0
@@ -90,7 +107,9 @@ def shield_scales(v_action: float, omega_action: float, ranges: np.ndarray) -> t
 
     def clear(vs: float, ws: float, steps: np.ndarray) -> bool:
         yaw = ws * steps
-        if abs(ws) > 1e-9:
+        if start is not None:  # the speed moves from the robot's toward vs: integrate the arc
+            px, py = _braking_arc(start, vs, ws, steps)
+        elif abs(ws) > 1e-9:
             px, py = vs / ws * np.sin(yaw), vs / ws * (1 - np.cos(yaw))
         else:
             px, py = vs * steps, np.zeros_like(steps)
@@ -108,6 +127,18 @@ def shield_scales(v_action: float, omega_action: float, ranges: np.ndarray) -> t
         if scale == 0.0 or clear(0.0, omega * scale, t[:1]):  # the next step's sweep only
             return (0.0 if v > 0.0 else 1.0), scale
     return 0.0, 0.0
+
+
+def _braking_arc(v0: float, v1: float, omega: float, times: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Positions at ``times`` (evenly spaced from one step) of a robot turning at ``omega`` whose forward speed
+    goes from ``v0`` toward ``v1`` at ``SHIELD_BRAKING`` (midpoint rule, ``SHIELD_SUBSTEPS`` per step)."""
+    dt = times[0] / SHIELD_SUBSTEPS
+    mid = (np.arange(len(times) * SHIELD_SUBSTEPS) + 0.5) * dt
+    change = np.clip(v1 - v0, -SHIELD_BRAKING * mid, SHIELD_BRAKING * mid)
+    speed, yaw = v0 + change, omega * mid
+    x = np.cumsum(speed * np.cos(yaw)) * dt
+    y = np.cumsum(speed * np.sin(yaw)) * dt
+    return x[SHIELD_SUBSTEPS - 1::SHIELD_SUBSTEPS], y[SHIELD_SUBSTEPS - 1::SHIELD_SUBSTEPS]
 
 
 @functools.lru_cache(maxsize=4)
