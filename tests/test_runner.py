@@ -64,6 +64,16 @@ def test_the_shielded_agent_is_found_by_name_and_keeps_its_shield():
     assert result["success"] == 1.0  # measured once (its card's figures are seeds 20000-20049)
 
 
+def test_the_history_agent_is_found_by_name_and_keeps_its_scans_and_shield():
+    from proxemo_sim.eval.runner import load_policy
+
+    policy, env_kwargs = load_policy("ppo_mixed_history")
+    assert policy.action_map == "shielded" and env_kwargs == {}
+    assert (policy.history.frames, policy.history.stride) == (3, 2)
+    # a Crossing episode that ppo_mixed_shield, with the current scan only, times out on (both cards' seeds)
+    assert run_episode("ppo_mixed_history", "proxemo_sim/Crossing-v6", seed=20003)["success"] == 1.0
+
+
 def test_an_agent_folder_cannot_set_the_task_it_is_scored_on():
     from proxemo_sim.eval.runner import observation_kwargs
 
