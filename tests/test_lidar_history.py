@@ -85,3 +85,55 @@ def test_an_agent_trained_with_a_history_saves_loads_and_evaluates(tmp_path):
     (out / "agent.json").write_text(json.dumps(description))
     with pytest.raises(ValueError, match="frames must be an integer from 1 to 16"):
         load_agent(out)
+
+
+def test_a_vector_of_envs_with_auto_reset_sees_what_the_agents_state_gives():
+    # SB3's vectorised envs reset an env that ends at once; predict then gets episode_start = done for that row.
+    from stable_baselines3.common.vec_env import DummyVecEnv
+
+    def make(wrapped: bool):
+        def build():
+            env = gym.make("proxemo_sim/SocialNav-v6", max_episode_steps=4)
+            return LidarHistory(env, frames=2, stride=1) if wrapped else env
+        return build
+
+    wrapped, raw = DummyVecEnv([make(True)] * 2), DummyVecEnv([make(False)] * 2)
+    wrapped.seed(3)
+    raw.seed(3)
+    seen, obs = wrapped.reset(), raw.reset()
+    history, state, starts = ScanHistory(2, 1), None, np.ones(2, dtype=bool)
+    actions = np.array([[0.8, 0.3], [0.5, -0.4]], np.float32)
+    for _ in range(9):  # across two auto-resets of each env
+        mine, state = with_history(obs, history, state, starts)
+        assert np.array_equal(mine[HISTORY_KEY], seen[HISTORY_KEY])
+        seen = wrapped.step(actions)[0]
+        obs, _, starts, _ = raw.step(actions)
+
+
+def test_the_shipped_history_agent_acts_on_its_earlier_scans():
+    agent = load_agent("policies/ppo_mixed_history")
+    env = gym.make("proxemo_sim/Crossing-v6")
+    obs, _ = env.reset(seed=20003)
+    state, changed = None, 0
+    for step in range(30):
+        action, state = agent.predict(obs, state=state, episode_start=step == 0)
+        forgetful, _ = agent.predict(obs, state=None)  # the same scan, as if the scene had stood still
+        changed += not np.allclose(action, forgetful, atol=1e-3)
+        obs = env.step(action)[0]
+    assert changed >= 10  # with people moving, what it remembers changes what it does
+
+
+def test_an_agent_whose_observation_lacks_what_it_reads_is_refused_at_load(tmp_path):
+    import shutil
+
+    folder = tmp_path / "agent"
+    shutil.copytree("policies/ppo_mixed_history", folder)
+    description = json.loads((folder / "agent.json").read_text())
+    (folder / "agent.json").write_text(json.dumps({**description, "action_map": "shielded_braking",
+                                                   "env_kwargs": {"observations": ["lidar", "goal"]}}))
+    with pytest.raises(ValueError, match="reads the observation's velocity"):
+        load_agent(folder)
+    with pytest.raises(ValueError, match="--lidar-history-stride needs --lidar-history"):
+        from proxemo_sim.rl.train import RLTrainConfig
+
+        RLTrainConfig(lidar_history_stride=2).validate()

@@ -349,6 +349,14 @@ def test_the_braking_shield_rolls_out_from_the_robots_own_speed():
     assert fast[0] == 0.0 and steady[0] == map_action("shielded", action, {"lidar": wall})[0] > 0.0
     with pytest.raises(ValueError, match="needs the observation's lidar and velocity"):
         map_action("shielded_braking", action, {"lidar": wall})
+    # a point so close ahead that one step's drift at 2 m/s reaches it whatever the turn: the turn is left alone
+    # (cutting it avoids nothing)
+    from proxemo_sim.rl.actions import shield_scales
+
+    close = np.full(720, 30.0)
+    close[355:365] = 0.35
+    assert shield_scales(0.5, 1.0, close, speed=2.0) == (0.0, 1.0)
+    assert shield_scales(0.0, 0.0, close, speed=2.0) == (1.0, 1.0)
 
 
 def test_training_logs_its_throughput_as_it_runs(tmp_path, capsys, monkeypatch):

@@ -16,10 +16,13 @@ commanded turn sweeping a corner onto a point within the next step, the turn is 
 Lidar points are static to it: a person walking into a stopped robot is still the person's doing.
 
 ``shielded_braking``: the same shield, with the robot's own speed (the observation's ``velocity``) in the rollout:
-the forward speed goes from what it is now toward the command at ``SHIELD_BRAKING`` m/s^2 (what the Jackal does
-under a step command, measured in the simulator) instead of taking the command at once. At 2 m/s the Jackal needs
-0.5 s and about 0.5 m to stop; ``shielded``, which assumes an instant stop, lets a fast robot carry on into
-someone it has already been told to stop short of.
+the forward speed goes from what it is now toward the command at ``SHIELD_BRAKING`` m/s^2 instead of taking the
+command at once (the yaw rate still takes its command at once). Under a step command the Jackal goes from 2 m/s to
+rest in 0.5 s and about 0.5 m (about 4 m/s^2, measured in the simulator); the shield assumes 3.5, a margin.
+``shielded``, which assumes an instant stop, lets a fast robot carry on into someone it has already been told to stop
+short of; from rest, on the other hand, the braking model is the less cautious, since the robot gathers speed over
+the arc. Where one step's drift at the robot's speed reaches a point whatever the turn, the turn is left as
+commanded: cutting it would not avoid the contact.
 """
 
 from __future__ import annotations
@@ -35,8 +38,9 @@ SHIELD_HORIZON = 0.8  # s of the commanded arc checked (0.8 m at 1 m/s; the Jack
 SHIELD_MARGIN = 0.05  # m around the footprint
 SHIELD_SCALES = (1.0, 0.75, 0.5, 0.25, 0.0)  # forward-speed cuts tried, largest first
 SHIELD_STEP = 0.1  # s between checked poses
-# The Jackal's forward speed change under a step command, m/s^2: 2 -> 0 m/s in 0.5 s and 0 -> 2 in 0.6 s
-# (SocialNav-v6, no one about, control steps of 0.1 s); the controller's own limit (20 m/s^2) is not what binds.
+# The forward speed change the braking shield assumes, m/s^2: the Jackal goes 2 -> 0 m/s in 0.5 s and 0 -> 2 in
+# 0.6 s under a step command (SocialNav-v6, no one about, control steps of 0.1 s), about 4; 3.5 leaves a margin.
+# The controller's own limit (20 m/s^2) is not what binds.
 SHIELD_BRAKING = 3.5
 SHIELD_SUBSTEPS = 5  # integration steps per checked pose for a speed that changes along the arc
 # The env's action scaling (SocialNavEnv's max_linear_speed, max_angular_speed) and lidar field of view.
@@ -123,9 +127,12 @@ def shield_scales(v_action: float, omega_action: float, ranges: np.ndarray,
         for scale in SHIELD_SCALES[:-1]:
             if clear(v * scale, omega, t):
                 return scale, 1.0
+    stop = 0.0 if v > 0.0 else 1.0
+    if start is not None and not clear(0.0, 0.0, t[:1]):
+        return stop, 1.0  # the next step's drift reaches a point whatever the turn: cutting it avoids nothing
     for scale in SHIELD_SCALES:
         if scale == 0.0 or clear(0.0, omega * scale, t[:1]):  # the next step's sweep only
-            return (0.0 if v > 0.0 else 1.0), scale
+            return stop, scale
     return 0.0, 0.0
 
 

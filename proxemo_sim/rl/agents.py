@@ -76,13 +76,18 @@ class SavedAgent:
             with warnings.catch_warnings():
                 warnings.simplefilter("ignore", DeprecationWarning)
                 env = gym.make(self.env_id, **self.env_kwargs)
-            if self.history is not None:
-                from proxemo_sim.rl.history import LidarHistory
-
-                env = LidarHistory(env, self.history.frames, self.history.stride)
         except (TypeError, ValueError) as exc:  # unknown or invalid environment arguments
             raise ValueError(f"{file}: env_kwargs do not make a {self.env_id} environment "
                              f"({first_line(exc)})") from None
+        if self.history is not None and "lidar" in env.observation_space.spaces:
+            from proxemo_sim.rl.history import LidarHistory
+
+            env = LidarHistory(env, self.history.frames, self.history.stride)
+        problem = _what_the_agent_lacks(self.action_map, self.history is not None, description["policy_kwargs"],
+                                        env.observation_space)
+        if problem:
+            env.close()
+            raise ValueError(f"{file}: {problem}")
         try:
             policy_kwargs = policy_kwargs_from_json(description["policy_kwargs"])
             _check_network_size(file, env.observation_space, description["policy_kwargs"])
@@ -111,6 +116,20 @@ class SavedAgent:
             seen, state = with_history(observation, self.history, state, episode_start)
             action, _ = self.model.predict(seen, deterministic=deterministic)
         return map_action(self.action_map, action, observation), state
+
+
+def _what_the_agent_lacks(action_map: str, history: bool, policy_kwargs: dict, observation_space) -> str:
+    """Why an agent's action map or lidar history cannot run on its observation ("" if they can)."""
+    needed = {"shielded": ("lidar",), "shielded_braking": ("lidar", "velocity")}.get(action_map, ())
+    if history:
+        if policy_kwargs.get("features_extractor") != "social":
+            return "lidar_history needs the social features extractor"
+        needed = (*needed, "lidar")
+    missing = sorted(set(needed) - set(observation_space.spaces))
+    if missing:
+        return (f"its action map {action_map!r} or lidar history reads the observation's {', '.join(missing)}, which "
+                "its env_kwargs leave out")
+    return ""
 
 
 MAX_POLICY_WEIGHTS = 20_000_000  # 80 MB of float32: far above any agent here (the shipped ones: ~0.1 M)

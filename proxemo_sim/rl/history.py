@@ -53,17 +53,17 @@ class ScanHistory:
         scans = np.asarray(scans, dtype=np.float32)
         if scans.ndim != 2:
             raise ValueError(f"scans must be (batch, beams), got shape {scans.shape}")
-        fresh = self.start(scans)
         if buffer is None:
-            buffer = fresh
+            buffer = self.start(scans)
         else:
             buffer = np.asarray(buffer, dtype=np.float32)
-            if buffer.shape != fresh.shape:
-                raise ValueError(f"lidar history state of shape {buffer.shape}; expected {fresh.shape} (batch, "
+            expected = (scans.shape[0], self.length, scans.shape[1])
+            if buffer.shape != expected:
+                raise ValueError(f"lidar history state of shape {buffer.shape}; expected {expected} (batch, "
                                  f"frames x stride, beams)")
-            if starts is not None:
+            if starts is not None and np.any(starts):
                 starts = np.asarray(starts, dtype=bool).reshape(-1)
-                buffer = np.where(starts[:, None, None], fresh, buffer)
+                buffer = np.where(starts[:, None, None], self.start(scans), buffer)
         # rows length - stride, length - 2 stride, ...: the scans stride, 2 stride, ... steps ago, oldest first
         earlier = buffer[:, self.length - self.stride::-self.stride][:, ::-1]
         updated = np.concatenate([buffer[:, 1:], scans[:, None, :]], axis=1)

@@ -117,6 +117,8 @@ class RLTrainConfig:
         for name in ("timesteps", "n_envs", "n_steps", "batch_size", "eval_episodes", "n_epochs", "lidar_pool"):
             if getattr(self, name) < 1:
                 raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(self, name)!r}")
+        if self.lidar_history_stride != 1 and not self.lidar_history:
+            raise ValueError("--lidar-history-stride needs --lidar-history FRAMES (> 0)")
         if self.lidar_history:
             from proxemo_sim.rl.history import check_history
 
@@ -379,10 +381,11 @@ def _init_policy(model, cfg: RLTrainConfig, policy_kwargs: dict) -> None:
     from proxemo_sim.rl.agents import load_agent
 
     agent = load_agent(cfg.init_from)
+    history = None if agent.history is None else {"frames": agent.history.frames, "stride": agent.history.stride}
     theirs = {"algo": agent.algo, "observations": agent.model.observation_space,
-              "policy_kwargs": json.dumps(agent.policy_kwargs, sort_keys=True)}
+              "policy_kwargs": json.dumps(agent.policy_kwargs, sort_keys=True), "lidar_history": history}
     ours = {"algo": cfg.algo, "observations": model.observation_space,
-            "policy_kwargs": json.dumps(policy_kwargs, sort_keys=True)}
+            "policy_kwargs": json.dumps(policy_kwargs, sort_keys=True), "lidar_history": history_description(cfg)}
     differ = [name for name in ours if theirs[name] != ours[name]]
     if differ:
         raise ValueError(f"--init-from: {cfg.init_from} differs from this run in {', '.join(differ)} "
