@@ -20,6 +20,9 @@ probabilities of the environment version's classifier: the LSTM from v5, the fas
 ``true_emotions`` (the same table with the true emotion and view group, one-hot: the privileged variant), so
 the worth of the emotion features, perceived and true, can be measured with everything else equal.
 
+``lidar_history`` (with ``lidar_history_stride``) adds earlier scans to the observation (frame stacking,
+``rl/history.py``); the saved agent records it and keeps those scans itself when it is evaluated.
+
 Two settings change what the agent trains on and nothing else: ``scene_weights`` (a mixture's scenes drawn
 unevenly, a curriculum toward the hard ones) and ``train_reward`` (reward arguments, for instance a larger
 collision penalty). The periodic evaluations, which pick the ``best/`` snapshot, and the saved agent use the
@@ -75,7 +78,9 @@ class RLTrainConfig:
     # how many (0: none, the current scan only) and how many control steps apart.
     lidar_history: int = 0
     lidar_history_stride: int = 1
-    action_map: str = "forward"  # forward (never reverse) | shielded (forward behind a safety shield) | identity
+    # forward (never reverse) | shielded (forward behind a safety shield) | shielded_braking (the shield with the
+    # robot's own speed and braking in its rollout) | identity
+    action_map: str = "forward"
     eval_every: int = 20_000  # environment steps between evaluations (0: none)
     checkpoint_every: int = 50_000  # steps between resumable checkpoints (PPO: whole rollouts; 0: none)
     resume: bool = False  # continue the run in ``out`` from its checkpoint
