@@ -34,6 +34,8 @@ import gymnasium as gym
 import numpy as np
 
 ACTION_MAPS = ("identity", "forward", "shielded", "shielded_braking")
+# The observation keys each map reads (a saved agent is checked against them when it loads).
+MAP_READS = {"identity": (), "forward": (), "shielded": ("lidar",), "shielded_braking": ("lidar", "velocity")}
 SHIELD_HORIZON = 0.8  # s of the commanded arc checked (0.8 m at 1 m/s; the Jackal stops in 0.1 s)
 SHIELD_MARGIN = 0.05  # m around the footprint
 SHIELD_SCALES = (1.0, 0.75, 0.5, 0.25, 0.0)  # forward-speed cuts tried, largest first
@@ -57,7 +59,7 @@ def map_action(name: str, action: np.ndarray, observation: dict | None = None) -
         a = np.array(action, dtype=np.float32, copy=True)
         a[..., 0] = (np.clip(a[..., 0], -1.0, 1.0) + 1.0) * 0.5
         if name != "forward":
-            needed = ("lidar", "velocity") if name == "shielded_braking" else ("lidar",)
+            needed = MAP_READS[name]
             if observation is None or any(key not in observation for key in needed):
                 raise ValueError(f"the {name} action map needs the observation's {' and '.join(needed)}")
             lidar = np.asarray(observation["lidar"], dtype=np.float64)

@@ -120,7 +120,9 @@ class SavedAgent:
 
 def _what_the_agent_lacks(action_map: str, history: bool, policy_kwargs: dict, observation_space) -> str:
     """Why an agent's action map or lidar history cannot run on its observation ("" if they can)."""
-    needed = {"shielded": ("lidar",), "shielded_braking": ("lidar", "velocity")}.get(action_map, ())
+    from proxemo_sim.rl.actions import MAP_READS
+
+    needed = MAP_READS[action_map]
     if history:
         if policy_kwargs.get("features_extractor") != "social":
             return "lidar_history needs the social features extractor"
