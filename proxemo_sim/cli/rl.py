@@ -39,12 +39,16 @@ def register(sub: argparse._SubParsersAction) -> None:
                          "0: the current scan only)")
     tr.add_argument("--lidar-history-stride", type=int, default=d.lidar_history_stride, metavar="STEPS",
                     help="control steps between those scans")
-    tr.add_argument("--action-map", choices=("forward", "identity", "shielded", "shielded_braking"),
+    tr.add_argument("--action-map", choices=("forward", "identity", "shielded", "shielded_braking", "cautious",
+                                             "cautious_shielded"),
                     default=d.action_map,
                     help="forward: the agent cannot reverse (the lidar looks ahead); shielded: forward, with the speed "
                          "cut where the commanded arc would touch a lidar point within 0.8 s, and the turn where "
                          "it would swing a corner onto one; shielded_braking: the same, the arc starting at the "
-                         "robot's own speed and braking as the Jackal does; identity: raw actions")
+                         "robot's own speed and braking as the Jackal does; cautious: forward, the speed held to "
+                         "max(0.5, 1.5 (d - 0.5)) m/s with d the distance to the nearest lidar point that moved since "
+                         "the last earlier scan (needs --lidar-history); cautious_shielded: cautious behind the "
+                         "shield; identity: raw actions")
     tr.add_argument("--eval-every", type=int, default=d.eval_every, help="steps between evaluations (0: none)")
     tr.add_argument("--eval-episodes", type=int, default=d.eval_episodes)
     tr.add_argument("--checkpoint-every", type=int, default=d.checkpoint_every,

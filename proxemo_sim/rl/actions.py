@@ -23,6 +23,15 @@ rest in 0.5 s and about 0.5 m (about 4 m/s^2, measured in the simulator); the sh
 short of; from rest, on the other hand, the braking model is the less cautious, since the robot gathers speed over
 the arc. Where one step's drift at the robot's speed reaches a point whatever the turn, the turn is left as
 commanded: cutting it would not avoid the contact.
+
+``cautious``: ``forward``, with the forward speed capped near people walking: a point of the current scan within
+``CAUTION_RANGE`` ahead that lies farther than ``CAUTION_MOVING_SPEED`` x the gap from every point of the latest
+earlier scan (``lidar_history``'s last row, moved by the robot's own motion over the gap, from ``velocity``) is
+taken as moving, and the speed is held to max(``CAUTION_MIN_SPEED``, ``CAUTION_SLOPE`` (d - ``CAUTION_OFFSET``)),
+with d the distance to the nearest such point. A walls-only scene never slows the robot; a person stepping toward
+its path does, before the contact that ``shielded``, which takes points as fixed, cannot foresee. It needs an agent
+with a lidar history (the gap is the history's stride) and is meant to be trained with, so that the policy learns
+to turn through a door at the speeds it will be held to. ``cautious_shielded``: ``cautious``, then the shield.
 """
 
 from __future__ import annotations
@@ -33,9 +42,12 @@ import math
 import gymnasium as gym
 import numpy as np
 
-ACTION_MAPS = ("identity", "forward", "shielded", "shielded_braking")
+ACTION_MAPS = ("identity", "forward", "shielded", "shielded_braking", "cautious", "cautious_shielded")
 # The observation keys each map reads (a saved agent is checked against them when it loads).
-MAP_READS = {"identity": (), "forward": (), "shielded": ("lidar",), "shielded_braking": ("lidar", "velocity")}
+MAP_READS = {"identity": (), "forward": (), "shielded": ("lidar",), "shielded_braking": ("lidar", "velocity"),
+             "cautious": ("lidar", "lidar_history", "velocity"),
+             "cautious_shielded": ("lidar", "lidar_history", "velocity")}
+SHIELDS = {"shielded": "fixed", "shielded_braking": "braking", "cautious_shielded": "fixed"}  # the shield each runs
 SHIELD_HORIZON = 0.8  # s of the commanded arc checked (0.8 m at 1 m/s; the Jackal stops in 0.1 s)
 SHIELD_MARGIN = 0.05  # m around the footprint
 SHIELD_SCALES = (1.0, 0.75, 0.5, 0.25, 0.0)  # forward-speed cuts tried, largest first
@@ -48,35 +60,99 @@ SHIELD_SUBSTEPS = 5  # integration steps per checked pose for a speed that chang
 # The env's action scaling (SocialNavEnv's max_linear_speed, max_angular_speed) and lidar field of view.
 ENV_MAX_SPEEDS = (2.0, 4.0)
 LIDAR_FOV_DEG = 270.0
+LIDAR_MAX_RANGE = 30.0  # m: a beam that hits nothing reads this
+CONTROL_STEP = 0.1  # s between the env's actions (SocialNavEnv), so a lidar history's stride in seconds
+# The cautious maps' speed cap near moving lidar points (probed in evaluation, session 15: with it
+# ppo_mixed_history's robot-caused collisions in Corridor fell from 0.16 to 0.06).
+CAUTION_RANGE = 2.5  # m from the robot's centre: points farther away do not slow it
+CAUTION_AHEAD = -0.1  # m: points behind this x (robot frame) are left out
+CAUTION_MOVING_SPEED = 0.75  # m/s: a point farther from the earlier scan than this x the gap counts as moving
+CAUTION_SLOPE = 1.5  # 1/s: the speed allowed per metre beyond CAUTION_OFFSET
+CAUTION_OFFSET = 0.5  # m
+CAUTION_MIN_SPEED = 0.5  # m/s: the cap never goes below this (the robot can always edge on)
 
 
-def map_action(name: str, action: np.ndarray, observation: dict | None = None) -> np.ndarray:
-    """The env's action for an agent's ``action`` under map ``name`` (``shielded`` needs the ``observation``
-    the agent acted on: its lidar)."""
+def map_action(name: str, action: np.ndarray, observation: dict | None = None,
+               history_stride: int | None = None) -> np.ndarray:
+    """The env's action for an agent's ``action`` under map ``name``. The shields and the cautious maps need the
+    ``observation`` the agent acted on (the keys of ``MAP_READS``); the cautious maps also the agent's lidar
+    ``history_stride`` (control steps between ``lidar_history``'s scans)."""
     if name == "identity":
         return action
-    if name in ("forward", "shielded", "shielded_braking"):
-        a = np.array(action, dtype=np.float32, copy=True)
-        a[..., 0] = (np.clip(a[..., 0], -1.0, 1.0) + 1.0) * 0.5
-        if name != "forward":
-            needed = MAP_READS[name]
-            if observation is None or any(key not in observation for key in needed):
-                raise ValueError(f"the {name} action map needs the observation's {' and '.join(needed)}")
-            lidar = np.asarray(observation["lidar"], dtype=np.float64)
-            if lidar.shape[:-1] != a.shape[:-1]:
-                raise ValueError(f"the {name} action map needs one scan per action: actions {a.shape}, lidar "
-                                 f"{lidar.shape}")
-            rows = a.reshape(-1, 2)
-            scans = lidar.reshape(rows.shape[0], -1)
-            speeds = [None] * rows.shape[0]
-            if name == "shielded_braking":
-                speeds = np.asarray(observation["velocity"], dtype=np.float64).reshape(rows.shape[0], 2)[:, 0]
-            for i in range(rows.shape[0]):
-                forward, turn = shield_scales(rows[i, 0], rows[i, 1], scans[i], speeds[i])
-                rows[i, 0] *= forward
-                rows[i, 1] *= turn
+    if name not in ACTION_MAPS:
+        raise ValueError(f"unknown action map {name!r}; expected one of {', '.join(ACTION_MAPS)}")
+    a = np.array(action, dtype=np.float32, copy=True)
+    a[..., 0] = (np.clip(a[..., 0], -1.0, 1.0) + 1.0) * 0.5
+    if name == "forward":
         return a
-    raise ValueError(f"unknown action map {name!r}; expected one of {', '.join(ACTION_MAPS)}")
+    needed = MAP_READS[name]
+    if observation is None or any(key not in observation for key in needed):
+        raise ValueError(f"the {name} action map needs the observation's {' and '.join(needed)}")
+    lidar = np.asarray(observation["lidar"], dtype=np.float64)
+    if lidar.shape[:-1] != a.shape[:-1]:
+        raise ValueError(f"the {name} action map needs one scan per action: actions {a.shape}, lidar "
+                         f"{lidar.shape}")
+    rows = a.reshape(-1, 2)
+    scans = lidar.reshape(rows.shape[0], -1)
+    speeds = [None] * rows.shape[0]
+    if "velocity" in needed:
+        velocity = np.asarray(observation["velocity"], dtype=np.float64).reshape(rows.shape[0], 2)
+        speeds = velocity[:, 0]
+    if name.startswith("cautious"):
+        if not isinstance(history_stride, int) or isinstance(history_stride, bool) or history_stride < 1:
+            raise ValueError(f"the {name} action map needs the lidar history's stride (an integer >= 1), got "
+                             f"{history_stride!r}")
+        earlier = np.asarray(observation["lidar_history"], dtype=np.float64).reshape(rows.shape[0], -1,
+                                                                                      scans.shape[1])[:, -1]
+        gap = history_stride * CONTROL_STEP
+        for i in range(rows.shape[0]):
+            cap = caution_speed(scans[i], earlier[i], velocity[i, 0], velocity[i, 1], gap)
+            rows[i, 0] = min(rows[i, 0], cap / ENV_MAX_SPEEDS[0])
+    shield = SHIELDS.get(name)
+    if shield is not None:
+        for i in range(rows.shape[0]):
+            forward, turn = shield_scales(rows[i, 0], rows[i, 1], scans[i], speeds[i] if shield == "braking" else None)
+            rows[i, 0] *= forward
+            rows[i, 1] *= turn
+    return a
+
+
+def moving_distance(ranges: np.ndarray, earlier: np.ndarray, speed: float, yaw_rate: float, gap: float) -> float:
+    """The distance (m, from the robot's centre) to the nearest point of scan ``ranges`` within ``CAUTION_RANGE``
+    ahead that moved over ``gap`` s: farther than ``CAUTION_MOVING_SPEED * gap`` from every point of the ``earlier``
+    scan, once that scan is moved by the robot's own motion (``speed`` m/s, ``yaw_rate`` rad/s, held over the gap).
+    Infinity when there is none."""
+    from scipy.spatial import cKDTree
+
+    from proxemo_sim.fusion.costmap import scan_points
+
+    angles = _beam_angles(len(ranges))
+    now, hit = scan_points(ranges, angles, LIDAR_MAX_RANGE - 0.05)
+    now = now[hit]
+    now = now[(now[:, 0] > CAUTION_AHEAD) & (np.hypot(now[:, 0], now[:, 1]) < CAUTION_RANGE)]
+    if len(now) == 0:
+        return math.inf
+    before, hit = scan_points(earlier, angles, LIDAR_MAX_RANGE - 0.05)
+    before = before[hit]
+    if len(before) == 0:
+        return float(np.min(np.hypot(now[:, 0], now[:, 1])))  # nothing was there: all of it came in
+    # The earlier points in today's robot frame: the robot went forward speed * gap and turned yaw_rate * gap
+    # (a straight step then the turn: the gap is 0.1-0.3 s, where the arc's chord differs by millimetres).
+    turn = yaw_rate * gap
+    c, s = math.cos(turn), math.sin(turn)
+    shifted = before - np.array([speed * gap, 0.0])
+    moved = np.column_stack([c * shifted[:, 0] + s * shifted[:, 1], -s * shifted[:, 0] + c * shifted[:, 1]])
+    distance, _ = cKDTree(moved).query(now, distance_upper_bound=CAUTION_MOVING_SPEED * gap + 1e-9)
+    moving = now[~np.isfinite(distance)]
+    return float(np.min(np.hypot(moving[:, 0], moving[:, 1]))) if len(moving) else math.inf
+
+
+def caution_speed(ranges: np.ndarray, earlier: np.ndarray, speed: float, yaw_rate: float, gap: float) -> float:
+    """The cautious maps' forward speed limit (m/s) for the current scan and the one ``gap`` s earlier."""
+    d = moving_distance(ranges, earlier, speed, yaw_rate, gap)
+    if not math.isfinite(d):
+        return ENV_MAX_SPEEDS[0]
+    return min(ENV_MAX_SPEEDS[0], max(CAUTION_MIN_SPEED, CAUTION_SLOPE * (d - CAUTION_OFFSET)))
 
 
 def shield_scale(v_action: float, omega_action: float, ranges: np.ndarray, speed: float | None = None) -> float:
@@ -162,13 +238,20 @@ def _beam_angles(n_beams: int) -> np.ndarray:
 
 class MappedActions(gym.Wrapper):
     """The environment seen through an action map (the agent still acts in [-1, 1]^2); keeps the last
-    observation for the maps that read it."""
+    observation for the maps that read it. The cautious maps need the ``history_stride`` of the
+    :class:`~proxemo_sim.rl.history.LidarHistory` inside this wrapper."""
 
-    def __init__(self, env: gym.Env, name: str = "forward"):
+    def __init__(self, env: gym.Env, name: str = "forward", history_stride: int | None = None):
         super().__init__(env)
         if name not in ACTION_MAPS:
             raise ValueError(f"unknown action map {name!r}; expected one of {', '.join(ACTION_MAPS)}")
+        missing = [key for key in MAP_READS[name] if key not in getattr(env.observation_space, "spaces", {})]
+        if missing:
+            raise ValueError(f"the {name} action map reads the observation's {', '.join(missing)}, which this "
+                             "environment does not give" + (" (it needs a lidar history: --lidar-history)"
+                                                            if "lidar_history" in missing else ""))
         self.map_name = name
+        self.history_stride = history_stride
         self._last_obs = None
 
     def reset(self, **kwargs):
@@ -177,9 +260,9 @@ class MappedActions(gym.Wrapper):
         return obs, info
 
     def step(self, action):
-        obs, reward, terminated, truncated, info = self.env.step(map_action(self.map_name, action, self._last_obs))
+        obs, reward, terminated, truncated, info = self.env.step(self.action(action))
         self._last_obs = obs
         return obs, reward, terminated, truncated, info
 
     def action(self, action):
-        return map_action(self.map_name, action, self._last_obs)
+        return map_action(self.map_name, action, self._last_obs, self.history_stride)

@@ -113,9 +113,10 @@ class SavedAgent:
         else:
             from proxemo_sim.rl.history import with_history
 
-            seen, state = with_history(observation, self.history, state, episode_start)
-            action, _ = self.model.predict(seen, deterministic=deterministic)
-        return map_action(self.action_map, action, observation), state
+            observation, state = with_history(observation, self.history, state, episode_start)
+            action, _ = self.model.predict(observation, deterministic=deterministic)
+        stride = None if self.history is None else self.history.stride
+        return map_action(self.action_map, action, observation, stride), state
 
 
 def _what_the_agent_lacks(action_map: str, history: bool, policy_kwargs: dict, observation_space) -> str:

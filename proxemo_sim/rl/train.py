@@ -79,7 +79,8 @@ class RLTrainConfig:
     lidar_history: int = 0
     lidar_history_stride: int = 1
     # forward (never reverse) | shielded (forward behind a safety shield) | shielded_braking (the shield with the
-    # robot's own speed and braking in its rollout) | identity
+    # robot's own speed and braking in its rollout) | cautious (forward, slower near moving lidar points; needs a
+    # lidar history) | cautious_shielded (cautious behind the shield) | identity
     action_map: str = "forward"
     eval_every: int = 20_000  # environment steps between evaluations (0: none)
     checkpoint_every: int = 50_000  # steps between resumable checkpoints (PPO: whole rollouts; 0: none)
@@ -122,6 +123,11 @@ class RLTrainConfig:
         for name in ("timesteps", "n_envs", "n_steps", "batch_size", "eval_episodes", "n_epochs", "lidar_pool"):
             if getattr(self, name) < 1:
                 raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(self, name)!r}")
+        from proxemo_sim.rl.actions import MAP_READS
+
+        if "lidar_history" in MAP_READS[self.action_map] and not self.lidar_history:
+            raise ValueError(f"--action-map {self.action_map} reads earlier scans: it needs --lidar-history FRAMES "
+                             "(> 0)")
         if self.lidar_history_stride != 1 and not self.lidar_history:
             raise ValueError("--lidar-history-stride needs --lidar-history FRAMES (> 0)")
         if self.lidar_history:
@@ -373,12 +379,14 @@ def agent_extra(cfg: RLTrainConfig) -> dict:
 
 
 def _wrap(env, action_map: str, history: dict | None):
-    """A training or evaluation env as the agent acts on it: its action map, then its lidar history."""
+    """A training or evaluation env as the agent acts on it: its lidar history, then its action map (which may read
+    the history)."""
     from proxemo_sim.rl.actions import MappedActions
     from proxemo_sim.rl.history import LidarHistory
 
-    env = MappedActions(env, name=action_map)
-    return env if history is None else LidarHistory(env, **history)
+    if history is not None:
+        env = LidarHistory(env, **history)
+    return MappedActions(env, name=action_map, history_stride=None if history is None else history["stride"])
 
 
 def _init_policy(model, cfg: RLTrainConfig, policy_kwargs: dict) -> None:
