@@ -25,13 +25,15 @@ the arc. Where one step's drift at the robot's speed reaches a point whatever th
 commanded: cutting it would not avoid the contact.
 
 ``cautious``: ``forward``, with the forward speed capped near people walking: a point of the current scan within
-``CAUTION_RANGE`` ahead that lies farther than ``CAUTION_MOVING_SPEED`` x the gap from every point of the latest
-earlier scan (``lidar_history``'s last row, moved by the robot's own motion over the gap, from ``velocity``) is
-taken as moving, and the speed is held to max(``CAUTION_MIN_SPEED``, ``CAUTION_SLOPE`` (d - ``CAUTION_OFFSET``)),
-with d the distance to the nearest such point. A walls-only scene never slows the robot; a person stepping toward
-its path does, before the contact that ``shielded``, which takes points as fixed, cannot foresee. It needs an agent
-with a lidar history (the gap is the history's stride) and is meant to be trained with, so that the policy learns
-to turn through a door at the speeds it will be held to. ``cautious_shielded``: ``cautious``, then the shield.
+``CAUTION_RANGE`` ahead counts as moving if, ``CAUTION_GAP_STEPS`` control steps earlier, the lidar saw through the
+place where it is now (that beam read more than ``CAUTION_MOVED`` farther) and no point of that earlier scan lay
+within ``CAUTION_MOVED`` of it. Both tests take out the robot's own motion, integrated step by step from the
+velocity observations between the two scans (the agent's lidar history keeps them: ``motion``, rl/history.py).
+The speed is then held to max(``CAUTION_MIN_SPEED``, ``CAUTION_SLOPE`` (d - ``CAUTION_OFFSET``)), with d the
+distance to the nearest moving point. A wall coming into view past a door's jamb was hidden, not seen through, so
+it does not slow the robot; a person stepping toward its path does, before the contact that ``shielded``, which
+takes points as fixed, cannot foresee. The map is meant to be trained with, so that the policy learns to turn
+through a door at the speeds it will be held to. ``cautious_shielded``: ``cautious``, then the shield.
 """
 
 from __future__ import annotations
@@ -45,8 +47,10 @@ import numpy as np
 ACTION_MAPS = ("identity", "forward", "shielded", "shielded_braking", "cautious", "cautious_shielded")
 # The observation keys each map reads (a saved agent is checked against them when it loads).
 MAP_READS = {"identity": (), "forward": (), "shielded": ("lidar",), "shielded_braking": ("lidar", "velocity"),
-             "cautious": ("lidar", "lidar_history", "velocity"),
-             "cautious_shielded": ("lidar", "lidar_history", "velocity")}
+             "cautious": ("lidar", "velocity"), "cautious_shielded": ("lidar", "velocity")}
+# The maps that also read the agent's recent scans with the robot's motion (a lidar history with motion, whose
+# buffer ``map_action`` takes as ``recent``).
+MAPS_WITH_RECENT = ("cautious", "cautious_shielded")
 SHIELDS = {"shielded": "fixed", "shielded_braking": "braking", "cautious_shielded": "fixed"}  # the shield each runs
 SHIELD_HORIZON = 0.8  # s of the commanded arc checked (0.8 m at 1 m/s; the Jackal stops in 0.1 s)
 SHIELD_MARGIN = 0.05  # m around the footprint
@@ -61,22 +65,24 @@ SHIELD_SUBSTEPS = 5  # integration steps per checked pose for a speed that chang
 ENV_MAX_SPEEDS = (2.0, 4.0)
 LIDAR_FOV_DEG = 270.0
 LIDAR_MAX_RANGE = 30.0  # m: a beam that hits nothing reads this
-CONTROL_STEP = 0.1  # s between the env's actions (SocialNavEnv), so a lidar history's stride in seconds
-# The cautious maps' speed cap near moving lidar points (probed in evaluation, session 15: with it
-# ppo_mixed_history's robot-caused collisions in Corridor fell from 0.16 to 0.06).
+CONTROL_STEP = 0.1  # s between the env's actions (SocialNavEnv's control_period; MappedActions checks it)
+# The cautious maps' speed cap near moving lidar points (an evaluation-only probe of the idea in session 15, with
+# the motion from the last velocity alone: ppo_mixed_history's robot-caused collisions in Corridor 0.16 -> 0.06).
+CAUTION_GAP_STEPS = 2  # control steps between the two scans compared (0.2 s)
 CAUTION_RANGE = 2.5  # m from the robot's centre: points farther away do not slow it
 CAUTION_AHEAD = -0.1  # m: points behind this x (robot frame) are left out
-CAUTION_MOVING_SPEED = 0.75  # m/s: a point farther from the earlier scan than this x the gap counts as moving
+CAUTION_MOVED = 0.15  # m: how far a point must have come (0.75 m/s over the gap), both tests
 CAUTION_SLOPE = 1.5  # 1/s: the speed allowed per metre beyond CAUTION_OFFSET
 CAUTION_OFFSET = 0.5  # m
 CAUTION_MIN_SPEED = 0.5  # m/s: the cap never goes below this (the robot can always edge on)
 
 
 def map_action(name: str, action: np.ndarray, observation: dict | None = None,
-               history_stride: int | None = None) -> np.ndarray:
+               recent: np.ndarray | None = None) -> np.ndarray:
     """The env's action for an agent's ``action`` under map ``name``. The shields and the cautious maps need the
-    ``observation`` the agent acted on (the keys of ``MAP_READS``); the cautious maps also the agent's lidar
-    ``history_stride`` (control steps between ``lidar_history``'s scans)."""
+    ``observation`` the agent acted on (the keys of ``MAP_READS``); the cautious maps also its ``recent`` scans:
+    the buffer of a lidar history with motion after this observation, (batch, rows, beams + 2) or (rows, beams + 2)
+    for one action, whose last row is this step's scan and velocity."""
     if name == "identity":
         return action
     if name not in ACTION_MAPS:
@@ -93,63 +99,100 @@ def map_action(name: str, action: np.ndarray, observation: dict | None = None,
         raise ValueError(f"the {name} action map needs one scan per action: actions {a.shape}, lidar "
                          f"{lidar.shape}")
     rows = a.reshape(-1, 2)
-    scans = lidar.reshape(rows.shape[0], -1)
-    speeds = [None] * rows.shape[0]
+    batch = rows.shape[0]
+    scans = lidar.reshape(batch, -1)
+    speeds = [None] * batch
     if "velocity" in needed:
-        velocity = np.asarray(observation["velocity"], dtype=np.float64).reshape(rows.shape[0], 2)
-        speeds = velocity[:, 0]
-    if name.startswith("cautious"):
-        if not isinstance(history_stride, int) or isinstance(history_stride, bool) or history_stride < 1:
-            raise ValueError(f"the {name} action map needs the lidar history's stride (an integer >= 1), got "
-                             f"{history_stride!r}")
-        earlier = np.asarray(observation["lidar_history"], dtype=np.float64).reshape(rows.shape[0], -1,
-                                                                                      scans.shape[1])[:, -1]
-        gap = history_stride * CONTROL_STEP
-        for i in range(rows.shape[0]):
-            cap = caution_speed(scans[i], earlier[i], velocity[i, 0], velocity[i, 1], gap)
+        velocity = np.asarray(observation["velocity"], dtype=np.float64)
+        if velocity.shape != a.shape or not np.all(np.isfinite(velocity)):
+            raise ValueError(f"the {name} action map needs one finite velocity (forward speed, yaw rate) per action: "
+                             f"actions {a.shape}, velocity {velocity.shape}")
+        speeds = velocity.reshape(batch, 2)[:, 0]
+    if name in MAPS_WITH_RECENT:
+        history = _checked_recent(name, recent, a.shape[:-1], scans.shape[1])
+        for i in range(batch):
+            cap = caution_speed(history[i])
             rows[i, 0] = min(rows[i, 0], cap / ENV_MAX_SPEEDS[0])
     shield = SHIELDS.get(name)
     if shield is not None:
-        for i in range(rows.shape[0]):
+        for i in range(batch):
             forward, turn = shield_scales(rows[i, 0], rows[i, 1], scans[i], speeds[i] if shield == "braking" else None)
             rows[i, 0] *= forward
             rows[i, 1] *= turn
     return a
 
 
-def moving_distance(ranges: np.ndarray, earlier: np.ndarray, speed: float, yaw_rate: float, gap: float) -> float:
-    """The distance (m, from the robot's centre) to the nearest point of scan ``ranges`` within ``CAUTION_RANGE``
-    ahead that moved over ``gap`` s: farther than ``CAUTION_MOVING_SPEED * gap`` from every point of the ``earlier``
-    scan, once that scan is moved by the robot's own motion (``speed`` m/s, ``yaw_rate`` rad/s, held over the gap).
-    Infinity when there is none."""
+def _checked_recent(name: str, recent, batch_shape: tuple, beams: int) -> np.ndarray:
+    """``recent`` as (batch, rows, beams + 2) float64, checked against the actions and the scan."""
+    if recent is None:
+        raise ValueError(f"the {name} action map needs the agent's recent scans with the robot's motion (a lidar "
+                         "history with motion)")
+    history = np.asarray(recent, dtype=np.float64)
+    if history.shape[:-2] != batch_shape or history.ndim < 2 or history.shape[-1] != beams + 2 or \
+            history.shape[-2] <= CAUTION_GAP_STEPS:
+        raise ValueError(f"the {name} action map needs recent scans of shape {(*batch_shape, 'rows', beams + 2)} "
+                         f"with more than {CAUTION_GAP_STEPS} rows, got {history.shape}")
+    if not np.all(np.isfinite(history)):
+        raise ValueError(f"the {name} action map's recent scans hold NaN or infinite values")
+    return history.reshape(-1, history.shape[-2], beams + 2)
+
+
+def motion_since(velocities: np.ndarray, dt: float = CONTROL_STEP) -> tuple[float, float, float]:
+    """The robot's pose now (x, y, yaw) in its frame at the first of ``velocities`` (k + 1, 2) (forward speed,
+    yaw rate, one per control step): each step an arc at the mean of the speeds at its two ends."""
+    x = y = yaw = 0.0
+    for k in range(len(velocities) - 1):
+        v = 0.5 * (float(velocities[k, 0]) + float(velocities[k + 1, 0]))
+        w = 0.5 * (float(velocities[k, 1]) + float(velocities[k + 1, 1]))
+        turn = w * dt
+        if abs(turn) > 1e-9:
+            dx, dy = v / w * math.sin(turn), v / w * (1.0 - math.cos(turn))
+        else:
+            dx, dy = v * dt, 0.0
+        c, s = math.cos(yaw), math.sin(yaw)
+        x, y, yaw = x + c * dx - s * dy, y + s * dx + c * dy, yaw + turn
+    return x, y, yaw
+
+
+def moving_distance(recent: np.ndarray) -> float:
+    """The distance (m, from the robot's centre) to the nearest point of the latest scan in ``recent`` (rows,
+    beams + 2: scans with the velocity of their step, the last row now) within ``CAUTION_RANGE`` ahead that moved
+    over the last ``CAUTION_GAP_STEPS`` steps (the module docstring's two tests). Infinity when there is none."""
     from scipy.spatial import cKDTree
 
-    from proxemo_sim.fusion.costmap import scan_points
+    from proxemo_sim.fusion.costmap import LIDAR_OFFSET, scan_points
 
-    angles = _beam_angles(len(ranges))
-    now, hit = scan_points(ranges, angles, LIDAR_MAX_RANGE - 0.05)
+    beams = recent.shape[1] - 2
+    angles = _beam_angles(beams)
+    now, hit = scan_points(recent[-1, :beams], angles, LIDAR_MAX_RANGE - 0.05)
     now = now[hit]
     now = now[(now[:, 0] > CAUTION_AHEAD) & (np.hypot(now[:, 0], now[:, 1]) < CAUTION_RANGE)]
     if len(now) == 0:
         return math.inf
+    earlier = recent[-1 - CAUTION_GAP_STEPS, :beams]
+    x, y, yaw = motion_since(recent[-1 - CAUTION_GAP_STEPS:, beams:])
+    c, s = math.cos(yaw), math.sin(yaw)
+    # Today's points in the earlier robot frame, then seen from the earlier lidar: was the place empty then?
+    back = np.column_stack([x + c * now[:, 0] - s * now[:, 1], y + s * now[:, 0] + c * now[:, 1]])
+    lx, ly = back[:, 0] - LIDAR_OFFSET[0], back[:, 1] - LIDAR_OFFSET[1]
+    bearing, distance = np.arctan2(ly, lx), np.hypot(lx, ly)
+    beam = np.clip(np.rint((bearing - angles[0]) / (angles[-1] - angles[0]) * (beams - 1)), 0, beams - 1).astype(int)
+    in_view = (bearing >= angles[0]) & (bearing <= angles[-1])
+    seen_through = in_view & (earlier[beam] > distance + CAUTION_MOVED)
+    if not np.any(seen_through):
+        return math.inf
+    candidates, back = now[seen_through], back[seen_through]
     before, hit = scan_points(earlier, angles, LIDAR_MAX_RANGE - 0.05)
     before = before[hit]
-    if len(before) == 0:
-        return float(np.min(np.hypot(now[:, 0], now[:, 1])))  # nothing was there: all of it came in
-    # The earlier points in today's robot frame: the robot went forward speed * gap and turned yaw_rate * gap
-    # (a straight step then the turn: the gap is 0.1-0.3 s, where the arc's chord differs by millimetres).
-    turn = yaw_rate * gap
-    c, s = math.cos(turn), math.sin(turn)
-    shifted = before - np.array([speed * gap, 0.0])
-    moved = np.column_stack([c * shifted[:, 0] + s * shifted[:, 1], -s * shifted[:, 0] + c * shifted[:, 1]])
-    distance, _ = cKDTree(moved).query(now, distance_upper_bound=CAUTION_MOVING_SPEED * gap + 1e-9)
-    moving = now[~np.isfinite(distance)]
-    return float(np.min(np.hypot(moving[:, 0], moving[:, 1]))) if len(moving) else math.inf
+    if len(before):  # and no earlier point near where it is now (a body, not the edge of a surface)
+        gap, _ = cKDTree(before).query(back, distance_upper_bound=CAUTION_MOVED)
+        candidates = candidates[~np.isfinite(gap)]
+    return float(np.min(np.hypot(candidates[:, 0], candidates[:, 1]))) if len(candidates) else math.inf
 
 
-def caution_speed(ranges: np.ndarray, earlier: np.ndarray, speed: float, yaw_rate: float, gap: float) -> float:
-    """The cautious maps' forward speed limit (m/s) for the current scan and the one ``gap`` s earlier."""
-    d = moving_distance(ranges, earlier, speed, yaw_rate, gap)
+def caution_speed(recent: np.ndarray) -> float:
+    """The cautious maps' forward speed limit (m/s) now, from ``recent`` as :func:`moving_distance` takes it."""
+    d = moving_distance(recent)
     if not math.isfinite(d):
         return ENV_MAX_SPEEDS[0]
     return min(ENV_MAX_SPEEDS[0], max(CAUTION_MIN_SPEED, CAUTION_SLOPE * (d - CAUTION_OFFSET)))
@@ -238,20 +281,32 @@ def _beam_angles(n_beams: int) -> np.ndarray:
 
 class MappedActions(gym.Wrapper):
     """The environment seen through an action map (the agent still acts in [-1, 1]^2); keeps the last
-    observation for the maps that read it. The cautious maps need the ``history_stride`` of the
-    :class:`~proxemo_sim.rl.history.LidarHistory` inside this wrapper."""
+    observation for the maps that read it. The cautious maps read the recent scans of the
+    :class:`~proxemo_sim.rl.history.LidarHistory` (with ``motion``) that this wrapper wraps directly."""
 
-    def __init__(self, env: gym.Env, name: str = "forward", history_stride: int | None = None):
+    def __init__(self, env: gym.Env, name: str = "forward"):
         super().__init__(env)
         if name not in ACTION_MAPS:
             raise ValueError(f"unknown action map {name!r}; expected one of {', '.join(ACTION_MAPS)}")
         missing = [key for key in MAP_READS[name] if key not in getattr(env.observation_space, "spaces", {})]
         if missing:
             raise ValueError(f"the {name} action map reads the observation's {', '.join(missing)}, which this "
-                             "environment does not give" + (" (it needs a lidar history: --lidar-history)"
-                                                            if "lidar_history" in missing else ""))
+                             "environment does not give")
+        if name in MAPS_WITH_RECENT:
+            from proxemo_sim.rl.history import LidarHistory
+
+            if not (isinstance(env, LidarHistory) and env.history.motion):
+                raise ValueError(f"the {name} action map reads the recent scans with the robot's motion: it wraps a "
+                                 "LidarHistory with motion=True (train-rl --lidar-history FRAMES)")
+            if env.history.length <= CAUTION_GAP_STEPS:
+                raise ValueError(f"the {name} action map compares scans {CAUTION_GAP_STEPS} steps apart: the lidar "
+                                 f"history must hold more than {CAUTION_GAP_STEPS} (frames x stride), got "
+                                 f"{env.history.length}")
+            period = getattr(env.unwrapped, "control_period", CONTROL_STEP)
+            if not math.isclose(period, CONTROL_STEP):
+                raise ValueError(f"the {name} action map integrates the motion over control steps of {CONTROL_STEP} "
+                                 f"s; this environment steps every {period} s")
         self.map_name = name
-        self.history_stride = history_stride
         self._last_obs = None
 
     def reset(self, **kwargs):
@@ -265,4 +320,5 @@ class MappedActions(gym.Wrapper):
         return obs, reward, terminated, truncated, info
 
     def action(self, action):
-        return map_action(self.map_name, action, self._last_obs, self.history_stride)
+        recent = self.env.recent[0] if self.map_name in MAPS_WITH_RECENT else None
+        return map_action(self.map_name, action, self._last_obs, recent)

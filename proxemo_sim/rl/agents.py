@@ -82,8 +82,8 @@ class SavedAgent:
         if self.history is not None and "lidar" in env.observation_space.spaces:
             from proxemo_sim.rl.history import LidarHistory
 
-            env = LidarHistory(env, self.history.frames, self.history.stride)
-        problem = _what_the_agent_lacks(self.action_map, self.history is not None, description["policy_kwargs"],
+            env = LidarHistory(env, self.history.frames, self.history.stride, self.history.motion)
+        problem = _what_the_agent_lacks(self.action_map, self.history, description["policy_kwargs"],
                                         env.observation_space)
         if problem:
             env.close()
@@ -115,16 +115,23 @@ class SavedAgent:
 
             observation, state = with_history(observation, self.history, state, episode_start)
             action, _ = self.model.predict(observation, deterministic=deterministic)
-        stride = None if self.history is None else self.history.stride
-        return map_action(self.action_map, action, observation, stride), state
+        recent = state[0] if state is not None and action.ndim == 1 else state  # one observation: one row
+        return map_action(self.action_map, action, observation, recent), state
 
 
-def _what_the_agent_lacks(action_map: str, history: bool, policy_kwargs: dict, observation_space) -> str:
-    """Why an agent's action map or lidar history cannot run on its observation ("" if they can)."""
-    from proxemo_sim.rl.actions import MAP_READS
+def _what_the_agent_lacks(action_map: str, history, policy_kwargs: dict, observation_space) -> str:
+    """Why an agent's action map or lidar history (a ScanHistory or None) cannot run on its observation ("" if they
+    can)."""
+    from proxemo_sim.rl.actions import CAUTION_GAP_STEPS, MAP_READS, MAPS_WITH_RECENT
 
     needed = MAP_READS[action_map]
-    if history:
+    if action_map in MAPS_WITH_RECENT and (history is None or not history.motion
+                                           or history.length <= CAUTION_GAP_STEPS):
+        return (f"its action map {action_map!r} compares scans {CAUTION_GAP_STEPS} steps apart: it needs a "
+                f"lidar_history with \"motion\": true holding more than {CAUTION_GAP_STEPS} scans (frames x stride)")
+    if history is not None:
+        if history.motion:
+            needed = (*needed, "velocity")
         if policy_kwargs.get("features_extractor") != "social":
             return "lidar_history needs the social features extractor"
         needed = (*needed, "lidar")
@@ -195,9 +202,12 @@ def _read_description(path: Path) -> dict:
     if history is not None:
         from proxemo_sim.rl.history import check_history
 
-        if not isinstance(history, dict) or set(history) != {"frames", "stride"}:
-            raise ValueError(f"{file}: lidar_history must be an object with frames and stride, got {history!r:.80}")
+        if not isinstance(history, dict) or not {"frames", "stride"} <= set(history) <= {"frames", "stride", "motion"}:
+            raise ValueError(f"{file}: lidar_history must be an object with frames, stride and optionally motion, got "
+                             f"{history!r:.80}")
         check_history(history["frames"], history["stride"], f"{file}: lidar_history")
+        if not isinstance(history.get("motion", False), bool):
+            raise ValueError(f"{file}: lidar_history.motion must be true or false, got {history['motion']!r:.40}")
     from proxemo_sim.rl.actions import ACTION_MAPS
 
     if data.get("action_map", "identity") not in ACTION_MAPS:

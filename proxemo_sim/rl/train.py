@@ -123,11 +123,12 @@ class RLTrainConfig:
         for name in ("timesteps", "n_envs", "n_steps", "batch_size", "eval_episodes", "n_epochs", "lidar_pool"):
             if getattr(self, name) < 1:
                 raise ValueError(f"--{name.replace('_', '-')} must be >= 1, got {getattr(self, name)!r}")
-        from proxemo_sim.rl.actions import MAP_READS
+        from proxemo_sim.rl.actions import CAUTION_GAP_STEPS, MAPS_WITH_RECENT
 
-        if "lidar_history" in MAP_READS[self.action_map] and not self.lidar_history:
-            raise ValueError(f"--action-map {self.action_map} reads earlier scans: it needs --lidar-history FRAMES "
-                             "(> 0)")
+        if self.action_map in MAPS_WITH_RECENT and self.lidar_history * self.lidar_history_stride <= \
+                CAUTION_GAP_STEPS:
+            raise ValueError(f"--action-map {self.action_map} compares scans {CAUTION_GAP_STEPS} steps apart: it needs "
+                             f"--lidar-history FRAMES with FRAMES x --lidar-history-stride > {CAUTION_GAP_STEPS}")
         if self.lidar_history_stride != 1 and not self.lidar_history:
             raise ValueError("--lidar-history-stride needs --lidar-history FRAMES (> 0)")
         if self.lidar_history:
@@ -366,7 +367,13 @@ def _train(cfg: RLTrainConfig) -> dict:
 
 def history_description(cfg: RLTrainConfig) -> dict | None:
     """The run's lidar history as ``agent.json`` stores it (None: the current scan only)."""
-    return {"frames": cfg.lidar_history, "stride": cfg.lidar_history_stride} if cfg.lidar_history else None
+    if not cfg.lidar_history:
+        return None
+    from proxemo_sim.rl.actions import MAPS_WITH_RECENT
+    from proxemo_sim.rl.history import ScanHistory
+
+    # the robot's motion beside the scans for the maps that compare them
+    return ScanHistory(cfg.lidar_history, cfg.lidar_history_stride, cfg.action_map in MAPS_WITH_RECENT).description()
 
 
 def agent_extra(cfg: RLTrainConfig) -> dict:
@@ -386,7 +393,7 @@ def _wrap(env, action_map: str, history: dict | None):
 
     if history is not None:
         env = LidarHistory(env, **history)
-    return MappedActions(env, name=action_map, history_stride=None if history is None else history["stride"])
+    return MappedActions(env, name=action_map)
 
 
 def _init_policy(model, cfg: RLTrainConfig, policy_kwargs: dict) -> None:
@@ -394,7 +401,7 @@ def _init_policy(model, cfg: RLTrainConfig, policy_kwargs: dict) -> None:
     from proxemo_sim.rl.agents import load_agent
 
     agent = load_agent(cfg.init_from)
-    history = None if agent.history is None else {"frames": agent.history.frames, "stride": agent.history.stride}
+    history = None if agent.history is None else agent.history.description()
     theirs = {"algo": agent.algo, "observations": agent.model.observation_space,
               "policy_kwargs": json.dumps(agent.policy_kwargs, sort_keys=True), "lidar_history": history}
     ours = {"algo": cfg.algo, "observations": model.observation_space,
