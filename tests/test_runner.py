@@ -74,6 +74,17 @@ def test_the_history_agent_is_found_by_name_and_keeps_its_scans_and_shield():
     assert run_episode("ppo_mixed_history", "proxemo_sim/Crossing-v6", seed=20003)["success"] == 1.0
 
 
+def test_the_cautious_agent_is_found_by_name_and_keeps_its_motion_history_and_map():
+    from proxemo_sim.eval.runner import load_policy
+
+    policy, env_kwargs = load_policy("ppo_mixed_cautious")
+    assert policy.action_map == "cautious_shielded" and env_kwargs == {}
+    assert (policy.history.frames, policy.history.stride, policy.history.motion) == (3, 2, True)
+    # a Corridor episode that ppo_mixed_history ends in a robot-caused collision (seeds of both cards)
+    assert run_episode("ppo_mixed_cautious", "proxemo_sim/Corridor-v6", seed=20003)["success"] == 1.0
+    assert run_episode("ppo_mixed_history", "proxemo_sim/Corridor-v6", seed=20003)["collision_robot"] == 1.0
+
+
 def test_an_agent_folder_cannot_set_the_task_it_is_scored_on():
     from proxemo_sim.eval.runner import observation_kwargs
 

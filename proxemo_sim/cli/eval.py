@@ -12,7 +12,8 @@ def register(sub: argparse._SubParsersAction) -> None:
     ev = sub.add_parser("eval", help="evaluate a policy: social-navigation metrics with 95%% intervals")
     ev.add_argument("--policy", required=True,
                     help="scripted policy (greedy, dwa, dwa-fixed, dwa-fixed-1m, dwa-facing, dwa-proxemo, "
-                         "dwa-oracle), a shipped agent (ppo_mixed_history, ppo_mixed_shield, ppo_mixed_v4; "
+                         "dwa-oracle), a shipped agent (ppo_mixed_cautious, ppo_mixed_history, ppo_mixed_shield, "
+                         "ppo_mixed_v4; "
                          "ppo_mixed_v3 for v3; ppo_socialnav_v1, ppo_socialnav_emotions_v1 for v1; ppo_socialnav, "
                          "ppo_socialnav_emotions for v0; policies/README.md) or an agent folder")
     ev.add_argument("--env", default=DEFAULT_ENV, help="environment id")

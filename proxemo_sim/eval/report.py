@@ -16,11 +16,11 @@ import re
 import time
 from pathlib import Path
 
-# The scripted planners and the shipped lidar agents: ppo_mixed_shield (trained on Mixed-v5, behind a safety
-# shield), ppo_mixed_v4 (trained on v4; it never saw ShoppingStreet) and ppo_socialnav_v1 (v1's SocialNav). The v0
-# agents were trained on v0's physics and features.
-DEFAULT_POLICIES = ("dwa", "dwa-fixed", "dwa-fixed-1m", "dwa-facing", "dwa-proxemo", "dwa-oracle", "ppo_mixed_shield",
-                    "ppo_mixed_v4", "ppo_socialnav_v1")
+# The scripted planners and the shipped lidar agents: ppo_mixed_cautious and ppo_mixed_history (trained on Mixed-v5
+# with earlier scans, behind a safety shield; the first slowed near moving points in training) and ppo_socialnav_v1
+# (v1's SocialNav, the reference for comfort intrusions). The v0 agents were trained on v0's physics and features.
+DEFAULT_POLICIES = ("dwa", "dwa-fixed", "dwa-fixed-1m", "dwa-facing", "dwa-proxemo", "dwa-oracle", "ppo_mixed_cautious",
+                    "ppo_mixed_history", "ppo_socialnav_v1")
 # (key, column title, format): the table's columns, from the metrics of eval.metrics.
 COLUMNS = (
     ("success_rate", "success", "{:.2f}"),
