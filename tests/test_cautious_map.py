@@ -137,6 +137,9 @@ def test_the_cautious_map_caps_the_forward_command_and_checks_its_input():
         MappedActions(gym.make("proxemo_sim/SocialNav-v6"), "cautious")
     with pytest.raises(ValueError, match="LidarHistory with motion"):
         MappedActions(LidarHistory(gym.make("proxemo_sim/SocialNav-v6"), 3, 2), "cautious")
+    with pytest.raises(ValueError, match="control steps of 0.1 s; this environment steps every 0.05 s"):
+        MappedActions(LidarHistory(gym.make("proxemo_sim/SocialNav-v6", control_period=0.05), 3, 2, motion=True),
+                      "cautious")
     from proxemo_sim.rl.train import RLTrainConfig
 
     with pytest.raises(ValueError, match="--action-map cautious compares scans 2 steps apart"):
@@ -176,6 +179,9 @@ def test_an_agent_trained_cautious_acts_through_its_history(tmp_path):
         seen, after = with_history(obs, agent.history, state, step == 0)
         action, state = agent.predict(obs, state=state, episode_start=step == 0)
         assert state.shape == (1, 4, BEAMS + 2)
+        # the map reads the buffer after this observation: its last row is this step's scan and velocity
+        np.testing.assert_array_equal(after[0, -1], np.concatenate([obs["lidar"], obs["velocity"]]))
+        np.testing.assert_array_equal(state, after)
         raw = agent.model.predict({k: seen[k] for k in agent.model.observation_space.spaces}, deterministic=True)[0]
         np.testing.assert_array_equal(action, map_action("cautious", raw, seen, after[0]))
         obs, _, terminated, truncated, _ = env.step(action)
@@ -200,3 +206,21 @@ def test_an_agent_trained_cautious_acts_through_its_history(tmp_path):
     (out / "agent.json").write_text(json.dumps({**description, "lidar_history": {"frames": 2, "stride": 2}}))
     with pytest.raises(ValueError, match='needs a lidar_history with "motion": true'):
         load_agent(out)
+
+
+def test_a_history_agent_can_start_a_cautious_run_and_a_bad_motion_agent_is_refused(tmp_path):
+    # the motion beside the scans is the map's, not the policy's: ppo_mixed_history's weights start a cautious run
+    out = tmp_path / "fine"
+    assert main(["train-rl", "--out", str(out), "--env", "proxemo_sim/Mixed-v5", "--timesteps", "128", "--n-envs",
+                 "1", "--n-steps", "128", "--batch-size", "64", "--eval-every", "0", "--extractor", "social",
+                 "--net-arch", "256", "256", "--lidar-history", "3", "--lidar-history-stride", "2", "--action-map",
+                 "cautious", "--init-from", "policies/ppo_mixed_history", "--no-progress"]) == 0
+    import shutil
+
+    folder = tmp_path / "agent"
+    shutil.copytree("policies/ppo_mixed_cautious", folder)
+    description = json.loads((folder / "agent.json").read_text())
+    (folder / "agent.json").write_text(json.dumps({**description, "env_kwargs": {"observations": ["lidar", "goal"]}}))
+    with pytest.raises(ValueError, match=r"agent.json: its action map 'cautious_shielded' or lidar history reads the "
+                                         r"observation's velocity"):
+        load_agent(folder)

@@ -46,9 +46,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                          "cut where the commanded arc would touch a lidar point within 0.8 s, and the turn where "
                          "it would swing a corner onto one; shielded_braking: the same, the arc starting at the "
                          "robot's own speed and braking as the Jackal does; cautious: forward, the speed held to "
-                         "max(0.5, 1.5 (d - 0.5)) m/s with d the distance to the nearest lidar point that moved since "
-                         "the last earlier scan (needs --lidar-history); cautious_shielded: cautious behind the "
-                         "shield; identity: raw actions")
+                         "max(0.5, 1.5 (d - 0.5)) m/s with d the distance to the nearest lidar point that moved over "
+                         "the last 0.2 s (needs --lidar-history with FRAMES x STRIDE > 2); cautious_shielded: "
+                         "cautious behind the shield; identity: raw actions")
     tr.add_argument("--eval-every", type=int, default=d.eval_every, help="steps between evaluations (0: none)")
     tr.add_argument("--eval-episodes", type=int, default=d.eval_episodes)
     tr.add_argument("--checkpoint-every", type=int, default=d.checkpoint_every,

@@ -79,15 +79,15 @@ class SavedAgent:
         except (TypeError, ValueError) as exc:  # unknown or invalid environment arguments
             raise ValueError(f"{file}: env_kwargs do not make a {self.env_id} environment "
                              f"({first_line(exc)})") from None
-        if self.history is not None and "lidar" in env.observation_space.spaces:
-            from proxemo_sim.rl.history import LidarHistory
-
-            env = LidarHistory(env, self.history.frames, self.history.stride, self.history.motion)
         problem = _what_the_agent_lacks(self.action_map, self.history, description["policy_kwargs"],
                                         env.observation_space)
         if problem:
             env.close()
             raise ValueError(f"{file}: {problem}")
+        if self.history is not None:
+            from proxemo_sim.rl.history import LidarHistory
+
+            env = LidarHistory(env, self.history.frames, self.history.stride, self.history.motion)
         try:
             policy_kwargs = policy_kwargs_from_json(description["policy_kwargs"])
             _check_network_size(file, env.observation_space, description["policy_kwargs"])
@@ -135,7 +135,7 @@ def _what_the_agent_lacks(action_map: str, history, policy_kwargs: dict, observa
         if policy_kwargs.get("features_extractor") != "social":
             return "lidar_history needs the social features extractor"
         needed = (*needed, "lidar")
-    missing = sorted(set(needed) - set(observation_space.spaces))
+    missing = sorted(set(needed) - set(observation_space.spaces) - {"lidar_history"})
     if missing:
         return (f"its action map {action_map!r} or lidar history reads the observation's {', '.join(missing)}, which "
                 "its env_kwargs leave out")
