@@ -192,10 +192,8 @@ def moving_distance(recent: np.ndarray) -> float:
 
 def caution_speed(recent: np.ndarray) -> float:
     """The cautious maps' forward speed limit (m/s) now, from ``recent`` as :func:`moving_distance` takes it."""
-    d = moving_distance(recent)
-    if not math.isfinite(d):
-        return ENV_MAX_SPEEDS[0]
-    return min(ENV_MAX_SPEEDS[0], max(CAUTION_MIN_SPEED, CAUTION_SLOPE * (d - CAUTION_OFFSET)))
+    # no moving point (d infinite): the env's top speed
+    return min(ENV_MAX_SPEEDS[0], max(CAUTION_MIN_SPEED, CAUTION_SLOPE * (moving_distance(recent) - CAUTION_OFFSET)))
 
 
 def shield_scale(v_action: float, omega_action: float, ranges: np.ndarray, speed: float | None = None) -> float:

@@ -63,9 +63,8 @@ class ScanHistory:
             raise ValueError(f"velocities must be (batch, 2) beside scans {scans.shape}, got shape {velocities.shape}")
         return np.concatenate([scans, velocities], axis=1)
 
-    def start(self, scans: np.ndarray, velocities: np.ndarray | None = None) -> np.ndarray:
-        """A buffer for episodes whose first scans are ``scans`` (batch, beams): every earlier scan is the first."""
-        rows = self._rows(np.asarray(scans, dtype=np.float32), velocities)
+    def _filled(self, rows: np.ndarray) -> np.ndarray:
+        """A buffer for episodes that start at ``rows``: every earlier scan is the first (nothing has moved yet)."""
         return np.repeat(rows[:, None, :], self.length, axis=1)
 
     def observe(self, buffer: np.ndarray | None, scans: np.ndarray, starts: np.ndarray | None = None,
@@ -78,7 +77,7 @@ class ScanHistory:
             raise ValueError(f"scans must be (batch, beams), got shape {scans.shape}")
         rows = self._rows(scans, velocities)
         if buffer is None:
-            buffer = np.repeat(rows[:, None, :], self.length, axis=1)
+            buffer = self._filled(rows)
         else:
             buffer = np.asarray(buffer, dtype=np.float32)
             expected = (scans.shape[0], self.length, rows.shape[1])
@@ -88,7 +87,7 @@ class ScanHistory:
                                  f"frames x stride, {what})")
             if starts is not None and np.any(starts):
                 starts = np.asarray(starts, dtype=bool).reshape(-1)
-                buffer = np.where(starts[:, None, None], np.repeat(rows[:, None, :], self.length, axis=1), buffer)
+                buffer = np.where(starts[:, None, None], self._filled(rows), buffer)
         # rows length - stride, length - 2 stride, ...: the scans stride, 2 stride, ... steps ago, oldest first
         earlier = buffer[:, self.length - self.stride::-self.stride, :scans.shape[1]][:, ::-1]
         updated = np.concatenate([buffer[:, 1:], rows[:, None, :]], axis=1)

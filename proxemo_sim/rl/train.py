@@ -403,12 +403,12 @@ def _init_policy(model, cfg: RLTrainConfig, policy_kwargs: dict) -> None:
     agent = load_agent(cfg.init_from)
     # The scans the policy sees (frames, stride); whether the motion is kept beside them is the action map's affair.
     history = None if agent.history is None else {"frames": agent.history.frames, "stride": agent.history.stride}
-    mine = history_description(cfg)
+    mine = {"frames": cfg.lidar_history, "stride": cfg.lidar_history_stride} if cfg.lidar_history else None
     theirs = {"algo": agent.algo, "observations": agent.model.observation_space,
               "policy_kwargs": json.dumps(agent.policy_kwargs, sort_keys=True), "lidar_history": history}
     ours = {"algo": cfg.algo, "observations": model.observation_space,
             "policy_kwargs": json.dumps(policy_kwargs, sort_keys=True),
-            "lidar_history": None if mine is None else {"frames": mine["frames"], "stride": mine["stride"]}}
+            "lidar_history": mine}
     differ = [name for name in ours if theirs[name] != ours[name]]
     if differ:
         raise ValueError(f"--init-from: {cfg.init_from} differs from this run in {', '.join(differ)} "
